@@ -1,0 +1,1 @@
+"""MJCF fragments of nsb-mujoco (installed as package data)."""

@@ -1,0 +1,140 @@
+"""The ``nsb-mujoco`` command line. Exit status: 0 success, 1 a run failed or diverged, 2 bad usage or input."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import __version__
+from .controllers import CONTROLLERS, controller_names
+from .errors import ScenarioError
+from .metrics import METRIC_KEYS
+
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2 (argparse prints the usage too)
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see --help)\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="nsb-mujoco", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"nsb-mujoco {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="run one scenario with one controller")
+    run.add_argument("scenario", help="a YAML file or a shipped scenario name (see `nsb-mujoco list`)")
+    run.add_argument("--controller", default="irpd_smc",
+                     help=f"one of {', '.join(controller_names())}, or module:Class (default irpd_smc)")
+    run.add_argument("--duration", type=float, help="seconds to simulate (default: the scenario's)")
+    run.add_argument("--seed", type=int, help="seed of noise and random disturbances (default: the scenario's)")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scenario key, e.g. --set controller.k_a=4 --set outer.R=6")
+    run.add_argument("--out", help="directory for metrics.json and trajectory.npz")
+    run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+
+    sub.add_parser("list", help="list shipped scenarios and available controllers")
+    return parser
+
+
+def _progress(quiet: bool):
+    if quiet or not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=None, unit="step", unit_scale=True, delay=2.0, leave=False, file=sys.stderr)
+
+    def update(done, total):
+        bar.total = total
+        bar.n = done
+        bar.refresh()
+    return update, bar.close
+
+
+def _fmt(value) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def _summary(metrics: dict, out_paths) -> str:
+    lines = [f"{metrics['scenario']} · {metrics['controller']} · seed {metrics['seed']} · "
+             f"{metrics['duration']:g} s · {metrics['steps']} steps in {metrics['wall_time_s']:.1f} s "
+             f"({metrics['steps_per_s']:.0f} steps/s)"]
+    if "diverged_reason" in metrics:
+        lines.append(f"DIVERGED at t = {metrics['diverged_at_time']:.3f} s: {metrics['diverged_reason']}")
+    width = max(map(len, METRIC_KEYS))
+    lines += [f"  {key:<{width}}  {_fmt(metrics[key])}" for key in METRIC_KEYS]
+    if out_paths:
+        lines.append("wrote " + ", ".join(map(str, out_paths)))
+    return "\n".join(lines)
+
+
+def _cmd_run(args) -> int:
+    from .run import run_scenario
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.overrides)
+    if args.duration is not None and not args.duration > 0:
+        raise ScenarioError(f"--duration: expected a positive number of seconds, got {args.duration}")
+    if args.seed is not None and args.seed < 0:
+        raise ScenarioError(f"--seed: expected a non-negative integer, got {args.seed}")
+    if args.out:
+        _check_writable(args.out)
+    progress, close = _progress(args.quiet)
+    try:
+        result = run_scenario(scenario, args.controller, seed=args.seed, duration=args.duration,
+                              progress=progress)
+    finally:
+        close()
+    paths = result.save(args.out) if args.out else ()
+    if not args.quiet:
+        print(_summary(result.metrics, paths))
+    return EXIT_RUN_FAILED if result.metrics["diverged"] else EXIT_OK
+
+
+def _check_writable(out: str) -> None:
+    from pathlib import Path
+
+    path = Path(out)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".nsb-mujoco-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise ScenarioError(f"--out {out}: not a writable directory ({err.strerror or err})") from None
+
+
+def _cmd_list(args) -> int:
+    from .scenario import load_scenario, shipped_scenarios
+
+    print("scenarios:")
+    for name in shipped_scenarios():
+        sc = load_scenario(name)
+        print(f"  {name:<24} {sc.dim}D, {sc.n} robots, {sc.duration:g} s  {sc.description}")
+    print("controllers:")
+    for name, cls in CONTROLLERS.items():
+        print(f"  {name:<24} {(cls.__module__ and sys.modules[cls.__module__].__doc__ or '').splitlines()[0]}")
+    return EXIT_OK
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return {"run": _cmd_run, "list": _cmd_list}[args.command](args)
+    except ScenarioError as err:
+        print(f"nsb-mujoco: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("nsb-mujoco: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,69 @@
+"""Inner-layer controllers (SPEC §4), by name, and the protocol for your own.
+
+``make_controller("irpd_smc", {"k_a": 4})`` builds a built-in controller with gain
+overrides; ``make_controller("mypkg.mymodule:MyController", {...})`` imports a
+class implementing :class:`~nsb_mujoco.controllers.base.Controller`.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from ..errors import ScenarioError
+from .apd_smc import APDSMC
+from .asmc import ASMC
+from .base import ControlInput, Controller, GainsController
+from .irpd_smc import IRPDSMC
+from .pd_smc import PDSMC
+from .rpd_smc import RPDSMC
+
+CONTROLLERS = {cls.name: cls for cls in (IRPDSMC, RPDSMC, PDSMC, APDSMC, ASMC)}
+
+__all__ = ["CONTROLLERS", "ControlInput", "Controller", "GainsController", "controller_names",
+           "make_controller", "controller_overrides"]
+
+
+def controller_names() -> list[str]:
+    return list(CONTROLLERS)
+
+
+def _import_class(spec: str):
+    module_name, _, attr = spec.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+        cls = getattr(module, attr)
+    except (ImportError, AttributeError) as err:
+        raise ScenarioError(f"controller {spec!r}: cannot import ({err})") from None
+    return cls
+
+
+def controller_overrides(name: str, section: dict) -> dict:
+    """The options that apply to controller ``name`` from a scenario's ``controller`` section.
+
+    Flat keys apply to whichever controller runs; a key named after a controller
+    (``irpd_smc: {k_a: 4}``) applies to that one only and wins over flat keys.
+    """
+    flat = {k: v for k, v in section.items() if k not in CONTROLLERS}
+    nested = section.get(name, {}) or {}
+    if not isinstance(nested, dict):
+        raise ScenarioError(f"controller.{name}: expected a mapping of options, got {nested!r}")
+    return {**flat, **nested}
+
+
+def make_controller(name: str, options: dict | None = None):
+    """A controller by registered name or ``module:Class``, with options (gains)."""
+    options = dict(options or {})
+    if ":" in name:
+        cls = _import_class(name)
+        try:
+            controller = cls(**options)
+        except TypeError as err:
+            raise ScenarioError(f"controller {name!r}: bad options ({err})") from None
+        if not isinstance(controller, Controller):
+            raise ScenarioError(f"controller {name!r}: does not implement the controller protocol "
+                                "(name, reset(batch, n, p, dt), __call__(ControlInput))")
+        return controller
+    if name not in CONTROLLERS:
+        raise ScenarioError(f"unknown controller {name!r} (valid: {', '.join(CONTROLLERS)}, "
+                            "or module:Class)")
+    return CONTROLLERS[name](**options)

@@ -1,0 +1,116 @@
+"""The inner-layer controller protocol and what every controller shares.
+
+A controller turns the tracking error into commanded actuator forces, for a whole
+batch at once. Any object with these two methods is a controller:
+
+    class MyController:
+        name = "my_controller"
+        def reset(self, batch: int, n: int, p: int, dt: float) -> None:
+            ...  # allocate state (B, n, ...) ; dt is the control period (s)
+        def __call__(self, x: ControlInput) -> np.ndarray:
+            ...  # return the commanded force (B, n, p); may advance internal state by dt
+
+``ControlInput`` holds the measured (possibly noisy) state and the NSB reference,
+each ``(B, n, p)``. The controllers are model-free: they never read masses or
+damping. A class with a ``Gains`` dataclass gets its keyword options checked by
+:func:`configure` (``controller.k_a=4`` on the command line).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+
+from ..errors import ScenarioError
+
+SWITCH_FUNCTIONS = ("tanh", "sign")
+
+
+class ControlInput(NamedTuple):
+    t: float
+    q: np.ndarray  # measured positions (B, n, p)
+    qdot: np.ndarray  # measured velocities
+    q_d: np.ndarray  # reference from the outer layer
+    qdot_d: np.ndarray
+    qddot_d: np.ndarray
+
+    @property
+    def e(self) -> np.ndarray:
+        """e = q_d − q̂."""
+        return self.q_d - self.q
+
+    @property
+    def edot(self) -> np.ndarray:
+        """ė = q̇_d − q̂̇."""
+        return self.qdot_d - self.qdot
+
+
+@runtime_checkable
+class Controller(Protocol):
+    name: str
+
+    def reset(self, batch: int, n: int, p: int, dt: float) -> None: ...
+
+    def __call__(self, x: ControlInput) -> np.ndarray: ...
+
+
+def sliding_surface(e: np.ndarray, edot: np.ndarray, r: float) -> np.ndarray:
+    """s = ė + r e (eq. 6)."""
+    return edot + r * e
+
+
+def switch(s: np.ndarray, kind: str) -> np.ndarray:
+    """sgn(s) or its chatter-free replacement tanh(s) (Remark 4.1)."""
+    return np.tanh(s) if kind == "tanh" else np.sign(s)
+
+
+def configure(gains_cls, overrides: dict, controller: str, where: str = "controller"):
+    """Build ``gains_cls`` from defaults and overrides, naming a bad key as ``where.key``."""
+    fields = {f.name: f for f in dataclasses.fields(gains_cls)}
+    values = {}
+    for key, value in overrides.items():
+        path = f"{where}.{key}"
+        if key not in fields:
+            raise ScenarioError(f"{path}: not an option of {controller} "
+                                f"(options: {', '.join(fields)})")
+        default = fields[key].default
+        if isinstance(default, str):
+            if value not in SWITCH_FUNCTIONS:
+                raise ScenarioError(f"{path}: expected one of {', '.join(SWITCH_FUNCTIONS)}, got {value!r}")
+        elif isinstance(default, tuple):
+            if (not isinstance(value, (list, tuple)) or not value
+                    or not all(_is_number(v) for v in value)):
+                raise ScenarioError(f"{path}: expected a non-empty list of numbers, got {value!r}")
+            value = tuple(float(v) for v in value)
+        else:
+            if not _is_number(value):
+                raise ScenarioError(f"{path}: expected a number, got {value!r}")
+            if not np.isfinite(value) or value < 0 or (value == 0 and key in _POSITIVE):
+                raise ScenarioError(f"{path}: expected a {'positive' if key in _POSITIVE else 'non-negative'} "
+                                    f"finite number, got {value}")
+            value = float(value)
+        values[key] = value
+    return gains_cls(**values)
+
+
+# gains that divide or set a scale, so zero is meaningless
+_POSITIVE = {"sigma", "kappa", "lam"}
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+class GainsController:
+    """Base for the built-in controllers: gains as a frozen dataclass ``Gains``."""
+
+    name = ""
+    Gains = None
+
+    def __init__(self, **gains):
+        self.gains = configure(self.Gains, gains, self.name)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.gains})"

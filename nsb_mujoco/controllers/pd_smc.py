@@ -1,0 +1,30 @@
+"""PD-SMC (Ouyang et al. 2014): τ = k_p e + k_d ė + k sw(s), no adaptation."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .base import GainsController, sliding_surface
+from .rpd_smc import pd_sliding_terms
+
+
+@dataclass(frozen=True)
+class PDSMCGains:
+    k_p: float = 5.0
+    k_d: float = 6.0
+    k: float = 10.0
+    r: float = 4.0
+    switch: str = "tanh"
+
+
+class PDSMC(GainsController):
+    name = "pd_smc"
+    Gains = PDSMCGains
+
+    def reset(self, batch: int, n: int, p: int, dt: float) -> None:
+        self.dt = float(dt)
+
+    def __call__(self, x):
+        g = self.gains
+        e, edot = x.e, x.edot
+        return pd_sliding_terms(e, edot, sliding_surface(e, edot, g.r), g.k_p, g.k_d, g.k, g.switch)

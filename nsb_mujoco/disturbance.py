@@ -1,0 +1,132 @@
+"""External disturbances τ^d and measurement noise, as schedules of pieces.
+
+A disturbance piece acts on all robots or on listed ones, inside the time window
+``start < t ≤ until`` (``start`` defaults to −∞, ``until`` to +∞, so the paper's
+"for t ≤ 40, then ..." is ``until: 40`` followed by ``start: 40``). Kinds:
+
+* ``sine``: ``amplitude · sin(omega·t + phase)`` per axis (with ``phase = π/2`` a cosine);
+* ``constant``: ``value``;
+* ``step``: ``0`` before ``at``, ``value`` from ``at`` on;
+* ``gaussian``: ``mean + std · N(0, 1)``, drawn per step, robot and axis from the
+  run's seed.
+
+The pieces add up. The plant is ``M q̈ + τ^d = τ`` (SPEC §2), so the simulator
+applies ``qfrc_applied = −τ^d``.
+
+Random numbers come from :class:`GaussianStream`: one generator per batch row,
+seeded from ``(seed, stream)``, so that one run's numbers do not depend on the
+batch it is in, and drawn in chunks so that the per-step cost is a slice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+DISTURBANCE_KINDS = ("sine", "constant", "step", "gaussian")
+
+# independent random streams of one run
+STREAM_POSITION_NOISE = 1
+STREAM_VELOCITY_NOISE = 2
+STREAM_DISTURBANCE = 3
+
+
+@dataclass(frozen=True)
+class DisturbancePiece:
+    kind: str
+    robots: np.ndarray | None  # robot indices, or None for all
+    start: float = -np.inf
+    until: float = np.inf
+    amplitude: np.ndarray | float = 0.0
+    omega: np.ndarray | float = 0.0
+    phase: np.ndarray | float = 0.0
+    value: np.ndarray | float = 0.0
+    at: float = 0.0
+    mean: np.ndarray | float = 0.0
+    std: np.ndarray | float = 0.0
+
+    def active(self, t: float) -> bool:
+        return self.start < t <= self.until
+
+    def deterministic_force(self, t: float) -> np.ndarray | float:
+        """The piece's force at t, (p,) or a scalar; gaussian pieces give their mean."""
+        if self.kind == "sine":
+            return self.amplitude * np.sin(self.omega * t + self.phase)
+        if self.kind == "constant":
+            return self.value
+        if self.kind == "step":
+            return self.value if t >= self.at else 0.0
+        return self.mean
+
+
+class GaussianStream:
+    """Standard normal draws of shape (B, *shape) per call, one seeded generator per row."""
+
+    def __init__(self, seeds, stream: int, shape: tuple[int, ...], chunk: int = 1024):
+        self._generators = [np.random.default_rng(np.random.SeedSequence([int(s), stream]))
+                            for s in seeds]
+        self._shape = tuple(shape)
+        self._chunk = chunk
+        self._buffer = np.empty((0, len(self._generators), *self._shape))
+        self._next = 0
+
+    def draw(self) -> np.ndarray:
+        if self._next == len(self._buffer):
+            self._buffer = np.stack(
+                [g.standard_normal((self._chunk, *self._shape)) for g in self._generators], axis=1)
+            self._next = 0
+        out = self._buffer[self._next]
+        self._next += 1
+        return out
+
+
+class Disturbance:
+    """τ^d(t) for a batch: ``force(t)`` returns (B, n, p)."""
+
+    def __init__(self, pieces, batch: int, n: int, p: int, seeds):
+        self.pieces = tuple(pieces)
+        self._out = np.zeros((batch, n, p))
+        self._masks = [self._robot_mask(piece, n) for piece in self.pieces]
+        self._gauss = (GaussianStream(seeds, STREAM_DISTURBANCE, (n, p))
+                       if any(pc.kind == "gaussian" for pc in self.pieces) else None)
+
+    @staticmethod
+    def _robot_mask(piece: DisturbancePiece, n: int) -> np.ndarray:
+        mask = np.zeros((n, 1))
+        mask[slice(None) if piece.robots is None else piece.robots] = 1.0
+        return mask
+
+    def force(self, t: float) -> np.ndarray:
+        out = self._out
+        out[...] = 0.0
+        # the gaussian stream advances every step, active or not, so that a run's
+        # numbers do not depend on the windows of its pieces
+        normal = self._gauss.draw() if self._gauss is not None else None
+        for piece, mask in zip(self.pieces, self._masks):
+            if not piece.active(t):
+                continue
+            force = piece.deterministic_force(t)
+            if piece.kind == "gaussian":
+                force = force + piece.std * normal
+            out += mask * force
+        return out
+
+
+class MeasurementNoise:
+    """Adds seeded zero-mean Gaussian noise to measured positions and velocities."""
+
+    def __init__(self, position_std: float, velocity_std: float, batch: int, n: int, p: int, seeds):
+        self.position_std = float(position_std)
+        self.velocity_std = float(velocity_std)
+        self._pos = (GaussianStream(seeds, STREAM_POSITION_NOISE, (n, p))
+                     if self.position_std > 0 else None)
+        self._vel = (GaussianStream(seeds, STREAM_VELOCITY_NOISE, (n, p))
+                     if self.velocity_std > 0 else None)
+
+    def measure(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self._pos is not None:
+            q = q + self.position_std * self._pos.draw()
+        if self._vel is not None:
+            qdot = qdot + self.velocity_std * self._vel.draw()
+        return q, qdot

@@ -1,0 +1,63 @@
+"""Prescribed motion of the target and of moving obstacles.
+
+A motion is data, evaluated at a time ``t`` (seconds) to a position ``(p,)`` and a
+velocity ``(p,)``. Two forms, one of them per motion:
+
+* ``periodic`` (the paper's form), per axis:
+  ``start + velocity·t + amplitude·sin(omega·t + phase)``;
+* ``waypoints``: piecewise-linear through ``(t_k, pos_k)``, held at the first and
+  last waypoint outside their time span.
+
+Nothing here evaluates strings from a file: a motion is numbers only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Motion:
+    start: np.ndarray
+    velocity: np.ndarray
+    amplitude: np.ndarray
+    omega: np.ndarray
+    phase: np.ndarray
+    waypoint_times: np.ndarray | None = None  # (K,), strictly increasing
+    waypoint_positions: np.ndarray | None = None  # (K, p)
+
+    @classmethod
+    def fixed(cls, position) -> "Motion":
+        position = np.asarray(position, dtype=float)
+        zero = np.zeros_like(position)
+        return cls(position, zero, zero, zero, zero)
+
+    @classmethod
+    def from_waypoints(cls, times, positions) -> "Motion":
+        positions = np.asarray(positions, dtype=float)
+        zero = np.zeros(positions.shape[1])
+        return cls(positions[0], zero, zero, zero, zero,
+                   np.asarray(times, dtype=float), positions)
+
+    @property
+    def moving(self) -> bool:
+        if self.waypoint_times is not None:
+            return bool(np.any(self.waypoint_positions != self.waypoint_positions[0]))
+        return bool(np.any(self.velocity != 0) or np.any((self.amplitude != 0) & (self.omega != 0)))
+
+    def position(self, t: float) -> np.ndarray:
+        if self.waypoint_times is not None:
+            times, pos = self.waypoint_times, self.waypoint_positions
+            return np.array([np.interp(t, times, pos[:, a]) for a in range(pos.shape[1])])
+        return self.start + self.velocity * t + self.amplitude * np.sin(self.omega * t + self.phase)
+
+    def velocity_at(self, t: float) -> np.ndarray:
+        if self.waypoint_times is not None:
+            times, pos = self.waypoint_times, self.waypoint_positions
+            if len(times) < 2 or t < times[0] or t >= times[-1]:
+                return np.zeros(pos.shape[1])
+            k = int(np.searchsorted(times, t, side="right")) - 1
+            return (pos[k + 1] - pos[k]) / (times[k + 1] - times[k])
+        return self.velocity + self.amplitude * self.omega * np.cos(self.omega * t + self.phase)

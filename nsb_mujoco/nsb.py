@@ -1,0 +1,107 @@
+"""The NSB outer layer: composition of the three tasks (eq. 2) and the reference q_d.
+
+``nsb_velocity`` is the pure composition; :class:`OuterLayer` keeps the reference
+state (q_d, the previous q̇_d) and chooses where the tasks are evaluated
+(``reference``: on q_d, SPEC's default; ``measured``: on the measured positions).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .tasks import obstacle_task, radius_task, ring_task
+
+
+class TaskErrors(NamedTuple):
+    obstacle: np.ndarray  # (B, n, m) f̃_1, zero where inactive
+    ring: np.ndarray  # (B, n) f̃_2
+    radius: np.ndarray  # (B, n) f̃_3
+
+
+class Reference(NamedTuple):
+    q_d: np.ndarray  # (B, n, p)
+    qdot_d: np.ndarray
+    qddot_d: np.ndarray
+    errors: TaskErrors
+
+
+def adaptive_chi(err1, e_norm, qdot_norm, chi):
+    """χ_{i,1} = χ* + ϱ (eq. 26), γ and the fallbacks as SPEC §3; shapes broadcast.
+
+    χ* = (b + √(b² + 4ac)) / (2a), a = f̃², b = 2f̃(‖q̇‖ − 2r‖e‖), c = γ²‖e‖² + 2r‖e‖‖q̇‖ − ‖q̇‖².
+    Where a ≈ 0 or the discriminant is negative, χ = χ_min; the result is kept in
+    [χ_min, χ_max] (a negative χ would push the robot towards the obstacle).
+    """
+    r, gamma = chi.r, chi.gamma
+    a = err1 * err1
+    b = 2.0 * err1 * (qdot_norm - 2.0 * r * e_norm)
+    c = gamma * gamma * e_norm * e_norm + 2.0 * r * e_norm * qdot_norm - qdot_norm * qdot_norm
+    disc = b * b + 4.0 * a * c
+    ok = (a > 1e-12) & (disc >= 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        chi_star = (b + np.sqrt(np.where(ok, disc, 0.0))) / np.where(ok, 2.0 * a, 1.0)
+    value = np.where(ok, chi_star + chi.rho, chi.min)
+    return np.clip(value, chi.min, chi.max)
+
+
+def obstacle_gain(err1, e_norm, qdot_norm, chi):
+    """χ for every (robot, obstacle): constant or adaptive, (B, n, m)."""
+    if chi.mode == "constant":
+        return np.full_like(err1, chi.value)
+    return adaptive_chi(err1, e_norm[..., None], qdot_norm[..., None], chi)
+
+
+def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
+    """q̇_d = q̇_1 + N_1 [q̇_2 + N_2 q̇_3] (eq. 2), evaluated at positions q (B, n, p).
+
+    e_norm, qdot_norm (B, n) feed the adaptive obstacle gain. Returns (q̇_d, TaskErrors).
+    """
+    err3, _, J3 = radius_task(q, q_target, cfg.R)
+    qdot3 = J3.pinv_apply(cfg.radius_gain * err3)
+    if cfg.target_feedforward:
+        qdot3 = qdot3 + J3.pinv_apply(J3.apply(np.broadcast_to(qdot_target, q.shape)))
+
+    err2, _, J2 = ring_task(q, cfg.ring_order, cfg.l, cfg.ring_jacobian)
+    # q̇_2 + N_2 q̇_3 = q̇_3 + J_2⁺(Λ_2 f̃_2 − J_2 q̇_3): one solve with J_2 J_2ᵀ
+    v = qdot3 + J2.pinv_apply(cfg.ring_gain * err2 - J2.apply(qdot3))
+
+    if q_obs is not None and len(q_obs):
+        err1, _, _, J1 = obstacle_task(q, q_obs, cfg.d)
+        if J1.any_active:
+            chi = obstacle_gain(err1, e_norm, qdot_norm, cfg.chi)
+            v = J1.pinv_apply(chi * err1) + J1.null_project(v)
+    else:
+        err1 = np.zeros(q.shape[:2] + (0,))
+    return v, TaskErrors(err1, err2, err3)
+
+
+class OuterLayer:
+    """Stateful outer layer for a batch: call ``reset`` with q(0), then ``step`` every control step.
+
+    Reference mode (SPEC §3): q_d(0) = q(0) measured, q_d(k+1) = q_d(k) + h q̇_d(k),
+    q̈_d(k) = (q̇_d(k) − q̇_d(k−1))/h with q̈_d(0) = 0.
+    """
+
+    def __init__(self, cfg, h: float):
+        self.cfg = cfg
+        self.h = float(h)
+        self.q_d = None
+        self._qdot_prev = None
+
+    def reset(self, q0: np.ndarray) -> None:
+        self.q_d = np.array(q0, dtype=float, copy=True)
+        self._qdot_prev = None
+
+    def step(self, q_meas, qdot_meas, q_target, qdot_target, q_obs) -> Reference:
+        q_d = self.q_d
+        e_norm = np.linalg.norm(q_d - q_meas, axis=-1)
+        qdot_norm = np.linalg.norm(qdot_meas, axis=-1)
+        at = q_d if self.cfg.evaluate_on == "reference" else q_meas
+        qdot_d, errors = nsb_velocity(at, q_target, qdot_target, q_obs, self.cfg, e_norm, qdot_norm)
+        qddot_d = (np.zeros_like(qdot_d) if self._qdot_prev is None
+                   else (qdot_d - self._qdot_prev) / self.h)
+        self._qdot_prev = qdot_d
+        self.q_d = q_d + self.h * qdot_d
+        return Reference(q_d, qdot_d, qddot_d, errors)

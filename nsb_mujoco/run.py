@@ -1,0 +1,77 @@
+"""One closed-loop run end to end: simulate, compute metrics, save metrics.json and trajectory.npz."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .metrics import METRIC_KEYS, trajectory_metrics
+from .simulation import PER_RUN_KEYS, Trajectory, simulate
+
+
+@dataclass
+class RunResult:
+    scenario: object
+    trajectory: Trajectory
+    metrics: dict  # SPEC §6 keys plus the run's description
+
+    def save(self, out_dir) -> tuple[Path, Path]:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        metrics_path, traj_path = out / "metrics.json", out / "trajectory.npz"
+        _atomic_write(metrics_path, lambda f: f.write(json.dumps(self.metrics, indent=2).encode() + b"\n"))
+        _atomic_write(traj_path, lambda f: np.savez(f, **self.trajectory_arrays()))
+        return metrics_path, traj_path
+
+    def trajectory_arrays(self) -> dict:
+        """The logged arrays of the single run (batch axis dropped), and the task constants."""
+        row = self.trajectory.row(0)
+        sc = self.scenario
+        arrays = {key: row[key] for key in ("t", *PER_RUN_KEYS, "target", "obstacles")}
+        arrays.update(ring_order=sc.outer.ring_order, R=np.float64(sc.outer.R), l=np.float64(sc.outer.l),
+                      d=np.float64(sc.outer.d), ctrlrange=sc.ctrlrange)
+        return arrays
+
+
+def _atomic_write(path: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def run_scenario(scenario, controller: str = "irpd_smc", *, seed=None, duration=None,
+                 progress=None) -> RunResult:
+    """Simulate one run (B = 1) and compute its metrics."""
+    if seed is not None:
+        scenario = replace(scenario, seed=int(seed))
+    traj = simulate(scenario, controller, duration=duration, progress=progress)
+    metrics = trajectory_metrics(traj, scenario)[0]
+    steps = traj.steps if traj.diverged_step[0] < 0 else int(traj.diverged_step[0]) + 1
+    info = {
+        "scenario": scenario.name,
+        "controller": traj.meta["controller"],
+        "seed": scenario.seed,
+        "duration": traj.meta["duration"],
+        "dt": traj.meta["dt"],
+        "steps": steps,
+        "wall_time_s": traj.wall_time_s,
+        "steps_per_s": steps / traj.wall_time_s if traj.wall_time_s > 0 else None,
+        "version": __version__,
+    }
+    if traj.diverged_step[0] >= 0:
+        info["diverged_at_step"] = int(traj.diverged_step[0])
+        info["diverged_at_time"] = float(traj.diverged_step[0] * traj.meta["dt"])
+        info["diverged_reason"] = traj.diverged_reason[0]
+    assert set(METRIC_KEYS) <= set(metrics)
+    return RunResult(scenario, traj, {**metrics, **info})

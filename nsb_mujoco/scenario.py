@@ -1,0 +1,488 @@
+"""Scenarios: YAML files validated into a :class:`Scenario`.
+
+The schema, with every key, unit and default, is documented in
+``docs/scenarios.md``. Every error is a :class:`ScenarioError` whose message is
+one line naming the file, the key path and what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .disturbance import DISTURBANCE_KINDS, DisturbancePiece
+from .errors import ScenarioError
+from .motion import Motion
+
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "validate", "shipped_scenarios"]
+
+
+def scenario_dir() -> Path:
+    return Path(str(resources.files("nsb_mujoco.scenarios")))
+
+
+def shipped_scenarios() -> list[str]:
+    return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
+
+
+# ---------------------------------------------------------------- dataclasses
+
+@dataclass(frozen=True)
+class ChiConfig:
+    mode: str = "adaptive"  # adaptive (eq. 26) | constant
+    value: float = 1.0  # used in constant mode
+    rho: float = 0.1  # ϱ
+    r: float = 4.0  # sliding constant in eq. (26)
+    gamma: float = 4.0  # γ (SPEC: γ = r unless set)
+    min: float = 1.0
+    max: float = 50.0
+
+
+@dataclass(frozen=True)
+class OuterConfig:
+    R: float
+    d: float
+    l: float
+    ring_order: np.ndarray  # (n,) permutation
+    ring_jacobian: str  # true | paper
+    ring_gain: np.ndarray  # (n,) diagonal of Λ_2
+    radius_gain: np.ndarray  # (n,) diagonal of Λ_3
+    chi: ChiConfig
+    evaluate_on: str  # reference | measured
+    target_feedforward: bool
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    motion: Motion
+    radius: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    source: str
+    description: str
+    dim: int
+    duration: float
+    timestep: float
+    control_decimation: int
+    seed: int
+    initial_positions: np.ndarray  # (n, p)
+    mass: np.ndarray  # (n,)
+    damping: np.ndarray  # (n,)
+    robot_radius: float
+    ctrlrange: np.ndarray  # (2,) lower, upper bound of every actuator (N)
+    contacts: bool
+    gravity: bool
+    target: Motion
+    obstacles: tuple[Obstacle, ...]
+    outer: OuterConfig
+    controller: dict = field(default_factory=dict)  # gain overrides, checked by the controller
+    disturbance: tuple[DisturbancePiece, ...] = ()
+    position_noise_std: float = 0.0
+    velocity_noise_std: float = 0.0
+    position_bound: float = 1e3
+    velocity_bound: float = 1e3
+    raw: dict = field(default_factory=dict, repr=False)  # the validated mapping, overrides applied
+
+    @property
+    def n(self) -> int:
+        return self.initial_positions.shape[0]
+
+    @property
+    def control_dt(self) -> float:
+        return self.timestep * self.control_decimation
+
+    @property
+    def control_steps(self) -> int:
+        return int(round(self.duration / self.control_dt))
+
+    def obstacle_positions(self, t: float) -> np.ndarray:
+        """(m, p) obstacle centres at time t."""
+        if not self.obstacles:
+            return np.zeros((0, self.dim))
+        return np.stack([o.motion.position(t) for o in self.obstacles])
+
+
+# ---------------------------------------------------------------- validation
+
+class _Checker:
+    """Small typed accessors that raise ScenarioError naming the file and key path."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, path: str, message: str) -> None:
+        raise ScenarioError(f"{self.source}: {path}: {message}")
+
+    def mapping(self, path: str, value, allowed: set[str], required: set[str] = frozenset()) -> dict:
+        if value is None:
+            value = {}
+        if not isinstance(value, dict):
+            self.fail(path, f"expected a mapping, got {_describe(value)}")
+        for key in value:
+            if not isinstance(key, str):
+                self.fail(path, f"keys must be strings, got {key!r}")
+            if key not in allowed:
+                self.fail(_join(path, key), "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
+        for key in sorted(required):
+            if key not in value:
+                self.fail(_join(path, key), "missing required key")
+        return value
+
+    def number(self, path: str, value, *, positive=False, nonnegative=False, integer=False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.fail(path, f"expected a number, got {_describe(value)}")
+        if not math.isfinite(value):
+            self.fail(path, f"expected a finite number, got {value}")
+        if integer and int(value) != value:
+            self.fail(path, f"expected a whole number, got {value}")
+        if positive and value <= 0:
+            self.fail(path, f"expected a positive number, got {value}")
+        if nonnegative and value < 0:
+            self.fail(path, f"expected a non-negative number, got {value}")
+        return int(value) if integer else float(value)
+
+    def boolean(self, path: str, value) -> bool:
+        if not isinstance(value, bool):
+            self.fail(path, f"expected true or false, got {_describe(value)}")
+        return value
+
+    def choice(self, path: str, value, options) -> str:
+        if value not in options:
+            self.fail(path, "expected one of " + ", ".join(map(str, options)) + f", got {value!r}")
+        return value
+
+    def vector(self, path: str, value, length: int, **number_kw) -> np.ndarray:
+        if not isinstance(value, (list, tuple)):
+            self.fail(path, f"expected a list of {length} numbers, got {_describe(value)}")
+        if len(value) != length:
+            self.fail(path, f"expected a list of {length} numbers, got {len(value)}")
+        return np.array([self.number(f"{path}[{i}]", v, **number_kw) for i, v in enumerate(value)])
+
+    def per_robot(self, path: str, value, n: int, **number_kw) -> np.ndarray:
+        """A scalar for all robots or a list of n numbers."""
+        if isinstance(value, (list, tuple)):
+            return self.vector(path, value, n, **number_kw)
+        return np.full(n, self.number(path, value, **number_kw))
+
+    def axis_vector(self, path: str, value, p: int) -> np.ndarray:
+        """A scalar for every axis or a list of p numbers."""
+        if isinstance(value, (list, tuple)):
+            return self.vector(path, value, p)
+        return np.full(p, self.number(path, value))
+
+
+def _describe(value) -> str:
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, bool):
+        return f"a boolean ({value})"
+    if isinstance(value, (list, tuple)):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "a mapping"
+    return f"{type(value).__name__} {value!r}"
+
+
+def _join(path: str, key) -> str:
+    return f"{path}.{key}" if path else str(key)
+
+
+_TOP_KEYS = {"name", "description", "dim", "duration", "timestep", "control_decimation", "seed",
+             "robots", "target", "obstacles", "outer", "controller", "disturbance", "noise",
+             "divergence", "physics"}
+_ROBOT_KEYS = {"initial_positions", "mass", "damping", "radius", "ctrlrange"}
+_MOTION_KEYS = {"start", "velocity", "amplitude", "omega", "phase", "waypoints"}
+_OUTER_KEYS = {"R", "d", "l", "ring_order", "ring_jacobian", "gains", "chi", "evaluate_on",
+               "target_feedforward"}
+_CHI_KEYS = {"mode", "value", "rho", "r", "gamma", "min", "max"}
+_PIECE_KEYS = {"kind", "robots", "start", "until", "amplitude", "omega", "phase", "value", "at",
+               "mean", "std"}
+_PIECE_PARAMS = {"sine": {"amplitude", "omega", "phase"}, "constant": {"value"},
+                 "step": {"value", "at"}, "gaussian": {"mean", "std"}}
+
+MAX_ROBOTS = 256
+
+
+def _motion(ck: _Checker, path: str, raw, p: int) -> Motion:
+    raw = ck.mapping(path, raw, _MOTION_KEYS)
+    if "waypoints" in raw:
+        extra = set(raw) - {"waypoints"}
+        if extra:
+            ck.fail(_join(path, sorted(extra)[0]), "cannot be combined with waypoints")
+        wps = raw["waypoints"]
+        if not isinstance(wps, list) or not wps:
+            ck.fail(_join(path, "waypoints"), f"expected a non-empty list of {{t, pos}}, got {_describe(wps)}")
+        times, positions = [], []
+        for k, wp in enumerate(wps):
+            wpath = f"{path}.waypoints[{k}]"
+            wp = ck.mapping(wpath, wp, {"t", "pos"}, {"t", "pos"})
+            times.append(ck.number(_join(wpath, "t"), wp["t"], nonnegative=True))
+            positions.append(ck.vector(_join(wpath, "pos"), wp["pos"], p))
+        if any(b <= a for a, b in zip(times, times[1:])):
+            ck.fail(_join(path, "waypoints"), "times must be strictly increasing")
+        return Motion.from_waypoints(times, positions)
+    if "start" not in raw:
+        ck.fail(_join(path, "start"), "missing required key (or give waypoints)")
+    start = ck.vector(_join(path, "start"), raw["start"], p)
+    get = lambda key: ck.axis_vector(_join(path, key), raw.get(key, 0.0), p)  # noqa: E731
+    return Motion(start, get("velocity"), get("amplitude"), get("omega"), get("phase"))
+
+
+def _disturbance(ck: _Checker, raw, n: int, p: int) -> tuple[DisturbancePiece, ...]:
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        ck.fail("disturbance", f"expected a list of pieces, got {_describe(raw)}")
+    pieces = []
+    for k, item in enumerate(raw):
+        path = f"disturbance[{k}]"
+        item = ck.mapping(path, item, _PIECE_KEYS, {"kind"})
+        kind = ck.choice(_join(path, "kind"), item["kind"], DISTURBANCE_KINDS)
+        for key in set(item) & (_PIECE_KEYS - {"kind", "robots", "start", "until"}):
+            if key not in _PIECE_PARAMS[kind]:
+                ck.fail(_join(path, key), f"not a parameter of a {kind} piece "
+                        f"(parameters: {', '.join(sorted(_PIECE_PARAMS[kind]))})")
+        robots = item.get("robots", "all")
+        if robots == "all":
+            robots = None
+        else:
+            if not isinstance(robots, list) or not robots:
+                ck.fail(_join(path, "robots"), f"expected 'all' or a list of robot indices, got {_describe(robots)}")
+            idx = [ck.number(f"{path}.robots[{i}]", r, integer=True) for i, r in enumerate(robots)]
+            if any(i < 0 or i >= n for i in idx):
+                ck.fail(_join(path, "robots"), f"robot indices must lie in 0..{n - 1}, got {idx}")
+            robots = np.array(sorted(set(idx)))
+        start = ck.number(_join(path, "start"), item["start"]) if "start" in item else -np.inf
+        until = ck.number(_join(path, "until"), item["until"]) if "until" in item else np.inf
+        if until <= start:
+            ck.fail(_join(path, "until"), f"must be after start ({start}), got {until}")
+        params = {key: ck.axis_vector(_join(path, key), item[key], p)
+                  for key in _PIECE_PARAMS[kind] - {"at"} if key in item}
+        if kind == "gaussian" and "std" in params and np.any(params["std"] < 0):
+            ck.fail(_join(path, "std"), "must be non-negative")
+        if kind == "step":
+            params["at"] = ck.number(_join(path, "at"), item.get("at", 0.0))
+        pieces.append(DisturbancePiece(kind=kind, robots=robots, start=start, until=until, **params))
+    return tuple(pieces)
+
+
+def _auto_ring_order(q0: np.ndarray, target0: np.ndarray) -> np.ndarray:
+    if q0.shape[1] == 2:
+        rel = q0 - target0
+        return np.argsort(np.arctan2(rel[:, 1], rel[:, 0]), kind="stable")
+    return np.arange(q0.shape[0])
+
+
+def _auto_spacing(ck: _Checker, R: float, n: int, p: int) -> float:
+    if p == 2:
+        return 2.0 * R * math.sin(math.pi / n)
+    if n == 6:
+        return math.sqrt(2.0) * R  # octahedron
+    if n == 4:
+        return math.sqrt(8.0 / 3.0) * R  # tetrahedron
+    ck.fail("outer.l", f"'auto' in 3D supports 4 or 6 robots, got {n}: give l explicitly")
+
+
+def _outer(ck: _Checker, raw, n: int, p: int, q0: np.ndarray, target0: np.ndarray) -> OuterConfig:
+    raw = ck.mapping("outer", raw, _OUTER_KEYS, {"R", "d"})
+    R = ck.number("outer.R", raw["R"], positive=True)
+    d = ck.number("outer.d", raw["d"], positive=True)
+    l_raw = raw.get("l", "auto")
+    l = _auto_spacing(ck, R, n, p) if l_raw == "auto" else ck.number("outer.l", l_raw, positive=True)
+    order_raw = raw.get("ring_order", "auto")
+    if order_raw == "auto":
+        order = _auto_ring_order(q0, target0)
+    else:
+        if not isinstance(order_raw, list):
+            ck.fail("outer.ring_order", f"expected 'auto' or a list of robot indices, got {_describe(order_raw)}")
+        order = np.array([ck.number(f"outer.ring_order[{i}]", v, integer=True) for i, v in enumerate(order_raw)])
+        if sorted(order.tolist()) != list(range(n)):
+            ck.fail("outer.ring_order", f"expected a permutation of 0..{n - 1}, got {order.tolist()}")
+    gains = ck.mapping("outer.gains", raw.get("gains"), {"ring", "radius"})
+    chi_raw = ck.mapping("outer.chi", raw.get("chi"), _CHI_KEYS)
+    chi_kw = {}
+    if "mode" in chi_raw:
+        chi_kw["mode"] = ck.choice("outer.chi.mode", chi_raw["mode"], ("adaptive", "constant"))
+    for key in ("value", "r", "min", "max"):
+        if key in chi_raw:
+            chi_kw[key] = ck.number(f"outer.chi.{key}", chi_raw[key], positive=True)
+    if "rho" in chi_raw:
+        chi_kw["rho"] = ck.number("outer.chi.rho", chi_raw["rho"], nonnegative=True)
+    chi_kw["gamma"] = (ck.number("outer.chi.gamma", chi_raw["gamma"], positive=True)
+                       if chi_raw.get("gamma") is not None else chi_kw.get("r", ChiConfig.r))
+    chi = ChiConfig(**chi_kw)
+    if chi.min > chi.max:
+        ck.fail("outer.chi.min", f"must not exceed outer.chi.max ({chi.max}), got {chi.min}")
+    return OuterConfig(
+        R=R, d=d, l=l, ring_order=order,
+        ring_jacobian=ck.choice("outer.ring_jacobian", raw.get("ring_jacobian", "true"), ("true", "paper")),
+        ring_gain=ck.per_robot("outer.gains.ring", gains.get("ring", 2.0), n, positive=True),
+        radius_gain=ck.per_robot("outer.gains.radius", gains.get("radius", 2.0), n, positive=True),
+        chi=chi,
+        evaluate_on=ck.choice("outer.evaluate_on", raw.get("evaluate_on", "reference"), ("reference", "measured")),
+        target_feedforward=ck.boolean("outer.target_feedforward", raw.get("target_feedforward", False)),
+    )
+
+
+def validate(raw, source: str = "<scenario>") -> Scenario:
+    """Validate a scenario mapping (as read from YAML) into a Scenario."""
+    ck = _Checker(source)
+    raw = ck.mapping("", raw, _TOP_KEYS, {"dim", "robots", "target", "outer"})
+    p = ck.number("dim", raw["dim"], integer=True)
+    if p not in (2, 3):
+        ck.fail("dim", f"expected 2 or 3, got {p}")
+    duration = ck.number("duration", raw.get("duration", 10.0), positive=True)
+    timestep = ck.number("timestep", raw.get("timestep", 0.001), positive=True)
+    decimation = ck.number("control_decimation", raw.get("control_decimation", 1), positive=True, integer=True)
+    if duration < timestep * decimation:
+        ck.fail("duration", f"must be at least one control period ({timestep * decimation} s), got {duration}")
+    seed = ck.number("seed", raw.get("seed", 0), nonnegative=True, integer=True)
+
+    robots = ck.mapping("robots", raw["robots"], _ROBOT_KEYS, {"initial_positions"})
+    q0_raw = robots["initial_positions"]
+    if not isinstance(q0_raw, list):
+        ck.fail("robots.initial_positions", f"expected a list of {p}-vectors, got {_describe(q0_raw)}")
+    if not 3 <= len(q0_raw) <= MAX_ROBOTS:
+        ck.fail("robots.initial_positions", f"expected 3 to {MAX_ROBOTS} robots, got {len(q0_raw)}")
+    q0 = np.stack([ck.vector(f"robots.initial_positions[{i}]", v, p) for i, v in enumerate(q0_raw)])
+    n = len(q0)
+    gaps = np.linalg.norm(q0[:, None] - q0[None], axis=-1) + np.eye(n)
+    if np.any(gaps < 1e-9):
+        i, j = np.argwhere(gaps < 1e-9)[0]
+        ck.fail("robots.initial_positions", f"robots {i} and {j} start at the same position {q0[i].tolist()}")
+    ctrl = robots.get("ctrlrange", [-100.0, 100.0])
+    ctrlrange = ck.vector("robots.ctrlrange", ctrl, 2)
+    if not ctrlrange[0] < ctrlrange[1]:
+        ck.fail("robots.ctrlrange", f"expected [lower, upper] with lower < upper, got {ctrlrange.tolist()}")
+
+    target = _motion(ck, "target", ck.mapping("target", raw["target"], {"motion"}, {"motion"})["motion"], p)
+
+    obstacles_raw = raw.get("obstacles") or []
+    if not isinstance(obstacles_raw, list):
+        ck.fail("obstacles", f"expected a list, got {_describe(obstacles_raw)}")
+    obstacles = []
+    for k, item in enumerate(obstacles_raw):
+        item = ck.mapping(f"obstacles[{k}]", item, {"motion", "radius"}, {"motion"})
+        obstacles.append(Obstacle(_motion(ck, f"obstacles[{k}].motion", item["motion"], p),
+                                  ck.number(f"obstacles[{k}].radius", item.get("radius", 0.5), positive=True)))
+
+    outer = _outer(ck, raw["outer"], n, p, q0, target.position(0.0))
+    controller = ck.mapping("controller", raw.get("controller"), set(raw.get("controller") or {}))
+    noise = ck.mapping("noise", raw.get("noise"), {"position_std", "velocity_std"})
+    divergence = ck.mapping("divergence", raw.get("divergence"), {"position", "velocity"})
+    physics = ck.mapping("physics", raw.get("physics"), {"gravity", "contacts"})
+
+    return Scenario(
+        name=str(raw.get("name", Path(source).stem)),
+        source=source,
+        description=str(raw.get("description", "")),
+        dim=p, duration=duration, timestep=timestep, control_decimation=decimation, seed=seed,
+        initial_positions=q0,
+        mass=ck.per_robot("robots.mass", robots.get("mass", 1.0), n, positive=True),
+        damping=ck.per_robot("robots.damping", robots.get("damping", 0.0), n, nonnegative=True),
+        robot_radius=ck.number("robots.radius", robots.get("radius", 0.3), positive=True),
+        ctrlrange=ctrlrange,
+        contacts=ck.boolean("physics.contacts", physics.get("contacts", False)),
+        gravity=ck.boolean("physics.gravity", physics.get("gravity", False)),
+        target=target,
+        obstacles=tuple(obstacles),
+        outer=outer,
+        controller=dict(controller),
+        disturbance=_disturbance(ck, raw.get("disturbance"), n, p),
+        position_noise_std=ck.number("noise.position_std", noise.get("position_std", 0.0), nonnegative=True),
+        velocity_noise_std=ck.number("noise.velocity_std", noise.get("velocity_std", 0.0), nonnegative=True),
+        position_bound=ck.number("divergence.position", divergence.get("position", 1e3), positive=True),
+        velocity_bound=ck.number("divergence.velocity", divergence.get("velocity", 1e3), positive=True),
+        raw=raw,
+    )
+
+
+# ---------------------------------------------------------------- overrides and loading
+
+def parse_override(text: str, source: str = "--set") -> tuple[list[str], Any]:
+    """``'a.b.0=3'`` → (['a', 'b', '0'], 3); the value is parsed as YAML (numbers, lists, ...)."""
+    if "=" not in text:
+        raise ScenarioError(f"{source} {text!r}: expected key=value, e.g. controller.k_a=4")
+    key, _, value = text.partition("=")
+    parts = key.strip().split(".")
+    if not key.strip() or any(not part for part in parts):
+        raise ScenarioError(f"{source} {text!r}: expected a dotted key path before '=', e.g. outer.R=6")
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else None
+    except yaml.YAMLError as err:
+        raise ScenarioError(f"{source} {text!r}: value is not valid YAML ({str(err).splitlines()[0]})") from None
+    if value.strip() == "":
+        raise ScenarioError(f"{source} {text!r}: missing value after '='")
+    return parts, parsed
+
+
+def apply_override(raw: dict, parts: list[str], value, text: str) -> None:
+    """Set raw[parts...] = value in place; list items are addressed by index."""
+    node = raw
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError(f"--set {text!r}: {'.'.join(parts[:depth + 1])}: "
+                                    f"expected a list index below {len(node)}")
+            part = int(part)
+            if last:
+                node[part] = value
+            else:
+                node = node[part]
+        elif isinstance(node, dict):
+            if last:
+                node[part] = value
+            else:
+                if node.get(part) is None:
+                    node[part] = {}
+                node = node[part]
+        else:
+            raise ScenarioError(f"--set {text!r}: {'.'.join(parts[:depth])} is a value, not a mapping or list")
+
+
+def resolve_path(name_or_path: str) -> Path:
+    """A shipped scenario name (``paper_case1_2d``) or a path to a YAML file."""
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        if not path.is_file():
+            raise ScenarioError(f"{name_or_path}: no such scenario file")
+        return path
+    shipped = scenario_dir() / f"{name_or_path}.yaml"
+    if shipped.is_file():
+        return shipped
+    raise ScenarioError(f"{name_or_path}: neither a file nor a shipped scenario "
+                        f"(shipped: {', '.join(shipped_scenarios())})")
+
+
+def read_raw(name_or_path: str) -> tuple[dict, str]:
+    path = resolve_path(name_or_path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ScenarioError(f"{path}: not valid YAML{where} ({getattr(err, 'problem', err)})") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ScenarioError(f"{path}: cannot read ({err})") from None
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{path}: expected a mapping of scenario keys at the top level")
+    return raw, str(path)
+
+
+def load_scenario(name_or_path: str, overrides=()) -> Scenario:
+    """Read, override (``key=value`` strings) and validate a scenario."""
+    raw, source = read_raw(name_or_path)
+    for text in overrides:
+        parts, value = parse_override(text)
+        apply_override(raw, parts, value, text)
+    return validate(raw, source)

@@ -1,0 +1,1 @@
+"""Scenario files shipped with nsb-mujoco (installed as package data)."""
