@@ -60,8 +60,10 @@ def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
     """
     err3, _, J3 = radius_task(q, q_target, cfg.R)
     qdot3 = J3.pinv_apply(cfg.radius_gain * err3)
-    if cfg.target_feedforward:
+    if cfg.target_feedforward == "radial":  # SPEC §3: J_3⁺ J_3 (1 ⊗ q̇_t)
         qdot3 = qdot3 + J3.pinv_apply(J3.apply(np.broadcast_to(qdot_target, q.shape)))
+    elif cfg.target_feedforward == "translation":  # 1 ⊗ q̇_t, in the null space of J_2
+        qdot3 = qdot3 + qdot_target
 
     err2, _, J2 = ring_task(q, cfg.ring_order, cfg.l, cfg.ring_jacobian)
     # q̇_2 + N_2 q̇_3 = q̇_3 + J_2⁺(Λ_2 f̃_2 − J_2 q̇_3): one solve with J_2 J_2ᵀ

@@ -8,6 +8,7 @@ one line naming the file, the key path and what was expected.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -55,7 +56,7 @@ class OuterConfig:
     radius_gain: np.ndarray  # (n,) diagonal of Λ_3
     chi: ChiConfig
     evaluate_on: str  # reference | measured
-    target_feedforward: bool
+    target_feedforward: str  # none | radial | translation
 
 
 @dataclass(frozen=True)
@@ -292,6 +293,16 @@ def _auto_spacing(ck: _Checker, R: float, n: int, p: int) -> float:
     ck.fail("outer.l", f"'auto' in 3D supports 4 or 6 robots, got {n}: give l explicitly")
 
 
+FEEDFORWARD_MODES = ("none", "radial", "translation")
+
+
+def _feedforward(ck: _Checker, value) -> str:
+    """false/none (the paper), true/radial (SPEC's J_3⁺J_3(1 ⊗ q̇_t)) or translation (1 ⊗ q̇_t)."""
+    if isinstance(value, bool):
+        return "radial" if value else "none"
+    return ck.choice("outer.target_feedforward", value, FEEDFORWARD_MODES)
+
+
 def _outer(ck: _Checker, raw, n: int, p: int, q0: np.ndarray, target0: np.ndarray) -> OuterConfig:
     raw = ck.mapping("outer", raw, _OUTER_KEYS, {"R", "d"})
     R = ck.number("outer.R", raw["R"], positive=True)
@@ -329,7 +340,7 @@ def _outer(ck: _Checker, raw, n: int, p: int, q0: np.ndarray, target0: np.ndarra
         radius_gain=ck.per_robot("outer.gains.radius", gains.get("radius", 2.0), n, positive=True),
         chi=chi,
         evaluate_on=ck.choice("outer.evaluate_on", raw.get("evaluate_on", "reference"), ("reference", "measured")),
-        target_feedforward=ck.boolean("outer.target_feedforward", raw.get("target_feedforward", False)),
+        target_feedforward=_feedforward(ck, raw.get("target_feedforward", False)),
     )
 
 
@@ -408,6 +419,24 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
 
 # ---------------------------------------------------------------- overrides and loading
 
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads 1e6 and 2.5E-3 as numbers (YAML 1.2), as users write them."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                  |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                  |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                  |[-+]?\.(?:inf|Inf|INF)
+                  |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def _yaml(text: str):
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
+
+
 def parse_override(text: str, source: str = "--set") -> tuple[list[str], Any]:
     """``'a.b.0=3'`` → (['a', 'b', '0'], 3); the value is parsed as YAML (numbers, lists, ...)."""
     if "=" not in text:
@@ -417,7 +446,7 @@ def parse_override(text: str, source: str = "--set") -> tuple[list[str], Any]:
     if not key.strip() or any(not part for part in parts):
         raise ScenarioError(f"{source} {text!r}: expected a dotted key path before '=', e.g. outer.R=6")
     try:
-        parsed = yaml.safe_load(value) if value.strip() else None
+        parsed = _yaml(value) if value.strip() else None
     except yaml.YAMLError as err:
         raise ScenarioError(f"{source} {text!r}: value is not valid YAML ({str(err).splitlines()[0]})") from None
     if value.strip() == "":
@@ -467,7 +496,7 @@ def resolve_path(name_or_path: str) -> Path:
 def read_raw(name_or_path: str) -> tuple[dict, str]:
     path = resolve_path(name_or_path)
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = _yaml(path.read_text())
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""

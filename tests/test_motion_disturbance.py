@@ -1,0 +1,79 @@
+"""Target/obstacle motion, the disturbance schedule and seeded noise."""
+
+import numpy as np
+import pytest
+
+from nsb_mujoco.disturbance import Disturbance, DisturbancePiece, GaussianStream, MeasurementNoise
+from nsb_mujoco.motion import Motion
+from nsb_mujoco.scenario import load_scenario
+
+
+def test_periodic_motion_and_its_velocity():
+    m = Motion(np.array([0.0, 3, 0]), np.array([0.1, 0.1, 0]), np.array([0, 0, 1.0]),
+               np.array([0, 0, 0.1]), np.zeros(3))
+    for t in (0.0, 7.3, 150.0):
+        np.testing.assert_allclose(m.position(t), [0.1 * t, 3 + 0.1 * t, np.sin(0.1 * t)])
+        fd = (m.position(t + 1e-6) - m.position(t - 1e-6)) / 2e-6
+        np.testing.assert_allclose(m.velocity_at(t), fd, atol=1e-8)
+    assert m.moving and not Motion.fixed([1.0, 2.0]).moving
+
+
+def test_waypoints_interpolate_and_hold():
+    m = Motion.from_waypoints([0, 10, 20], [[0, 0], [10, 0], [10, 5]])
+    np.testing.assert_allclose(m.position(5), [5, 0])
+    np.testing.assert_allclose(m.position(15), [10, 2.5])
+    np.testing.assert_allclose(m.position(30), [10, 5])
+    np.testing.assert_allclose(m.velocity_at(5), [1, 0])
+    np.testing.assert_allclose(m.velocity_at(15), [0, 0.5])
+    np.testing.assert_allclose(m.velocity_at(25), [0, 0])
+
+
+def test_case1_disturbance_switches_after_t_40():
+    sc = load_scenario("paper_case1_2d")
+    dist = Disturbance(sc.disturbance, 1, 5, 2, [0])
+    np.testing.assert_allclose(dist.force(40.0)[0, 0], 0.5 * np.sin([20.0, 28.0]))  # t ≤ 40: sine
+    np.testing.assert_allclose(dist.force(40.001)[0], np.full((5, 2), 2.0))  # then (2, 2) N
+    np.testing.assert_allclose(dist.force(3.0)[0, 4], 0.5 * np.sin([1.5, 2.1]))
+
+
+def test_case2_disturbance_has_a_cosine_third_axis():
+    sc = load_scenario("paper_case2_3d")
+    dist = Disturbance(sc.disturbance, 1, 6, 3, [0])
+    t = 2.0
+    np.testing.assert_allclose(dist.force(t)[0, 2], 0.5 * np.array([np.sin(0.5 * t), np.sin(0.7 * t), np.cos(0.5 * t)]))
+
+
+def test_pieces_for_listed_robots_and_step():
+    pieces = [DisturbancePiece("step", robots=np.array([1]), value=np.array([3.0, 0.0]), at=2.0)]
+    dist = Disturbance(pieces, 2, 3, 2, [0, 1])
+    assert not dist.force(1.0).any()
+    f = dist.force(2.5)
+    np.testing.assert_allclose(f[:, 1], [[3, 0], [3, 0]])
+    assert not f[:, [0, 2]].any()
+
+
+def test_gaussian_stream_is_seeded_per_row():
+    a = GaussianStream([7, 8], stream=1, shape=(5, 2), chunk=16)
+    b = GaussianStream([8], stream=1, shape=(5, 2), chunk=4)
+    draws_a = np.stack([a.draw() for _ in range(40)])
+    draws_b = np.stack([b.draw() for _ in range(40)])
+    np.testing.assert_array_equal(draws_a[:, 1], draws_b[:, 0])  # row's numbers do not depend on the batch
+    assert not np.allclose(draws_a[:, 0], draws_a[:, 1])
+    assert abs(draws_a.std() - 1) < 0.1
+
+
+def test_measurement_noise_uses_separate_standard_deviations():
+    noise = MeasurementNoise(0.2, 0.0, 1, 2000, 3, [3])
+    q = np.zeros((1, 2000, 3))
+    q_meas, qdot_meas = noise.measure(q, q)
+    assert abs(q_meas.std() - 0.2) < 0.01
+    assert not qdot_meas.any()
+    gaussian = [DisturbancePiece("gaussian", robots=None, mean=np.array([1.0, 0, 0]), std=np.array([0.5, 0.5, 0.5]))]
+    f = Disturbance(gaussian, 1, 4000, 3, [0]).force(1.0)
+    assert abs(f[..., 0].mean() - 1.0) < 0.05 and abs(f.std(axis=1)[0, 1] - 0.5) < 0.05
+
+
+@pytest.mark.parametrize("t", [0.0, 12.5])
+def test_obstacle_positions(t):
+    sc = load_scenario("paper_case2_3d")
+    np.testing.assert_allclose(sc.obstacle_positions(t), [[15, 3, -4.5]])
