@@ -80,7 +80,7 @@ def _cmd_run(args) -> int:
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
-    if args.duration is not None and not args.duration > 0:
+    if args.duration is not None and not 0 < args.duration < float("inf"):
         raise ScenarioError(f"--duration: expected a positive number of seconds, got {args.duration}")
     if args.seed is not None and args.seed < 0:
         raise ScenarioError(f"--seed: expected a non-negative integer, got {args.seed}")

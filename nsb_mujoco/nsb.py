@@ -59,9 +59,12 @@ def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
     e_norm, qdot_norm (B, n) feed the adaptive obstacle gain. Returns (q̇_d, TaskErrors).
     """
     err3, _, J3 = radius_task(q, q_target, cfg.R)
+    qdot_target = np.asarray(qdot_target)
+    if qdot_target.ndim == 2:  # one target velocity per batch row
+        qdot_target = qdot_target[:, None]
     qdot3 = J3.pinv_apply(cfg.radius_gain * err3)
     if cfg.target_feedforward == "radial":  # SPEC §3: J_3⁺ J_3 (1 ⊗ q̇_t)
-        qdot3 = qdot3 + J3.pinv_apply(J3.apply(np.broadcast_to(qdot_target, q.shape)))
+        qdot3 = qdot3 + J3.pinv_apply(J3.apply(np.broadcast_to(qdot_target, q.shape)))  # noqa: E501
     elif cfg.target_feedforward == "translation":  # 1 ⊗ q̇_t, in the null space of J_2
         qdot3 = qdot3 + qdot_target
 

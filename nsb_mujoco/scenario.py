@@ -51,7 +51,7 @@ class OuterConfig:
     d: float
     l: float
     ring_order: np.ndarray  # (n,) permutation
-    ring_jacobian: str  # true | paper
+    ring_jacobian: str  # gradient (the true Jacobian of f_2) | paper
     ring_gain: np.ndarray  # (n,) diagonal of Λ_2
     radius_gain: np.ndarray  # (n,) diagonal of Λ_3
     chi: ChiConfig
@@ -130,7 +130,7 @@ class _Checker:
             self.fail(path, f"expected a mapping, got {_describe(value)}")
         for key in value:
             if not isinstance(key, str):
-                self.fail(path, f"keys must be strings, got {key!r}")
+                self.fail(path or "(top level)", f"keys must be strings, got {key!r}")
             if key not in allowed:
                 self.fail(_join(path, key), "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
         for key in sorted(required):
@@ -141,6 +141,8 @@ class _Checker:
     def number(self, path: str, value, *, positive=False, nonnegative=False, integer=False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(path, f"expected a number, got {_describe(value)}")
+        if isinstance(value, int) and abs(value) > 1e300:
+            self.fail(path, f"expected a number of sensible size, got an integer of {len(str(abs(value)))} digits")
         if not math.isfinite(value):
             self.fail(path, f"expected a finite number, got {value}")
         if integer and int(value) != value:
@@ -335,7 +337,7 @@ def _outer(ck: _Checker, raw, n: int, p: int, q0: np.ndarray, target0: np.ndarra
         ck.fail("outer.chi.min", f"must not exceed outer.chi.max ({chi.max}), got {chi.min}")
     return OuterConfig(
         R=R, d=d, l=l, ring_order=order,
-        ring_jacobian=ck.choice("outer.ring_jacobian", raw.get("ring_jacobian", "true"), ("true", "paper")),
+        ring_jacobian=ck.choice("outer.ring_jacobian", raw.get("ring_jacobian", "gradient"), ("gradient", "paper")),
         ring_gain=ck.per_robot("outer.gains.ring", gains.get("ring", 2.0), n, positive=True),
         radius_gain=ck.per_robot("outer.gains.radius", gains.get("radius", 2.0), n, positive=True),
         chi=chi,
@@ -375,9 +377,10 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
     if not ctrlrange[0] < ctrlrange[1]:
         ck.fail("robots.ctrlrange", f"expected [lower, upper] with lower < upper, got {ctrlrange.tolist()}")
 
-    target = _motion(ck, "target", ck.mapping("target", raw["target"], {"motion"}, {"motion"})["motion"], p)
+    target = _motion(ck, "target.motion", ck.mapping("target", raw["target"], {"motion"}, {"motion"})["motion"], p)
 
-    obstacles_raw = raw.get("obstacles") or []
+    obstacles_raw = raw.get("obstacles")
+    obstacles_raw = [] if obstacles_raw is None else obstacles_raw
     if not isinstance(obstacles_raw, list):
         ck.fail("obstacles", f"expected a list, got {_describe(obstacles_raw)}")
     obstacles = []
@@ -387,7 +390,9 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
                                   ck.number(f"obstacles[{k}].radius", item.get("radius", 0.5), positive=True)))
 
     outer = _outer(ck, raw["outer"], n, p, q0, target.position(0.0))
-    controller = ck.mapping("controller", raw.get("controller"), set(raw.get("controller") or {}))
+    controller_raw = raw.get("controller")
+    controller = ck.mapping("controller", controller_raw,
+                            set(controller_raw) if isinstance(controller_raw, dict) else set())
     noise = ck.mapping("noise", raw.get("noise"), {"position_std", "velocity_std"})
     divergence = ck.mapping("divergence", raw.get("divergence"), {"position", "velocity"})
     physics = ck.mapping("physics", raw.get("physics"), {"gravity", "contacts"})
@@ -395,7 +400,7 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
     return Scenario(
         name=str(raw.get("name", Path(source).stem)),
         source=source,
-        description=str(raw.get("description", "")),
+        description=str(raw.get("description") or ""),
         dim=p, duration=duration, timestep=timestep, control_decimation=decimation, seed=seed,
         initial_positions=q0,
         mass=ck.per_robot("robots.mass", robots.get("mass", 1.0), n, positive=True),
@@ -512,6 +517,9 @@ def load_scenario(name_or_path: str, overrides=()) -> Scenario:
     """Read, override (``key=value`` strings) and validate a scenario."""
     raw, source = read_raw(name_or_path)
     for text in overrides:
-        parts, value = parse_override(text)
-        apply_override(raw, parts, value, text)
+        try:
+            parts, value = parse_override(text)
+            apply_override(raw, parts, value, text)
+        except ScenarioError as err:
+            raise ScenarioError(f"{source}: {err}") from None
     return validate(raw, source)

@@ -24,7 +24,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from .controllers import ControlInput, controller_overrides, make_controller
+from .controllers import ControlInput, controller_overrides, make_controller, option_paths
 from .disturbance import Disturbance, MeasurementNoise
 from .errors import ScenarioError
 from .model import build_model
@@ -86,10 +86,14 @@ class ClosedLoop:
         self.duration = float(scenario.duration if duration is None else duration)
         self.h = scenario.control_dt
         self.steps = max(1, int(round(self.duration / self.h)))
-        options = controller_overrides(controller, scenario.controller) if controller_options is None \
-            else dict(controller_options)
         try:
-            self.controller = make_controller(controller, options) if isinstance(controller, str) else controller
+            if not isinstance(controller, str):
+                self.controller = controller
+            elif controller_options is not None:
+                self.controller = make_controller(controller, controller_options)
+            else:
+                self.controller = make_controller(controller, controller_overrides(controller, scenario.controller),
+                                                  option_paths(controller, scenario.controller))
         except ScenarioError as err:
             raise ScenarioError(f"{scenario.source}: {err}") from None
         self.controller_name = getattr(self.controller, "name", str(controller))
@@ -144,11 +148,15 @@ class ClosedLoop:
             ref = self.outer.step(q_meas, qdot_meas, target, target_vel, obstacles)
             tau = self.controller(ControlInput(t, q_meas, qdot_meas, ref.q_d, ref.qdot_d, ref.qddot_d))
 
-            bad = alive & ~(np.isfinite(tau).all(axis=(1, 2)) & np.isfinite(q).all(axis=(1, 2))
-                            & np.isfinite(qdot).all(axis=(1, 2))
-                            & (np.abs(q) <= pos_bound).all(axis=(1, 2))
-                            & (np.abs(qdot) <= vel_bound).all(axis=(1, 2)))
-            if bad.any():
+            # one scalar test per array in the common case; NaN fails it too
+            if not (np.abs(q).max() <= pos_bound and np.abs(qdot).max() <= vel_bound
+                    and np.isfinite(tau).all()):
+                bad = alive & ~(np.isfinite(tau).all(axis=(1, 2))
+                                & (np.abs(q) <= pos_bound).all(axis=(1, 2))
+                                & (np.abs(qdot) <= vel_bound).all(axis=(1, 2)))
+            else:
+                bad = None
+            if bad is not None and bad.any():
                 for b in np.flatnonzero(bad):
                     diverged[b] = k
                     reasons[b] = _divergence_reason(q[b], qdot[b], tau[b], pos_bound, vel_bound)

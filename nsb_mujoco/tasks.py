@@ -11,6 +11,8 @@ safety distance; task 2 one row per ring edge; task 3 one row per robot.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 _EPS = 1e-12
@@ -101,6 +103,14 @@ def ring_error(delta: np.ndarray, l: float) -> np.ndarray:
     return 0.5 * l * l - 0.5 * np.einsum("bnp,bnp->bn", delta, delta)
 
 
+@lru_cache(maxsize=None)
+def _cyclic_tridiagonal_index(n: int):
+    """Flat indices of the diagonal, (j, j+1) and (j+1, j) entries of an n × n cyclic matrix (n ≥ 3)."""
+    j = np.arange(n)
+    nxt = (j + 1) % n
+    return j * n + j, j * n + nxt, nxt * n + j, nxt
+
+
 class RingJacobian:
     """True gradient of f_2: row j has δ_jᵀ in block k_j and −δ_jᵀ in block k_{j−1}.
 
@@ -114,14 +124,13 @@ class RingJacobian:
         self.order = np.asarray(order)
         self.prev = ring_predecessors(self.order)
         B, n, _ = delta.shape
-        j = np.arange(n)
-        sq = np.einsum("bnp,bnp->bn", delta, delta)
-        off = -np.einsum("bnp,bnp->bn", delta, delta[:, (j + 1) % n])  # G_{j, j+1}
-        gram = np.zeros((B, n, n))
-        gram[:, j, j] = 2.0 * sq
-        gram[:, j, (j + 1) % n] += off
-        gram[:, (j + 1) % n, j] += off
-        self.gram = gram
+        diag, upper, lower, nxt = _cyclic_tridiagonal_index(n)
+        off = -np.einsum("bnp,bnp->bn", delta, delta[:, nxt])  # G_{j, j+1} = −δ_j·δ_{j+1}
+        gram = np.zeros((B, n * n))
+        gram[:, diag] = 2.0 * np.einsum("bnp,bnp->bn", delta, delta)  # G_jj = 2‖δ_j‖²
+        gram[:, upper] = off
+        gram[:, lower] = off
+        self.gram = gram.reshape(B, n, n)
 
     def apply(self, x: np.ndarray) -> np.ndarray:
         """J x: (B, n)."""
@@ -136,16 +145,22 @@ class RingJacobian:
         return out
 
     def _gram_solve(self, y: np.ndarray) -> np.ndarray:
+        """(J Jᵀ)⁺ y; a plain solve unless the result looks ill-conditioned (checked per row then)."""
         try:
             z = np.linalg.solve(self.gram, y[..., None])[..., 0]
         except np.linalg.LinAlgError:
+            z = None
+        # fast path: one scalar test for the whole batch (NaN fails it too)
+        if z is not None and np.abs(z).max() * np.abs(self.gram).max() <= 1e8 * (np.abs(y).max() + 1e-300):
+            return z
+        if z is None:
             z = np.full_like(y, np.nan)
-        bad = ~np.all(np.isfinite(z), axis=-1)
         scale = np.abs(self.gram).max(axis=(-1, -2))
         resid = np.abs(np.einsum("bij,bj->bi", self.gram, z) - y).max(axis=-1)
-        bad |= resid > 1e-8 * (1.0 + scale * np.abs(z).max(axis=-1))
+        bad = ~np.all(np.isfinite(z), axis=-1) | (resid > 1e-8 * (1.0 + scale * np.abs(z).max(axis=-1)))
+        bad |= np.abs(z).max(axis=-1) * scale > 1e8 * (np.abs(y).max(axis=-1) + 1e-300)
         if bad.any():
-            z[bad] = np.einsum("bij,bj->bi", np.linalg.pinv(self.gram[bad], hermitian=True), y[bad])
+            z[bad] = np.einsum("bij,bj->bi", np.linalg.pinv(self.gram[bad], rcond=1e-10, hermitian=True), y[bad])
         return z
 
     def pinv_apply(self, y: np.ndarray) -> np.ndarray:
@@ -194,10 +209,10 @@ class PaperRingJacobian:
         return J.reshape(B, n, n * p)
 
 
-def ring_task(q: np.ndarray, order: np.ndarray, l: float, jacobian: str = "true"):
+def ring_task(q: np.ndarray, order: np.ndarray, l: float, jacobian: str = "gradient"):
     """Task 2: error (B, n), edges δ (B, n, p), Jacobian (true gradient or the paper's form)."""
     delta = ring_edges(q, order)
-    cls = RingJacobian if jacobian == "true" else PaperRingJacobian
+    cls = RingJacobian if jacobian == "gradient" else PaperRingJacobian
     return ring_error(delta, l), delta, cls(delta, order)
 
 

@@ -6,8 +6,6 @@ mapping, write it to tmp_path, then call ``load_scenario`` (or ``run_scenario`` 
 controller options, which are checked when the controller is built) and
 ``cli.main(["run", path, "--duration", "0.01", "--quiet"])`` in-process.
 
-Cases marked ``xfail(strict=True)`` show a bug in scenario.py, controllers/ or cli.py:
-they state the behaviour the docs promise and fail until the bug is fixed.
 """
 
 from __future__ import annotations
@@ -95,10 +93,9 @@ def scenario_arg(case: Bad, tmp_path: Path) -> str:
 
 
 def expected_prefix(case: Bad, source: str) -> str:
+    prefix = f"{source}: "
     if case.set_error:
-        prefix = f"--set {case.overrides[-1]!r}: "
-    else:
-        prefix = f"{source}: "
+        prefix += f"--set {case.overrides[-1]!r}: "
     return prefix + (f"{case.key}: " if case.key else "")
 
 
@@ -126,10 +123,6 @@ def cli_args(case: Bad, source: str) -> list[str]:
     return args
 
 
-def bug(reason: str):
-    return pytest.mark.xfail(strict=True, reason=reason)
-
-
 # ---------------------------------------------------------------- the cases
 
 B = Bad
@@ -153,9 +146,8 @@ CASES = [
       expect=("unknown key",)),
     B("unknown_key_waypoint", put("obstacles.0.motion", {"waypoints": [{"t": 0, "pos": [1, 2, 3], "v": 1}]}),
       base="3d", key="obstacles[0].motion.waypoints[0].v", expect=("unknown key",)),
-    pytest.param(B("unknown_key_target_motion", put("target.motion.speed", 1), key="target.motion.speed",
+    B("unknown_key_target_motion", put("target.motion.speed", 1), key="target.motion.speed",
                    expect=("unknown key",)),
-                 marks=bug("target motion errors are reported as target.KEY, not target.motion.KEY")),
     B("unknown_key_target", put("target.path", 1), key="target.path", expect=("unknown key",)),
     B("missing_required_top", drop("outer"), key="outer", expect=("missing required key",)),
     B("missing_required_outer_R", drop("outer.R"), key="outer.R", expect=("missing required key",)),
@@ -180,9 +172,8 @@ CASES = [
       expect=("expected one of reference, measured",)),
     B("bad_choice_chi_mode", put("outer.chi.mode", "fixed"), key="outer.chi.mode",
       expect=("expected one of adaptive, constant",)),
-    pytest.param(B("controller_section_not_mapping", put("controller", 5), key="controller",
+    B("controller_section_not_mapping", put("controller", 5), key="controller",
                    expect=("expected a mapping",)),
-                 marks=bug("controller: 5 raises TypeError (set(5)) in scenario.validate")),
 
     # wrong shapes
     B("initial_position_wrong_length", put("robots.initial_positions.2", [-5, -5, 0]),
@@ -203,9 +194,8 @@ CASES = [
       expect=("expected a list of 5 numbers, got 6",)),
     B("disturbance_vector_wrong_length", put("disturbance.0.amplitude", [0.5, 0.5, 0.5]),
       key="disturbance[0].amplitude", expect=("expected a list of 2 numbers, got 3",)),
-    pytest.param(B("target_velocity_wrong_length", put("target.motion.velocity", [0.1, 0, 0]),
+    B("target_velocity_wrong_length", put("target.motion.velocity", [0.1, 0, 0]),
                    key="target.motion.velocity", expect=("expected a list of 2 numbers, got 3",)),
-                 marks=bug("target motion errors are reported as target.KEY, not target.motion.KEY")),
 
     # non-positive R, d, mass, timestep
     B("R_zero", put("outer.R", 0), key="outer.R", expect=("expected a positive number, got 0",)),
@@ -286,12 +276,10 @@ CASES = [
       expect=("not an option of irpd_smc",)),
     B("flat_gain_of_other_controller", put("controller", {"k_a": 4}), controller="pd_smc", stage="run",
       key="controller.k_a", expect=("not an option of pd_smc", "options: k_p")),
-    pytest.param(B("unknown_controller_gain_nested", put("controller", {"irpd_smc": {"k_z": 1}}), stage="run",
+    B("unknown_controller_gain_nested", put("controller", {"irpd_smc": {"k_z": 1}}), stage="run",
                    key="controller.irpd_smc.k_z", expect=("not an option of irpd_smc",)),
-                 marks=bug("a bad key under controller.NAME is reported as controller.KEY")),
-    pytest.param(B("controller_nested_not_mapping", put("controller", {"irpd_smc": 4}), stage="run",
+    B("controller_nested_not_mapping", put("controller", {"irpd_smc": 4}), stage="run",
                    key="controller.irpd_smc", expect=("expected a mapping",)),
-                 marks=bug("controller_overrides' error is raised outside ClosedLoop's try: no file named")),
     B("controller_gain_string", overrides=("controller.k_a=four",), stage="run", key="controller.k_a",
       expect=("expected a number",)),
     B("controller_gain_negative", overrides=("controller.k_b=-1",), stage="run", key="controller.k_b",
@@ -299,7 +287,7 @@ CASES = [
     B("controller_gain_zero_sigma", overrides=("controller.sigma=0",), stage="run", key="controller.sigma",
       expect=("positive",)),
     B("controller_centres_empty", overrides=("controller.centres=[]",), stage="run", key="controller.centres",
-      expect=("non-empty list of numbers",)),
+      expect=("non-empty list of finite numbers",)),
 
     # switch
     B("bad_switch", put("controller", {"switch": "sgn"}), stage="run", key="controller.switch",
@@ -365,12 +353,10 @@ CASES = [
       expect=("finite",)),
     B("controller_gain_inf", overrides=("controller.k=.inf",), controller="pd_smc", stage="run",
       key="controller.k", expect=("finite",)),
-    pytest.param(B("controller_centres_nan", overrides=("controller.centres=[.nan, 1]",), stage="run",
-                   key="controller.centres", expect=("finite",)),
-                 marks=bug("centres are checked for being numbers but not for being finite")),
-    pytest.param(B("huge_integer", text=CASE1.read_text().replace("R: 5.0", "R: 1" + "0" * 400), key="outer.R",
-                   expect=("expected a finite number",)),
-                 marks=bug("an integer beyond float range raises OverflowError in math.isfinite")),
+    B("controller_centres_nan", overrides=("controller.centres=[.nan, 1]",), stage="run",
+      key="controller.centres", expect=("finite",)),
+    B("huge_integer", text=CASE1.read_text().replace("R: 5.0", "R: 1" + "0" * 400), key="outer.R",
+      expect=("expected a number of sensible size",)),
 ]
 
 
@@ -410,10 +396,8 @@ def test_cli_exit_2_one_line(case: Bad, tmp_path, capsys):
     pytest.param(["--duration", "abc"], "invalid float value", id="duration_not_a_number"),
     pytest.param(["--seed", "-1"], "--seed: expected a non-negative integer", id="seed_negative"),
     pytest.param(["--set"], "expected one argument", id="set_without_argument"),
-    pytest.param(["--duration", "inf"], "--duration", id="duration_inf",
-                 marks=bug("--duration inf passes the check and raises OverflowError in ClosedLoop")),
-    pytest.param(["--controller", ":Controller"], "controller", id="controller_empty_module",
-                 marks=bug("--controller ':X' raises ValueError (empty module name), not caught")),
+    pytest.param(["--duration", "inf"], "--duration", id="duration_inf"),
+    pytest.param(["--controller", ":Controller"], "controller", id="controller_empty_module"),
 ])
 def test_cli_bad_option(args, fragment, capsys):
     argv = ["run", str(CASE1), "--quiet", *args]
@@ -429,7 +413,6 @@ def test_cli_bad_option(args, fragment, capsys):
 
 # ---------------------------------------------------------------- documented odd behaviour
 
-@bug("--set errors name the --set text but not the scenario file they were applied to")
 def test_set_error_names_the_file(tmp_path):
     source = scenario_arg(B("x"), tmp_path)
     with pytest.raises(ScenarioError) as info:
@@ -437,23 +420,24 @@ def test_set_error_names_the_file(tmp_path):
     assert source in str(info.value)
 
 
-@bug("ring_jacobian's default is the string 'true'; an unquoted YAML true (a boolean) is rejected")
-def test_ring_jacobian_unquoted_true(tmp_path):
+def test_ring_jacobian_is_gradient_or_paper(tmp_path):
     source = scenario_arg(B("x", put("outer.ring_jacobian", True)), tmp_path)
-    assert load_scenario(source).outer.ring_jacobian == "true"
+    with pytest.raises(ScenarioError, match="outer.ring_jacobian: expected one of gradient, paper"):
+        load_scenario(source)
 
 
-def test_ring_jacobian_quoted_true_and_paper():
-    assert load_scenario(str(CASE1), ["outer.ring_jacobian='true'"]).outer.ring_jacobian == "true"
+def test_ring_jacobian_gradient_and_paper():
+    assert load_scenario(str(CASE1)).outer.ring_jacobian == "gradient"
     assert load_scenario(str(CASE1), ["outer.ring_jacobian=paper"]).outer.ring_jacobian == "paper"
 
 
-def test_sections_of_other_controllers_are_not_checked(tmp_path):
-    """Documented: controller.NAME applies to that controller only, so a typo there is silent."""
-    sc = load_scenario(str(CASE1), ["controller.pd_smc.no_such_gain=1"])
+def test_sections_of_other_controllers_are_checked_too(tmp_path):
+    """controller.NAME applies to that controller only, but a typo there is still an error."""
+    with pytest.raises(ScenarioError, match=r"controller\.pd_smc\.no_such_gain: not an option of pd_smc"):
+        controller_overrides("irpd_smc", {"pd_smc": {"no_such_gain": 1}})
+    sc = load_scenario(str(CASE1), ["controller.pd_smc.k_p=7"])
     assert make_controller("irpd_smc", controller_overrides("irpd_smc", sc.controller)).gains.k_a == 5.0
-    with pytest.raises(ScenarioError, match="controller.no_such_gain: not an option of pd_smc"):
-        make_controller("pd_smc", controller_overrides("pd_smc", sc.controller))
+    assert make_controller("pd_smc", controller_overrides("pd_smc", sc.controller)).gains.k_p == 7.0
 
 
 # ---------------------------------------------------------------- the shipped paper scenarios
@@ -475,8 +459,8 @@ def test_paper_case1_loads(name_or_path):
     assert o.l == pytest.approx(2 * 5 * math.sin(math.pi / 5), rel=1e-15)
     np.testing.assert_array_equal(o.ring_gain, np.full(5, 2.0))
     np.testing.assert_array_equal(o.radius_gain, np.full(5, 2.0))
-    assert (o.chi.mode, o.chi.rho, o.ring_jacobian, o.evaluate_on) == ("adaptive", 0.1, "true", "reference")
-    assert o.target_feedforward in (False, "none")  # off, as in the paper
+    assert (o.chi.mode, o.chi.rho, o.ring_jacobian, o.evaluate_on) == ("adaptive", 0.1, "gradient", "reference")
+    assert o.target_feedforward == "none"  # off, as in the paper
     # ring order auto: sorted by angle around the target at t = 0
     target0 = np.array([3.0, 0.0])
     np.testing.assert_allclose(sc.target.position(0.0), target0)
@@ -567,9 +551,9 @@ def test_cli_set_reaches_run(tmp_path, monkeypatch, capsys):
     seen = {}
     real = simulation.make_controller
 
-    def spy(name, options=None):
+    def spy(name, options=None, paths=None):
         seen[name] = dict(options or {})
-        return real(name, options)
+        return real(name, options, paths)
 
     monkeypatch.setattr(simulation, "make_controller", spy)
     status = run_cli(["run", str(CASE1), *RUN_ARGS, "--set", "controller.k_a=4", "--set", "outer.R=6",

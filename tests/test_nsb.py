@@ -31,7 +31,7 @@ def make_cfg(n=N, **kw):
     base = dict(
         R=R, d=D_SAFE, l=2 * R * math.sin(math.pi / n),
         ring_order=RING_ORDER if n == N else np.arange(n),
-        ring_jacobian="true",
+        ring_jacobian="gradient",
         ring_gain=RING_GAIN if n == N else np.full(n, 2.0),
         radius_gain=RADIUS_GAIN if n == N else np.full(n, 2.0),
         chi=ChiConfig(mode="constant", value=1.7),
@@ -122,7 +122,7 @@ def norms(p, seed=1):
 # ---------------------------------------------------------------- 4. composition (eq. 2)
 
 @dims
-@pytest.mark.parametrize("form", ["true", "paper"])
+@pytest.mark.parametrize("form", ["gradient", "paper"])
 def test_composition_without_obstacles_matches_dense(p, form):
     q = generic_q(p)
     qt, qdt = target(p)
@@ -147,7 +147,7 @@ def test_ring_task_untouched_by_radius_task(p):
     qt, qdt = target(p)
     cfg = make_cfg()
     qdot_d, errs = nsb_velocity(q, qt, qdt, no_obstacle(p), cfg, *norms(p))
-    _, _, J2 = ring_task(q, RING_ORDER, cfg.l, "true")
+    _, _, J2 = ring_task(q, RING_ORDER, cfg.l, "gradient")
     np.testing.assert_allclose(J2.apply(qdot_d), RING_GAIN * errs.ring, atol=1e-9)
     # and task 3 is not satisfied (it only acts in N_2's range), so the check is not vacuous
     _, _, J3 = radius_task(q, qt, R)
@@ -512,13 +512,7 @@ def test_per_row_target_without_feedforward(p):
 
 
 @dims
-@pytest.mark.parametrize("mode", [
-    pytest.param("radial", marks=pytest.mark.xfail(strict=True, reason=(
-        "SUSPECTED BUG (latent): nsb_velocity broadcasts qdot_target with np.broadcast_to(qdot_target, q.shape); "
-        "a (B, p) target velocity is aligned with the (n, p) axes, so robot i gets batch row i's velocity "
-        "when B == n and a ValueError otherwise, although q_target of shape (B, p) is supported"))),
-    pytest.param("translation", marks=pytest.mark.xfail(strict=True, reason=(
-        "SUSPECTED BUG (latent): 'qdot3 + qdot_target' has the same (B, p) vs (B, n, p) misalignment"))),
-])
-def test_BUG_per_row_target_velocity_feedforward(p, mode):
+@pytest.mark.parametrize("mode", ["radial", "translation"])
+def test_per_row_target_velocity_feedforward(p, mode):
+    """A (B, p) target velocity feeds each batch row its own velocity."""
     _per_row_target_case(p, mode)

@@ -108,7 +108,7 @@ def all_jacobians(p):
     q = generic_positions(p)
     qt = np.array([0.3, -0.7, 0.2][:p])
     _, _, J3 = radius_task(q, qt, 5.0)
-    _, _, J2 = ring_task(q, RING_ORDER, 3.0, "true")
+    _, _, J2 = ring_task(q, RING_ORDER, 3.0, "gradient")
     _, _, J2p = ring_task(q, RING_ORDER, 3.0, "paper")
     qo, obs = obstacle_scene(p)
     _, _, _, J1 = obstacle_task(qo, obs, D_SAFE)
@@ -179,7 +179,7 @@ def test_obstacle_single_obstacle_static_positions(p):
 def test_ring_jacobian_matches_finite_differences(p):
     q = generic_positions(p)
     l = 3.0
-    err, delta, J = ring_task(q, RING_ORDER, l, "true")
+    err, delta, J = ring_task(q, RING_ORDER, l, "gradient")
     assert isinstance(J, RingJacobian)
     np.testing.assert_allclose(err, 0.5 * l * l - my_ring_f(q, RING_ORDER), rtol=1e-12, atol=1e-12)
     # δ_j = q_{k_j} − q_{k_{j−1}}
@@ -189,7 +189,7 @@ def test_ring_jacobian_matches_finite_differences(p):
     assert Jd.shape == (B, 5, 5 * p)
     np.testing.assert_allclose(Jd, fd_jacobian(lambda x: my_ring_f(x, RING_ORDER), q), atol=1e-6)
     np.testing.assert_allclose(
-        fd_jacobian(lambda x: ring_task(x, RING_ORDER, l, "true")[0], q), -Jd, atol=1e-6)
+        fd_jacobian(lambda x: ring_task(x, RING_ORDER, l, "gradient")[0], q), -Jd, atol=1e-6)
     # the true Jacobian's rows sum to zero over robots (translation invariance)
     np.testing.assert_allclose(Jd.reshape(B, 5, 5, p).sum(axis=2), 0.0, atol=1e-12)
 
@@ -246,7 +246,7 @@ def test_apply_matches_dense(p, name):
 
 @dims
 def test_ring_transpose_apply_matches_dense(p):
-    _, _, J = ring_task(generic_positions(p), RING_ORDER, 3.0, "true")
+    _, _, J = ring_task(generic_positions(p), RING_ORDER, 3.0, "gradient")
     y = np.random.default_rng(2).normal(size=(B, 5))
     np.testing.assert_allclose(J.transpose_apply(y).reshape(B, -1),
                                np.einsum("brk,br->bk", J.dense(), y), atol=1e-12)
@@ -307,7 +307,7 @@ def test_ring_pinv_degenerate_falls_back_to_moore_penrose(p):
     line = unit(rng.normal(size=p))
     q[0] = rng.normal(size=(5, 1)) * 3.0 * line  # all on a line through the origin: rank n − 1
     q[1, 3] = q[1, 1]  # two coincident robots: a zero edge
-    _, _, J = ring_task(q, RING_ORDER, 3.0, "true")
+    _, _, J = ring_task(q, RING_ORDER, 3.0, "gradient")
     Jd = J.dense()
     assert np.linalg.matrix_rank(Jd[0]) == 4
     P = dense_pinv_from_apply(J, (5,))
@@ -395,7 +395,7 @@ def test_obstacle_task_velocity_pushes_away(p):
 
 
 @dims
-@pytest.mark.parametrize("form", ["true", "paper"])
+@pytest.mark.parametrize("form", ["gradient", "paper"])
 def test_ring_task_velocity_separates_close_neighbours(p, form):
     """Regular ring of side l except one edge that is too short: the ring task pulls it apart."""
     n, l = 5, 3.0
@@ -418,5 +418,5 @@ def test_ring_task_velocity_separates_close_neighbours(p, form):
     v = J.pinv_apply(2.0 * err)
     sep_rate = np.einsum("bp,bp->b", v[:, a] - v[:, b], q[:, a] - q[:, b])
     assert np.all(sep_rate > 0)
-    if form == "true":
+    if form == "gradient":
         np.testing.assert_allclose(J.apply(v), 2.0 * err, atol=1e-10)

@@ -12,7 +12,7 @@ import importlib
 from ..errors import ScenarioError
 from .apd_smc import APDSMC
 from .asmc import ASMC
-from .base import ControlInput, Controller, GainsController
+from .base import ControlInput, Controller, GainsController, configure
 from .irpd_smc import IRPDSMC
 from .pd_smc import PDSMC
 from .rpd_smc import RPDSMC
@@ -32,7 +32,7 @@ def _import_class(spec: str):
     try:
         module = importlib.import_module(module_name)
         cls = getattr(module, attr)
-    except (ImportError, AttributeError) as err:
+    except (ImportError, AttributeError, ValueError) as err:
         raise ScenarioError(f"controller {spec!r}: cannot import ({err})") from None
     return cls
 
@@ -42,16 +42,31 @@ def controller_overrides(name: str, section: dict) -> dict:
 
     Flat keys apply to whichever controller runs; a key named after a controller
     (``irpd_smc: {k_a: 4}``) applies to that one only and wins over flat keys.
+    Every built-in controller's own section is checked, so that a typo under a
+    controller that is not running does not pass silently.
     """
+    for other, cls in CONTROLLERS.items():
+        nested = section.get(other)
+        if nested is None:
+            continue
+        if not isinstance(nested, dict):
+            raise ScenarioError(f"controller.{other}: expected a mapping of options, got {nested!r}")
+        configure(cls.Gains, nested, other, {k: f"controller.{other}.{k}" for k in nested})
     flat = {k: v for k, v in section.items() if k not in CONTROLLERS}
-    nested = section.get(name, {}) or {}
-    if not isinstance(nested, dict):
-        raise ScenarioError(f"controller.{name}: expected a mapping of options, got {nested!r}")
-    return {**flat, **nested}
+    return {**flat, **(section.get(name) or {})}
 
 
-def make_controller(name: str, options: dict | None = None):
-    """A controller by registered name or ``module:Class``, with options (gains)."""
+def option_paths(name: str, section: dict) -> dict:
+    """Where each option of controller ``name`` came from, for error messages."""
+    return {k: f"controller.{name}.{k}" if k in (section.get(name) or {}) else f"controller.{k}"
+            for k in controller_overrides(name, section)}
+
+
+def make_controller(name: str, options: dict | None = None, paths: dict | None = None):
+    """A controller by registered name or ``module:Class``, with options (gains).
+
+    ``paths`` names where each option came from (``controller.irpd_smc.k_a``) in errors.
+    """
     options = dict(options or {})
     if ":" in name:
         cls = _import_class(name)
@@ -66,4 +81,4 @@ def make_controller(name: str, options: dict | None = None):
     if name not in CONTROLLERS:
         raise ScenarioError(f"unknown controller {name!r} (valid: {', '.join(CONTROLLERS)}, "
                             "or module:Class)")
-    return CONTROLLERS[name](**options)
+    return CONTROLLERS[name](_paths=paths, **options)

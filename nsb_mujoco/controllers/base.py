@@ -66,12 +66,14 @@ def switch(s: np.ndarray, kind: str) -> np.ndarray:
     return np.tanh(s) if kind == "tanh" else np.sign(s)
 
 
-def configure(gains_cls, overrides: dict, controller: str, where: str = "controller"):
-    """Build ``gains_cls`` from defaults and overrides, naming a bad key as ``where.key``."""
+def configure(gains_cls, overrides: dict, controller: str, paths: dict | None = None):
+    """Build ``gains_cls`` from defaults and overrides; a bad key is named by ``paths[key]``
+    (default ``controller.key``)."""
     fields = {f.name: f for f in dataclasses.fields(gains_cls)}
     values = {}
+    paths = paths or {}
     for key, value in overrides.items():
-        path = f"{where}.{key}"
+        path = paths.get(key, f"controller.{key}")
         if key not in fields:
             raise ScenarioError(f"{path}: not an option of {controller} "
                                 f"(options: {', '.join(fields)})")
@@ -81,8 +83,8 @@ def configure(gains_cls, overrides: dict, controller: str, where: str = "control
                 raise ScenarioError(f"{path}: expected one of {', '.join(SWITCH_FUNCTIONS)}, got {value!r}")
         elif isinstance(default, tuple):
             if (not isinstance(value, (list, tuple)) or not value
-                    or not all(_is_number(v) for v in value)):
-                raise ScenarioError(f"{path}: expected a non-empty list of numbers, got {value!r}")
+                    or not all(_is_number(v) and np.isfinite(v) for v in value)):
+                raise ScenarioError(f"{path}: expected a non-empty list of finite numbers, got {value!r}")
             value = tuple(float(v) for v in value)
         else:
             if not _is_number(value):
@@ -109,8 +111,8 @@ class GainsController:
     name = ""
     Gains = None
 
-    def __init__(self, **gains):
-        self.gains = configure(self.Gains, gains, self.name)
+    def __init__(self, _paths=None, **gains):
+        self.gains = configure(self.Gains, gains, self.name, _paths)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.gains})"
