@@ -105,6 +105,14 @@ class OuterLayer:
         qdot_norm = np.linalg.norm(qdot_meas, axis=-1)
         at = q_d if self.cfg.evaluate_on == "reference" else q_meas
         qdot_d, errors = nsb_velocity(at, q_target, qdot_target, q_obs, self.cfg, e_norm, qdot_norm)
+        return self._advance(qdot_d, errors)
+
+    def follow(self, qdot_d, errors: TaskErrors | None = None) -> Reference:
+        """The reference for a desired velocity given from outside (a policy replacing the NSB layer)."""
+        return self._advance(np.asarray(qdot_d, dtype=float), errors)
+
+    def _advance(self, qdot_d, errors) -> Reference:
+        q_d = self.q_d
         qddot_d = (np.zeros_like(qdot_d) if self._qdot_prev is None
                    else (qdot_d - self._qdot_prev) / self.h)
         self._qdot_prev = qdot_d

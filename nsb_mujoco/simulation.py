@@ -5,7 +5,7 @@ B runs of one scenario and one controller (different seeds) step together throug
 controller runs every ``control_decimation`` physics steps; the disturbance and
 the mocap bodies are updated every physics step.
 
-Per control step k (t_k = k·h):
+Per control step k (t_k = k·h), as ``ClosedLoop``'s methods:
   1. read the true state, add measurement noise → q̂, q̂̇;
   2. outer layer → q_d, q̇_d, q̈_d (reference mode: integrated, SPEC §3);
   3. controller → τ_cmd; MuJoCo clips it to ``ctrlrange`` (τ_applied);
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import mujoco
 import mujoco.batch
@@ -28,7 +29,7 @@ from .controllers import ControlInput, controller_overrides, make_controller, op
 from .disturbance import Disturbance, MeasurementNoise
 from .errors import ScenarioError
 from .model import build_model
-from .nsb import OuterLayer
+from .nsb import OuterLayer, Reference
 
 TRAJECTORY_DOC = {
     "t": "(T,) time of each logged control step, s",
@@ -74,8 +75,28 @@ class Trajectory:
                 for key, value in self.arrays.items()}
 
 
+class Sensed(NamedTuple):
+    """What the loop knows at control step k: true and measured state, target, obstacles."""
+
+    k: int
+    t: float
+    q: np.ndarray  # true positions (B, n, p)
+    qdot: np.ndarray
+    q_meas: np.ndarray  # measured (noisy) positions
+    qdot_meas: np.ndarray
+    target: np.ndarray  # (p,)
+    target_vel: np.ndarray  # (p,)
+    obstacles: np.ndarray  # (m, p)
+
+
 class ClosedLoop:
-    """A batch of closed-loop runs; ``run()`` steps them to the end and returns the Trajectory."""
+    """A batch of closed-loop runs of one scenario and one controller.
+
+    ``run()`` steps them to the end and returns the Trajectory. For step-by-step use
+    (the Gymnasium env), per control step: ``s = sense()`` (once per step: it draws
+    the measurement noise), ``ref = reference(s)``, ``tau = command(s, ref)`` (or a
+    policy's forces), then ``actuate(s, tau)``; ``reset()`` starts over.
+    """
 
     def __init__(self, scenario, controller="irpd_smc", seeds=None, controller_options=None,
                  duration=None, nthread: int = 0):
@@ -99,10 +120,32 @@ class ClosedLoop:
         self.controller_name = getattr(self.controller, "name", str(controller))
         self.sm = build_model(scenario)
         self.batch = mujoco.batch.Batch(self.sm.model, self.B, nthread=min(nthread or 2, self.B))
+        self._qpos, self._qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
+        self._ctrl, self._qfrc = self.batch.bind("ctrl"), self.batch.bind("qfrc_applied")
+        self._force = self.batch.bind("actuator_force")
+        self._mocap_pos = self.batch.bind("mocap_pos").reshape(self.B, -1, 3)
         self.outer = OuterLayer(scenario.outer, self.h)
-        self.disturbance = Disturbance(scenario.disturbance, self.B, self.n, self.p, self.seeds)
-        self.noise = MeasurementNoise(scenario.position_noise_std, scenario.velocity_noise_std,
-                                      self.B, self.n, self.p, self.seeds)
+        self.k = 0
+
+    # ------------------------------------------------------------ stepping
+
+    def reset(self, seeds=None, initial_positions=None) -> None:
+        """Back to t = 0: the keyframe (or ``initial_positions`` (B, n, p)), fresh random streams."""
+        sc, B, n, p = self.scenario, self.B, self.n, self.p
+        if seeds is not None:
+            if len(seeds) != B:
+                raise ValueError(f"reset: expected {B} seeds, got {len(seeds)}")
+            self.seeds = [int(s) for s in seeds]
+        self.batch.reset(keyframe=0)
+        if initial_positions is not None:
+            self._qpos[:] = np.asarray(initial_positions, dtype=float).reshape(B, n * p)
+        self.disturbance = Disturbance(sc.disturbance, B, n, p, self.seeds)
+        self.noise = MeasurementNoise(sc.position_noise_std, sc.velocity_noise_std, B, n, p, self.seeds)
+        self.controller.reset(B, n, p, self.h)
+        self.k = 0
+        self.alive = np.ones(B, dtype=bool)
+        self.diverged_step = np.full(B, -1)
+        self.diverged_reason = [""] * B
 
     def _mocap(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sc, p = self.scenario, self.p
@@ -114,80 +157,91 @@ class ClosedLoop:
                 self._mocap_pos[:, idx, :p] = obstacles[k]
         return target, sc.target.velocity_at(t), obstacles
 
+    def sense(self) -> Sensed:
+        """State at t_k, with measurement noise; at k = 0 it also starts the reference q_d(0) = q̂(0)."""
+        B, n, p = self.B, self.n, self.p
+        t = self.k * self.h
+        target, target_vel, obstacles = self._mocap(t)
+        q = self._qpos.reshape(B, n, p).copy()
+        qdot = self._qvel.reshape(B, n, p).copy()
+        q_meas, qdot_meas = self.noise.measure(q, qdot)
+        if self.k == 0:
+            self.outer.reset(q_meas)
+        return Sensed(self.k, t, q, qdot, q_meas, qdot_meas, target, target_vel, obstacles)
+
+    def reference(self, s: Sensed) -> Reference:
+        """The NSB outer layer at this step (advances q_d)."""
+        return self.outer.step(s.q_meas, s.qdot_meas, s.target, s.target_vel, s.obstacles)
+
+    def command(self, s: Sensed, ref: Reference) -> np.ndarray:
+        """The inner controller's commanded forces (B, n, p) (advances its state)."""
+        return self.controller(ControlInput(s.t, s.q_meas, s.qdot_meas, ref.q_d, ref.qdot_d, ref.qddot_d))
+
+    def check(self, s: Sensed, tau: np.ndarray) -> np.ndarray:
+        """Mark runs whose state or command is non-finite or out of bounds; returns τ with theirs zeroed."""
+        sc = self.scenario
+        pos_bound, vel_bound = sc.position_bound, sc.velocity_bound
+        # one scalar test per array in the common case; NaN fails it too
+        if np.abs(s.q).max() <= pos_bound and np.abs(s.qdot).max() <= vel_bound and np.isfinite(tau).all():
+            return tau
+        bad = self.alive & ~(np.isfinite(tau).all(axis=(1, 2))
+                             & (np.abs(s.q) <= pos_bound).all(axis=(1, 2))
+                             & (np.abs(s.qdot) <= vel_bound).all(axis=(1, 2)))
+        for b in np.flatnonzero(bad):
+            self.diverged_step[b] = s.k
+            self.diverged_reason[b] = _divergence_reason(s.q[b], s.qdot[b], tau[b], pos_bound, vel_bound)
+        self.alive &= ~bad
+        return np.where(self.alive[:, None, None], tau, 0.0)
+
+    def actuate(self, s: Sensed, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Apply τ for one control period to the live runs; returns (τ applied, τ^d at t_k), (B, n, p)."""
+        B, n, p = self.B, self.n, self.p
+        dt = self.scenario.timestep
+        ids = None if self.alive.all() else np.flatnonzero(self.alive)
+        self._ctrl[:] = tau.reshape(B, n * p)
+        first = None
+        for j in range(self.scenario.control_decimation):
+            dist = self.disturbance.force(s.t + j * dt)
+            if j == 0:
+                first = dist.copy()
+            self._qfrc[:] = -dist.reshape(B, n * p)  # plant: M q̈ + τ^d = τ
+            if j:
+                self._mocap(s.t + j * dt)
+            if ids is None or len(ids):
+                self.batch.step(ids)
+        self.k += 1
+        return self._force.reshape(B, n, p).copy(), first
+
+    # ------------------------------------------------------------ a whole run
+
     def run(self, progress=None) -> Trajectory:
         sc, B, n, p, T = self.scenario, self.B, self.n, self.p, self.steps
-        batch = self.batch
-        batch.reset(keyframe=0)
-        qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
-        ctrl, qfrc = batch.bind("ctrl"), batch.bind("qfrc_applied")
-        force = batch.bind("actuator_force")
-        self._mocap_pos = batch.bind("mocap_pos").reshape(B, -1, 3)
-        m = len(sc.obstacles)
-
+        self.reset()
         shape = (B, T, n, p)
         logs = {key: np.full(shape, np.nan) for key in PER_RUN_KEYS}
         logs["t"] = np.arange(T) * self.h
         logs["target"] = np.zeros((T, p))
-        logs["obstacles"] = np.zeros((T, m, p))
-        diverged = np.full(B, -1)
-        reasons = [""] * B
-        alive = np.ones(B, dtype=bool)
-        self.controller.reset(B, n, p, self.h)
-        decimation, dt = sc.control_decimation, sc.timestep
-        pos_bound, vel_bound = sc.position_bound, sc.velocity_bound
-
+        logs["obstacles"] = np.zeros((T, len(sc.obstacles), p))
         start = time.perf_counter()
         for k in range(T):
-            t = k * self.h
-            target, target_vel, obstacles = self._mocap(t)
-            q = qpos.reshape(B, n, p).copy()
-            qdot = qvel.reshape(B, n, p).copy()
-            q_meas, qdot_meas = self.noise.measure(q, qdot)
-            if k == 0:
-                self.outer.reset(q_meas)
-            ref = self.outer.step(q_meas, qdot_meas, target, target_vel, obstacles)
-            tau = self.controller(ControlInput(t, q_meas, qdot_meas, ref.q_d, ref.qdot_d, ref.qddot_d))
-
-            # one scalar test per array in the common case; NaN fails it too
-            if not (np.abs(q).max() <= pos_bound and np.abs(qdot).max() <= vel_bound
-                    and np.isfinite(tau).all()):
-                bad = alive & ~(np.isfinite(tau).all(axis=(1, 2))
-                                & (np.abs(q) <= pos_bound).all(axis=(1, 2))
-                                & (np.abs(qdot) <= vel_bound).all(axis=(1, 2)))
-            else:
-                bad = None
-            if bad is not None and bad.any():
-                for b in np.flatnonzero(bad):
-                    diverged[b] = k
-                    reasons[b] = _divergence_reason(q[b], qdot[b], tau[b], pos_bound, vel_bound)
-                alive &= ~bad
-                tau = np.where(alive[:, None, None], tau, 0.0)
-
-            logs["target"][k] = target
-            logs["obstacles"][k] = obstacles
-            logs["q"][:, k], logs["qdot"][:, k], logs["q_meas"][:, k] = q, qdot, q_meas
+            s = self.sense()
+            ref = self.reference(s)
+            tau = self.check(s, self.command(s, ref))
+            logs["target"][k] = s.target
+            logs["obstacles"][k] = s.obstacles
+            logs["q"][:, k], logs["qdot"][:, k], logs["q_meas"][:, k] = s.q, s.qdot, s.q_meas
             logs["q_d"][:, k], logs["qdot_d"][:, k], logs["qddot_d"][:, k] = ref.q_d, ref.qdot_d, ref.qddot_d
             logs["tau_cmd"][:, k] = tau
-            if not alive.any():
+            if not self.alive.any():
                 break
-            ids = None if alive.all() else np.flatnonzero(alive)
-            ctrl[:] = tau.reshape(B, n * p)
-            for j in range(decimation):
-                dist = self.disturbance.force(t + j * dt)
-                if j == 0:
-                    logs["disturbance"][:, k] = dist
-                qfrc[:] = -dist.reshape(B, n * p)  # plant: M q̈ + τ^d = τ
-                if j:
-                    self._mocap(t + j * dt)
-                batch.step(ids)
-            logs["tau_applied"][:, k] = force.reshape(B, n, p)
+            logs["tau_applied"][:, k], logs["disturbance"][:, k] = self.actuate(s, tau)
             if progress is not None and (k % 1000 == 0 or k == T - 1):
                 progress(k + 1, T)
         wall = time.perf_counter() - start
-        return Trajectory(arrays=logs, diverged_step=diverged, diverged_reason=reasons,
-                          wall_time_s=wall, steps=T,
+        return Trajectory(arrays=logs, diverged_step=self.diverged_step.copy(),
+                          diverged_reason=list(self.diverged_reason), wall_time_s=wall, steps=T,
                           meta={"scenario": sc.name, "controller": self.controller_name,
-                                "seeds": self.seeds, "dt": self.h, "duration": self.duration})
+                                "seeds": list(self.seeds), "dt": self.h, "duration": self.duration})
 
 
 def _divergence_reason(q, qdot, tau, pos_bound, vel_bound) -> str:
