@@ -34,6 +34,23 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="directory for metrics.json and trajectory.npz")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
 
+    bench = sub.add_parser("bench", help="run controllers side by side: tables, figures, report")
+    bench.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                       help="YAML files or shipped names (default: paper_case1_2d paper_case2_3d)")
+    bench.add_argument("--controllers", default="all",
+                       help="comma-separated names or module:Class, or all (default)")
+    bench.add_argument("--seeds", type=int, default=1, help="runs per scenario and controller (default 1)")
+    bench.add_argument("--duration", type=float, help="seconds to simulate (default: each scenario's)")
+    bench.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a scenario key in every scenario")
+    bench.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                       help="sweep a scenario key (repeatable: the Cartesian product runs)")
+    bench.add_argument("--workers", type=int, default=0, help="local worker processes (default: one per core)")
+    bench.add_argument("--out", default="results", help="output directory (default results/)")
+    bench.add_argument("--resume", action="store_true", help="keep finished rows of --out and run the rest")
+    bench.add_argument("--no-figures", action="store_true", help="skip the figures")
+    bench.add_argument("--quiet", action="store_true", help="no progress bar and no table")
+
     sub.add_parser("list", help="list shipped scenarios and available controllers")
     return parser
 
@@ -111,6 +128,50 @@ def _check_writable(out: str) -> None:
         raise ScenarioError(f"--out {out}: not a writable directory ({err.strerror or err})") from None
 
 
+def _cmd_bench(args) -> int:
+    from .bench import comparison_tables, format_value, plan, run_bench
+
+    if args.workers < 0:
+        raise ScenarioError(f"--workers: expected a non-negative number of processes, got {args.workers}")
+    units = plan(args.scenarios, args.controllers, args.seeds, args.duration, args.overrides, args.grid)
+    from .bench import prepare_output
+
+    prepare_output(args.out, [k for k, _ in units[0].grid], args.resume)  # fail before any run starts
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(units), unit="run", desc="bench", file=sys.stderr)
+
+    def progress(done, total, unit):
+        if bar is not None:
+            bar.total = total
+            bar.n = done
+            bar.set_postfix_str(unit.slug, refresh=True)
+
+    try:
+        result = run_bench(units, args.out, workers=args.workers, resume=args.resume,
+                           figures=not args.no_figures, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    if not args.quiet:
+        short = ("tracking_final", "velocity_error_final", "radius_error_final", "spacing_error_final",
+                 "torque_peak", "torque_final", "saturation_fraction", "control_variation",
+                 "obstacle_clearance_min")
+        for title, cols, rows in comparison_tables(result.summary, result.grid_keys):
+            keep = [0] + [cols.index(c) for c in short] + [len(cols) - 1]
+            table = [[cols[j] for j in keep]] + [[format_value(r[j]) for j in keep] for r in rows]
+            widths = [max(len(str(row[j])) for row in table) for j in range(len(keep))]
+            print(f"\n{title}")
+            for i, row in enumerate(table):
+                print("  " + "  ".join(str(c).rjust(w) if j else str(c).ljust(w)
+                                       for j, (c, w) in enumerate(zip(row, widths))))
+        print(f"\n{len(result.rows)} runs, {result.failed} failed or diverged; wrote {result.out_dir}/results.csv, "
+              f"summary.json, report.md" + (f" and {len(result.figures)} figures in figures/" if result.figures else ""))
+    return EXIT_RUN_FAILED if result.failed else EXIT_OK
+
+
 def _cmd_list(args) -> int:
     from .scenario import load_scenario, shipped_scenarios
 
@@ -127,7 +188,7 @@ def _cmd_list(args) -> int:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"run": _cmd_run, "list": _cmd_list}[args.command](args)
+        return {"run": _cmd_run, "bench": _cmd_bench, "list": _cmd_list}[args.command](args)
     except ScenarioError as err:
         print(f"nsb-mujoco: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -1,23 +1,24 @@
 """The paper's Case 1 claims (SPEC §7) on the full 80 s run, and Case 2 / obstacle claims on shortened runs."""
 
+import json
+
 import numpy as np
 import pytest
 
+from nsb_mujoco.bench import plan, run_bench
 from nsb_mujoco.run import run_scenario
 from nsb_mujoco.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")
-def case1():
-    sc = load_scenario("paper_case1_2d")
-    return {name: run_scenario(sc, name).metrics for name in ("irpd_smc", "pd_smc", "apd_smc", "asmc")}
-
-
-@pytest.fixture(scope="module")
-def case1_start():
-    # the commanded peaks are reached in the first second
-    sc = load_scenario("paper_case1_2d")
-    return {name: run_scenario(sc, name, duration=5.0).metrics for name in ("irpd_smc", "rpd_smc")}
+def case1(tmp_path_factory):
+    """The full 80 s Case 1 for all five controllers, through the bench; claims read from summary.json."""
+    out = tmp_path_factory.mktemp("case1")
+    result = run_bench(plan(["paper_case1_2d"], "all"), out, workers=2, figures=False)
+    assert result.failed == 0
+    summary = json.loads((out / "summary.json").read_text())
+    return {e["controller"]: {k: v["mean"] for k, v in e["metrics"].items() if k != "diverged"}
+            | {"diverged": e["metrics"]["diverged"]["any"]} for e in summary}
 
 
 def test_irpd_smc_reaches_near_zero_error_despite_the_constant_disturbance(case1):
@@ -45,9 +46,11 @@ def test_robots_end_on_the_circle_with_a_small_lag(case1):
         assert m["radius_error_final"] < 0.2  # lag behind the 0.1 m/s target, no feed-forward
 
 
-def test_irpd_smc_initial_peak_below_rpd_smc(case1_start):
-    irpd, rpd = case1_start["irpd_smc"]["torque_peak"], case1_start["rpd_smc"]["torque_peak"]
+def test_irpd_smc_initial_peak_below_rpd_smc(case1):
+    irpd, rpd = case1["irpd_smc"]["torque_peak"], case1["rpd_smc"]["torque_peak"]
     assert irpd < 0.7 * rpd
+    # the RBF network learns the constant disturbance: RPD-SMC also ends with zero error
+    assert case1["rpd_smc"]["tracking_final"] < 0.005
 
 
 def test_target_feedforward_reduces_or_removes_the_radial_lag():

@@ -1,0 +1,485 @@
+"""The benchmark: scenarios × controllers × seeds (× sweep values), run in parallel, tabulated.
+
+``plan`` validates everything and lists the work before any run starts; ``run_bench``
+runs it on local worker processes (one unit = one scenario variant and one controller,
+all seeds as one batch) and writes, under the output directory:
+
+* ``results.csv``: one row per scenario × grid point × controller × seed, rewritten
+  atomically after every finished unit, so an interrupted bench keeps what finished
+  and ``resume`` skips it;
+* ``summary.json``: per scenario × grid point × controller, mean, standard deviation
+  and worst case of every metric over seeds;
+* ``report.md``: per scenario a comparison table (best value per column in bold) and
+  links to the figures; ``figures/`` (see :mod:`nsb_mujoco.figures`);
+* ``trajectories/``: the first seed's logged run of each unit, decimated, for figures.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import math
+import os
+import tempfile
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .controllers import CONTROLLERS, controller_overrides, make_controller, option_paths
+from .errors import ScenarioError
+from .metrics import METRIC_KEYS, trajectory_metrics
+from .scenario import load_scenario, parse_override
+from .simulation import PER_RUN_KEYS, simulate
+
+DEFAULT_SCENARIOS = ("paper_case1_2d", "paper_case2_3d")
+BASE_COLUMNS = ("scenario", "controller", "seed")
+TAIL_COLUMNS = ("status", "message", *METRIC_KEYS, "steps", "wall_time_s", "steps_per_s", "version")
+# the direction in which a metric is better, for "best" marks and "worst" values
+HIGHER_IS_BETTER = {"obstacle_clearance_min"}
+REPORT_COLUMNS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
+                  "spacing_error_final", "torque_peak", "torque_final", "saturation_fraction",
+                  "control_variation", "obstacle_clearance_min", "safety_violation_time", "settling_time")
+MAX_FIGURE_SAMPLES = 20000
+
+
+@dataclass(frozen=True)
+class RunUnit:
+    """One scenario variant with one controller; its seeds run as one batch."""
+
+    scenario: str  # shipped name or path, as given
+    name: str  # the scenario's name
+    overrides: tuple  # --set strings, then the grid point's
+    grid: tuple  # ((key, value), ...) of this grid point
+    controller: str
+    seeds: tuple
+    duration: float | None = None
+
+    @property
+    def key(self) -> tuple:
+        return (self.name, self.controller, *[v for _, v in self.grid])
+
+    @property
+    def slug(self) -> str:
+        return figure_tag(self.name, self.grid) + "__" + self.controller.replace(":", "-").replace(".", "-")
+
+
+@dataclass
+class BenchResult:
+    rows: list
+    summary: list
+    grid_keys: list
+    failed: int
+    out_dir: Path
+    figures: list = field(default_factory=list)
+
+
+# ---------------------------------------------------------------- planning
+
+def parse_grid(texts) -> list[tuple[str, list]]:
+    """``key=v1,v2,...`` → (key, [values]); values parsed as YAML, one list item per comma."""
+    grid = []
+    for text in texts:
+        if "=" not in text:
+            raise ScenarioError(f"--grid {text!r}: expected key=v1,v2,..., e.g. robots.mass=1,2")
+        key, _, values = text.partition("=")
+        items = [v for v in _split_top_level(values)]
+        if not key.strip() or not items or any(not v.strip() for v in items):
+            raise ScenarioError(f"--grid {text!r}: expected key=v1,v2,... with non-empty values")
+        parsed = [parse_override(f"{key.strip()}={v}", "--grid")[1] for v in items]
+        if key.strip() in {k for k, _ in grid}:
+            raise ScenarioError(f"--grid {text!r}: key {key.strip()!r} is swept twice")
+        grid.append((key.strip(), parsed))
+    return grid
+
+
+def _split_top_level(text: str) -> list[str]:
+    """Split on commas outside brackets, so that ``[1,2],[3,4]`` gives two values."""
+    out, depth, cur = [], 0, ""
+    for ch in text:
+        if ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        if ch == "," and depth == 0:
+            out.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    out.append(cur)
+    return out
+
+
+def resolve_controllers(spec: str | None) -> list[str]:
+    if spec is None or spec == "all":
+        return list(CONTROLLERS)
+    names = [c.strip() for c in spec.split(",") if c.strip()]
+    if not names:
+        raise ScenarioError("--controllers: expected a comma-separated list of controllers, or all")
+    for name in names:
+        if ":" not in name and name not in CONTROLLERS:
+            raise ScenarioError(f"--controllers: unknown controller {name!r} "
+                                f"(valid: {', '.join(CONTROLLERS)}, or module:Class)")
+    return names
+
+
+def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, overrides=(), grid=()) -> list[RunUnit]:
+    """All the work of a bench, every scenario variant and controller validated first."""
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise ScenarioError(f"--seeds: expected a positive number of seeds, got {seeds}")
+    if duration is not None and not 0 < duration < math.inf:
+        raise ScenarioError(f"--duration: expected a positive number of seconds, got {duration}")
+    names = resolve_controllers(controllers)
+    grid = parse_grid(grid) if grid and isinstance(grid[0], str) else list(grid)
+    units = []
+    for scenario in scenarios or DEFAULT_SCENARIOS:
+        for point in itertools.product(*[[(k, v) for v in values] for k, values in grid]):
+            extra = tuple(overrides) + tuple(f"{k}={json.dumps(v)}" for k, v in point)
+            sc = load_scenario(scenario, extra)
+            point = tuple((k, grid_text(v)) for k, v in point)
+            for name in names:
+                _check_controller(sc, name)
+                units.append(RunUnit(scenario, sc.name, extra, point, name,
+                                     tuple(sc.seed + i for i in range(seeds)), duration))
+    labels = {}
+    for u in units:
+        other = labels.setdefault(u.key, u.scenario)
+        if other != u.scenario:
+            raise ScenarioError(f"{u.scenario}: has the same name {u.name!r} as {other}: give one a different name")
+    return units
+
+
+def _check_controller(scenario, name: str) -> None:
+    try:
+        make_controller(name, controller_overrides(name, scenario.controller),
+                        option_paths(name, scenario.controller))
+    except ScenarioError as err:
+        raise ScenarioError(f"{scenario.source}: {err}") from None
+
+
+# ---------------------------------------------------------------- running one unit
+
+def run_unit(unit: RunUnit, trajectory_dir: str | None = None) -> list[dict]:
+    """Run a unit (all its seeds as one batch); never raises: a failure becomes rows with status error."""
+    base = [{"scenario": unit.name, "controller": unit.controller, "seed": s, **dict(unit.grid)}
+            for s in unit.seeds]
+    try:
+        sc = load_scenario(unit.scenario, unit.overrides)
+        traj = simulate(sc, unit.controller, seeds=list(unit.seeds), duration=unit.duration)
+        metrics = trajectory_metrics(traj, sc)
+        if trajectory_dir is not None:
+            _save_figure_trajectory(Path(trajectory_dir) / f"{unit.slug}.npz", traj, sc)
+    except Exception as err:  # recorded in the results, the others go on
+        message = f"{type(err).__name__}: {err}".splitlines()[0]
+        tb = traceback.extract_tb(err.__traceback__)
+        if tb:
+            message += f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})"
+        return [{**row, "status": "error", "message": message, "version": __version__} for row in base]
+    rows = []
+    for b, (row, m) in enumerate(zip(base, metrics)):
+        step = int(traj.diverged_step[b])
+        steps = traj.steps if step < 0 else step + 1
+        status, message = ("ok", "") if step < 0 else (
+            "diverged", f"at step {step} (t = {step * traj.meta['dt']:.3f} s): {traj.diverged_reason[b]}")
+        rows.append({**row, "status": status, "message": message, **m, "steps": steps,
+                     "wall_time_s": traj.wall_time_s / len(unit.seeds),
+                     "steps_per_s": steps * len(unit.seeds) / traj.wall_time_s, "version": __version__})
+    return rows
+
+
+def _save_figure_trajectory(path: Path, traj, sc) -> None:
+    """The first seed's run, decimated to at most MAX_FIGURE_SAMPLES steps."""
+    row = traj.row(0)
+    every = max(1, math.ceil(len(row["t"]) / MAX_FIGURE_SAMPLES))
+    arrays = {k: v[::every] for k, v in row.items() if k in ("t", "target", "obstacles", *PER_RUN_KEYS)}
+    arrays.update(ring_order=sc.outer.ring_order, R=sc.outer.R, l=sc.outer.l, d=sc.outer.d,
+                  ctrlrange=sc.ctrlrange, dim=sc.dim)
+    _atomic_write(path, lambda f: np.savez(f, **arrays))
+
+
+# ---------------------------------------------------------------- results files
+
+def _atomic_write(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def columns(grid_keys) -> list[str]:
+    return [*BASE_COLUMNS, *grid_keys, *TAIL_COLUMNS]
+
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def write_results(path: Path, rows, grid_keys) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=columns(grid_keys), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: _cell(row.get(k)) for k in writer.fieldnames})
+    _atomic_write(path, lambda f: f.write(buf.getvalue().encode()))
+
+
+def read_results(path: Path, grid_keys) -> list[dict]:
+    """Rows of an earlier bench's results.csv; a file that is not one raises ScenarioError."""
+    try:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            header = reader.fieldnames or []
+            rows = list(reader)
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise ScenarioError(f"{path}: cannot read the earlier results ({err}); move it away or use another --out")
+    if header != columns(grid_keys):
+        raise ScenarioError(f"{path}: not the results of this bench (its columns differ: other scenario keys "
+                            "swept, or not an nsb-mujoco results file); move it away or use another --out")
+    return [_typed(row) for row in rows]
+
+
+def _typed(row: dict) -> dict:
+    out = {}
+    for key, value in row.items():
+        if key in ("scenario", "controller", "status", "message", "version") or value is None:
+            out[key] = value
+        elif value == "":
+            out[key] = None
+        elif value in ("True", "False"):
+            out[key] = value == "True"
+        else:
+            try:
+                number = float(value)
+                out[key] = int(number) if key in ("seed", "steps") else number
+            except ValueError:
+                out[key] = value
+    return out
+
+
+def _row_key(row: dict, grid_keys) -> tuple:
+    return (row["scenario"], row["controller"], *[grid_text(row.get(k)) for k in grid_keys], int(row["seed"]))
+
+
+def grid_text(value) -> str:
+    """A swept value as it stands in results.csv and file names: YAML/JSON flow style."""
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(value)
+    return str(value)
+
+
+
+
+# ---------------------------------------------------------------- summary and report
+
+def summarize(rows, grid_keys) -> list[dict]:
+    """Per scenario × grid point × controller: mean, std and worst of every metric over seeds."""
+    groups: dict = {}
+    for row in rows:
+        key = (row["scenario"], *[grid_text(row.get(k)) for k in grid_keys], row["controller"])
+        groups.setdefault(key, []).append(row)
+    out = []
+    for key, group in groups.items():
+        entry = {"scenario": key[0], "controller": key[-1],
+                 "grid": {k: group[0].get(k) for k in grid_keys},
+                 "runs": len(group),
+                 "failed": sum(r["status"] != "ok" for r in group),
+                 "metrics": {}}
+        for metric in METRIC_KEYS:
+            values = [r.get(metric) for r in group if r["status"] != "error"]
+            if metric == "diverged":
+                entry["metrics"][metric] = {"any": any(bool(v) for v in values), "count": sum(bool(v) for v in values)}
+                continue
+            nums = np.array([v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))],
+                            dtype=float)
+            if len(nums) == 0:
+                entry["metrics"][metric] = {"mean": None, "std": None, "worst": None, "n": 0}
+                continue
+            worst = nums.min() if metric in HIGHER_IS_BETTER else nums.max()
+            entry["metrics"][metric] = {"mean": float(nums.mean()), "std": float(nums.std()),
+                                        "worst": float(worst), "n": int(len(nums))}
+        out.append(entry)
+    return out
+
+
+def comparison_tables(summary, grid_keys) -> list[tuple[str, list[str], list[list]]]:
+    """(title, columns, rows) per scenario × grid point: controllers as rows, metric means as cells."""
+    tables: dict = {}
+    for entry in summary:
+        grid = ", ".join(f"{k}={entry['grid'][k]}" for k in grid_keys)
+        title = entry["scenario"] + (f" ({grid})" if grid else "")
+        tables.setdefault(title, []).append(entry)
+    out = []
+    for title, entries in tables.items():
+        rows = []
+        for e in entries:
+            cells = [e["metrics"][m]["mean"] for m in REPORT_COLUMNS]
+            status = "ok" if not e["failed"] else f"{e['failed']}/{e['runs']} failed"
+            rows.append([e["controller"], *cells, status])
+        out.append((title, ["controller", *REPORT_COLUMNS, "status"], rows))
+    return out
+
+
+def figure_tag(name: str, grid) -> str:
+    """The prefix of a scenario variant's figure files: name, then __key=value per swept key."""
+    return name + "".join(f"__{k.split('.')[-1]}={v}" for k, v in grid)
+
+
+def _table_tags(summary, grid_keys) -> list[str]:
+    tags = []
+    for entry in summary:
+        tag = figure_tag(entry["scenario"], [(k, entry["grid"][k]) for k in grid_keys])
+        if tag not in tags:
+            tags.append(tag)
+    return tags
+
+
+def best_per_column(rows, columns_) -> dict:
+    """Index of the best row per metric column (lower is better except HIGHER_IS_BETTER)."""
+    best = {}
+    for j, col in enumerate(columns_):
+        if col not in REPORT_COLUMNS:
+            continue
+        vals = [(r[j], i) for i, r in enumerate(rows) if isinstance(r[j], (int, float)) and r[j] is not None]
+        if len(vals) < 2:
+            continue
+        pick = max(vals) if col in HIGHER_IS_BETTER else min(vals)
+        best[col] = pick[1]
+    return best
+
+
+def format_value(value) -> str:
+    if value is None:
+        return "—"
+    if isinstance(value, float):
+        return f"{value:.3g}" if abs(value) >= 1e-3 or value == 0 else f"{value:.2e}"
+    return str(value)
+
+
+def write_report(path: Path, summary, grid_keys, figures, units) -> None:
+    lines = ["# nsb-mujoco benchmark report", "",
+             f"nsb-mujoco {__version__}. Each cell is the mean over seeds; the best value of each column is "
+             "**bold** (lowest, except `obstacle_clearance_min`: highest). Worst cases and standard deviations "
+             "are in `summary.json`, every run in `results.csv`.", ""]
+    seeds = sorted({len(u.seeds) for u in units})
+    lines += [f"Seeds per cell: {', '.join(map(str, seeds))}.", ""]
+    for (title, cols, rows), tag in zip(comparison_tables(summary, grid_keys), _table_tags(summary, grid_keys)):
+        best = best_per_column(rows, cols)
+        lines += [f"## {title}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+        for i, row in enumerate(rows):
+            cells = []
+            for col, value in zip(cols, row):
+                text = format_value(value)
+                cells.append(f"**{text}**" if best.get(col) == i else text)
+            lines.append("| " + " | ".join(cells) + " |")
+        figs = [f for f in figures if Path(f).stem.startswith(tag + "__")
+                and not Path(f).stem[len(tag) + 2:].split("__")[0].count("=")]
+        if figs:
+            lines += ["", "Figures: " + ", ".join(f"[{Path(f).stem}](figures/{Path(f).name})" for f in figs)]
+        lines.append("")
+    _atomic_write(path, lambda f: f.write("\n".join(lines).encode()))
+
+
+# ---------------------------------------------------------------- the bench
+
+def prepare_output(out_dir, grid_keys, resume: bool) -> list[dict]:
+    """Check the output directory is writable; return the finished rows to keep when resuming."""
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".nsb-mujoco-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise ScenarioError(f"--out {out_dir}: not a writable directory ({err.strerror or err})") from None
+    results = out / "results.csv"
+    if not results.exists():
+        return []
+    earlier = read_results(results, grid_keys)  # a foreign or corrupt file is reported, never overwritten
+    return [r for r in earlier if r["status"] in ("ok", "diverged")] if resume else []
+
+
+def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
+              progress=None) -> BenchResult:
+    """Run the planned units; ``progress(done, total, unit)`` after each finished unit."""
+    out = Path(out_dir)
+    grid_keys = [k for k, _ in units[0].grid] if units else []
+    kept = prepare_output(out, grid_keys, resume)
+    done_keys = {_row_key(r, grid_keys) for r in kept}
+    todo = []
+    for u in units:
+        missing = tuple(s for s in u.seeds
+                        if (*u.key, s) not in done_keys)
+        if missing:
+            todo.append(replace(u, seeds=missing))
+    rows = list(kept)
+    traj_dir = str(out / "trajectories")
+    write_results(out / "results.csv", rows, grid_keys)
+
+    def finished(unit_rows):
+        rows.extend(unit_rows)
+        write_results(out / "results.csv", _ordered(rows, units, grid_keys), grid_keys)
+
+    workers = workers or min(len(todo), os.cpu_count() or 1)
+    if workers <= 1 or len(todo) <= 1:
+        for i, u in enumerate(todo):
+            finished(run_unit(u, traj_dir))
+            if progress:
+                progress(i + 1, len(todo), u)
+    else:
+        # biggest units first, so that the pool is not left waiting on one long run at the end
+        order = sorted(todo, key=lambda u: -_unit_cost(u))
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(run_unit, u, traj_dir): u for u in order}
+            for i, fut in enumerate(as_completed(futures)):
+                finished(fut.result())
+                if progress:
+                    progress(i + 1, len(todo), futures[fut])
+    rows = _ordered(rows, units, grid_keys)
+    write_results(out / "results.csv", rows, grid_keys)
+    summary = summarize(rows, grid_keys)
+    _atomic_write(out / "summary.json", lambda f: f.write(json.dumps(summary, indent=2).encode() + b"\n"))
+    figure_paths = []
+    if figures:
+        from .figures import bench_figures
+
+        figure_paths = bench_figures(out, units, rows, grid_keys)
+    write_report(out / "report.md", summary, grid_keys, figure_paths, units)
+    failed = sum(r["status"] != "ok" for r in rows)
+    return BenchResult(rows, summary, grid_keys, failed, out, figure_paths)
+
+
+def _unit_cost(unit: RunUnit) -> float:
+    try:
+        sc = load_scenario(unit.scenario, unit.overrides)
+        duration = unit.duration or sc.duration
+        return duration / sc.control_dt * sc.n * len(unit.seeds)
+    except ScenarioError:
+        return 0.0
+
+
+def _ordered(rows, units, grid_keys) -> list[dict]:
+    """Rows in plan order (scenario, grid point, controller, seed), whatever order they finished in."""
+    rank = {}
+    for i, u in enumerate(units):
+        for j, s in enumerate(u.seeds):
+            rank[(*u.key, s)] = (i, j)
+    return sorted(rows, key=lambda r: rank.get(_row_key(r, grid_keys), (len(units), 0)))

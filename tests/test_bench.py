@@ -1,0 +1,185 @@
+"""`nsb-mujoco bench`: outputs, resume, user and failing controllers, sweeps, bad input."""
+
+import csv
+import json
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from nsb_mujoco import cli
+from nsb_mujoco.bench import TAIL_COLUMNS, plan, run_bench
+from nsb_mujoco.errors import ScenarioError
+from nsb_mujoco.metrics import METRIC_KEYS
+from nsb_mujoco.simulation import simulate
+from nsb_mujoco.scenario import load_scenario
+
+SHORT = ["--duration", "0.3", "--quiet"]
+
+
+def read_csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def small_bench(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    rc = cli.main(["bench", "paper_case1_2d", "obstacle_path_2d", "--controllers", "irpd_smc,pd_smc",
+                   "--seeds", "2", "--workers", "2", "--out", str(out), *SHORT])
+    return rc, out
+
+
+def test_results_csv_has_the_documented_columns(small_bench):
+    rc, out = small_bench
+    assert rc == 0
+    rows = read_csv(out / "results.csv")
+    assert len(rows) == 2 * 2 * 2
+    assert list(rows[0]) == ["scenario", "controller", "seed", *TAIL_COLUMNS]
+    assert set(METRIC_KEYS) <= set(rows[0])
+    assert {(r["scenario"], r["controller"], r["seed"]) for r in rows} == {
+        (s, c, str(k)) for s in ("paper_case1_2d", "obstacle_path_2d") for c in ("irpd_smc", "pd_smc") for k in (0, 1)}
+    assert all(r["status"] == "ok" and r["version"] for r in rows)
+
+
+def test_summary_and_report(small_bench):
+    _, out = small_bench
+    summary = json.loads((out / "summary.json").read_text())
+    assert len(summary) == 4
+    entry = next(e for e in summary if e["scenario"] == "obstacle_path_2d" and e["controller"] == "irpd_smc")
+    rows = [r for r in read_csv(out / "results.csv")
+            if r["scenario"] == "obstacle_path_2d" and r["controller"] == "irpd_smc"]
+    vals = np.array([float(r["torque_peak"]) for r in rows])
+    assert entry["metrics"]["torque_peak"]["mean"] == pytest.approx(vals.mean())
+    assert entry["metrics"]["torque_peak"]["worst"] == pytest.approx(vals.max())
+    clear = np.array([float(r["obstacle_clearance_min"]) for r in rows])
+    assert entry["metrics"]["obstacle_clearance_min"]["worst"] == pytest.approx(clear.min())  # worst = closest
+    report = (out / "report.md").read_text()
+    assert "## paper_case1_2d" in report and "## obstacle_path_2d" in report
+    assert "| irpd_smc |" in report and "**" in report
+    assert "figures/obstacle_path_2d__obstacle_distance.png" in report
+
+
+def test_figures_are_written_and_not_empty(small_bench):
+    _, out = small_bench
+    figs = sorted((out / "figures").glob("*.png"))
+    names = {f.name for f in figs}
+    for want in ("paper_case1_2d__irpd_smc.png", "paper_case1_2d__pd_smc.png", "paper_case1_2d__comparison.png",
+                 "obstacle_path_2d__obstacle_distance.png"):
+        assert want in names
+    from matplotlib.image import imread
+
+    img = imread(figs[0])
+    assert img.shape[0] > 300 and img.shape[1] > 500
+    assert img[..., :3].std() > 0.05  # not a blank canvas
+
+
+def test_resume_skips_finished_rows(tmp_path):
+    first = cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc", "--out", str(tmp_path),
+                      "--no-figures", *SHORT])
+    assert first == 0
+    before = read_csv(tmp_path / "results.csv")
+    units = plan(["paper_case1_2d"], "pd_smc,asmc", seeds=1, duration=0.3)
+    seen = []
+    run_bench(units, tmp_path, resume=True, figures=False, progress=lambda d, t, u: seen.append(u.controller))
+    after = read_csv(tmp_path / "results.csv")
+    assert seen == ["asmc"]  # pd_smc was finished
+    assert after[0] == before[0]  # kept as it was, wall time and all
+    assert [r["controller"] for r in after] == ["pd_smc", "asmc"]
+
+
+def test_foreign_results_file_is_reported_not_overwritten(tmp_path, capsys):
+    (tmp_path / "results.csv").write_text("a,b\n1,2\n")
+    rc = cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc", "--out", str(tmp_path), *SHORT])
+    assert rc == 2
+    assert "not the results of this bench" in capsys.readouterr().err
+    assert (tmp_path / "results.csv").read_text() == "a,b\n1,2\n"
+
+
+USER_MODULE = '''
+import numpy as np
+
+class StiffPD:
+    name = "stiff_pd"
+
+    def __init__(self, k_p=9.0):
+        self.k_p = k_p
+
+    def reset(self, batch, n, p, dt):
+        pass
+
+    def __call__(self, x):
+        return self.k_p * x.e + 6.0 * x.edot
+
+class Exploding(StiffPD):
+    name = "exploding"
+
+    def __call__(self, x):
+        if x.t > 0.1:
+            raise RuntimeError("boom")
+        return super().__call__(x)
+'''
+
+
+def test_user_and_failing_controllers(tmp_path, monkeypatch, capsys):
+    (tmp_path / "user_ctrl_mod.py").write_text(textwrap.dedent(USER_MODULE))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "out"
+    rc = cli.main(["bench", "paper_case1_2d", "--controllers",
+                   "user_ctrl_mod:StiffPD,user_ctrl_mod:Exploding,pd_smc", "--workers", "1",
+                   "--out", str(out), "--no-figures", *SHORT])
+    assert rc == 1  # some run failed
+    rows = {r["controller"]: r for r in read_csv(out / "results.csv")}
+    assert rows["user_ctrl_mod:StiffPD"]["status"] == "ok"
+    assert float(rows["user_ctrl_mod:StiffPD"]["torque_peak"]) > 0
+    assert rows["pd_smc"]["status"] == "ok"  # the others go on
+    assert rows["user_ctrl_mod:Exploding"]["status"] == "error"
+    assert "RuntimeError: boom" in rows["user_ctrl_mod:Exploding"]["message"]
+
+
+def test_grid_sweeps_the_cartesian_product(tmp_path):
+    units = plan(["paper_case1_2d"], "pd_smc", seeds=1, duration=0.3,
+                 grid=["robots.mass=1,2", "disturbance.1.value=[1,1],[3,3]"])
+    assert len(units) == 4
+    res = run_bench(units, tmp_path, figures=True)
+    rows = read_csv(tmp_path / "results.csv")
+    assert list(rows[0])[3:5] == ["robots.mass", "disturbance.1.value"]
+    assert {(r["robots.mass"], r["disturbance.1.value"]) for r in rows} == {
+        ("1", "[1, 1]"), ("1", "[3, 3]"), ("2", "[1, 1]"), ("2", "[3, 3]")}
+    # a heavier robot responds more slowly: larger tracking error with the same gains
+    err = {r["robots.mass"]: float(r["tracking_rms"]) for r in rows if r["disturbance.1.value"] == "[1, 1]"}
+    assert err["2"] > err["1"]
+    assert (tmp_path / "figures" / "sweep__robots.mass.png").stat().st_size > 10_000
+    assert res.failed == 0
+
+
+def test_a_batch_row_gives_the_metrics_of_a_single_run(tmp_path):
+    units = plan(["paper_case2_3d"], "irpd_smc", seeds=3, duration=0.2)
+    run_bench(units, tmp_path, figures=False, workers=1)
+    rows = read_csv(tmp_path / "results.csv")
+    from nsb_mujoco.run import run_scenario
+
+    single = run_scenario(load_scenario("paper_case2_3d"), "irpd_smc", seed=2, duration=0.2).metrics
+    row = next(r for r in rows if r["seed"] == "2")
+    for key in ("tracking_rms", "torque_peak", "control_variation"):
+        assert float(row[key]) == single[key]
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["no_such_scenario"], "neither a file nor a shipped scenario"),
+    (["paper_case1_2d", "--controllers", "lqr"], "unknown controller 'lqr'"),
+    (["paper_case1_2d", "--set", "outer.R=-1"], "outer.R: expected a positive number"),
+    (["paper_case1_2d", "--grid", "robots.mass"], "--grid 'robots.mass': expected key=v1,v2"),
+    (["paper_case1_2d", "--grid", "robots.mass=1,-2"], "robots.mass: expected a positive number"),
+    (["paper_case1_2d", "--seeds", "0"], "--seeds: expected a positive number"),
+    (["paper_case1_2d", "--out", "/proc/no_such_dir"], "--out /proc/no_such_dir: not a writable directory"),
+])
+def test_bad_input_fails_before_any_run(args, fragment, capsys, monkeypatch):
+    import nsb_mujoco.bench as bench
+
+    monkeypatch.setattr(bench, "run_unit", lambda *a, **k: pytest.fail("a run started"))
+    rc = cli.main(["bench", *args, "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and fragment in err, err
