@@ -32,6 +32,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario key, e.g. --set controller.k_a=4 --set outer.R=6")
     run.add_argument("--out", help="directory for metrics.json and trajectory.npz")
+    run.add_argument("--log-every", type=int, metavar="K",
+                     help="store every K-th control step in trajectory.npz (default: every step while "
+                          "the log stays under 64 MB); metrics always use every step")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
 
     bench = sub.add_parser("bench", help="run controllers side by side: tables, figures, report")
@@ -106,7 +109,7 @@ def _cmd_run(args) -> int:
     progress, close = _progress(args.quiet)
     try:
         result = run_scenario(scenario, args.controller, seed=args.seed, duration=args.duration,
-                              progress=progress)
+                              progress=progress, log_every=args.log_every)
     finally:
         close()
     paths = result.save(args.out) if args.out else ()

@@ -48,27 +48,40 @@ def settling_time(t: np.ndarray, error: np.ndarray, threshold: float = SETTLING_
     return float(t[above[-1] + 1])
 
 
+def _final_mask(t: np.ndarray, duration: float, dt: float, t_end: float | None) -> np.ndarray:
+    t_end = t[-1] if t_end is None else t_end
+    return t >= t_end - final_window_length(duration) + 0.5 * dt
+
+
 def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange, dt: float,
-                    duration: float, diverged: bool) -> dict:
-    """SPEC §6 metrics of one run; ``run`` holds t, q, qdot, q_d, qdot_d, tau_cmd, target, obstacles."""
+                    duration: float, diverged: bool, t_end: float | None = None) -> dict:
+    """SPEC §6 metrics of one run from its full log (every control step).
+
+    ``run`` holds t, q, qdot, q_d, qdot_d, tau_cmd, target, obstacles (time-leading). The
+    final window ends at ``t_end`` (default: the last logged step; the planned end for a
+    run that diverged, whose final-window metrics are then None if it stopped before it).
+    """
     t, q, tau = run["t"], run["q"], run["tau_cmd"]
     e = np.linalg.norm(run["q_d"] - q, axis=-1)  # (T, n), true position
     edot = np.linalg.norm(run["qdot_d"] - run["qdot"], axis=-1)
-    final = t >= t[-1] - final_window_length(duration) + 0.5 * dt if len(t) > 1 else np.ones(len(t), bool)
-    if not final.any():
-        final[-1] = True
+    final = _final_mask(t, duration, dt, t_end)
     radius = radius_errors(q, run["target"], R)
     spacing = spacing_errors(q, order, l)
     lo, hi = ctrlrange
     abs_tau = np.abs(tau)
+    window = final.any()
+
+    def final_mean(x):
+        return float(x[final].mean(axis=0).max()) if window else None
+
     out = {
         "tracking_rms": float(np.sqrt(np.mean(e ** 2))),
-        "tracking_final": float(e[final].mean(axis=0).max()),
-        "velocity_error_final": float(edot[final].mean(axis=0).max()),
-        "radius_error_final": float(radius[final].mean(axis=0).max()),
-        "spacing_error_final": float(spacing[final].mean(axis=0).max()),
+        "tracking_final": final_mean(e),
+        "velocity_error_final": final_mean(edot),
+        "radius_error_final": final_mean(radius),
+        "spacing_error_final": final_mean(spacing),
         "torque_peak": float(abs_tau.max()),
-        "torque_final": float(abs_tau[final].max()),
+        "torque_final": float(abs_tau[final].max()) if window else None,
         "saturation_fraction": float(np.mean((tau < lo) | (tau > hi))),
         "control_variation": float(np.mean(np.abs(np.diff(tau, axis=0)))) if len(t) > 1 else 0.0,
         "obstacle_clearance_min": None,
@@ -84,12 +97,100 @@ def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange
     return out
 
 
+class MetricAccumulator:
+    """The SPEC §6 metrics of a batch, accumulated step by step (so the log may be decimated).
+
+    ``update`` takes every control step's (B, n, p) arrays and the rows that are logged
+    at that step; ``result()`` gives the same numbers as :func:`compute_metrics` on the
+    full log, to round-off.
+    """
+
+    def __init__(self, batch: int, n: int, *, R, l, d, order, ctrlrange, dt, duration, steps):
+        self.R, self.l, self.d, self.order = R, l, d, np.asarray(order)
+        self.lo, self.hi = ctrlrange
+        self.dt, self.duration = dt, duration
+        self.window_start = (steps - 1) * dt - final_window_length(duration) + 0.5 * dt
+        z = lambda *shape: np.zeros((batch, *shape))  # noqa: E731
+        self.steps = np.zeros(batch, dtype=int)
+        self.sum_e2 = z()
+        self.win_steps = np.zeros(batch, dtype=int)
+        self.win_e, self.win_edot, self.win_radius, self.win_spacing = z(n), z(n), z(n), z(n)
+        self.peak, self.peak_final = z(), z()
+        self.saturated, self.variation = z(), z()
+        self.prev_tau = None
+        self.clearance = np.full(batch, np.inf)
+        self.violations = np.zeros(batch, dtype=int)
+        self.last_unsettled = np.full(batch, -1)
+        self.has_obstacles = False
+        self.n = n
+
+    def update(self, k: int, t: float, q, qdot, q_d, qdot_d, tau, target, obstacles, rows) -> None:
+        """Step k at time t; ``rows`` (B,) bool marks the runs logged at this step."""
+        m = rows
+        e = np.linalg.norm(q_d - q, axis=-1)  # (B, n)
+        radius = np.abs(np.linalg.norm(q - target, axis=-1) - self.R)
+        spacing = np.abs(np.linalg.norm(ring_edges(q, self.order), axis=-1) - self.l)
+        abs_tau = np.abs(tau).max(axis=(1, 2))
+        self.steps += m
+        self.sum_e2 += np.where(m, (e * e).sum(axis=1), 0.0)
+        self.peak = np.where(m, np.maximum(self.peak, abs_tau), self.peak)
+        self.saturated += np.where(m, ((tau < self.lo) | (tau > self.hi)).sum(axis=(1, 2)), 0)
+        if self.prev_tau is not None:
+            self.variation += np.where(m, np.abs(tau - self.prev_tau).sum(axis=(1, 2)), 0.0)
+        self.prev_tau = tau.copy()
+        unsettled = ~(np.maximum(radius.max(axis=1), spacing.max(axis=1)) < SETTLING_THRESHOLD)
+        self.last_unsettled = np.where(m & unsettled, k, self.last_unsettled)
+        if t >= self.window_start:
+            edot = np.linalg.norm(qdot_d - qdot, axis=-1)
+            w = m[:, None]
+            self.win_steps += m
+            self.win_e += np.where(w, e, 0.0)
+            self.win_edot += np.where(w, edot, 0.0)
+            self.win_radius += np.where(w, radius, 0.0)
+            self.win_spacing += np.where(w, spacing, 0.0)
+            self.peak_final = np.where(m, np.maximum(self.peak_final, abs_tau), self.peak_final)
+        if obstacles.shape[0]:
+            self.has_obstacles = True
+            dist = np.linalg.norm(obstacle_offsets(q, obstacles), axis=-1)  # (B, n, m)
+            self.clearance = np.where(m, np.minimum(self.clearance, dist.min(axis=(1, 2))), self.clearance)
+            self.violations += m & (dist < self.d).any(axis=(1, 2))
+
+    def result(self, diverged) -> list[dict]:
+        out = []
+        for b in range(len(self.steps)):
+            T, W = int(self.steps[b]), int(self.win_steps[b])
+            mean = (lambda x: float((x[b] / W).max())) if W else (lambda x: None)  # noqa: E731
+            last = int(self.last_unsettled[b])
+            settle = 0.0 if last < 0 else (None if last == T - 1 else (last + 1) * self.dt)
+            size = T * self.n * (self.prev_tau.shape[-1] if self.prev_tau is not None else 1)
+            out.append({
+                "tracking_rms": float(np.sqrt(self.sum_e2[b] / (T * self.n))),
+                "tracking_final": mean(self.win_e),
+                "velocity_error_final": mean(self.win_edot),
+                "radius_error_final": mean(self.win_radius),
+                "spacing_error_final": mean(self.win_spacing),
+                "torque_peak": float(self.peak[b]),
+                "torque_final": float(self.peak_final[b]) if W else None,
+                "saturation_fraction": float(self.saturated[b] / size),
+                "control_variation": float(self.variation[b] / (size - size // T)) if T > 1 else 0.0,
+                "obstacle_clearance_min": float(self.clearance[b]) if self.has_obstacles else None,
+                "safety_violation_time": float(self.violations[b] * self.dt),
+                "settling_time": settle,
+                "diverged": bool(diverged[b]),
+            })
+        return out
+
+
 def trajectory_metrics(traj, scenario) -> list[dict]:
-    """compute_metrics for every batch row of a simulation.Trajectory."""
+    """The metrics of every batch row of a simulation.Trajectory: those accumulated while it ran,
+    else (a Trajectory built by hand) compute_metrics on its log, which must hold every step."""
+    if traj.metrics:
+        return traj.metrics
     out = []
     for b in range(len(traj.diverged_step)):
         out.append(compute_metrics(
             traj.row(b), R=scenario.outer.R, l=scenario.outer.l, d=scenario.outer.d,
             order=scenario.outer.ring_order, ctrlrange=scenario.ctrlrange, dt=traj.meta["dt"],
-            duration=traj.meta["duration"], diverged=traj.diverged_step[b] >= 0))
+            duration=traj.meta["duration"], diverged=traj.diverged_step[b] >= 0,
+            t_end=(traj.steps - 1) * traj.meta["dt"]))
     return out

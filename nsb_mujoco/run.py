@@ -35,7 +35,8 @@ class RunResult:
         sc = self.scenario
         arrays = {key: row[key] for key in ("t", *PER_RUN_KEYS, "target", "obstacles")}
         arrays.update(ring_order=sc.outer.ring_order, R=np.float64(sc.outer.R), l=np.float64(sc.outer.l),
-                      d=np.float64(sc.outer.d), ctrlrange=sc.ctrlrange)
+                      d=np.float64(sc.outer.d), ctrlrange=sc.ctrlrange, dim=np.int64(sc.dim),
+                      log_every=np.int64(self.trajectory.log_every))
         return arrays
 
 
@@ -54,11 +55,11 @@ def _atomic_write(path: Path, write) -> None:
 
 
 def run_scenario(scenario, controller: str = "irpd_smc", *, seed=None, duration=None,
-                 progress=None) -> RunResult:
-    """Simulate one run (B = 1) and compute its metrics."""
+                 progress=None, log_every=None) -> RunResult:
+    """Simulate one run (B = 1) and compute its metrics (exact whatever ``log_every``)."""
     if seed is not None:
         scenario = replace(scenario, seed=int(seed))
-    traj = simulate(scenario, controller, duration=duration, progress=progress)
+    traj = simulate(scenario, controller, duration=duration, progress=progress, log_every=log_every)
     metrics = trajectory_metrics(traj, scenario)[0]
     steps = traj.steps if traj.diverged_step[0] < 0 else int(traj.diverged_step[0]) + 1
     info = {

@@ -28,6 +28,7 @@ import numpy as np
 from .controllers import ControlInput, controller_overrides, make_controller, option_paths
 from .disturbance import Disturbance, MeasurementNoise
 from .errors import ScenarioError
+from .metrics import MetricAccumulator
 from .model import build_model
 from .nsb import OuterLayer, Reference
 
@@ -59,7 +60,9 @@ class Trajectory:
     diverged_step: np.ndarray
     diverged_reason: list
     wall_time_s: float
-    steps: int
+    steps: int  # control steps planned
+    metrics: list = field(default_factory=list)  # SPEC §6 metrics per row, from every step
+    log_every: int = 1  # control steps per logged row
     meta: dict = field(default_factory=dict)
 
     def __getattr__(self, name):
@@ -70,7 +73,7 @@ class Trajectory:
 
     def row(self, b: int) -> dict:
         """Arrays of batch row b, truncated at its divergence step."""
-        end = self.steps if self.diverged_step[b] < 0 else self.diverged_step[b] + 1
+        end = len(self.arrays["t"]) if self.diverged_step[b] < 0 else self.diverged_step[b] // self.log_every + 1
         return {key: value[b, :end] if key in PER_RUN_KEYS else value[:end]
                 for key, value in self.arrays.items()}
 
@@ -99,7 +102,7 @@ class ClosedLoop:
     """
 
     def __init__(self, scenario, controller="irpd_smc", seeds=None, controller_options=None,
-                 duration=None, nthread: int = 0):
+                 duration=None, nthread: int = 0, log_every: int | None = None):
         self.scenario = scenario
         self.seeds = [scenario.seed] if seeds is None else [int(s) for s in seeds]
         self.B = len(self.seeds)
@@ -107,6 +110,9 @@ class ClosedLoop:
         self.duration = float(scenario.duration if duration is None else duration)
         self.h = scenario.control_dt
         self.steps = max(1, int(round(self.duration / self.h)))
+        self.log_every = default_log_every(self.steps, self.B, self.n, self.p) if log_every is None else int(log_every)
+        if self.log_every < 1:
+            raise ScenarioError(f"--log-every: expected a positive number of steps, got {log_every}")
         try:
             if not isinstance(controller, str):
                 self.controller = controller
@@ -215,31 +221,42 @@ class ClosedLoop:
     # ------------------------------------------------------------ a whole run
 
     def run(self, progress=None) -> Trajectory:
-        sc, B, n, p, T = self.scenario, self.B, self.n, self.p, self.steps
+        """Step every run to the end; metrics are accumulated at every step, the log every ``log_every``."""
+        sc, B, n, p, T, K = self.scenario, self.B, self.n, self.p, self.steps, self.log_every
         self.reset()
-        shape = (B, T, n, p)
+        L = (T + K - 1) // K
+        shape = (B, L, n, p)
         logs = {key: np.full(shape, np.nan) for key in PER_RUN_KEYS}
-        logs["t"] = np.arange(T) * self.h
-        logs["target"] = np.zeros((T, p))
-        logs["obstacles"] = np.zeros((T, len(sc.obstacles), p))
+        logs["t"] = np.arange(L) * (K * self.h)
+        logs["target"] = np.zeros((L, p))
+        logs["obstacles"] = np.zeros((L, len(sc.obstacles), p))
+        acc = MetricAccumulator(B, n, R=sc.outer.R, l=sc.outer.l, d=sc.outer.d, order=sc.outer.ring_order,
+                                ctrlrange=sc.ctrlrange, dt=self.h, duration=self.duration, steps=T)
         start = time.perf_counter()
         for k in range(T):
             s = self.sense()
             ref = self.reference(s)
+            logged = self.alive.copy()
             tau = self.check(s, self.command(s, ref))
-            logs["target"][k] = s.target
-            logs["obstacles"][k] = s.obstacles
-            logs["q"][:, k], logs["qdot"][:, k], logs["q_meas"][:, k] = s.q, s.qdot, s.q_meas
-            logs["q_d"][:, k], logs["qdot_d"][:, k], logs["qddot_d"][:, k] = ref.q_d, ref.qdot_d, ref.qddot_d
-            logs["tau_cmd"][:, k] = tau
+            acc.update(k, s.t, s.q, s.qdot, ref.q_d, ref.qdot_d, tau, s.target, s.obstacles, logged)
+            row = k // K if k % K == 0 else None
+            if row is not None:
+                logs["target"][row] = s.target
+                logs["obstacles"][row] = s.obstacles
+                logs["q"][:, row], logs["qdot"][:, row], logs["q_meas"][:, row] = s.q, s.qdot, s.q_meas
+                logs["q_d"][:, row], logs["qdot_d"][:, row] = ref.q_d, ref.qdot_d
+                logs["qddot_d"][:, row], logs["tau_cmd"][:, row] = ref.qddot_d, tau
             if not self.alive.any():
                 break
-            logs["tau_applied"][:, k], logs["disturbance"][:, k] = self.actuate(s, tau)
+            applied, dist = self.actuate(s, tau)
+            if row is not None:
+                logs["tau_applied"][:, row], logs["disturbance"][:, row] = applied, dist
             if progress is not None and (k % 1000 == 0 or k == T - 1):
                 progress(k + 1, T)
         wall = time.perf_counter() - start
         return Trajectory(arrays=logs, diverged_step=self.diverged_step.copy(),
                           diverged_reason=list(self.diverged_reason), wall_time_s=wall, steps=T,
+                          metrics=acc.result(self.diverged_step >= 0), log_every=K,
                           meta={"scenario": sc.name, "controller": self.controller_name,
                                 "seeds": list(self.seeds), "dt": self.h, "duration": self.duration})
 
@@ -253,6 +270,15 @@ def _divergence_reason(q, qdot, tau, pos_bound, vel_bound) -> str:
             what = "non-finite" if not np.isfinite(value[robot]).all() else f"beyond {bound:g}"
             return f"{label} of robot {robot} {what}"
     return "unknown"
+
+
+LOG_BUDGET_BYTES = 64 * 2 ** 20
+
+
+def default_log_every(steps: int, batch: int, n: int, p: int) -> int:
+    """Every step while the log fits in LOG_BUDGET_BYTES, else the smallest decimation that does."""
+    size = steps * batch * n * p * len(PER_RUN_KEYS) * 8
+    return max(1, -(-size // LOG_BUDGET_BYTES))
 
 
 def simulate(scenario, controller="irpd_smc", seeds=None, duration=None, progress=None, **kw) -> Trajectory:
