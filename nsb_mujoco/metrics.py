@@ -101,15 +101,17 @@ class MetricAccumulator:
     """The SPEC §6 metrics of a batch, accumulated step by step (so the log may be decimated).
 
     ``update`` takes every control step's (B, n, p) arrays and the rows that are logged
-    at that step; ``result()`` gives the same numbers as :func:`compute_metrics` on the
-    full log, to round-off.
+    at that step; they are buffered and reduced a chunk of steps at a time, so that the
+    per-step cost is a few copies. ``result()`` gives the same numbers as
+    :func:`compute_metrics` on the full log, to round-off.
     """
 
-    def __init__(self, batch: int, n: int, *, R, l, d, order, ctrlrange, dt, duration, steps):
+    def __init__(self, batch: int, n: int, *, R, l, d, order, ctrlrange, dt, duration, steps, chunk: int = 256):
         self.R, self.l, self.d, self.order = R, l, d, np.asarray(order)
         self.lo, self.hi = ctrlrange
         self.dt, self.duration = dt, duration
         self.window_start = (steps - 1) * dt - final_window_length(duration) + 0.5 * dt
+        self.batch, self.n, self.chunk = batch, n, chunk
         z = lambda *shape: np.zeros((batch, *shape))  # noqa: E731
         self.steps = np.zeros(batch, dtype=int)
         self.sum_e2 = z()
@@ -122,47 +124,83 @@ class MetricAccumulator:
         self.violations = np.zeros(batch, dtype=int)
         self.last_unsettled = np.full(batch, -1)
         self.has_obstacles = False
-        self.n = n
+        self.p = None
+        self._buf = None
+        self._fill = 0
+
+    def _allocate(self, p: int, m: int) -> None:
+        C, B, n = self.chunk, self.batch, self.n
+        self.p = p
+        self._buf = {key: np.empty((C, B, n, p)) for key in ("q", "qdot", "q_d", "qdot_d", "tau")}
+        self._buf["target"] = np.empty((C, p))
+        self._buf["obstacles"] = np.empty((C, m, p))
+        self._buf["rows"] = np.empty((C, B), dtype=bool)
+        self._buf["k"] = np.empty(C, dtype=int)
+        self._buf["t"] = np.empty(C)
 
     def update(self, k: int, t: float, q, qdot, q_d, qdot_d, tau, target, obstacles, rows) -> None:
         """Step k at time t; ``rows`` (B,) bool marks the runs logged at this step."""
-        m = rows
-        e = np.linalg.norm(q_d - q, axis=-1)  # (B, n)
-        radius = np.abs(np.linalg.norm(q - target, axis=-1) - self.R)
-        spacing = np.abs(np.linalg.norm(ring_edges(q, self.order), axis=-1) - self.l)
-        abs_tau = np.abs(tau).max(axis=(1, 2))
-        self.steps += m
-        self.sum_e2 += np.where(m, (e * e).sum(axis=1), 0.0)
-        self.peak = np.where(m, np.maximum(self.peak, abs_tau), self.peak)
-        self.saturated += np.where(m, ((tau < self.lo) | (tau > self.hi)).sum(axis=(1, 2)), 0)
-        if self.prev_tau is not None:
-            self.variation += np.where(m, np.abs(tau - self.prev_tau).sum(axis=(1, 2)), 0.0)
-        self.prev_tau = tau.copy()
-        unsettled = ~(np.maximum(radius.max(axis=1), spacing.max(axis=1)) < SETTLING_THRESHOLD)
-        self.last_unsettled = np.where(m & unsettled, k, self.last_unsettled)
-        if t >= self.window_start:
-            edot = np.linalg.norm(qdot_d - qdot, axis=-1)
-            w = m[:, None]
-            self.win_steps += m
-            self.win_e += np.where(w, e, 0.0)
-            self.win_edot += np.where(w, edot, 0.0)
-            self.win_radius += np.where(w, radius, 0.0)
-            self.win_spacing += np.where(w, spacing, 0.0)
-            self.peak_final = np.where(m, np.maximum(self.peak_final, abs_tau), self.peak_final)
-        if obstacles.shape[0]:
+        if self._buf is None:
+            self._allocate(q.shape[-1], len(obstacles))
+        i, buf = self._fill, self._buf
+        buf["q"][i], buf["qdot"][i], buf["q_d"][i], buf["qdot_d"][i], buf["tau"][i] = q, qdot, q_d, qdot_d, tau
+        buf["target"][i], buf["obstacles"][i], buf["rows"][i], buf["k"][i], buf["t"][i] = (
+            target, obstacles, rows, k, t)
+        self._fill += 1
+        if self._fill == self.chunk:
+            self._flush()
+
+    def _flush(self) -> None:
+        C = self._fill
+        if C == 0:
+            return
+        buf = {key: v[:C] for key, v in self._buf.items()}
+        self._fill = 0
+        q, tau, m = buf["q"], buf["tau"], buf["rows"]  # (C, B, n, p), (C, B)
+        B, n, p = self.batch, self.n, self.p
+        e = np.linalg.norm(buf["q_d"] - q, axis=-1)  # (C, B, n)
+        radius = np.abs(np.linalg.norm(q - buf["target"][:, None, None], axis=-1) - self.R)
+        spacing = spacing_errors(q.reshape(C * B, n, p), self.order, self.l).reshape(C, B, n)
+        abs_tau = np.abs(tau).max(axis=(2, 3))  # (C, B)
+        mf = m.astype(float)
+        self.steps += m.sum(axis=0)
+        self.sum_e2 += (mf * (e * e).sum(axis=2)).sum(axis=0)
+        self.peak = np.maximum(self.peak, np.where(m, abs_tau, 0.0).max(axis=0))
+        self.saturated += (mf * ((tau < self.lo) | (tau > self.hi)).sum(axis=(2, 3))).sum(axis=0)
+        prev = tau[:1] if self.prev_tau is None else self.prev_tau[None]
+        steps_tau = np.concatenate([prev, tau], axis=0)
+        self.variation += (mf * np.abs(np.diff(steps_tau, axis=0)).sum(axis=(2, 3))).sum(axis=0)
+        self.prev_tau = tau[-1].copy()
+        unsettled = m & ~(np.maximum(radius.max(axis=2), spacing.max(axis=2)) < SETTLING_THRESHOLD)
+        ks = np.where(unsettled, buf["k"][:, None], -1).max(axis=0)
+        self.last_unsettled = np.maximum(self.last_unsettled, ks)
+        win = buf["t"] >= self.window_start
+        if win.any():
+            w = m[win]  # (W, B)
+            wf = w.astype(float)[..., None]
+            edot = np.linalg.norm(buf["qdot_d"][win] - buf["qdot"][win], axis=-1)
+            self.win_steps += w.sum(axis=0)
+            self.win_e += (wf * e[win]).sum(axis=0)
+            self.win_edot += (wf * edot).sum(axis=0)
+            self.win_radius += (wf * radius[win]).sum(axis=0)
+            self.win_spacing += (wf * spacing[win]).sum(axis=0)
+            self.peak_final = np.maximum(self.peak_final, np.where(w, abs_tau[win], 0.0).max(axis=0))
+        if buf["obstacles"].shape[1]:
             self.has_obstacles = True
-            dist = np.linalg.norm(obstacle_offsets(q, obstacles), axis=-1)  # (B, n, m)
-            self.clearance = np.where(m, np.minimum(self.clearance, dist.min(axis=(1, 2))), self.clearance)
-            self.violations += m & (dist < self.d).any(axis=(1, 2))
+            rel = q[:, :, :, None, :] - buf["obstacles"][:, None, None]  # (C, B, n, m, p)
+            dist = np.linalg.norm(rel, axis=-1)
+            self.clearance = np.minimum(self.clearance, np.where(m, dist.min(axis=(2, 3)), np.inf).min(axis=0))
+            self.violations += (m & (dist < self.d).any(axis=(2, 3))).sum(axis=0)
 
     def result(self, diverged) -> list[dict]:
+        self._flush()
         out = []
-        for b in range(len(self.steps)):
+        for b in range(self.batch):
             T, W = int(self.steps[b]), int(self.win_steps[b])
             mean = (lambda x: float((x[b] / W).max())) if W else (lambda x: None)  # noqa: E731
             last = int(self.last_unsettled[b])
             settle = 0.0 if last < 0 else (None if last == T - 1 else (last + 1) * self.dt)
-            size = T * self.n * (self.prev_tau.shape[-1] if self.prev_tau is not None else 1)
+            size = T * self.n * (self.p or 1)
             out.append({
                 "tracking_rms": float(np.sqrt(self.sum_e2[b] / (T * self.n))),
                 "tracking_final": mean(self.win_e),
