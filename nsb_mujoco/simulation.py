@@ -113,6 +113,12 @@ class ClosedLoop:
         self.log_every = default_log_every(self.steps, self.B, self.n, self.p) if log_every is None else int(log_every)
         if self.log_every < 1:
             raise ScenarioError(f"--log-every: expected a positive number of steps, got {log_every}")
+        need = log_bytes(self.steps, self.B, self.n, self.p, self.log_every)
+        if need > MAX_LOG_BYTES:
+            raise ScenarioError(
+                f"{scenario.source}: the log of {self.B} run(s) × {self.steps} steps × {self.n} robots would need "
+                f"{need / 2 ** 30:.1f} GiB (limit {MAX_LOG_BYTES / 2 ** 30:.0f} GiB): log fewer steps (--log-every), "
+                "run fewer seeds at once, or shorten the duration")
         try:
             if not isinstance(controller, str):
                 self.controller = controller
@@ -272,13 +278,18 @@ def _divergence_reason(q, qdot, tau, pos_bound, vel_bound) -> str:
     return "unknown"
 
 
-LOG_BUDGET_BYTES = 64 * 2 ** 20
+LOG_BUDGET_BYTES = 64 * 2 ** 20  # the default log decimates beyond this
+MAX_LOG_BYTES = 4 * 2 ** 30  # a log larger than this is refused before anything is allocated
+
+
+def log_bytes(steps: int, batch: int, n: int, p: int, log_every: int = 1) -> int:
+    """Bytes of a run's log: the per-run arrays of PER_RUN_KEYS, float64."""
+    return -(-steps // log_every) * batch * n * p * len(PER_RUN_KEYS) * 8
 
 
 def default_log_every(steps: int, batch: int, n: int, p: int) -> int:
     """Every step while the log fits in LOG_BUDGET_BYTES, else the smallest decimation that does."""
-    size = steps * batch * n * p * len(PER_RUN_KEYS) * 8
-    return max(1, -(-size // LOG_BUDGET_BYTES))
+    return max(1, -(-log_bytes(steps, batch, n, p) // LOG_BUDGET_BYTES))
 
 
 def simulate(scenario, controller="irpd_smc", seeds=None, duration=None, progress=None, **kw) -> Trajectory:

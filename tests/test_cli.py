@@ -75,3 +75,10 @@ def test_divergence_is_reported_with_exit_status_1(tmp_path, capsys):
     assert "DIVERGED" in out and "velocity of robot" in out
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["diverged"] is True and metrics["steps"] < 2000
+
+
+def test_a_log_too_large_is_refused_before_allocation(capsys):
+    rc = cli.main(["run", "paper_case2_3d", "--duration", "1e5", "--log-every", "1", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "would need 120.7 GiB (limit 4 GiB)" in err and len(err.splitlines()) == 1
