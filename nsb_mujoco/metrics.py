@@ -97,6 +97,12 @@ def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange
     return out
 
 
+def _time_sum(x: np.ndarray) -> np.ndarray:
+    """Sum over the leading (time) axis, each batch row on its own contiguous memory, so that a
+    row's result does not depend on the batch it is in (numpy's summation order follows the layout)."""
+    return np.ascontiguousarray(np.moveaxis(x, 0, -1)).sum(axis=-1)
+
+
 class MetricAccumulator:
     """The SPEC §6 metrics of a batch, accumulated step by step (so the log may be decimated).
 
@@ -164,12 +170,12 @@ class MetricAccumulator:
         abs_tau = np.abs(tau).max(axis=(2, 3))  # (C, B)
         mf = m.astype(float)
         self.steps += m.sum(axis=0)
-        self.sum_e2 += (mf * (e * e).sum(axis=2)).sum(axis=0)
+        self.sum_e2 += _time_sum(mf * (e * e).sum(axis=2))
         self.peak = np.maximum(self.peak, np.where(m, abs_tau, 0.0).max(axis=0))
-        self.saturated += (mf * ((tau < self.lo) | (tau > self.hi)).sum(axis=(2, 3))).sum(axis=0)
+        self.saturated += _time_sum(mf * ((tau < self.lo) | (tau > self.hi)).sum(axis=(2, 3)))
         prev = tau[:1] if self.prev_tau is None else self.prev_tau[None]
         steps_tau = np.concatenate([prev, tau], axis=0)
-        self.variation += (mf * np.abs(np.diff(steps_tau, axis=0)).sum(axis=(2, 3))).sum(axis=0)
+        self.variation += _time_sum(mf * np.abs(np.diff(steps_tau, axis=0)).sum(axis=(2, 3)))
         self.prev_tau = tau[-1].copy()
         unsettled = m & ~(np.maximum(radius.max(axis=2), spacing.max(axis=2)) < SETTLING_THRESHOLD)
         ks = np.where(unsettled, buf["k"][:, None], -1).max(axis=0)
@@ -180,10 +186,10 @@ class MetricAccumulator:
             wf = w.astype(float)[..., None]
             edot = np.linalg.norm(buf["qdot_d"][win] - buf["qdot"][win], axis=-1)
             self.win_steps += w.sum(axis=0)
-            self.win_e += (wf * e[win]).sum(axis=0)
-            self.win_edot += (wf * edot).sum(axis=0)
-            self.win_radius += (wf * radius[win]).sum(axis=0)
-            self.win_spacing += (wf * spacing[win]).sum(axis=0)
+            self.win_e += _time_sum(wf * e[win])
+            self.win_edot += _time_sum(wf * edot)
+            self.win_radius += _time_sum(wf * radius[win])
+            self.win_spacing += _time_sum(wf * spacing[win])
             self.peak_final = np.maximum(self.peak_final, np.where(w, abs_tau[win], 0.0).max(axis=0))
         if buf["obstacles"].shape[1]:
             self.has_obstacles = True

@@ -11,6 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import kernels
 from .tasks import obstacle_task, radius_task, ring_task
 
 
@@ -53,11 +54,39 @@ def obstacle_gain(err1, e_norm, qdot_norm, chi):
     return adaptive_chi(err1, e_norm[..., None], qdot_norm[..., None], chi)
 
 
-def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
+def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm, use_kernel: bool | None = None):
     """q̇_d = q̇_1 + N_1 [q̇_2 + N_2 q̇_3] (eq. 2), evaluated at positions q (B, n, p).
 
     e_norm, qdot_norm (B, n) feed the adaptive obstacle gain. Returns (q̇_d, TaskErrors).
+    Uses the compiled kernel where available (``use_kernel`` None), the numpy reference otherwise.
     """
+    q_target, qdot_target = np.asarray(q_target, dtype=float), np.asarray(qdot_target, dtype=float)
+    if use_kernel is None:  # the kernel takes one target and one set of obstacles for the whole batch
+        use_kernel = (kernels.AVAILABLE and q_target.ndim == 1 and qdot_target.ndim == 1
+                      and (q_obs is None or np.ndim(q_obs) == 2))
+    if not use_kernel:
+        return nsb_velocity_reference(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm)
+    B, n, p = q.shape
+    obstacles = np.zeros((0, p)) if q_obs is None else np.ascontiguousarray(q_obs, dtype=float)
+    out = np.empty((B, n, p))
+    err1, err2, err3 = np.empty((B, n, len(obstacles))), np.empty((B, n)), np.empty((B, n))
+    fallback = np.zeros(B, dtype=np.bool_)
+    chi = cfg.chi
+    kernels.nsb_velocity_kernel(
+        np.ascontiguousarray(q, dtype=float), q_target, qdot_target, obstacles, cfg.ring_order, cfg.R, cfg.d, cfg.l,
+        cfg.ring_gain, cfg.radius_gain, kernels.FEEDFORWARD_CODES[cfg.target_feedforward],
+        cfg.ring_jacobian == "paper", chi.mode == "adaptive", chi.value, chi.rho, chi.r, chi.gamma, chi.min, chi.max,
+        np.ascontiguousarray(e_norm, dtype=float), np.ascontiguousarray(qdot_norm, dtype=float),
+        out, err1, err2, err3, fallback)
+    if fallback.any():
+        rows = np.flatnonzero(fallback)
+        v, errs = nsb_velocity_reference(q[rows], q_target, qdot_target, q_obs, cfg, e_norm[rows], qdot_norm[rows])
+        out[rows], err1[rows], err2[rows], err3[rows] = v, errs.obstacle, errs.ring, errs.radius
+    return out, TaskErrors(err1, err2, err3)
+
+
+def nsb_velocity_reference(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
+    """nsb_velocity in plain numpy: the reference for the compiled kernel."""
     err3, _, J3 = radius_task(q, q_target, cfg.R)
     qdot_target = np.asarray(qdot_target)
     if qdot_target.ndim == 2:  # one target velocity per batch row

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import kernels
+
 from .base import sliding_surface
 
 
@@ -18,6 +20,18 @@ class AdaptiveSwitchingController:
         self.rho = np.full((batch, n, p), self.gains.rho0)
 
     def __call__(self, x):
+        if kernels.AVAILABLE:
+            g = self.gains
+            law, k_p, k_d = self.kernel_law()
+            tau = np.empty(x.q.shape)
+            kernels.switching_controller_kernel(
+                np.ascontiguousarray(x.e, dtype=float), np.ascontiguousarray(x.edot, dtype=float), self.rho,
+                g.r, law, k_p, k_d, g.k, g.mu, self.dt, g.switch == "sign", True, tau)
+            return tau
+        return self.reference_call(x)
+
+    def reference_call(self, x):
+        """The numpy reference of __call__."""
         g = self.gains
         e, edot = x.e, x.edot
         s = sliding_surface(e, edot, g.r)

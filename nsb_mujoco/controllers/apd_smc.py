@@ -27,3 +27,6 @@ class APDSMC(AdaptiveSwitchingController, GainsController):
     def law(self, e, edot, s, rho):
         g = self.gains
         return pd_sliding_terms(e, edot, s, g.k_p, g.k_d, g.k + rho, g.switch)
+
+    def kernel_law(self):
+        return 0, self.gains.k_p, self.gains.k_d

@@ -24,3 +24,6 @@ class ASMC(AdaptiveSwitchingController, GainsController):
     def law(self, e, edot, s, rho):
         g = self.gains
         return g.k * s + rho * switch(s, g.switch)
+
+    def kernel_law(self):
+        return 1, 0.0, 0.0

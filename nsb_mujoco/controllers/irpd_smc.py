@@ -45,3 +45,7 @@ class IRPDSMC(NetworkController, GainsController):
 
     def pd_terms(self, e, edot, s):
         return irpd_smc_terms(e, edot, s, self.gains)
+
+    def kernel_law(self):
+        g = self.gains
+        return 0, g.k_a * g.lam, g.k_b * g.lam, g.kappa

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from .. import kernels
 from .base import GainsController, sliding_surface
 from .rpd_smc import pd_sliding_terms
 
@@ -23,8 +26,20 @@ class PDSMC(GainsController):
 
     def reset(self, batch: int, n: int, p: int, dt: float) -> None:
         self.dt = float(dt)
+        self._no_rho = np.zeros((batch, n, p))
 
     def __call__(self, x):
+        if kernels.AVAILABLE:
+            g = self.gains
+            tau = np.empty(x.q.shape)
+            kernels.switching_controller_kernel(
+                np.ascontiguousarray(x.e, dtype=float), np.ascontiguousarray(x.edot, dtype=float), self._no_rho,
+                g.r, 0, g.k_p, g.k_d, g.k, 0.0, self.dt, g.switch == "sign", False, tau)
+            return tau
+        return self.reference_call(x)
+
+    def reference_call(self, x):
+        """The numpy reference of __call__."""
         g = self.gains
         e, edot = x.e, x.edot
         return pd_sliding_terms(e, edot, sliding_surface(e, edot, g.r), g.k_p, g.k_d, g.k, g.switch)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import kernels
+
 
 def rbf_input(e, edot, q_d, qdot_d, qddot_d) -> np.ndarray:
     """X = [e, ė, q_d, q̇_d, q̈_d]: (B, n, 5p)."""
@@ -69,6 +71,19 @@ class NetworkController:
         self.network.reset(batch, n, p)
 
     def __call__(self, x) -> np.ndarray:
+        if kernels.AVAILABLE:
+            g = self.gains
+            tau = np.empty(x.q.shape)
+            law, g0, g1, g2 = self.kernel_law()
+            kernels.rbf_controller_kernel(
+                *(np.ascontiguousarray(a, dtype=float) for a in (x.e, x.edot, x.q_d, x.qdot_d, x.qddot_d)),
+                self.network.W, self.network.centres, g.sigma, g.mu, self.dt, g.r, law, g0, g1, g2, 0.0,
+                g.k, g.switch == "sign", tau)
+            return tau
+        return self.reference_call(x)
+
+    def reference_call(self, x) -> np.ndarray:
+        """The numpy reference of __call__."""
         e, edot = x.e, x.edot
         s = edot + self.gains.r * e  # eq. (6)
         phi = self.network.features(x)

@@ -35,3 +35,6 @@ class RPDSMC(NetworkController, GainsController):
     def pd_terms(self, e, edot, s):
         g = self.gains
         return pd_sliding_terms(e, edot, s, g.k_p, g.k_d, g.k, g.switch)
+
+    def kernel_law(self):
+        return 1, self.gains.k_p, self.gains.k_d, 0.0

@@ -1,0 +1,79 @@
+"""The compiled kernels compute what the numpy reference computes."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from nsb_mujoco import kernels
+from nsb_mujoco.controllers import ControlInput, make_controller
+from nsb_mujoco.nsb import nsb_velocity, nsb_velocity_reference
+from nsb_mujoco.scenario import ChiConfig, OuterConfig
+
+pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba not installed")
+
+
+def config(n, **kw):
+    base = dict(R=5.0, d=2.0, l=5.9, ring_order=np.roll(np.arange(n), 2), ring_jacobian="gradient",
+                ring_gain=np.linspace(1.5, 2.5, n), radius_gain=np.linspace(2.5, 1.5, n), chi=ChiConfig(),
+                evaluate_on="reference", target_feedforward="none")
+    base.update(kw)
+    return OuterConfig(**base)
+
+
+@pytest.mark.parametrize("p", [2, 3])
+@pytest.mark.parametrize("ring", ["gradient", "paper"])
+@pytest.mark.parametrize("feedforward", ["none", "radial", "translation"])
+@pytest.mark.parametrize("chi_mode", ["adaptive", "constant"])
+def test_nsb_kernel_matches_the_reference(p, ring, feedforward, chi_mode):
+    rng = np.random.default_rng(hash((p, ring, feedforward, chi_mode)) % 2 ** 32)
+    B, n = 4, 6
+    q = rng.normal(size=(B, n, p)) * 4
+    target = rng.normal(size=p)
+    qdot_t = rng.normal(size=p)
+    obstacles = np.stack([q[0, 1] + 0.5, q[1, 3] - 0.8, q[2, 0] + 10])  # robots 1 and 3 of rows 0, 1 inside d
+    cfg = config(n, ring_jacobian=ring, target_feedforward=feedforward,
+                 chi=dataclasses.replace(ChiConfig(), mode=chi_mode, value=3.0))
+    e_norm, qdot_norm = rng.uniform(0, 1, (B, n)), rng.uniform(0, 2, (B, n))
+    got, errs = nsb_velocity(q, target, qdot_t, obstacles, cfg, e_norm, qdot_norm, use_kernel=True)
+    want, ref = nsb_velocity_reference(q, target, qdot_t, obstacles, cfg, e_norm, qdot_norm)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-10)
+    for a, b in zip(errs, ref):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    assert errs.obstacle[0, 1].max() > 0 and errs.obstacle[1, 3].max() > 0  # task 1 really active
+
+
+def test_nsb_kernel_falls_back_where_it_must():
+    p, n, B = 2, 5, 3
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(B, n, p)) * 4
+    q[2] = np.stack([np.arange(n), np.zeros(n)], axis=1)  # row 2 collinear: singular ring Gram matrix
+    obstacles = np.stack([q[0, 2] + [0.5, 0], q[0, 2] - [0.5, 0.3]])  # row 0 robot 2 inside two obstacles
+    cfg = config(n)
+    z = np.zeros((B, n))
+    got, _ = nsb_velocity(q, np.zeros(p), np.zeros(p), obstacles, cfg, z, z, use_kernel=True)
+    want, _ = nsb_velocity_reference(q, np.zeros(p), np.zeros(p), obstacles, cfg, z, z)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-10)
+
+
+def random_inputs(rng, B, n, p, steps):
+    for k in range(steps):
+        q_d = rng.normal(size=(B, n, p)) * 3
+        yield ControlInput(k * 1e-3, q_d - rng.normal(size=(B, n, p)), rng.normal(size=(B, n, p)), q_d,
+                           rng.normal(size=(B, n, p)), rng.normal(size=(B, n, p)) * 10)
+
+
+@pytest.mark.parametrize("name", ["irpd_smc", "rpd_smc", "pd_smc", "apd_smc", "asmc"])
+@pytest.mark.parametrize("switch", ["tanh", "sign"])
+def test_controller_kernels_match_the_reference(name, switch):
+    fast, ref = make_controller(name, {"switch": switch}), make_controller(name, {"switch": switch})
+    B, n, p = 3, 4, 3
+    fast.reset(B, n, p, 1e-3)
+    ref.reset(B, n, p, 1e-3)
+    for x in random_inputs(np.random.default_rng(1), B, n, p, 20):
+        np.testing.assert_allclose(fast(x), ref.reference_call(x), rtol=1e-10, atol=1e-12)
+    if hasattr(fast, "network"):
+        np.testing.assert_allclose(fast.network.W, ref.network.W, rtol=1e-10, atol=1e-14)
+        assert np.abs(fast.network.W).max() > 0
+    if hasattr(fast, "rho"):
+        np.testing.assert_allclose(fast.rho, ref.rho, rtol=1e-12)
