@@ -164,13 +164,13 @@ def _check_controller(scenario, name: str) -> None:
 
 # ---------------------------------------------------------------- running one unit
 
-def run_unit(unit: RunUnit, trajectory_dir: str | None = None) -> list[dict]:
+def run_unit(unit: RunUnit, trajectory_dir: str | None = None, step_progress=None) -> list[dict]:
     """Run a unit (all its seeds as one batch); never raises: a failure becomes rows with status error."""
     base = [{"scenario": unit.name, "controller": unit.controller, "seed": s, **dict(unit.grid)}
             for s in unit.seeds]
     try:
         sc = load_scenario(unit.scenario, unit.overrides)
-        traj = simulate(sc, unit.controller, seeds=list(unit.seeds), duration=unit.duration)
+        traj = simulate(sc, unit.controller, seeds=list(unit.seeds), duration=unit.duration, progress=step_progress)
         metrics = trajectory_metrics(traj, sc)
         if trajectory_dir is not None:
             _save_figure_trajectory(Path(trajectory_dir) / f"{unit.slug}.npz", traj, sc)
@@ -418,8 +418,9 @@ def prepare_output(out_dir, grid_keys, resume: bool) -> list[dict]:
 
 
 def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
-              progress=None) -> BenchResult:
-    """Run the planned units; ``progress(done, total, unit)`` after each finished unit."""
+              progress=None, step_progress=None) -> BenchResult:
+    """Run the planned units; ``progress(done, total, unit)`` after each finished unit, and
+    ``step_progress(done, total)`` over the control steps when a single unit runs."""
     out = Path(out_dir)
     grid_keys = [k for k, _ in units[0].grid] if units else []
     kept = prepare_output(out, grid_keys, resume)
@@ -441,7 +442,7 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     workers = workers or min(len(todo), os.cpu_count() or 1)
     if workers <= 1 or len(todo) <= 1:
         for i, u in enumerate(todo):
-            finished(run_unit(u, traj_dir))
+            finished(run_unit(u, traj_dir, step_progress if len(todo) == 1 else None))
             if progress:
                 progress(i + 1, len(todo), u)
     else:

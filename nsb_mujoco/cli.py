@@ -144,17 +144,20 @@ def _cmd_bench(args) -> int:
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
 
-        bar = tqdm(total=len(units), unit="run", desc="bench", file=sys.stderr)
+        one = len(units) == 1  # one run: a bar over its steps instead
+        bar = tqdm(total=None, unit="step" if one else "run", unit_scale=one, desc="bench", file=sys.stderr)
 
-    def progress(done, total, unit):
+    def progress(done, total, unit=None):
         if bar is not None:
             bar.total = total
             bar.n = done
-            bar.set_postfix_str(unit.slug, refresh=True)
+            if unit is not None:
+                bar.set_postfix_str(unit.slug, refresh=False)
+            bar.refresh()
 
     try:
         result = run_bench(units, args.out, workers=args.workers, resume=args.resume,
-                           figures=not args.no_figures, progress=progress)
+                           figures=not args.no_figures, progress=progress, step_progress=progress)
     finally:
         if bar is not None:
             bar.close()
