@@ -164,22 +164,25 @@ def _check_controller(scenario, name: str) -> None:
 
 # ---------------------------------------------------------------- running one unit
 
-def run_unit(unit: RunUnit, trajectory_dir: str | None = None, step_progress=None) -> list[dict]:
-    """Run a unit (all its seeds as one batch); never raises: a failure becomes rows with status error."""
+def run_unit(unit: RunUnit, keep_trajectory: bool = True, step_progress=None) -> tuple[list[dict], dict | None]:
+    """Run a unit (all its seeds as one batch): its rows, and the first seed's decimated log for figures.
+
+    Never raises: a failure becomes rows with status error. Runs in a worker process or
+    on a Ray node, so it returns everything instead of writing files.
+    """
     base = [{"scenario": unit.name, "controller": unit.controller, "seed": s, **dict(unit.grid)}
             for s in unit.seeds]
     try:
         sc = load_scenario(unit.scenario, unit.overrides)
         traj = simulate(sc, unit.controller, seeds=list(unit.seeds), duration=unit.duration, progress=step_progress)
         metrics = trajectory_metrics(traj, sc)
-        if trajectory_dir is not None:
-            _save_figure_trajectory(Path(trajectory_dir) / f"{unit.slug}.npz", traj, sc)
+        arrays = _figure_trajectory(traj, sc) if keep_trajectory else None
     except Exception as err:  # recorded in the results, the others go on
         message = f"{type(err).__name__}: {err}".splitlines()[0]
         tb = traceback.extract_tb(err.__traceback__)
         if tb:
             message += f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})"
-        return [{**row, "status": "error", "message": message, "version": __version__} for row in base]
+        return [{**row, "status": "error", "message": message, "version": __version__} for row in base], None
     rows = []
     for b, (row, m) in enumerate(zip(base, metrics)):
         step = int(traj.diverged_step[b])
@@ -189,17 +192,17 @@ def run_unit(unit: RunUnit, trajectory_dir: str | None = None, step_progress=Non
         rows.append({**row, "status": status, "message": message, **m, "steps": steps,
                      "wall_time_s": traj.wall_time_s / len(unit.seeds),
                      "steps_per_s": steps * len(unit.seeds) / traj.wall_time_s, "version": __version__})
-    return rows
+    return rows, arrays
 
 
-def _save_figure_trajectory(path: Path, traj, sc) -> None:
+def _figure_trajectory(traj, sc) -> dict:
     """The first seed's run, decimated to at most MAX_FIGURE_SAMPLES steps."""
     row = traj.row(0)
     every = max(1, math.ceil(len(row["t"]) / MAX_FIGURE_SAMPLES))
     arrays = {k: v[::every] for k, v in row.items() if k in ("t", "target", "obstacles", *PER_RUN_KEYS)}
     arrays.update(ring_order=sc.outer.ring_order, R=sc.outer.R, l=sc.outer.l, d=sc.outer.d,
                   ctrlrange=sc.ctrlrange, dim=sc.dim)
-    _atomic_write(path, lambda f: np.savez(f, **arrays))
+    return arrays
 
 
 # ---------------------------------------------------------------- results files
@@ -417,10 +420,17 @@ def prepare_output(out_dir, grid_keys, resume: bool) -> list[dict]:
     return [r for r in earlier if r["status"] in ("ok", "diverged")] if resume else []
 
 
+EXECUTORS = ("local", "ray")
+
+
 def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
-              progress=None, step_progress=None) -> BenchResult:
+              progress=None, step_progress=None, executor: str = "local", address: str | None = None) -> BenchResult:
     """Run the planned units; ``progress(done, total, unit)`` after each finished unit, and
-    ``step_progress(done, total)`` over the control steps when a single unit runs."""
+    ``step_progress(done, total)`` over the control steps when a single unit runs.
+
+    ``executor``: ``local`` (``workers`` processes, default one per core) or ``ray`` (the
+    cluster at ``address``, or a local Ray instance).
+    """
     out = Path(out_dir)
     grid_keys = [k for k, _ in units[0].grid] if units else []
     kept = prepare_output(out, grid_keys, resume)
@@ -432,28 +442,32 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
         if missing:
             todo.append(replace(u, seeds=missing))
     rows = list(kept)
-    traj_dir = str(out / "trajectories")
     write_results(out / "results.csv", rows, grid_keys)
+    count = [0]
 
-    def finished(unit_rows):
+    def finished(unit, result):
+        unit_rows, arrays = result
+        if arrays is not None:
+            _atomic_write(out / "trajectories" / f"{unit.slug}.npz", lambda f: np.savez(f, **arrays))
         rows.extend(unit_rows)
         write_results(out / "results.csv", _ordered(rows, units, grid_keys), grid_keys)
+        count[0] += 1
+        if progress:
+            progress(count[0], len(todo), unit)
 
+    # biggest units first, so that the workers are not left waiting on one long run at the end
+    order = sorted(todo, key=lambda u: -_unit_cost(u))
     workers = workers or min(len(todo), os.cpu_count() or 1)
-    if workers <= 1 or len(todo) <= 1:
-        for i, u in enumerate(todo):
-            finished(run_unit(u, traj_dir, step_progress if len(todo) == 1 else None))
-            if progress:
-                progress(i + 1, len(todo), u)
+    if executor == "ray":
+        _run_on_ray(order, address, finished, figures)
+    elif workers <= 1 or len(todo) <= 1:
+        for u in todo:
+            finished(u, run_unit(u, figures, step_progress if len(todo) == 1 else None))
     else:
-        # biggest units first, so that the pool is not left waiting on one long run at the end
-        order = sorted(todo, key=lambda u: -_unit_cost(u))
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(run_unit, u, traj_dir): u for u in order}
-            for i, fut in enumerate(as_completed(futures)):
-                finished(fut.result())
-                if progress:
-                    progress(i + 1, len(todo), futures[fut])
+            futures = {pool.submit(run_unit, u, figures): u for u in order}
+            for fut in as_completed(futures):
+                finished(futures[fut], fut.result())
     rows = _ordered(rows, units, grid_keys)
     write_results(out / "results.csv", rows, grid_keys)
     summary = summarize(rows, grid_keys)
@@ -466,6 +480,38 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     write_report(out / "report.md", summary, grid_keys, figure_paths, units)
     failed = sum(r["status"] != "ok" for r in rows)
     return BenchResult(rows, summary, grid_keys, failed, out, figure_paths)
+
+
+def connect_ray(address: str | None):
+    """Import Ray and connect to the cluster at ``address`` (None: start a local instance)."""
+    try:
+        import ray
+    except ImportError:
+        raise ScenarioError("--executor ray: Ray is not installed (pip install 'nsb-mujoco[ray]')") from None
+    if not ray.is_initialized():
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, ValueError, RuntimeError) as err:
+            raise ScenarioError(f"--address {address}: cannot connect to a Ray cluster ({err})") from None
+    return ray
+
+
+def _run_on_ray(order, address, finished, figures: bool) -> None:
+    """Each unit a Ray task; rows are written as the tasks complete. A task whose worker dies
+    becomes error rows (the others go on)."""
+    ray = connect_ray(address)
+    task = ray.remote(run_unit)
+    pending = {task.remote(u, figures): u for u in order}
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        unit = pending.pop(ready[0])
+        try:
+            result = ray.get(ready[0])
+        except Exception as err:  # the task's worker died or Ray failed it
+            message = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
+            result = ([{"scenario": unit.name, "controller": unit.controller, "seed": s, **dict(unit.grid),
+                        "status": "error", "message": message, "version": __version__} for s in unit.seeds], None)
+        finished(unit, result)
 
 
 def _unit_cost(unit: RunUnit) -> float:

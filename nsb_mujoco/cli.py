@@ -49,6 +49,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                        help="sweep a scenario key (repeatable: the Cartesian product runs)")
     bench.add_argument("--workers", type=int, default=0, help="local worker processes (default: one per core)")
+    bench.add_argument("--executor", choices=("local", "ray"), default="local",
+                       help="local processes (default) or a Ray cluster (the optional extra ray)")
+    bench.add_argument("--address", help="with --executor ray: the cluster address (default: a local Ray instance)")
     bench.add_argument("--out", default="results", help="output directory (default results/)")
     bench.add_argument("--resume", action="store_true", help="keep finished rows of --out and run the rest")
     bench.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -140,6 +143,12 @@ def _cmd_bench(args) -> int:
     from .bench import prepare_output
 
     prepare_output(args.out, [k for k, _ in units[0].grid], args.resume)  # fail before any run starts
+    if args.executor == "ray":
+        from .bench import connect_ray
+
+        connect_ray(args.address)
+    elif args.address:
+        raise ScenarioError("--address: only with --executor ray")
     bar = None
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
@@ -157,7 +166,8 @@ def _cmd_bench(args) -> int:
 
     try:
         result = run_bench(units, args.out, workers=args.workers, resume=args.resume,
-                           figures=not args.no_figures, progress=progress, step_progress=progress)
+                           figures=not args.no_figures, progress=progress, step_progress=progress,
+                           executor=args.executor, address=args.address)
     finally:
         if bar is not None:
             bar.close()

@@ -183,3 +183,22 @@ def test_bad_input_fails_before_any_run(args, fragment, capsys, monkeypatch):
     err = capsys.readouterr().err
     assert rc == 2
     assert len(err.strip().splitlines()) == 1 and fragment in err, err
+
+
+def test_ray_executor_on_a_local_instance(tmp_path):
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        rc = cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc,asmc", "--seeds", "2",
+                       "--executor", "ray", "--out", str(tmp_path), *SHORT])
+    finally:
+        ray.shutdown()
+    assert rc == 0
+    rows = read_csv(tmp_path / "results.csv")
+    assert [(r["controller"], r["seed"]) for r in rows] == [("pd_smc", "0"), ("pd_smc", "1"), ("asmc", "0"), ("asmc", "1")]
+    local = tmp_path / "local"
+    assert cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc,asmc", "--seeds", "2", "--workers", "1",
+                     "--out", str(local), "--no-figures", *SHORT]) == 0
+    for a, b in zip(rows, read_csv(local / "results.csv")):
+        assert a["tracking_rms"] == b["tracking_rms"]  # the same numbers wherever they ran
+    assert (tmp_path / "figures" / "paper_case1_2d__comparison.png").exists()
