@@ -6,3 +6,24 @@ from .errors import ScenarioError  # noqa: E402
 from .scenario import load_scenario  # noqa: E402
 
 __all__ = ["ScenarioError", "load_scenario", "__version__"]
+
+# Gymnasium ids (nsb_mujoco/env.py); max_episode_steps = duration / control period of the
+# default scenario (tests/test_env.py checks them against the scenario files)
+ENV_IDS = {
+    "nsb_mujoco/Escort2D-v0": ({"scenario": "paper_case1_2d"}, 80_000),
+    "nsb_mujoco/Escort3D-v0": ({"scenario": "paper_case2_3d"}, 200_000),
+    "nsb_mujoco/Escort-v0": ({}, None),  # takes scenario=; the env truncates at its duration itself
+}
+
+
+def _register_envs() -> None:
+    try:
+        from gymnasium.envs.registration import register, registry
+    except ImportError:  # pragma: no cover - gymnasium is a dependency
+        return
+    for env_id, (kwargs, steps) in ENV_IDS.items():
+        if env_id not in registry:
+            register(id=env_id, entry_point="nsb_mujoco.env:EscortEnv", kwargs=kwargs, max_episode_steps=steps)
+
+
+_register_envs()

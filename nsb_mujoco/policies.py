@@ -1,0 +1,156 @@
+"""Classical policies for the Gymnasium env: the paper's controllers as callables obs → action.
+
+``make("irpd_smc", env)`` (or ``rpd_smc``, ``pd_smc``, ``apd_smc``, ``asmc``, ``module:Class``)
+is a force-mode policy: the inner controller, with the scenario's controller options and its
+own state, computes the forces from what the observation holds (measured ``q, qdot`` and the
+NSB reference ``q_d, qdot_d, qddot_d`` of this step). Rolled in the env it reproduces
+``nsb-mujoco run`` on the same scenario and seed. ``make("nsb", env)`` is a velocity-mode
+policy: the NSB layer's velocity, which the observation carries, so that velocity mode with
+this policy is the classical closed loop again.
+
+A policy resets its controller state at the start of an episode (an observation with
+``time == 0``) and on ``policy.reset()``; it takes one observation (D,) or a batch (B, D).
+In a batch, rows whose ``time`` is 0 start over and the others keep their state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .controllers import CONTROLLERS, ControlInput, controller_overrides, make_controller, option_paths
+from .errors import ScenarioError
+
+POLICIES = (*CONTROLLERS, "nsb")
+
+
+def _env_description(env) -> dict:
+    """What a policy needs from the env's definition (not its state): scenario, spaces, units."""
+    from .env import EscortCore, EscortEnv
+
+    base = getattr(env, "unwrapped", env)
+    if isinstance(base, EscortEnv):
+        base = base.core
+    if not isinstance(base, EscortCore):
+        core = getattr(base, "core", None)
+        if isinstance(core, EscortCore):  # EscortVectorEnv, EscortParallelEnv
+            base = core
+        elif hasattr(env, "get_attr"):  # gymnasium's SyncVectorEnv / AsyncVectorEnv of EscortEnv
+            (base,) = env.get_attr("core")[:1]
+        else:
+            raise ScenarioError(f"policy: expected an nsb_mujoco escort env, got {type(env).__name__}")
+    return {"scenario": base.scenario, "structure": base.observation_structure, "shapes": base.observation_shapes,
+            "action_mode": base.action_mode, "scale": base.action_scale, "offset": base.action_offset,
+            "dt": base.dt, "n": base.n, "p": base.p}
+
+
+def make(name: str, env, **options):
+    """A classical policy for ``env``; ``options`` override the scenario's controller options."""
+    if not isinstance(name, str):
+        raise ScenarioError(f"policy: expected a name ({', '.join(POLICIES)}) or module:Class, got {name!r}")
+    desc = _env_description(env)
+    if name == "nsb":
+        if desc["action_mode"] != "velocity":
+            raise ScenarioError("policy 'nsb' gives desired velocities: make the env with action_mode='velocity'")
+        return NSBPolicy(desc)
+    if desc["action_mode"] != "force":
+        raise ScenarioError(f"policy {name!r} gives forces: make the env with action_mode='force' "
+                            "(in velocity mode the inner controller is the env's inner_controller; use 'nsb')")
+    return ControllerPolicy(name, desc, options)
+
+
+class _Policy:
+    def __init__(self, desc: dict):
+        self.desc = desc
+        self.structure, self.shapes = desc["structure"], desc["shapes"]
+        self.scale, self.offset = desc["scale"], desc["offset"]
+
+    def _parts(self, obs):
+        obs = np.asarray(obs, dtype=np.float64)
+        batched = obs.ndim == 2
+        obs = obs if batched else obs[None]
+        B = obs.shape[0]
+        get = lambda key: obs[:, self.structure[key]].reshape((B,) + tuple(self.shapes[key]))  # noqa: E731
+        return batched, B, get
+
+    def _action(self, physical, batched):
+        a = (physical.reshape(physical.shape[0], -1) - self.offset) / self.scale
+        return a if batched else a[0]
+
+    def reset(self) -> None:
+        pass
+
+
+class NSBPolicy(_Policy):
+    """Velocity mode: the NSB layer's desired velocity from the observation."""
+
+    name = "nsb"
+
+    def __call__(self, obs):
+        batched, _, get = self._parts(obs)
+        return self._action(get("qdot_d"), batched)
+
+
+class ControllerPolicy(_Policy):
+    """Force mode: an inner controller (own state, B rows) on the observation's measurements and reference."""
+
+    def __init__(self, name: str, desc: dict, options: dict):
+        super().__init__(desc)
+        sc = desc["scenario"]
+        try:
+            if options:
+                self.controller = make_controller(name, options)
+            else:
+                self.controller = make_controller(name, controller_overrides(name, sc.controller),
+                                                  option_paths(name, sc.controller))
+        except ScenarioError as err:
+            raise ScenarioError(f"{sc.source}: {err}") from None
+        self.name = getattr(self.controller, "name", name)
+        self._B = None
+
+    def reset(self) -> None:
+        self._B = None
+
+    def __call__(self, obs):
+        batched, B, get = self._parts(obs)
+        t = get("time")[:, 0]
+        start = t == 0.0
+        n, p, dt = self.desc["n"], self.desc["p"], self.desc["dt"]
+        if self._B != B:
+            self.controller.reset(B, n, p, dt)
+            self._B = B
+        elif start.all():
+            self.controller.reset(B, n, p, dt)
+        elif start.any():
+            reset_rows(self.controller, np.flatnonzero(start), B, n, p, dt)
+        x = ControlInput(float(t[0]), get("q"), get("qdot"), get("q_d"), get("qdot_d"), get("qddot_d"))
+        return self._action(np.asarray(self.controller(x), dtype=np.float64), batched)
+
+
+def _state_paths(obj, B: int, n: int, depth: int = 2, prefix=()):
+    """Attribute paths of every per-run state array (B, n, ...) of a controller (the protocol: state is
+    allocated per run with a leading (batch, n) shape), looking into attribute objects too."""
+    found = []
+    for key, value in vars(obj).items():
+        if isinstance(value, np.ndarray):
+            if value.ndim >= 2 and value.shape[:2] == (B, n):
+                found.append(prefix + (key,))
+        elif depth > 0 and hasattr(value, "__dict__") and not isinstance(value, type):
+            found.extend(_state_paths(value, B, n, depth - 1, prefix + (key,)))
+    return found
+
+
+def _get(obj, path):
+    for key in path:
+        obj = getattr(obj, key)
+    return obj
+
+
+def reset_rows(controller, rows, B: int, n: int, p: int, dt: float) -> None:
+    """Reset the state of batch rows ``rows`` only: reset all, then restore the other rows' state
+    (found again from the controller after its reset, which may replace the objects holding it)."""
+    saved = [(path, _get(controller, path).copy()) for path in _state_paths(controller, B, n)]
+    controller.reset(B, n, p, dt)
+    keep = np.ones(B, dtype=bool)
+    keep[rows] = False
+    for path, old in saved:
+        _get(controller, path)[keep] = old[keep]
