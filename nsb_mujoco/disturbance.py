@@ -46,17 +46,21 @@ class DisturbancePiece:
     mean: np.ndarray | float = 0.0
     std: np.ndarray | float = 0.0
 
-    def active(self, t: float) -> bool:
-        return self.start < t <= self.until
+    def active(self, t):
+        """Whether the window holds t (a bool), or each of the times t (B,) (a (B,) mask)."""
+        return (self.start < t) & (t <= self.until)
 
-    def deterministic_force(self, t: float) -> np.ndarray | float:
-        """The piece's force at t, (p,) or a scalar; gaussian pieces give their mean."""
+    def deterministic_force(self, t):
+        """The piece's force at t, (p,) or a scalar; at times t (B,), (B, p) or (B, 1).
+        Gaussian pieces give their mean."""
+        if np.ndim(t):
+            t = np.asarray(t, dtype=float)[:, None]
         if self.kind == "sine":
             return self.amplitude * np.sin(self.omega * t + self.phase)
         if self.kind == "constant":
             return self.value
         if self.kind == "step":
-            return self.value if t >= self.at else 0.0
+            return np.where(t >= self.at, self.value, 0.0) if np.ndim(t) else (self.value if t >= self.at else 0.0)
         return self.mean
 
 
@@ -97,19 +101,25 @@ class Disturbance:
         mask[slice(None) if piece.robots is None else piece.robots] = 1.0
         return mask
 
-    def force(self, t: float) -> np.ndarray:
+    def force(self, t) -> np.ndarray:
+        """τ^d (B, n, p) at time t, or at one time per batch row t (B,)."""
         out = self._out
         out[...] = 0.0
         # the gaussian stream advances every step, active or not, so that a run's
         # numbers do not depend on the windows of its pieces
         normal = self._gauss.draw() if self._gauss is not None else None
+        per_row = np.ndim(t) > 0
         for piece, mask in zip(self.pieces, self._masks):
-            if not piece.active(t):
+            active = piece.active(t)
+            if not np.any(active):
                 continue
             force = piece.deterministic_force(t)
+            if per_row:
+                force = np.asarray(force, dtype=float)
+                force = force[:, None, :] if force.ndim == 2 else force  # (B, 1, p) over the robots
             if piece.kind == "gaussian":
                 force = force + piece.std * normal
-            out += mask * force
+            out += (mask * force) * (active[:, None, None] if per_row else 1.0)
         return out
 
 

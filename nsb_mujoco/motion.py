@@ -47,17 +47,28 @@ class Motion:
             return bool(np.any(self.waypoint_positions != self.waypoint_positions[0]))
         return bool(np.any(self.velocity != 0) or np.any((self.amplitude != 0) & (self.omega != 0)))
 
-    def position(self, t: float) -> np.ndarray:
+    def position(self, t) -> np.ndarray:
+        """(p,) at a time t, or (B, p) at times t of shape (B,) (one clock per batch row)."""
+        if np.ndim(t):
+            t = np.asarray(t, dtype=float)[:, None]
         if self.waypoint_times is not None:
             times, pos = self.waypoint_times, self.waypoint_positions
-            return np.array([np.interp(t, times, pos[:, a]) for a in range(pos.shape[1])])
+            return np.stack([np.interp(t, times, pos[:, a]) for a in range(pos.shape[1])], axis=-1).reshape(
+                np.shape(t)[:1] + (pos.shape[1],))
         return self.start + self.velocity * t + self.amplitude * np.sin(self.omega * t + self.phase)
 
-    def velocity_at(self, t: float) -> np.ndarray:
+    def velocity_at(self, t) -> np.ndarray:
+        """(p,) at a time t, or (B, p) at times t of shape (B,)."""
         if self.waypoint_times is not None:
             times, pos = self.waypoint_times, self.waypoint_positions
-            if len(times) < 2 or t < times[0] or t >= times[-1]:
-                return np.zeros(pos.shape[1])
-            k = int(np.searchsorted(times, t, side="right")) - 1
-            return (pos[k + 1] - pos[k]) / (times[k + 1] - times[k])
+            ts = np.atleast_1d(np.asarray(t, dtype=float))
+            out = np.zeros((len(ts), pos.shape[1]))
+            if len(times) >= 2:
+                inside = (ts >= times[0]) & (ts < times[-1])
+                k = np.clip(np.searchsorted(times, ts, side="right") - 1, 0, len(times) - 2)
+                slope = (pos[k + 1] - pos[k]) / (times[k + 1] - times[k])[:, None]
+                out = np.where(inside[:, None], slope, 0.0)
+            return out if np.ndim(t) else out[0]
+        if np.ndim(t):
+            t = np.asarray(t, dtype=float)[:, None]
         return self.velocity + self.amplitude * self.omega * np.cos(self.omega * t + self.phase)

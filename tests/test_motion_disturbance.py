@@ -77,3 +77,20 @@ def test_measurement_noise_uses_separate_standard_deviations():
 def test_obstacle_positions(t):
     sc = load_scenario("paper_case2_3d")
     np.testing.assert_allclose(sc.obstacle_positions(t), [[15, 3, -4.5]])
+
+
+def test_one_clock_per_batch_row():
+    ts = np.array([0.0, 7.3, 40.0, 41.0])
+    for m in (Motion(np.array([0.0, 3, 0]), np.array([0.1, 0.1, 0]), np.array([0, 0, 1.0]),
+                     np.array([0, 0, 0.1]), np.zeros(3)),
+              Motion.from_waypoints([0, 10, 20], [[0, 0, 0], [10, 0, 1], [10, 5, 2]])):
+        np.testing.assert_allclose(m.position(ts), np.stack([m.position(t) for t in ts]))
+        np.testing.assert_allclose(m.velocity_at(ts), np.stack([m.velocity_at(t) for t in ts]))
+    sc = load_scenario("paper_case1_2d", ["disturbance.1.kind=step", "disturbance.1.at=40.5"])
+    ts = np.array([7.3, 40.0, 40.2, 41.0])
+    rows = Disturbance(sc.disturbance, 4, 5, 2, [0, 1, 2, 3]).force(ts)
+    for b, t in enumerate(ts):
+        np.testing.assert_allclose(rows[b], Disturbance(sc.disturbance, 1, 5, 2, [b]).force(t)[0])
+    np.testing.assert_allclose(rows[1], np.tile(0.5 * np.sin([20.0, 28.0]), (5, 1)))  # t ≤ 40: the sine
+    assert not rows[2].any()  # after the sine, before the step at 40.5
+    np.testing.assert_allclose(rows[3], 2.0)
