@@ -71,9 +71,18 @@ class GaussianStream:
         self._generators = [np.random.default_rng(np.random.SeedSequence([int(s), stream]))
                             for s in seeds]
         self._shape = tuple(shape)
+        self._stream = stream
         self._chunk = chunk
         self._buffer = np.empty((0, len(self._generators), *self._shape))
         self._next = 0
+
+    def reset_rows(self, ids, seeds) -> None:
+        """Restart the streams of batch rows ids from new seeds; the rows' buffered numbers are redrawn."""
+        rest = len(self._buffer) - self._next
+        for b, s in zip(np.atleast_1d(ids), seeds):
+            self._generators[b] = np.random.default_rng(np.random.SeedSequence([int(s), self._stream]))
+            if rest:
+                self._buffer[self._next:, b] = self._generators[b].standard_normal((rest, *self._shape))
 
     def draw(self) -> np.ndarray:
         if self._next == len(self._buffer):

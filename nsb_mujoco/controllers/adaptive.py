@@ -19,6 +19,10 @@ class AdaptiveSwitchingController:
         self.dt = float(dt)
         self.rho = np.full((batch, n, p), self.gains.rho0)
 
+    def reset_rows(self, ids) -> None:
+        """Back to ρ̂(0) for the batch rows ids (a per-env reset)."""
+        self.rho[ids] = self.gains.rho0
+
     def __call__(self, x):
         if kernels.AVAILABLE:
             g = self.gains

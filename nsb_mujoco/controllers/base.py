@@ -11,7 +11,8 @@ batch at once. Any object with these two methods is a controller:
             ...  # return the commanded force (B, n, p); may advance internal state by dt
 
 ``ControlInput`` holds the measured (possibly noisy) state and the NSB reference,
-each ``(B, n, p)``. The controllers are model-free: they never read masses or
+each ``(B, n, p)``. Optionally, ``reset_rows(ids)`` puts the state of some batch rows
+back to its initial value, which a vector env with per-env reset needs. The controllers are model-free: they never read masses or
 damping. A class with a ``Gains`` dataclass gets its keyword options checked by
 :func:`configure` (``controller.k_a=4`` on the command line).
 """

@@ -28,6 +28,9 @@ class PDSMC(GainsController):
         self.dt = float(dt)
         self._no_rho = np.zeros((batch, n, p))
 
+    def reset_rows(self, ids) -> None:
+        """PD-SMC has no state."""
+
     def __call__(self, x):
         if kernels.AVAILABLE:
             g = self.gains

@@ -70,6 +70,10 @@ class NetworkController:
         self.network = RBFNetwork(g.centres, g.sigma, g.mu)
         self.network.reset(batch, n, p)
 
+    def reset_rows(self, ids) -> None:
+        """Back to Ŵ(0) = 0 for the batch rows ids (a per-env reset)."""
+        self.network.W[ids] = 0.0
+
     def __call__(self, x) -> np.ndarray:
         if kernels.AVAILABLE:
             g = self.gains
