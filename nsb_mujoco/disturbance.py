@@ -104,6 +104,10 @@ class Disturbance:
         self._gauss = (GaussianStream(seeds, STREAM_DISTURBANCE, (n, p))
                        if any(pc.kind == "gaussian" for pc in self.pieces) else None)
 
+    def reset_rows(self, ids, seeds) -> None:
+        if self._gauss is not None:
+            self._gauss.reset_rows(ids, seeds)
+
     @staticmethod
     def _robot_mask(piece: DisturbancePiece, n: int) -> np.ndarray:
         mask = np.zeros((n, 1))
@@ -142,6 +146,11 @@ class MeasurementNoise:
                      if self.position_std > 0 else None)
         self._vel = (GaussianStream(seeds, STREAM_VELOCITY_NOISE, (n, p))
                      if self.velocity_std > 0 else None)
+
+    def reset_rows(self, ids, seeds) -> None:
+        for stream in (self._pos, self._vel):
+            if stream is not None:
+                stream.reset_rows(ids, seeds)
 
     def measure(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self._pos is not None:

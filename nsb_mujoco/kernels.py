@@ -73,24 +73,38 @@ def nsb_velocity_kernel(q, target, target_vel, obstacles, order, R, d, l, ring_g
                         chi_min, chi_max, e_norm, qdot_norm, out, err1, err2, err3, fallback):
     """q̇_d of eq. (2) for every batch row into ``out``; task errors into err1/2/3.
 
+    target, target_vel (B, p) and obstacles (B, m, p) are per batch row.
+
+    The ring ``order`` may cover a subset of the robots (others lost): those outside it get
+    zero desired velocity and zero task errors, and ring rows past ``len(order)`` are zero.
     ``fallback[b]`` is set where the row needs the reference implementation.
     """
     B, n, p = q.shape
-    m = obstacles.shape[0]
+    m = obstacles.shape[1]
+    nr = order.shape[0]  # robots in the ring
     qdot3 = np.empty((n, p))
-    delta = np.empty((n, p))
-    y = np.empty(n)
-    G = np.empty((n, n))
-    prev = np.empty(n, dtype=np.int64)
-    for j in range(n):
-        prev[j] = order[j - 1] if j > 0 else order[n - 1]
+    delta = np.empty((nr, p))
+    y = np.empty(nr)
+    G = np.empty((nr, nr))
+    prev = np.empty(nr, dtype=np.int64)
+    member = np.zeros(n, dtype=np.bool_)
+    for j in range(nr):
+        prev[j] = order[j - 1] if j > 0 else order[nr - 1]
+        member[order[j]] = True
     for b in range(B):
         fallback[b] = False
+        for j in range(nr, n):
+            err2[b, j] = 0.0
         # task 3: distance R to the target
         for i in range(n):
+            if not member[i]:
+                err3[b, i] = 0.0
+                for a in range(p):
+                    qdot3[i, a] = 0.0
+                continue
             sq = 0.0
             for a in range(p):
-                u = q[b, i, a] - target[a]
+                u = q[b, i, a] - target[b, a]
                 sq += u * u
             err3[b, i] = 0.5 * R * R - 0.5 * sq
             inv = 1.0 / max(sq, _EPS)
@@ -98,14 +112,14 @@ def nsb_velocity_kernel(q, target, target_vel, obstacles, order, R, d, l, ring_g
             if feedforward == 1:
                 proj = 0.0
                 for a in range(p):
-                    proj += (q[b, i, a] - target[a]) * target_vel[a]
+                    proj += (q[b, i, a] - target[b, a]) * target_vel[b, a]
                 coef += proj * inv
             for a in range(p):
-                qdot3[i, a] = (q[b, i, a] - target[a]) * coef
+                qdot3[i, a] = (q[b, i, a] - target[b, a]) * coef
                 if feedforward == 2:
-                    qdot3[i, a] += target_vel[a]
+                    qdot3[i, a] += target_vel[b, a]
         # task 2: ring spacing; v = q̇_3 + J_2⁺(Λ_2 f̃_2 − J_2 q̇_3)
-        for j in range(n):
+        for j in range(nr):
             sq = 0.0
             jx = 0.0
             for a in range(p):
@@ -122,7 +136,7 @@ def nsb_velocity_kernel(q, target, target_vel, obstacles, order, R, d, l, ring_g
             for a in range(p):
                 out[b, i, a] = qdot3[i, a]
         if paper_ring:
-            for j in range(n):
+            for j in range(nr):
                 sq = 0.0
                 for a in range(p):
                     sq += delta[j, a] * delta[j, a]
@@ -130,11 +144,11 @@ def nsb_velocity_kernel(q, target, target_vel, obstacles, order, R, d, l, ring_g
                 for a in range(p):
                     out[b, order[j], a] += delta[j, a] * coef
         else:
-            for i in range(n):
-                for k in range(n):
+            for i in range(nr):
+                for k in range(nr):
                     G[i, k] = 0.0
-            for j in range(n):
-                nxt = (j + 1) % n
+            for j in range(nr):
+                nxt = (j + 1) % nr
                 sq = 0.0
                 dot = 0.0
                 for a in range(p):
@@ -146,19 +160,23 @@ def nsb_velocity_kernel(q, target, target_vel, obstacles, order, R, d, l, ring_g
             if not _solve_in_place(G, y):
                 fallback[b] = True
                 continue
-            for j in range(n):
+            for j in range(nr):
                 for a in range(p):
                     w = delta[j, a] * y[j]
                     out[b, order[j], a] += w
                     out[b, prev[j], a] -= w
         # task 1: obstacle avoidance, highest priority
         for i in range(n):
+            if not member[i]:
+                for o in range(m):
+                    err1[b, i, o] = 0.0
+                continue
             active = -1
             count = 0
             for o in range(m):
                 sq = 0.0
                 for a in range(p):
-                    r = q[b, i, a] - obstacles[o, a]
+                    r = q[b, i, a] - obstacles[b, o, a]
                     sq += r * r
                 dist = np.sqrt(sq)
                 e1 = d - dist
@@ -191,9 +209,9 @@ def nsb_velocity_kernel(q, target, target_vel, obstacles, order, R, d, l, ring_g
             # q̇_d,i = χ f̃ r̂ + (I − r̂ r̂ᵀ) v_i
             proj = 0.0
             for a in range(p):
-                proj += (q[b, i, a] - obstacles[o, a]) * inv * out[b, i, a]
+                proj += (q[b, i, a] - obstacles[b, o, a]) * inv * out[b, i, a]
             for a in range(p):
-                rh = (q[b, i, a] - obstacles[o, a]) * inv
+                rh = (q[b, i, a] - obstacles[b, o, a]) * inv
                 out[b, i, a] += (chi * f1 - proj) * rh
 
 

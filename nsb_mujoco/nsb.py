@@ -7,6 +7,7 @@ state (q_d, the previous q̇_d) and chooses where the tasks are evaluated
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
@@ -61,15 +62,19 @@ def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm, use_ke
     Uses the compiled kernel where available (``use_kernel`` None), the numpy reference otherwise.
     """
     q_target, qdot_target = np.asarray(q_target, dtype=float), np.asarray(qdot_target, dtype=float)
-    if use_kernel is None:  # the kernel takes one target and one set of obstacles for the whole batch
-        use_kernel = (kernels.AVAILABLE and q_target.ndim == 1 and qdot_target.ndim == 1
-                      and (q_obs is None or np.ndim(q_obs) == 2))
+    if use_kernel is None:
+        use_kernel = kernels.AVAILABLE
     if not use_kernel:
         return nsb_velocity_reference(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm)
     B, n, p = q.shape
-    obstacles = np.zeros((0, p)) if q_obs is None else np.ascontiguousarray(q_obs, dtype=float)
+    obstacles = np.zeros((B, 0, p)) if q_obs is None else np.asarray(q_obs, dtype=float)
+    m = obstacles.shape[-2]
+    # the kernel takes one target, target velocity and set of obstacles per batch row
+    rows = lambda x, shape: np.ascontiguousarray(np.broadcast_to(x, shape))  # noqa: E731
+    q_target, qdot_target = rows(q_target, (B, p)), rows(qdot_target, (B, p))
+    obstacles = rows(obstacles, (B, m, p))
     out = np.empty((B, n, p))
-    err1, err2, err3 = np.empty((B, n, len(obstacles))), np.empty((B, n)), np.empty((B, n))
+    err1, err2, err3 = np.empty((B, n, m)), np.empty((B, n)), np.empty((B, n))
     fallback = np.zeros(B, dtype=np.bool_)
     chi = cfg.chi
     kernels.nsb_velocity_kernel(
@@ -79,14 +84,17 @@ def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm, use_ke
         np.ascontiguousarray(e_norm, dtype=float), np.ascontiguousarray(qdot_norm, dtype=float),
         out, err1, err2, err3, fallback)
     if fallback.any():
-        rows = np.flatnonzero(fallback)
-        v, errs = nsb_velocity_reference(q[rows], q_target, qdot_target, q_obs, cfg, e_norm[rows], qdot_norm[rows])
-        out[rows], err1[rows], err2[rows], err3[rows] = v, errs.obstacle, errs.ring, errs.radius
+        bad = np.flatnonzero(fallback)
+        v, errs = nsb_velocity_reference(q[bad], q_target[bad], qdot_target[bad], obstacles[bad], cfg,
+                                         e_norm[bad], qdot_norm[bad])
+        out[bad], err1[bad], err2[bad], err3[bad] = v, errs.obstacle, errs.ring, errs.radius
     return out, TaskErrors(err1, err2, err3)
 
 
 def nsb_velocity_reference(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
     """nsb_velocity in plain numpy: the reference for the compiled kernel."""
+    if len(cfg.ring_order) < q.shape[1]:
+        return _ring_subset_reference(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm)
     err3, _, J3 = radius_task(q, q_target, cfg.R)
     qdot_target = np.asarray(qdot_target)
     if qdot_target.ndim == 2:  # one target velocity per batch row
@@ -111,6 +119,25 @@ def nsb_velocity_reference(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_no
     return v, TaskErrors(err1, err2, err3)
 
 
+def _ring_subset_reference(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
+    """A ring over the robots in ``cfg.ring_order`` only (the others lost): the tasks of those robots,
+    the others with zero desired velocity and task errors; ring rows past the ring's length are zero."""
+    B, n, p = q.shape
+    members = np.sort(np.asarray(cfg.ring_order))
+    local = replace(cfg, ring_order=np.searchsorted(members, cfg.ring_order),
+                    radius_gain=np.asarray(cfg.radius_gain)[members])
+    v_m, errs = nsb_velocity_reference(q[:, members], q_target, qdot_target, q_obs, local,
+                                       e_norm[:, members], qdot_norm[:, members])
+    v = np.zeros((B, n, p))
+    v[:, members] = v_m
+    err1 = np.zeros((B, n, errs.obstacle.shape[-1]))
+    err1[:, members] = errs.obstacle
+    err2, err3 = np.zeros((B, n)), np.zeros((B, n))
+    err2[:, :len(members)] = errs.ring
+    err3[:, members] = errs.radius
+    return v, TaskErrors(err1, err2, err3)
+
+
 class OuterLayer:
     """Stateful outer layer for a batch: call ``reset`` with q(0), then ``step`` every control step.
 
@@ -127,6 +154,15 @@ class OuterLayer:
     def reset(self, q0: np.ndarray) -> None:
         self.q_d = np.array(q0, dtype=float, copy=True)
         self._qdot_prev = None
+        self._fresh = None
+
+    def reset_rows(self, ids, q0_rows: np.ndarray) -> None:
+        """Restart the reference of batch rows ids at q0_rows: q_d = q̂(0), q̈_d = 0 at their next step."""
+        self.q_d[ids] = q0_rows
+        if self._qdot_prev is not None:
+            if self._fresh is None:
+                self._fresh = np.zeros(len(self.q_d), dtype=bool)
+            self._fresh[ids] = True
 
     def step(self, q_meas, qdot_meas, q_target, qdot_target, q_obs) -> Reference:
         q_d = self.q_d
@@ -144,6 +180,9 @@ class OuterLayer:
         q_d = self.q_d
         qddot_d = (np.zeros_like(qdot_d) if self._qdot_prev is None
                    else (qdot_d - self._qdot_prev) / self.h)
+        if self._fresh is not None:  # rows restarted by reset_rows
+            qddot_d[self._fresh] = 0.0
+            self._fresh = None
         self._qdot_prev = qdot_d
         self.q_d = q_d + self.h * qdot_d
         return Reference(q_d, qdot_d, qddot_d, errors)

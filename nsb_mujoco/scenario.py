@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -19,6 +19,7 @@ import yaml
 
 from .disturbance import DISTURBANCE_KINDS, DisturbancePiece
 from .errors import ScenarioError
+from .faults import FAULT_KINDS, FaultPiece
 from .motion import Motion
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "validate", "shipped_scenarios"]
@@ -91,6 +92,7 @@ class Scenario:
     velocity_noise_std: float = 0.0
     position_bound: float = 1e3
     velocity_bound: float = 1e3
+    faults: tuple[FaultPiece, ...] = ()
     raw: dict = field(default_factory=dict, repr=False)  # the validated mapping, overrides applied
 
     @property
@@ -105,11 +107,11 @@ class Scenario:
     def control_steps(self) -> int:
         return int(round(self.duration / self.control_dt))
 
-    def obstacle_positions(self, t: float) -> np.ndarray:
-        """(m, p) obstacle centres at time t."""
+    def obstacle_positions(self, t) -> np.ndarray:
+        """(m, p) obstacle centres at time t; (B, m, p) at one time per batch row t (B,)."""
         if not self.obstacles:
-            return np.zeros((0, self.dim))
-        return np.stack([o.motion.position(t) for o in self.obstacles])
+            return np.zeros(np.shape(t) + (0, self.dim))
+        return np.stack([o.motion.position(t) for o in self.obstacles], axis=-2)
 
 
 # ---------------------------------------------------------------- validation
@@ -201,7 +203,7 @@ def _join(path: str, key) -> str:
 
 _TOP_KEYS = {"name", "description", "dim", "duration", "timestep", "control_decimation", "seed",
              "robots", "target", "obstacles", "outer", "controller", "disturbance", "noise",
-             "divergence", "physics"}
+             "divergence", "physics", "faults"}
 _ROBOT_KEYS = {"initial_positions", "mass", "damping", "radius", "ctrlrange"}
 _MOTION_KEYS = {"start", "velocity", "amplitude", "omega", "phase", "waypoints"}
 _OUTER_KEYS = {"R", "d", "l", "ring_order", "ring_jacobian", "gains", "chi", "evaluate_on",
@@ -211,8 +213,12 @@ _PIECE_KEYS = {"kind", "robots", "start", "until", "amplitude", "omega", "phase"
                "mean", "std"}
 _PIECE_PARAMS = {"sine": {"amplitude", "omega", "phase"}, "constant": {"value"},
                  "step": {"value", "at"}, "gaussian": {"mean", "std"}}
+# fault kind -> its keys besides kind, robots, start
+_FAULT_PARAMS = {"actuator_failure": {"scale"}, "actuator_bias": {"value", "until"},
+                 "sensor_dropout": {"until"}, "robot_lost": set()}
 
 MAX_ROBOTS = 256
+MAX_CONTROL_STEPS = 10 ** 9  # a longer run cannot finish on a laptop (hours at ~10⁵ steps/s)
 
 
 def _motion(ck: _Checker, path: str, raw, p: int) -> Motion:
@@ -275,6 +281,69 @@ def _disturbance(ck: _Checker, raw, n: int, p: int) -> tuple[DisturbancePiece, .
         if kind == "step":
             params["at"] = ck.number(_join(path, "at"), item.get("at", 0.0))
         pieces.append(DisturbancePiece(kind=kind, robots=robots, start=start, until=until, **params))
+    return tuple(pieces)
+
+
+def _robot_indices(ck: _Checker, path: str, value, n: int, allow_all: bool) -> np.ndarray:
+    """``all`` (if allowed) or a non-empty list of robot indices in 0..n−1: sorted unique indices."""
+    if allow_all and value == "all":
+        return np.arange(n)
+    if not isinstance(value, list) or not value:
+        expected = "'all' or a list of robot indices" if allow_all else "a non-empty list of robot indices"
+        ck.fail(path, f"expected {expected}, got {_describe(value)}")
+    idx = [ck.number(f"{path}[{i}]", r, integer=True) for i, r in enumerate(value)]
+    if any(i < 0 or i >= n for i in idx):
+        ck.fail(path, f"robot indices must lie in 0..{n - 1}, got {idx}")
+    return np.array(sorted(set(idx)))
+
+
+def _faults(ck: _Checker, raw, n: int, p: int, outer: OuterConfig, l_auto: bool) -> tuple[FaultPiece, ...]:
+    if raw is None:
+        return ()
+    if not isinstance(raw, list):
+        ck.fail("faults", f"expected a list of fault pieces, got {_describe(raw)}")
+    pieces = []
+    for k, item in enumerate(raw):
+        path = f"faults[{k}]"
+        item = ck.mapping(path, item, {"kind", "robots", "start", "until", "scale", "value"}, {"kind", "robots"})
+        kind = ck.choice(_join(path, "kind"), item["kind"], FAULT_KINDS)
+        for key in sorted(set(item) - {"kind", "robots", "start"} - _FAULT_PARAMS[kind]):
+            ck.fail(_join(path, key), f"not a key of a {kind} fault (keys: "
+                    + ", ".join(["kind", "robots", "start", *sorted(_FAULT_PARAMS[kind])]) + ")")
+        robots = _robot_indices(ck, _join(path, "robots"), item["robots"], n, allow_all=kind != "robot_lost")
+        start = ck.number(_join(path, "start"), item["start"]) if "start" in item else -np.inf
+        until = ck.number(_join(path, "until"), item["until"]) if "until" in item else np.inf
+        if until <= start:
+            ck.fail(_join(path, "until"), f"must be after start ({start}), got {until}")
+        params = {}
+        if kind == "actuator_failure":
+            scale = ck.axis_vector(_join(path, "scale"), item.get("scale", 0.0), p)
+            if np.any(scale < 0) or np.any(scale > 1):
+                ck.fail(_join(path, "scale"), f"expected factors in [0, 1], got {scale.tolist()}")
+            params["scale"] = scale
+        elif kind == "actuator_bias":
+            if "value" not in item:
+                ck.fail(_join(path, "value"), "missing required key")
+            params["value"] = ck.axis_vector(_join(path, "value"), item["value"], p)
+        pieces.append(FaultPiece(kind=kind, robots=robots, start=start, until=until, **params))
+    # a robot lost: the ring closes over the robots that remain once this piece and every earlier one acted
+    lost_pieces = [k for k, pc in enumerate(pieces) if pc.kind == "robot_lost"]
+    for k in lost_pieces:
+        lost = set()
+        for j in lost_pieces:
+            if pieces[j].start <= pieces[k].start:
+                lost |= set(pieces[j].robots.tolist())
+        remaining = n - len(lost)
+        when = "from the start" if np.isinf(pieces[k].start) else f"after t = {pieces[k].start:g} s"
+        if remaining < 3:
+            ck.fail(f"faults[{k}].robots", f"leaves {remaining} robot(s) {when}; the ring needs at least 3")
+        if l_auto and p == 3 and remaining not in (4, 6):
+            ck.fail(f"faults[{k}].robots", f"leaves {remaining} robots {when}, and outer.l 'auto' in 3D supports "
+                    "4 or 6: give outer.l explicitly")
+        keep = np.array([j for j, r in enumerate(outer.ring_order.tolist()) if r not in lost])
+        l = _auto_spacing(ck, outer.R, remaining, p) if l_auto else outer.l
+        ring = replace(outer, ring_order=outer.ring_order[keep], ring_gain=outer.ring_gain[keep], l=l)
+        pieces[k] = replace(pieces[k], outer=ring)
     return tuple(pieces)
 
 
@@ -358,6 +427,10 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
     decimation = ck.number("control_decimation", raw.get("control_decimation", 1), positive=True, integer=True)
     if duration < timestep * decimation:
         ck.fail("duration", f"must be at least one control period ({timestep * decimation} s), got {duration}")
+    if duration / (timestep * decimation) > MAX_CONTROL_STEPS:
+        ck.fail("duration", f"{duration:g} s is {duration / (timestep * decimation):.3g} control steps of "
+                f"{timestep * decimation:g} s (limit {MAX_CONTROL_STEPS:.0e}): shorten it, or raise timestep "
+                "or control_decimation")
     seed = ck.number("seed", raw.get("seed", 0), nonnegative=True, integer=True)
 
     robots = ck.mapping("robots", raw["robots"], _ROBOT_KEYS, {"initial_positions"})
@@ -414,6 +487,8 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         outer=outer,
         controller=dict(controller),
         disturbance=_disturbance(ck, raw.get("disturbance"), n, p),
+        faults=_faults(ck, raw.get("faults"), n, p, outer,
+                       isinstance(raw["outer"], dict) and raw["outer"].get("l", "auto") == "auto"),
         position_noise_std=ck.number("noise.position_std", noise.get("position_std", 0.0), nonnegative=True),
         velocity_noise_std=ck.number("noise.velocity_std", noise.get("velocity_std", 0.0), nonnegative=True),
         position_bound=ck.number("divergence.position", divergence.get("position", 1e3), positive=True),

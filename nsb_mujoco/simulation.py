@@ -138,6 +138,8 @@ class ClosedLoop:
         self._mocap_pos = self.batch.bind("mocap_pos").reshape(self.B, -1, 3)
         self.outer = OuterLayer(scenario.outer, self.h)
         self.k = 0
+        self.row_k = np.zeros(self.B, dtype=int)  # each row's own step count (differs after reset_rows)
+        self._restarted = None
 
     # ------------------------------------------------------------ stepping
 
@@ -155,30 +157,66 @@ class ClosedLoop:
         self.noise = MeasurementNoise(sc.position_noise_std, sc.velocity_noise_std, B, n, p, self.seeds)
         self.controller.reset(B, n, p, self.h)
         self.k = 0
+        self.row_k[:] = 0
+        self._restarted = None
         self.alive = np.ones(B, dtype=bool)
         self.diverged_step = np.full(B, -1)
         self.diverged_reason = [""] * B
 
-    def _mocap(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def reset_rows(self, ids, seeds, initial_positions=None) -> None:
+        """Restart batch rows ids at t = 0 (a per-env reset) while the others go on.
+
+        Their physics, random streams (from ``seeds``), controller state and reference
+        restart; from then on each row keeps its own clock, so ``sense()`` gives times (B,)
+        and per-row target and obstacle positions. The controller must have ``reset_rows``.
+        """
+        ids = np.atleast_1d(np.asarray(ids, dtype=int))
+        if not hasattr(self.controller, "reset_rows"):
+            raise TypeError(f"controller {self.controller_name!r} has no reset_rows(ids): "
+                            "it cannot restart single batch rows")
+        self.batch.reset(ids=ids, keyframe=0)
+        if initial_positions is not None:
+            self._qpos[ids] = np.asarray(initial_positions, dtype=float).reshape(len(ids), -1)
+        for b, s in zip(ids, seeds):
+            self.seeds[b] = int(s)
+        self.noise.reset_rows(ids, seeds)
+        self.disturbance.reset_rows(ids, seeds)
+        self.controller.reset_rows(ids)
+        self.row_k[ids] = 0
+        self.alive[ids] = True
+        self.diverged_step[ids] = -1
+        for b in ids:
+            self.diverged_reason[b] = ""
+        self._restarted = ids if self._restarted is None else np.union1d(self._restarted, ids)
+
+    def _time(self):
+        """The time of this step: a float while every row is in step, else one per row (B,)."""
+        k = self.row_k
+        return k[0] * self.h if (k == k[0]).all() else k * self.h
+
+    def _mocap(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sc, p = self.scenario, self.p
         target = sc.target.position(t)
         obstacles = sc.obstacle_positions(t)
         self._mocap_pos[:, self.sm.target_mocap, :p] = target
         for k, idx in enumerate(self.sm.obstacle_mocap):
             if idx >= 0:
-                self._mocap_pos[:, idx, :p] = obstacles[k]
+                self._mocap_pos[:, idx, :p] = obstacles[..., k, :]
         return target, sc.target.velocity_at(t), obstacles
 
     def sense(self) -> Sensed:
         """State at t_k, with measurement noise; at k = 0 it also starts the reference q_d(0) = q̂(0)."""
         B, n, p = self.B, self.n, self.p
-        t = self.k * self.h
+        t = self._time()
         target, target_vel, obstacles = self._mocap(t)
         q = self._qpos.reshape(B, n, p).copy()
         qdot = self._qvel.reshape(B, n, p).copy()
         q_meas, qdot_meas = self.noise.measure(q, qdot)
         if self.k == 0:
             self.outer.reset(q_meas)
+        elif self._restarted is not None:
+            self.outer.reset_rows(self._restarted, q_meas[self._restarted])
+            self._restarted = None
         return Sensed(self.k, t, q, qdot, q_meas, qdot_meas, target, target_vel, obstacles)
 
     def reference(self, s: Sensed) -> Reference:
@@ -210,6 +248,7 @@ class ClosedLoop:
         B, n, p = self.B, self.n, self.p
         dt = self.scenario.timestep
         ids = None if self.alive.all() else np.flatnonzero(self.alive)
+        self.row_k += 1
         self._ctrl[:] = tau.reshape(B, n * p)
         first = None
         for j in range(self.scenario.control_decimation):

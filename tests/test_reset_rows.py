@@ -1,0 +1,43 @@
+"""Per-env reset: one batch row restarts while the others go on, each as if it ran alone."""
+
+import numpy as np
+import pytest
+
+from nsb_mujoco.scenario import load_scenario
+from nsb_mujoco.simulation import ClosedLoop
+
+
+def roll(loop, steps, log):
+    for _ in range(steps):
+        s = loop.sense()
+        ref = loop.reference(s)
+        tau = loop.check(s, loop.command(s, ref))
+        loop.actuate(s, tau)
+        log.append((s.q.copy(), tau.copy()))
+
+
+@pytest.mark.parametrize("name", ["paper_case2_3d", "obstacle_path_2d"])
+@pytest.mark.parametrize("controller", ["irpd_smc", "apd_smc"])
+def test_a_restarted_row_runs_as_if_alone(name, controller):
+    sc = load_scenario(name)
+    both = ClosedLoop(sc, controller, seeds=[3, 4])
+    both.reset()
+    log = []
+    roll(both, 40, log)
+    both.reset_rows([1], [7])
+    roll(both, 60, log)
+    assert np.ndim(both.sense().t) == 1  # the rows' clocks differ now
+
+    alone0 = ClosedLoop(sc, controller, seeds=[3])
+    alone0.reset()
+    log0 = []
+    roll(alone0, 100, log0)
+    fresh = ClosedLoop(sc, controller, seeds=[7])
+    fresh.reset()
+    log1 = []
+    roll(fresh, 60, log1)
+    for k in range(100):  # row 0 never noticed
+        np.testing.assert_allclose(log[k][0][0], log0[k][0][0], rtol=0, atol=1e-12)
+    for k in range(60):  # row 1 is a fresh run with seed 7
+        np.testing.assert_allclose(log[40 + k][0][1], log1[k][0][0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(log[40 + k][1][1], log1[k][1][0], rtol=1e-12, atol=1e-9)
