@@ -124,7 +124,7 @@ class Disturbance:
         per_row = np.ndim(t) > 0
         for piece, mask in zip(self.pieces, self._masks):
             active = piece.active(t)
-            if not np.any(active):
+            if not (active.any() if per_row else active):
                 continue
             force = piece.deterministic_force(t)
             if per_row:

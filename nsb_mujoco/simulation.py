@@ -140,6 +140,7 @@ class ClosedLoop:
         self.k = 0
         self.row_k = np.zeros(self.B, dtype=int)  # each row's own step count (differs after reset_rows)
         self._restarted = None
+        self._in_step = True  # all rows on one clock (self.k)
 
     # ------------------------------------------------------------ stepping
 
@@ -159,6 +160,7 @@ class ClosedLoop:
         self.k = 0
         self.row_k[:] = 0
         self._restarted = None
+        self._in_step = True
         self.alive = np.ones(B, dtype=bool)
         self.diverged_step = np.full(B, -1)
         self.diverged_reason = [""] * B
@@ -183,6 +185,7 @@ class ClosedLoop:
         self.disturbance.reset_rows(ids, seeds)
         self.controller.reset_rows(ids)
         self.row_k[ids] = 0
+        self._in_step = False
         self.alive[ids] = True
         self.diverged_step[ids] = -1
         for b in ids:
@@ -191,8 +194,11 @@ class ClosedLoop:
 
     def _time(self):
         """The time of this step: a float while every row is in step, else one per row (B,)."""
+        if self._restarted is None and self._in_step:
+            return self.k * self.h
         k = self.row_k
-        return k[0] * self.h if (k == k[0]).all() else k * self.h
+        self._in_step = bool((k == k[0]).all())
+        return k[0] * self.h if self._in_step else k * self.h
 
     def _mocap(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sc, p = self.scenario, self.p
