@@ -195,7 +195,7 @@ class ClosedLoop:
     def _time(self):
         """The time of this step: a float while every row is in step, else one per row (B,)."""
         if self._restarted is None and self._in_step:
-            return self.k * self.h
+            return self.row_k[0] * self.h
         k = self.row_k
         self._in_step = bool((k == k[0]).all())
         return k[0] * self.h if self._in_step else k * self.h

@@ -41,3 +41,15 @@ def test_a_restarted_row_runs_as_if_alone(name, controller):
     for k in range(60):  # row 1 is a fresh run with seed 7
         np.testing.assert_allclose(log[40 + k][0][1], log1[k][0][0], rtol=0, atol=1e-12)
         np.testing.assert_allclose(log[40 + k][1][1], log1[k][1][0], rtol=1e-12, atol=1e-9)
+
+
+def test_rows_back_in_step_share_one_clock_again():
+    sc = load_scenario("paper_case1_2d")
+    loop = ClosedLoop(sc, "pd_smc", seeds=[0, 1])
+    loop.reset()
+    roll(loop, 5, [])
+    loop.reset_rows([0, 1], [5, 6])  # every row restarts: one clock again, at t = 0
+    s = loop.sense()
+    assert s.t == 0.0 and np.ndim(s.t) == 0
+    loop.actuate(s, loop.check(s, loop.command(s, loop.reference(s))))
+    assert loop.sense().t == sc.control_dt
