@@ -39,17 +39,18 @@ def median_rate(fn, work: float, repeats: int) -> float:
     return statistics.median(rates)
 
 
-def raw_mujoco(sc, steps: int, batch: int, repeats: int) -> float:
-    """Physics steps per second of the scenario's model with zero control (all batch rows counted)."""
+def raw_mujoco(sc, steps: int, batch: int, repeats: int, use_batch: bool = False, nthread: int = 0) -> float:
+    """Physics steps per second of the scenario's model with zero control (all batch rows counted):
+    mj_step on one MjData, or mujoco.batch.Batch (as the closed loop uses it)."""
     m = build_model(sc).model
-    if batch == 1:
+    if batch == 1 and not use_batch:
         d = mujoco.MjData(m)
 
         def go():
             for _ in range(steps):
                 mujoco.mj_step(m, d)
     else:
-        b = mujoco.batch.Batch(m, batch, nthread=min(2, os.cpu_count() or 1))
+        b = mujoco.batch.Batch(m, batch, nthread=nthread or min(2, os.cpu_count() or 1, batch))
 
         def go():
             for _ in range(steps):
@@ -210,10 +211,14 @@ def main() -> None:
                  f"{plain:,.0f} control steps/s", f"nsb-mujoco is {ours / plain:.1f}× this"))
     for B in (1, 16, 64, 256):
         steps = max(50, S // max(1, B // 8))
-        raw = raw_mujoco(case1, steps, B, R)
+        raw = raw_mujoco(case1, steps, B, R, use_batch=True)
         rate = closed_loop(case1, "irpd_smc", steps, B, R)
         rows.append((f"batched closed loop, Case 1, IRPD-SMC, B = {B}", f"{rate * case1.n:,.0f} robot-steps/s",
                      f"{rate / raw:.2f}× raw MuJoCo Batch ({raw * case1.n:,.0f} robot-steps/s)"))
+    for nthread in (1, 2):
+        raw = raw_mujoco(case1, max(50, S // 32), 256, R, use_batch=True, nthread=nthread)
+        rows.append((f"raw MuJoCo Batch, Case 1 model, B = 256, nthread = {nthread}",
+                     f"{raw * case1.n:,.0f} robot-steps/s", ""))
     for mode, num in (("single", 1), ("sync", 8), ("vector_entry_point", 64)):
         rate = env_step(mode, num, S // 2, R)
         if rate is not None:
