@@ -6,7 +6,11 @@ Prints the median over --repeats runs of --steps env.step() calls each, for
 ``gym.make("nsb_mujoco/Escort2D-v0")`` (with Gymnasium's default wrappers) and its
 unwrapped env, with a fixed action (the env alone) and with the IRPD-SMC policy
 (env + classical inner layer, the CLI's loop through the env API); also the batched
-``EscortVectorEnv`` (env-steps per second over all rows). This is a script, not a test.
+``EscortVectorEnv`` (env-steps per second over all rows), directly and as
+``gym.make_vec(..., vectorization_mode="vector_entry_point")`` with episodes short enough
+(``--episode`` s) that the per-env autoreset runs, with a fixed action and with the batched
+IRPD-SMC policy, against ``vectorization_mode="sync"`` (one EscortEnv per env). This is a
+script, not a test.
 """
 
 from __future__ import annotations
@@ -61,12 +65,35 @@ def vector_rate(num_envs: int, steps: int, repeats: int) -> float:
     return median_rate(make_run, steps, repeats) * num_envs
 
 
+def make_vec_rate(num_envs: int, steps: int, repeats: int, mode: str, episode: float, policy=None) -> float:
+    """Env-steps per second of gym.make_vec over all envs; episodes of ``episode`` s, so that they autoreset."""
+    venv = gym.make_vec("nsb_mujoco/Escort2D-v0", num_envs=num_envs, vectorization_mode=mode,
+                        overrides=[f"duration={episode}"])
+    action = np.zeros(venv.action_space.shape)
+    pi = None if policy is None else policies.make(policy, venv)
+
+    def make_run():
+        obs, _ = venv.reset(seed=0)
+
+        def run():
+            o = obs
+            for _ in range(steps):
+                o, *_ = venv.step(action if pi is None else pi(o))
+        return run
+    rate = median_rate(make_run, steps, repeats) * num_envs
+    venv.close()
+    return rate
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--num-envs", type=int, default=64)
+    parser.add_argument("--episode", type=float, default=0.1, help="episode length (s) of the make_vec rows")
     args = parser.parse_args(argv)
-    steps, repeats = args.steps, args.repeats
+    steps, repeats, N, episode = args.steps, args.repeats, args.num_envs, args.episode
+    vec_steps = max(1, steps // 10)
 
     wrapped = gym.make("nsb_mujoco/Escort2D-v0")
     rows = [
@@ -74,10 +101,17 @@ def main(argv=None) -> None:
         ("unwrapped, fixed action", env_rate(wrapped.unwrapped, steps, repeats)),
         ("unwrapped + irpd_smc policy", env_rate(wrapped.unwrapped, steps, repeats,
                                                  policies.make("irpd_smc", wrapped.unwrapped))),
-        ("EscortVectorEnv num_envs=64 (all rows)", vector_rate(64, max(1, steps // 10), repeats)),
+        (f"EscortVectorEnv num_envs={N} (all rows)", vector_rate(N, vec_steps, repeats)),
+        (f"make_vec vector_entry_point num_envs={N}, autoreset every {episode:g} s",
+         make_vec_rate(N, vec_steps, repeats, "vector_entry_point", episode)),
+        (f"make_vec vector_entry_point num_envs={N} + irpd_smc policy",
+         make_vec_rate(N, vec_steps, repeats, "vector_entry_point", episode, "irpd_smc")),
+        (f"make_vec sync num_envs={N}, autoreset every {episode:g} s",
+         make_vec_rate(N, max(1, vec_steps // 10), repeats, "sync", episode)),
     ]
     width = max(len(label) for label, _ in rows)
-    print(f"env.step() steps/s, force mode, paper Case 1 (median of {repeats} × {steps} steps)")
+    print(f"env.step() steps/s (vector envs: env-steps/s over all envs), force mode, paper Case 1 "
+          f"(median of {repeats} × {steps} steps; vector envs {vec_steps}, sync {max(1, vec_steps // 10)})")
     for label, rate in rows:
         print(f"  {label:<{width}}  {rate:10.0f}")
 

@@ -104,6 +104,9 @@ class _PolicyForces:
     def reset(self, batch: int, n: int, p: int, dt: float) -> None:
         pass
 
+    def reset_rows(self, ids) -> None:
+        pass
+
     def __call__(self, x):
         raise RuntimeError("force mode: the forces are the policy's action")
 
@@ -242,8 +245,14 @@ class EscortCore:
                   f"got shape {a.shape}")
         return (self.action_offset + self.action_scale * a.reshape(self.B, -1)).reshape(self.B, self.n, self.p)
 
-    def step(self, action):
-        """One control period for every row; a row that has finished is frozen (reward 0, same flags)."""
+    def step(self, action, restart=None):
+        """One control period for every row; a row that has finished is frozen (reward 0, same flags).
+
+        ``restart = (ids, seeds, initial_positions or None)``: rows ``ids`` (finished ones) start a
+        new episode instead (``ClosedLoop.reset_rows``): they return their first observation,
+        reward 0, both flags false, and the info of a reset. From then on the rows' clocks may
+        differ (``Sensed.t`` (B,), per-row target and obstacles), which everything here accepts.
+        """
         loop, s, ref = self.loop, self.s, self.ref
         u = self.physical_action(action)
         if self.action_mode == "force":
@@ -254,12 +263,22 @@ class EscortCore:
         live = ~(self.terminated | self.truncated)
         tau = loop.check(s, tau)
         tau_applied, disturbance = loop.actuate(s, tau)
+        shown = live  # the rows whose observation is new
+        if restart is not None:  # between the physics and sense(), so that their random streams start afresh
+            ids, seeds, q0 = restart
+            loop.reset_rows(ids, seeds, q0)
+            fresh = np.zeros(self.B, dtype=bool)
+            fresh[ids] = True
+            live, shown = live & ~fresh, live | fresh
+            self.terminated[fresh] = self.truncated[fresh] = False
+            tau = np.where(fresh[:, None, None], 0.0, tau)
+            tau_applied[fresh] = disturbance[fresh] = 0.0
         self._sense()
         loop.check(self.s, np.zeros_like(tau))  # a state out of bounds ends the episode at this step
 
         e = self._errors()
         terminated = live & ((loop.diverged_step >= 0) | (e["collision"] & self.terminate_on_collision))
-        truncated = live & ~terminated & (loop.k >= self.max_episode_steps)
+        truncated = live & ~terminated & (loop.row_k >= self.max_episode_steps)
         self.terminated |= terminated
         self.truncated |= truncated
         if not live.all() or terminated.any() or truncated.any():
@@ -287,19 +306,18 @@ class EscortCore:
             info[key] = value
         info["reward_termination"] = -termination
         obs = self._observation()
-        self.obs = obs if live.all() else np.where(live[:, None], obs, self.obs)  # a finished row keeps its last
+        self.obs = obs if shown.all() else np.where(shown[:, None], obs, self.obs)  # a finished row keeps its last
         return self.obs.copy(), reward_robots.mean(axis=1), self.terminated.copy(), self.truncated.copy(), info
 
     # ------------------------------------------------------------ observation, reward, info
 
     def _observation(self) -> np.ndarray:
-        s, ref, B = self.s, self.ref, self.B
+        s, ref, B, rows = self.s, self.ref, self.B, self.per_row
         err = ref.errors
-        rows = (lambda x: x[None]) if B == 1 else (lambda x: np.broadcast_to(x, (B,) + x.shape))  # noqa: E731
         parts = [
-            np.full((B, 1), s.t),
+            rows(s.t, 0).reshape(B, 1),
             s.q_meas.reshape(B, -1), s.qdot_meas.reshape(B, -1),
-            rows(s.target), rows(s.target_vel), rows(s.obstacles.reshape(-1)),
+            rows(s.target, 1), rows(s.target_vel, 1), rows(s.obstacles, 2).reshape(B, -1),
             ref.q_d.reshape(B, -1), ref.qdot_d.reshape(B, -1), ref.qddot_d.reshape(B, -1),
             err.radius.reshape(B, -1), err.ring.reshape(B, -1), err.obstacle.reshape(err.obstacle.shape[0], -1),
         ]
@@ -309,6 +327,12 @@ class EscortCore:
         if not np.isfinite(obs).all():  # only in a diverging step
             obs = np.nan_to_num(obs, nan=0.0)
         return np.clip(obs, self._obs_low, self._obs_high, out=obs)
+
+    def per_row(self, x, ndim: int) -> np.ndarray:
+        """A quantity of the scene (time, target, obstacles) per row, (B, ...): the loop gives one
+        value of ``ndim`` dimensions while the rows' clocks agree, one per row after a row restart."""
+        x = np.asarray(x)
+        return x if x.ndim > ndim else np.broadcast_to(x, (self.B,) + x.shape)
 
     def _errors(self) -> dict:
         """Errors of the true state against the task (SPEC §6, per step), (B, ...)."""
@@ -320,7 +344,7 @@ class EscortCore:
         return {
             "tracking_error": np.sqrt(np.einsum("bnp,bnp->bn", e, e)),
             "velocity_error": np.sqrt(np.einsum("bnp,bnp->bn", edot, edot)),
-            "radius_error": radius_errors(q, s.target[None], sc.outer.R),
+            "radius_error": radius_errors(q, self.per_row(s.target, 1), sc.outer.R),
             "spacing_error": spacing_errors(q, sc.outer.ring_order, sc.outer.l),
             "distances": dist,
             "collision": (dist < self._collide_at).any(axis=(1, 2)),
@@ -332,7 +356,7 @@ class EscortCore:
         dist = e.pop("distances")
         clearance = dist.min(axis=(1, 2)) if self.m else np.full(B, np.inf)
         info = {
-            "time": np.full(B, s.t),
+            "time": np.array(self.per_row(s.t, 0), dtype=float),
             **e,
             "tau_cmd": np.array(tau, dtype=float),
             "tau_applied": tau_applied,
@@ -343,8 +367,8 @@ class EscortCore:
             "diverged": self.loop.diverged_step >= 0,
             "diverged_reason": np.array(self.loop.diverged_reason, dtype=object),
             "q": s.q, "qdot": s.qdot,
-            "target": np.repeat(s.target[None], B, axis=0),
-            "obstacles": np.repeat(s.obstacles[None], B, axis=0),
+            "target": np.array(self.per_row(s.target, 1), dtype=float),
+            "obstacles": np.array(self.per_row(s.obstacles, 2), dtype=float),
             "reward_robots": np.zeros((B, self.n)),
         }
         for key in REWARD_TERMS:
@@ -534,6 +558,9 @@ class EscortEnv(gym.Env, utils.EzPickle):
     80 s), `nsb_mujoco/Escort3D-v0` (paper Case 2, `paper_case2_3d`: 6 robots, obstacle, position
     noise, 200 s) and `nsb_mujoco/Escort-v0`, which takes `scenario=` (a shipped name or a YAML
     path). One env step is one control period, `dt = timestep · frame_skip` (1 ms by default).
+    Their `vector_entry_point` is the batched `nsb_mujoco.vector_env.EscortVectorEnv`
+    (`gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")`: all envs in one
+    closed loop, per-env autoreset `NEXT_STEP`, the episodes of `vectorization_mode="sync"`).
 
     ## Action Space
     A `Box(-1, 1, (n·p,), float64)`, robot-major (index `i·p + axis`). The physical action is

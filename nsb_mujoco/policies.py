@@ -10,7 +10,9 @@ this policy is the classical closed loop again.
 
 A policy resets its controller state at the start of an episode (an observation with
 ``time == 0``) and on ``policy.reset()``; it takes one observation (D,) or a batch (B, D).
-In a batch, rows whose ``time`` is 0 start over and the others keep their state.
+In a batch, rows whose ``time`` is 0 start over and the others keep their state (the
+controller's ``reset_rows`` where it has one), so that one policy drives a vector env with
+per-env autoreset: each env's episodes are those of a single env with the same seeds.
 """
 
 from __future__ import annotations
@@ -120,9 +122,14 @@ class ControllerPolicy(_Policy):
             self._B = B
         elif start.all():
             self.controller.reset(B, n, p, dt)
-        elif start.any():
-            reset_rows(self.controller, np.flatnonzero(start), B, n, p, dt)
-        x = ControlInput(float(t[0]), get("q"), get("qdot"), get("q_d"), get("qdot_d"), get("qddot_d"))
+        elif start.any():  # e.g. the envs of a vector env that autoreset at this step
+            if hasattr(self.controller, "reset_rows"):
+                self.controller.reset_rows(np.flatnonzero(start))
+            else:
+                reset_rows(self.controller, np.flatnonzero(start), B, n, p, dt)
+        # one time while the rows are in step, else one per row (as ClosedLoop.command passes it)
+        x = ControlInput(float(t[0]) if (t == t[0]).all() else t, get("q"), get("qdot"), get("q_d"), get("qdot_d"),
+                         get("qddot_d"))
         return self._action(np.asarray(self.controller(x), dtype=np.float64), batched)
 
 

@@ -1,18 +1,28 @@
 """A batched vector env: ``num_envs`` escort episodes as the rows of one ClosedLoop (B = num_envs).
 
 Every step is one batched call of each stage of the closed loop for all rows, instead of
-``num_envs`` env objects (``gym.make_vec(..., vectorization_mode="sync" | "async")``).
+``num_envs`` env objects (``gym.make_vec(..., vectorization_mode="sync" | "async")``). It is the
+registered ``vector_entry_point`` of the ids: ``gym.make_vec("nsb_mujoco/Escort2D-v0", num_envs=64,
+vectorization_mode="vector_entry_point")`` (also ``make_vec``'s default mode for these ids).
 
-Episodes are synchronous: ``reset()`` starts every row at t = 0, and a row that terminates
-early (divergence, collision) is frozen (its last observation, reward 0, its done flag) until
-the next ``reset()``; truncation at the scenario's duration ends all rows at the same step.
-This is Gymnasium's ``AutoresetMode.DISABLED``. Per-row autoreset is not offered because the
-closed loop has one clock for all rows: the target's and obstacles' motion and the
-disturbance schedule are evaluated at one time per step, so a row cannot restart at t = 0
-while the others continue.
+Each env resets itself when its episode ends (per-env autoreset, Gymnasium's
+``AutoresetMode.NEXT_STEP``, the default of ``SyncVectorEnv``): the step that ends an episode
+returns its last observation with ``terminated`` or ``truncated``; at the next ``step()`` that
+env ignores its action and starts a new episode (``ClosedLoop.reset_rows``: its physics, random
+streams, controller state and reference restart while the other rows go on), returning the
+new episode's first observation (``time`` 0), reward 0, both flags false and the info of a
+reset. After that the rows run on their own clocks (target, obstacles, disturbances at each
+row's time).
 
-Row ``i`` of ``reset(seed=s)`` is the episode of ``EscortEnv.reset(seed=s + i)`` (the same
-seeding as ``SyncVectorEnv``), stepped with the same actions.
+Seeding: ``reset(seed=s)`` gives env ``i`` a generator seeded ``s + i`` (Gymnasium's
+``seeding.np_random``, as ``SyncVectorEnv`` seeds sub-env ``i``), and every episode of env ``i``
+— the first and each autoreset one — draws its closed-loop seed and its initial spread
+(``reset_noise_scale``) from that generator exactly as :meth:`EscortEnv.reset` does: the first
+episode is ``EscortEnv.reset(seed=s + i)`` and episode ``k`` that of the ``k``-th following
+``EscortEnv.reset()``, so the envs' episodes are those of ``SyncVectorEnv`` over ``EscortEnv``
+step for step. ``reset()`` without a seed continues each env's generator.
+``reset(options={"initial_positions": q0})`` ((n, p) or (num_envs, n, p)) applies to the
+episodes that reset starts, not to the autoreset ones.
 """
 
 from __future__ import annotations
@@ -29,16 +39,27 @@ from .errors import ScenarioError
 class EscortVectorEnv(VectorEnv):
     """``num_envs`` rows of :class:`~nsb_mujoco.env.EscortEnv` in one batch; the same keywords.
 
-    ``max_episode_steps`` (optional) truncates earlier than the scenario's duration.
-    ``render()`` returns one frame per row.
+    Per-env autoreset with ``AutoresetMode.NEXT_STEP`` (``metadata["autoreset_mode"]``): the step
+    after env ``i``'s episode ends resets env ``i`` alone and returns its first observation, reward
+    0, ``terminated`` and ``truncated`` false; env ``i``'s episodes are seeded ``s + i`` by
+    ``reset(seed=s)`` and then from its own generator, as ``SyncVectorEnv`` of ``EscortEnv`` (see
+    the module docstring). ``max_episode_steps`` (optional) truncates earlier than the scenario's
+    duration. ``render()`` returns one frame per row.
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.DISABLED, "render_modes": ["rgb_array"], "render_fps": 1000}
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 1000}
 
     def __init__(self, num_envs: int = 1, scenario="paper_case1_2d", *, max_episode_steps=None, render_mode=None,
                  width: int = 640, height: int = 480, camera_name=None, camera_id=None, default_camera_config=None,
                  **kwargs):
         self.core = core = EscortCore(num_envs, scenario, **kwargs)
+        if not hasattr(core.loop.controller, "reset_rows"):
+            raise ScenarioError(f"inner_controller: {core.inner_controller!r} has no reset_rows(ids), which the "
+                                "vector env's per-env autoreset needs (see nsb_mujoco.controllers.base)")
+        if getattr(getattr(core.loop, "faults", None), "has_lost", False):
+            raise ScenarioError(f"{core.scenario.source}: robot_lost faults change the ring of every batch row at "
+                                "once, so the vector env's rows cannot autoreset one by one; use "
+                                "gym.make_vec(..., vectorization_mode='sync')")
         if max_episode_steps is not None:
             if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
                     or max_episode_steps < 1:
@@ -62,6 +83,7 @@ class EscortVectorEnv(VectorEnv):
         self.metadata = {**self.metadata, "render_modes": [m for m in render_modes() if m == "rgb_array"],
                          "render_fps": int(round(1.0 / core.dt))}
         self._rngs = None
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)  # envs that start a new episode at the next step
 
     @property
     def dt(self) -> float:
@@ -77,8 +99,8 @@ class EscortVectorEnv(VectorEnv):
             raise ScenarioError(f"reset options: expected a mapping, got {options!r}")
         mask = options.get("reset_mask")
         if mask is not None and not np.all(mask):
-            raise ScenarioError("reset options: reset_mask: this vector env resets all rows together "
-                                "(one clock for the batch); omit reset_mask or pass all true")
+            raise ScenarioError("reset options: reset_mask: reset() starts every env (the envs reset themselves "
+                                "when their episodes end, AutoresetMode.NEXT_STEP); omit reset_mask or pass all true")
         if seed is None:
             seeds = [None] * B
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
@@ -100,21 +122,43 @@ class EscortVectorEnv(VectorEnv):
             scale = core.reset_noise_scale
             q0 = base + np.stack([rng.uniform(-scale, scale, base.shape[1:]) for rng in self._rngs])
         obs, info = core.reset(run_seeds, q0)
+        self._autoreset[:] = False
         for b, frames in enumerate(self.frames):
             frames.start(core.s.q[b], core.dt)
         return obs, _with_masks(info)
 
+    def _next_episodes(self, ids):
+        """Closed-loop seeds and initial positions (or None) of new episodes of envs ids, drawn from
+        their generators as ``EscortEnv.reset()`` (no seed) draws them."""
+        core = self.core
+        seeds = [episode_seed(self._rngs[b], None) for b in ids]
+        if core.reset_noise_scale == 0:
+            return seeds, None
+        scale, base = core.reset_noise_scale, core.scenario.initial_positions
+        return seeds, np.stack([base + self._rngs[b].uniform(-scale, scale, base.shape) for b in ids])
+
     def step(self, actions):
-        obs, reward, terminated, truncated, info = self.core.step(actions)
+        core = self.core
+        restart = None
+        if self._autoreset.any():
+            ids = np.flatnonzero(self._autoreset)
+            restart = (ids, *self._next_episodes(ids))
+        obs, reward, terminated, truncated, info = core.step(actions, restart=restart)
         for b, frames in enumerate(self.frames):
-            frames.record(self.core.s.q[b])
+            if self._autoreset[b]:
+                frames.start(core.s.q[b], core.dt)
+            else:
+                frames.record(core.s.q[b])
+        self._autoreset = terminated | truncated
         return obs, reward, terminated, truncated, _with_masks(info)
 
     def render(self):
         if self.render_mode is None:
             return None
-        s = self.core.s
-        return tuple(frames.frame(s.q[b], s.target, s.obstacles, s.t) for b, frames in enumerate(self.frames))
+        core = self.core
+        s = core.s
+        t, target, obstacles = core.per_row(s.t, 0), core.per_row(s.target, 1), core.per_row(s.obstacles, 2)
+        return tuple(frames.frame(s.q[b], target[b], obstacles[b], t[b]) for b, frames in enumerate(self.frames))
 
     def close_extras(self, **kwargs):
         for frames in self.frames:

@@ -400,7 +400,7 @@ def test_make_vec_sync_and_async(mode):
 def test_batched_vector_env_rows_equal_single_envs():
     kw = dict(scenario="paper_case2_3d", overrides=["duration=0.02"], reset_noise_scale=0.2)
     venv = EscortVectorEnv(3, **kw)
-    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.DISABLED
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
     actions = np.random.default_rng(1).uniform(-1, 1, (20, 3, 18))
     for seed in (7, None):  # a seeded episode, then an unseeded one
         obs, _ = venv.reset(seed=seed)
@@ -421,20 +421,27 @@ def test_batched_vector_env_rows_equal_single_envs():
         venv.reset(options={"reset_mask": np.array([True, False, False])})
 
 
-def test_batched_vector_env_freezes_a_finished_row():
+def test_batched_vector_env_autoresets_a_finished_row():
     venv = EscortVectorEnv(2, "obstacle_path_2d", overrides=["duration=0.02"])
     sc = venv.scenario
     q0 = np.stack([sc.initial_positions] * 2)
     q0[1, 0] = sc.obstacle_positions(0.0)[0] + [0.2, 0.0]  # row 1 collides at once
     venv.reset(seed=0, options={"initial_positions": q0})
     obs, reward, terminated, truncated, _ = venv.step(np.zeros((2, 10)))
-    assert terminated.tolist() == [False, True]
-    frozen = obs[1].copy()
-    for _ in range(19):
-        obs, reward, terminated, truncated, _ = venv.step(np.ones((2, 10)))
-        np.testing.assert_array_equal(obs[1], frozen)
-        assert reward[1] == 0.0
-    assert terminated.tolist() == [False, True] and truncated.tolist() == [True, False]
+    assert terminated.tolist() == [False, True] and reward[1] < -100
+    # the next step starts row 1 again (from the scenario's positions: reset options are not reused)
+    obs, reward, terminated, truncated, info = venv.step(np.ones((2, 10)))
+    parts = venv.split_observation(obs)
+    assert parts["time"][:, 0].tolist() == [0.002, 0.0] and reward[1] == 0.0
+    assert not terminated.any() and not truncated.any() and not info["collision"][1]
+    np.testing.assert_array_equal(info["q"][1], sc.initial_positions)
+    assert np.all(info["tau_cmd"][1] == 0.0) and np.all(info["tau_cmd"][0] == 100.0)
+    for _ in range(18):
+        obs, reward, terminated, truncated, _ = venv.step(np.zeros((2, 10)))
+    assert truncated.tolist() == [True, False]
+    for _ in range(2):
+        obs, reward, terminated, truncated, _ = venv.step(np.zeros((2, 10)))
+    assert truncated.tolist() == [False, True] and venv.split_observation(obs)["time"][0, 0] == 0.001
 
 
 # ---------------------------------------------------------------- PettingZoo
