@@ -25,6 +25,7 @@ import os
 import tempfile
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -35,7 +36,7 @@ from .controllers import CONTROLLERS, controller_overrides, make_controller, opt
 from .errors import ScenarioError
 from .metrics import METRIC_KEYS, trajectory_metrics
 from .scenario import load_scenario, parse_override
-from .simulation import PER_RUN_KEYS, simulate
+from .simulation import PER_RUN_KEYS, check_size, simulate
 
 DEFAULT_SCENARIOS = ("paper_case1_2d", "paper_case2_3d")
 BASE_COLUMNS = ("scenario", "controller", "seed")
@@ -142,6 +143,7 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
             extra = tuple(overrides) + tuple(f"{k}={json.dumps(v)}" for k, v in point)
             sc = load_scenario(scenario, extra)
             point = tuple((k, grid_text(v)) for k, v in point)
+            check_size(sc, seeds, duration)  # seeds run as one batch: refuse one too large before any run
             for name in names:
                 _check_controller(sc, name)
                 units.append(RunUnit(scenario, sc.name, extra, point, name,
@@ -202,6 +204,7 @@ def _figure_trajectory(traj, sc) -> dict:
     arrays = {k: v[::every] for k, v in row.items() if k in ("t", "target", "obstacles", *PER_RUN_KEYS)}
     arrays.update(ring_order=sc.outer.ring_order, R=sc.outer.R, l=sc.outer.l, d=sc.outer.d,
                   ctrlrange=sc.ctrlrange, dim=sc.dim)
+    arrays.update(traj.fault_arrays())
     return arrays
 
 
@@ -397,6 +400,9 @@ def write_report(path: Path, summary, grid_keys, figures, units) -> None:
                 and not Path(f).stem[len(tag) + 2:].split("__")[0].count("=")]
         if figs:
             lines += ["", "Figures: " + ", ".join(f"[{Path(f).stem}](figures/{Path(f).name})" for f in figs)]
+        videos = [f for f in figures if Path(f).parent.name == "videos" and Path(f).stem == tag]
+        if videos:
+            lines += ["", "Video: " + ", ".join(f"[{Path(f).name}](videos/{Path(f).name})" for f in videos)]
         lines.append("")
     _atomic_write(path, lambda f: f.write("\n".join(lines).encode()))
 
@@ -424,12 +430,14 @@ EXECUTORS = ("local", "ray")
 
 
 def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
-              progress=None, step_progress=None, executor: str = "local", address: str | None = None) -> BenchResult:
+              progress=None, step_progress=None, executor: str = "local", address: str | None = None,
+              video: bool = False) -> BenchResult:
     """Run the planned units; ``progress(done, total, unit)`` after each finished unit, and
     ``step_progress(done, total)`` over the control steps when a single unit runs.
 
     ``executor``: ``local`` (``workers`` processes, default one per core) or ``ray`` (the
-    cluster at ``address``, or a local Ray instance).
+    cluster at ``address``, or a local Ray instance). ``video``: one tiled video per
+    scenario variant (a tile per controller) into ``videos/``.
     """
     out = Path(out_dir)
     grid_keys = [k for k, _ in units[0].grid] if units else []
@@ -459,15 +467,19 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     order = sorted(todo, key=lambda u: -_unit_cost(u))
     workers = workers or min(len(todo), os.cpu_count() or 1)
     if executor == "ray":
-        _run_on_ray(order, address, finished, figures)
+        _run_on_ray(order, address, finished, figures or video)
     elif workers <= 1 or len(todo) <= 1:
         for u in todo:
-            finished(u, run_unit(u, figures, step_progress if len(todo) == 1 else None))
+            finished(u, run_unit(u, figures or video, step_progress if len(todo) == 1 else None))
     else:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(run_unit, u, figures): u for u in order}
-            for fut in as_completed(futures):
-                finished(futures[fut], fut.result())
+            futures = {pool.submit(run_unit, u, figures or video): u for u in order}
+            try:
+                for fut in as_completed(futures):
+                    finished(futures[fut], _pool_result(futures[fut], fut))
+            except KeyboardInterrupt:  # the finished rows are written; the queued units do not start
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
     rows = _ordered(rows, units, grid_keys)
     write_results(out / "results.csv", rows, grid_keys)
     summary = summarize(rows, grid_keys)
@@ -477,9 +489,31 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
         from .figures import bench_figures
 
         figure_paths = bench_figures(out, units, rows, grid_keys)
+    if video:
+        figure_paths += bench_videos(out, units)
     write_report(out / "report.md", summary, grid_keys, figure_paths, units)
     failed = sum(r["status"] != "ok" for r in rows)
     return BenchResult(rows, summary, grid_keys, failed, out, figure_paths)
+
+
+def bench_videos(out: Path, units, width: int = 480, height: int = 360) -> list[Path]:
+    """One mp4 per scenario variant, a tile per controller in lockstep, from the saved first-seed logs."""
+    from .render import render_video
+
+    groups: dict = {}
+    for u in units:
+        f = out / "trajectories" / f"{u.slug}.npz"
+        if f.exists():
+            groups.setdefault(figure_tag(u.name, u.grid), []).append((u, f))
+    paths = []
+    for tag, members in groups.items():
+        scenario = load_scenario(members[0][0].scenario, members[0][0].overrides)
+        runs = [(u.controller, scenario, dict(np.load(f))) for u, f in members]
+        duration = float(runs[0][2]["t"][-1])
+        speed = max(1.0, duration / 30.0)  # at most 30 s of video
+        paths.append(render_video(runs, out / "videos" / f"{tag}.mp4", fps=30, speed=speed,
+                                  width=width, height=height))
+    return paths
 
 
 def connect_ray(address: str | None):
@@ -512,6 +546,21 @@ def _run_on_ray(order, address, finished, figures: bool) -> None:
             result = ([{"scenario": unit.name, "controller": unit.controller, "seed": s, **dict(unit.grid),
                         "status": "error", "message": message, "version": __version__} for s in unit.seeds], None)
         finished(unit, result)
+
+
+def _error_rows(unit: RunUnit, message: str) -> list[dict]:
+    return [{"scenario": unit.name, "controller": unit.controller, "seed": s, **dict(unit.grid),
+             "status": "error", "message": message, "version": __version__} for s in unit.seeds]
+
+
+def _pool_result(unit: RunUnit, fut):
+    """A worker's result; if a worker process died (killed, out of memory, a crash in native code),
+    error rows for each unit that had not finished, so that the bench goes on and --resume reruns them."""
+    try:
+        return fut.result()
+    except BrokenProcessPool:
+        return _error_rows(unit, "BrokenProcessPool: a worker process died (killed, out of memory or crashed) "
+                                 "before this unit finished; run the bench again with --resume to rerun it"), None
 
 
 def _unit_cost(unit: RunUnit) -> float:

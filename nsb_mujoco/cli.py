@@ -55,7 +55,36 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", default="results", help="output directory (default results/)")
     bench.add_argument("--resume", action="store_true", help="keep finished rows of --out and run the rest")
     bench.add_argument("--no-figures", action="store_true", help="skip the figures")
+    bench.add_argument("--video", action="store_true",
+                       help="also render one tiled video per scenario (a tile per controller) into videos/")
     bench.add_argument("--quiet", action="store_true", help="no progress bar and no table")
+
+    render = sub.add_parser("render", help="render runs as an mp4 or GIF (or one PNG frame), headless")
+    render.add_argument("scenario", nargs="?",
+                        help="a YAML file or a shipped scenario name (with --from: default the one in metrics.json)")
+    render.add_argument("--controller",
+                        help="NAME[,NAME...]: simulate each and tile them in lockstep (default irpd_smc)")
+    render.add_argument("--from", dest="from_dirs", action="append", default=[], metavar="DIR",
+                        help="render the run saved by `nsb-mujoco run --out DIR` instead of simulating "
+                             "(repeatable: one tile each)")
+    render.add_argument("--out", required=True, help="FILE.mp4 or FILE.gif (FILE.png with --still)")
+    render.add_argument("--duration", type=float,
+                        help="seconds to simulate and show (default: the scenario's; with --from: the whole log)")
+    render.add_argument("--speed", type=float,
+                        help="simulated seconds per video second (default 1, faster if the video would "
+                             "last more than 30 s)")
+    render.add_argument("--fps", type=float, default=30.0, help="video frames per second (default 30)")
+    render.add_argument("--width", type=int, default=640, help="pixels per tile (default 640)")
+    render.add_argument("--height", type=int, default=480, help="pixels per tile (default 480)")
+    render.add_argument("--camera", default="auto",
+                        help="auto (top for 2D, follow for 3D), top, follow, free, or a camera of the scene (iso)")
+    render.add_argument("--trail", type=float, metavar="SECONDS",
+                        help="trail length in simulated seconds (default: 3 s of video, i.e. 3 x speed; 0: none)")
+    render.add_argument("--still", type=float, metavar="T", help="write one PNG frame at simulated time T instead")
+    render.add_argument("--seed", type=int, help="seed of noise and random disturbances (default: the scenario's)")
+    render.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a scenario key, as for run")
+    render.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
 
     sub.add_parser("list", help="list shipped scenarios and available controllers")
     return parser
@@ -91,6 +120,8 @@ def _summary(metrics: dict, out_paths) -> str:
              f"({metrics['steps_per_s']:.0f} steps/s)"]
     if "diverged_reason" in metrics:
         lines.append(f"DIVERGED at t = {metrics['diverged_at_time']:.3f} s: {metrics['diverged_reason']}")
+    if metrics.get("faults"):
+        lines.append("faults: " + "; ".join(metrics["faults"]))
     width = max(map(len, METRIC_KEYS))
     lines += [f"  {key:<{width}}  {_fmt(metrics[key])}" for key in METRIC_KEYS]
     if out_paths:
@@ -98,11 +129,21 @@ def _summary(metrics: dict, out_paths) -> str:
     return "\n".join(lines)
 
 
+def _mute_mujoco_warnings() -> None:
+    """MuJoCo prints each warning (and appends it to MUJOCO_LOG.TXT in the working directory). The closed
+    loop reads MuJoCo's warning counters instead and marks the run diverged with MuJoCo's text as the
+    reason, which the summary, metrics.json and results.csv show; so the command drops the print."""
+    import mujoco
+
+    mujoco.set_mju_user_warning(lambda message: None)
+
+
 def _cmd_run(args) -> int:
     from .run import run_scenario
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.overrides)
+    _mute_mujoco_warnings()
     if args.duration is not None and not 0 < args.duration < float("inf"):
         raise ScenarioError(f"--duration: expected a positive number of seconds, got {args.duration}")
     if args.seed is not None and args.seed < 0:
@@ -140,6 +181,7 @@ def _cmd_bench(args) -> int:
     if args.workers < 0:
         raise ScenarioError(f"--workers: expected a non-negative number of processes, got {args.workers}")
     units = plan(args.scenarios, args.controllers, args.seeds, args.duration, args.overrides, args.grid)
+    _mute_mujoco_warnings()
     from .bench import prepare_output
 
     prepare_output(args.out, [k for k, _ in units[0].grid], args.resume)  # fail before any run starts
@@ -167,7 +209,7 @@ def _cmd_bench(args) -> int:
     try:
         result = run_bench(units, args.out, workers=args.workers, resume=args.resume,
                            figures=not args.no_figures, progress=progress, step_progress=progress,
-                           executor=args.executor, address=args.address)
+                           executor=args.executor, address=args.address, video=args.video)
     finally:
         if bar is not None:
             bar.close()
@@ -188,6 +230,111 @@ def _cmd_bench(args) -> int:
     return EXIT_RUN_FAILED if result.failed else EXIT_OK
 
 
+def _cmd_render(args) -> int:
+    import math
+    from dataclasses import replace
+
+    from . import render  # sets MUJOCO_GL=egl unless set, before mujoco is imported
+    from .scenario import load_scenario
+
+    def positive(flag, value, allow_zero=False):
+        if value is not None and not ((0 <= value if allow_zero else 0 < value) and math.isfinite(value)):
+            raise ScenarioError(f"{flag}: expected a {'non-negative' if allow_zero else 'positive'} number, got {value}")
+
+    def cannot_render(scenario) -> bool:  # GL backend and camera, checked before any simulation
+        try:
+            render.probe(scenario, args.width, args.height, args.camera)
+        except render.RenderError as err:  # no OpenGL: not bad input, but one line too
+            print(f"nsb-mujoco: error: {err}", file=sys.stderr)
+            return True
+        return False
+
+    positive("--duration", args.duration)
+    positive("--speed", args.speed)
+    positive("--fps", args.fps)
+    positive("--trail", args.trail, allow_zero=True)
+    positive("--still", args.still, allow_zero=True)
+    for flag, value in (("--width", args.width), ("--height", args.height)):
+        if not 16 <= value <= render.MAX_SIZE:
+            raise ScenarioError(f"{flag}: expected a number of pixels in 16..{render.MAX_SIZE}, got {value}")
+    if args.seed is not None and args.seed < 0:
+        raise ScenarioError(f"--seed: expected a non-negative integer, got {args.seed}")
+    suffixes = (".png",) if args.still is not None else render.VIDEO_SUFFIXES
+    out = render.check_out_path(args.out, suffixes)
+    if out.suffix.lower() == ".mp4" and (args.width % 2 or args.height % 2):
+        raise ScenarioError(f"--width, --height: an mp4 needs even sizes, got {args.width}x{args.height}")
+    _check_writable(str(out.parent))
+
+    runs = []
+    if args.from_dirs:
+        for flag, value in (("--controller", args.controller), ("--seed", args.seed)):
+            if value is not None:
+                raise ScenarioError(f"{flag}: not with --from (the saved run has its own)")
+        scenario = load_scenario(args.scenario, args.overrides) if args.scenario else None
+        for run_dir in args.from_dirs:
+            label, sc, arrays = render.load_saved_run(run_dir, scenario)
+            if args.duration is not None:
+                keep = arrays["t"] <= arrays["t"][0] + args.duration
+                arrays = {k: v[keep] if k in ("t", "q", "target", "obstacles") else v for k, v in arrays.items()}
+            runs.append((label, sc, arrays))
+        if cannot_render(runs[0][1]):
+            return EXIT_RUN_FAILED
+    else:
+        if not args.scenario:
+            raise ScenarioError("render: expected a SCENARIO (or --from DIR)")
+        scenario = load_scenario(args.scenario, args.overrides)
+        if args.seed is not None:
+            scenario = replace(scenario, seed=args.seed)
+        names = [c.strip() for c in (args.controller or "irpd_smc").split(",")]
+        if not all(names):
+            raise ScenarioError(f"--controller: expected NAME[,NAME...], got {args.controller!r}")
+        if cannot_render(scenario):
+            return EXIT_RUN_FAILED
+        from .simulation import simulate
+
+        span = args.duration if args.duration is not None else scenario.duration
+        duration = args.duration
+        if args.still is not None and args.still < span:  # no need to simulate past the frame
+            duration = min(span, args.still + 2 * scenario.control_dt)
+        for name in names:
+            progress, close = _progress(args.quiet)
+            try:
+                traj = simulate(scenario, name, duration=duration, progress=progress)
+            finally:
+                close()
+            if traj.diverged_step[0] >= 0 and not args.quiet:
+                print(f"note: {traj.meta['controller']} diverged ({traj.diverged_reason[0]}); "
+                      "its tile holds the last state", file=sys.stderr)
+            runs.append((traj.meta["controller"], scenario, traj.row(0)))
+
+    if args.from_dirs:
+        span = max(float(a["t"][-1] - a["t"][0]) for _, _, a in runs)
+    speed = args.speed if args.speed is not None else max(1.0, span / 30.0)
+    trail = args.trail if args.trail is not None else 3.0 * speed
+    options = dict(width=args.width, height=args.height, camera=args.camera, trail_seconds=trail)
+    try:
+        if args.still is not None:
+            path = render.render_still(runs, out, args.still, **options)
+            summary = f"wrote {path} (the frame at t = {args.still:g} s)"
+        else:
+            frames = len(render.frame_times(runs, args.fps, speed))
+            progress, close = _progress(args.quiet)
+            try:
+                path = render.render_video(runs, out, fps=args.fps, speed=speed, progress=progress, **options)
+            finally:
+                close()
+            summary = (f"wrote {path} ({frames} frames at {args.fps:g} fps, {speed:.3g}x, "
+                       f"{len(runs)} tile{'s' if len(runs) > 1 else ''} of {args.width}x{args.height})")
+            if path.suffix.lower() != out.suffix.lower():
+                summary += f"; no ffmpeg for mp4 ({render.ffmpeg_available()[1]}), so a GIF"
+    except render.RenderError as err:
+        print(f"nsb-mujoco: error: {err}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    if not args.quiet:
+        print(summary)
+    return EXIT_OK
+
+
 def _cmd_list(args) -> int:
     from .scenario import load_scenario, shipped_scenarios
 
@@ -204,7 +351,7 @@ def _cmd_list(args) -> int:
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"run": _cmd_run, "bench": _cmd_bench, "list": _cmd_list}[args.command](args)
+        return {"run": _cmd_run, "bench": _cmd_bench, "render": _cmd_render, "list": _cmd_list}[args.command](args)
     except ScenarioError as err:
         print(f"nsb-mujoco: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

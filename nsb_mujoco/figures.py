@@ -43,12 +43,43 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def _rings(run):
+    """[(from time, ring order, l)]: the scenario's ring, then one per robot-lost fault (``ring_t``)."""
+    rings = [(-np.inf, np.asarray(run["ring_order"]), float(run["l"]))]
+    for t, order, l in zip(run.get("ring_t", ()), run.get("ring_orders", ()), run.get("ring_l", ())):
+        rings.append((float(t), order[order >= 0], float(l)))
+    return rings
+
+
 def _errors(run):
+    """Tracking errors, distances to the target, adjacent distances (T, n) and l (T,); after a robot is
+    lost, its entries are NaN and the adjacent distances follow the ring of the others."""
     e = np.linalg.norm(run["q_d"] - run["q"], axis=-1)
     edot = np.linalg.norm(run["qdot_d"] - run["qdot"], axis=-1)
     radius = np.linalg.norm(run["q"] - run["target"][:, None], axis=-1)
-    adjacent = np.linalg.norm(ring_edges(run["q"], np.asarray(run["ring_order"])), axis=-1)
-    return e, edot, radius, adjacent
+    rings = _rings(run)
+    if len(rings) == 1:
+        adjacent = np.linalg.norm(ring_edges(run["q"], rings[0][1]), axis=-1)
+        return e, edot, radius, adjacent, np.full(len(run["t"]), rings[0][2])
+    t = run["t"]
+    adjacent, l_t = np.full(e.shape, np.nan), np.empty(len(t))
+    for (since, order, l), (until, _, _) in zip(rings, rings[1:] + [(np.inf, None, None)]):
+        now = (t >= since) & (t < until)
+        adjacent[now, :len(order)] = np.linalg.norm(ring_edges(run["q"][now], order), axis=-1)
+        l_t[now] = l
+        gone = np.setdiff1d(np.arange(e.shape[1]), order)
+        for x in (e, edot, radius):
+            x[np.ix_(now, gone)] = np.nan
+    return e, edot, radius, adjacent, l_t
+
+
+def _mark_faults(ax, run):
+    """Dotted vertical lines at the times faults start."""
+    for t, label in zip(run.get("fault_t", ()), run.get("fault_label", ())):
+        if np.isfinite(t):
+            ax.axvline(float(t), color="grey", ls=":", lw=1)
+            ax.annotate(str(label), (float(t), 1.0), xycoords=("data", "axes fraction"), rotation=90, fontsize=5,
+                        va="top", ha="right", color="grey")
 
 
 def _trajectory_axes(fig, spec, run, title):
@@ -85,13 +116,13 @@ def _trajectory_axes(fig, spec, run, title):
 def run_figure(run: dict, scenario: str, controller: str, path: Path) -> Path:
     """Six panels for one scenario and controller (first seed)."""
     t = run["t"]
-    e, edot, radius, adjacent = _errors(run)
+    e, edot, radius, adjacent, l_t = _errors(run)
     n = e.shape[1]
     fig = plt.figure(figsize=(13, 7.5))
     grid = fig.add_gridspec(2, 3)
     _trajectory_axes(fig, grid[0, 0], run, "trajectories")
     panels = [
-        (grid[0, 1], adjacent, float(run["l"]), "adjacent distance (m)", "ring edge", "l"),
+        (grid[0, 1], adjacent, l_t, "adjacent distance (m)", "ring edge", "l"),
         (grid[0, 2], radius, float(run["R"]), "distance to target (m)", "robot", "R"),
         (grid[1, 0], e, None, "position tracking error ‖e‖ (m)", "robot", None),
         (grid[1, 1], edot, None, "velocity tracking error ‖ė‖ (m/s)", "robot", None),
@@ -101,11 +132,13 @@ def run_figure(run: dict, scenario: str, controller: str, path: Path) -> Path:
         for i in range(n):
             ax.plot(t, values[:, i], color=ROBOT_CMAP(i % 10), lw=0.9, label=f"{what} {i}")
         if ref is not None:
-            ax.axhline(ref, color="k", ls="--", lw=1, label=ref_label)
+            ax.plot(t, np.broadcast_to(ref, t.shape), color="k", ls="--", lw=1, label=ref_label)
+        _mark_faults(ax, run)
         ax.set_xlabel("t (s)")
         ax.set_ylabel(ylabel)
         ax.legend(fontsize=6, ncol=2)
     ax = fig.add_subplot(grid[1, 2])
+    _mark_faults(ax, run)
     tau = run["tau_cmd"]
     for i in range(n):
         for a in range(tau.shape[2]):
@@ -124,11 +157,13 @@ def comparison_figure(runs: dict, scenario: str, path: Path) -> Path:
     names = list(runs)
     for name, run in runs.items():
         t = run["t"]
-        e, _, radius, adjacent = _errors(run)
+        e, _, radius, adjacent, l_t = _errors(run)
         colour = controller_colour(name, names)
-        axes[0, 0].semilogy(t, np.maximum(e.max(axis=1), 1e-6), color=colour, lw=1, label=name)
-        axes[0, 1].semilogy(t, np.maximum(np.abs(radius - float(run["R"])).max(axis=1), 1e-6), color=colour, lw=1)
-        axes[1, 0].semilogy(t, np.maximum(np.abs(adjacent - float(run["l"])).max(axis=1), 1e-6), color=colour, lw=1)
+        axes[0, 0].semilogy(t, np.maximum(np.nanmax(e, axis=1), 1e-6), color=colour, lw=1, label=name)
+        axes[0, 1].semilogy(t, np.maximum(np.nanmax(np.abs(radius - float(run["R"])), axis=1), 1e-6),
+                            color=colour, lw=1)
+        axes[1, 0].semilogy(t, np.maximum(np.nanmax(np.abs(adjacent - l_t[:, None]), axis=1), 1e-6),
+                            color=colour, lw=1)
         axes[1, 1].plot(t, np.abs(run["tau_cmd"]).max(axis=(1, 2)), color=colour, lw=1)
     labels = [("max ‖e_i‖ (m)", "position tracking error"), ("max |‖q_i − q_t‖ − R| (m)", "radius error"),
               ("max |edge − l| (m)", "spacing error"), ("max |τ| (N)", "largest commanded force")]
@@ -137,6 +172,8 @@ def comparison_figure(runs: dict, scenario: str, path: Path) -> Path:
         ax.set_ylabel(ylabel)
         ax.set_title(title, fontsize=9)
     axes[0, 0].legend(fontsize=8)
+    for ax in axes.flat:
+        _mark_faults(ax, next(iter(runs.values())))
     fig.suptitle(f"{scenario}: controllers compared (first seed)")
     fig.tight_layout()
     return _save(fig, path)

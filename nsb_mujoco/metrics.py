@@ -130,6 +130,12 @@ class MetricAccumulator:
         self.violations = np.zeros(batch, dtype=int)
         self.last_unsettled = np.full(batch, -1)
         self.has_obstacles = False
+        # the robots that count (all, unless some were lost, see set_ring), and the sizes the means divide by
+        self.active = np.ones(n, dtype=bool)
+        self.robot_steps = np.zeros(batch, dtype=int)  # Σ over logged steps of the robots that count
+        self.actuator_steps = np.zeros(batch, dtype=int)
+        self.diff_steps = np.zeros(batch, dtype=int)  # actuator-steps with a previous step (control_variation)
+        self.win_count = np.zeros((batch, n), dtype=int)  # final-window steps per robot
         self.p = None
         self._buf = None
         self._fill = 0
@@ -143,6 +149,13 @@ class MetricAccumulator:
         self._buf["rows"] = np.empty((C, B), dtype=bool)
         self._buf["k"] = np.empty(C, dtype=int)
         self._buf["t"] = np.empty(C)
+
+    def set_ring(self, order, l: float) -> None:
+        """From the next step on, the ring ``order`` with spacing l; robots not in it (lost) no longer
+        count in any metric."""
+        self._flush()
+        self.order, self.l = np.asarray(order), float(l)
+        self.active = np.isin(np.arange(self.n), self.order)
 
     def update(self, k: int, t: float, q, qdot, q_d, qdot_d, tau, target, obstacles, rows) -> None:
         """Step k at time t; ``rows`` (B,) bool marks the runs logged at this step."""
@@ -164,18 +177,34 @@ class MetricAccumulator:
         self._fill = 0
         q, tau, m = buf["q"], buf["tau"], buf["rows"]  # (C, B, n, p), (C, B)
         B, n, p = self.batch, self.n, self.p
+        a = self.active
+        full = bool(a.all())
+        on = a.astype(float)[:, None]  # (n, 1): 1 for the robots that count
         e = np.linalg.norm(buf["q_d"] - q, axis=-1)  # (C, B, n)
         radius = np.abs(np.linalg.norm(q - buf["target"][:, None, None], axis=-1) - self.R)
-        spacing = spacing_errors(q.reshape(C * B, n, p), self.order, self.l).reshape(C, B, n)
-        abs_tau = np.abs(tau).max(axis=(2, 3))  # (C, B)
+        if not full:
+            e, radius = e * a, radius * a
+        # spacing per ring edge, filed under the robot it ends at (k_j); zero for a lost robot
+        spacing = np.zeros((C, B, n))
+        spacing[..., self.order] = spacing_errors(q.reshape(C * B, n, p), self.order, self.l).reshape(C, B, -1)
+        abs_tau = np.abs(tau if full else tau * on).max(axis=(2, 3))  # (C, B)
+        saturated = (tau < self.lo) | (tau > self.hi)
+        if not full:
+            saturated &= a[:, None]
         mf = m.astype(float)
-        self.steps += m.sum(axis=0)
+        counted = m.sum(axis=0)
+        self.steps += counted
+        self.robot_steps += counted * int(a.sum())
+        self.actuator_steps += counted * int(a.sum()) * p
         self.sum_e2 += _time_sum(mf * (e * e).sum(axis=2))
         self.peak = np.maximum(self.peak, np.where(m, abs_tau, 0.0).max(axis=0))
-        self.saturated += _time_sum(mf * ((tau < self.lo) | (tau > self.hi)).sum(axis=(2, 3)))
-        prev = tau[:1] if self.prev_tau is None else self.prev_tau[None]
+        self.saturated += _time_sum(mf * saturated.sum(axis=(2, 3)))
+        first = self.prev_tau is None
+        prev = tau[:1] if first else self.prev_tau[None]
         steps_tau = np.concatenate([prev, tau], axis=0)
-        self.variation += _time_sum(mf * np.abs(np.diff(steps_tau, axis=0)).sum(axis=(2, 3)))
+        change = np.abs(np.diff(steps_tau, axis=0))
+        self.variation += _time_sum(mf * (change if full else change * on).sum(axis=(2, 3)))
+        self.diff_steps += (counted - (m[0] if first else 0)) * int(a.sum()) * p
         self.prev_tau = tau[-1].copy()
         unsettled = m & ~(np.maximum(radius.max(axis=2), spacing.max(axis=2)) < SETTLING_THRESHOLD)
         ks = np.where(unsettled, buf["k"][:, None], -1).max(axis=0)
@@ -185,7 +214,10 @@ class MetricAccumulator:
             w = m[win]  # (W, B)
             wf = w.astype(float)[..., None]
             edot = np.linalg.norm(buf["qdot_d"][win] - buf["qdot"][win], axis=-1)
+            if not full:
+                edot = edot * a
             self.win_steps += w.sum(axis=0)
+            self.win_count += w.sum(axis=0)[:, None] * a
             self.win_e += _time_sum(wf * e[win])
             self.win_edot += _time_sum(wf * edot)
             self.win_radius += _time_sum(wf * radius[win])
@@ -195,6 +227,8 @@ class MetricAccumulator:
             self.has_obstacles = True
             rel = q[:, :, :, None, :] - buf["obstacles"][:, None, None]  # (C, B, n, m, p)
             dist = np.linalg.norm(rel, axis=-1)
+            if not full:
+                dist = np.where(a[:, None], dist, np.inf)
             self.clearance = np.minimum(self.clearance, np.where(m, dist.min(axis=(2, 3)), np.inf).min(axis=0))
             self.violations += (m & (dist < self.d).any(axis=(2, 3))).sum(axis=0)
 
@@ -203,20 +237,24 @@ class MetricAccumulator:
         out = []
         for b in range(self.batch):
             T, W = int(self.steps[b]), int(self.win_steps[b])
-            mean = (lambda x: float((x[b] / W).max())) if W else (lambda x: None)  # noqa: E731
+            if T == 0:  # stopped before its first step (MuJoCo failed at reset): nothing to measure
+                out.append({**dict.fromkeys(METRIC_KEYS), "diverged": bool(diverged[b])})
+                continue
+            count = self.win_count[b]
+            counted = count > 0
+            mean = (lambda x: float((x[b][counted] / count[counted]).max())) if W else (lambda x: None)  # noqa: E731
             last = int(self.last_unsettled[b])
             settle = 0.0 if last < 0 else (None if last == T - 1 else (last + 1) * self.dt)
-            size = T * self.n * (self.p or 1)
             out.append({
-                "tracking_rms": float(np.sqrt(self.sum_e2[b] / (T * self.n))),
+                "tracking_rms": float(np.sqrt(self.sum_e2[b] / self.robot_steps[b])),
                 "tracking_final": mean(self.win_e),
                 "velocity_error_final": mean(self.win_edot),
                 "radius_error_final": mean(self.win_radius),
                 "spacing_error_final": mean(self.win_spacing),
                 "torque_peak": float(self.peak[b]),
                 "torque_final": float(self.peak_final[b]) if W else None,
-                "saturation_fraction": float(self.saturated[b] / size),
-                "control_variation": float(self.variation[b] / (size - size // T)) if T > 1 else 0.0,
+                "saturation_fraction": float(self.saturated[b] / self.actuator_steps[b]),
+                "control_variation": float(self.variation[b] / self.diff_steps[b]) if T > 1 else 0.0,
                 "obstacle_clearance_min": float(self.clearance[b]) if self.has_obstacles else None,
                 "safety_violation_time": float(self.violations[b] * self.dt),
                 "settling_time": settle,

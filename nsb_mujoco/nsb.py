@@ -70,9 +70,8 @@ def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm, use_ke
     obstacles = np.zeros((B, 0, p)) if q_obs is None else np.asarray(q_obs, dtype=float)
     m = obstacles.shape[-2]
     # the kernel takes one target, target velocity and set of obstacles per batch row
-    rows = lambda x, shape: np.ascontiguousarray(np.broadcast_to(x, shape))  # noqa: E731
-    q_target, qdot_target = rows(q_target, (B, p)), rows(qdot_target, (B, p))
-    obstacles = rows(obstacles, (B, m, p))
+    q_target, qdot_target = _per_row(q_target, (B, p)), _per_row(qdot_target, (B, p))
+    obstacles = _per_row(obstacles, (B, m, p))
     out = np.empty((B, n, p))
     err1, err2, err3 = np.empty((B, n, m)), np.empty((B, n)), np.empty((B, n))
     fallback = np.zeros(B, dtype=np.bool_)
@@ -89,6 +88,15 @@ def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm, use_ke
                                          e_norm[bad], qdot_norm[bad])
         out[bad], err1[bad], err2[bad], err3[bad] = v, errs.obstacle, errs.ring, errs.radius
     return out, TaskErrors(err1, err2, err3)
+
+
+def _per_row(x: np.ndarray, shape) -> np.ndarray:
+    """x as a C-contiguous float array of shape (B, ...), repeated over the rows if shared."""
+    if x.shape == shape and x.flags.c_contiguous:
+        return x
+    out = np.empty(shape)
+    out[...] = x
+    return out
 
 
 def nsb_velocity_reference(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
@@ -156,6 +164,11 @@ class OuterLayer:
         self._qdot_prev = None
         self._fresh = None
 
+    def set_config(self, cfg) -> None:
+        """Swap the task configuration mid-run, keeping q_d (a robot lost: ``cfg.ring_order`` then
+        covers the remaining robots only, and the others get zero desired velocity)."""
+        self.cfg = cfg
+
     def reset_rows(self, ids, q0_rows: np.ndarray) -> None:
         """Restart the reference of batch rows ids at q0_rows: q_d = q̂(0), q̈_d = 0 at their next step."""
         self.q_d[ids] = q0_rows
@@ -166,8 +179,9 @@ class OuterLayer:
 
     def step(self, q_meas, qdot_meas, q_target, qdot_target, q_obs) -> Reference:
         q_d = self.q_d
-        e_norm = np.linalg.norm(q_d - q_meas, axis=-1)
-        qdot_norm = np.linalg.norm(qdot_meas, axis=-1)
+        e = q_d - q_meas
+        e_norm = np.sqrt(np.einsum("bnp,bnp->bn", e, e))
+        qdot_norm = np.sqrt(np.einsum("bnp,bnp->bn", qdot_meas, qdot_meas))
         at = q_d if self.cfg.evaluate_on == "reference" else q_meas
         qdot_d, errors = nsb_velocity(at, q_target, qdot_target, q_obs, self.cfg, e_norm, qdot_norm)
         return self._advance(qdot_d, errors)

@@ -37,6 +37,7 @@ class RunResult:
         arrays.update(ring_order=sc.outer.ring_order, R=np.float64(sc.outer.R), l=np.float64(sc.outer.l),
                       d=np.float64(sc.outer.d), ctrlrange=sc.ctrlrange, dim=np.int64(sc.dim),
                       log_every=np.int64(self.trajectory.log_every))
+        arrays.update(self.trajectory.fault_arrays())
         return arrays
 
 
@@ -73,6 +74,8 @@ def run_scenario(scenario, controller: str = "irpd_smc", *, seed=None, duration=
         "steps_per_s": steps / traj.wall_time_s if traj.wall_time_s > 0 else None,
         "version": __version__,
     }
+    if traj.meta.get("faults"):
+        info["faults"] = [label for _, label in traj.meta["faults"]]
     if traj.diverged_step[0] >= 0:
         info["diverged_at_step"] = int(traj.diverged_step[0])
         info["diverged_at_time"] = float(traj.diverged_step[0] * traj.meta["dt"])

@@ -116,6 +116,10 @@ class Scenario:
 
 # ---------------------------------------------------------------- validation
 
+MAX_MAGNITUDE = 1e10  # MuJoCo's mjMAXVAL: a larger position, velocity or acceleration is "bad" to MuJoCo
+MIN_MASS = 1e-15  # MuJoCo's mjMINVAL: a lighter moving body does not compile
+
+
 class _Checker:
     """Small typed accessors that raise ScenarioError naming the file and key path."""
 
@@ -140,13 +144,17 @@ class _Checker:
                 self.fail(_join(path, key), "missing required key")
         return value
 
-    def number(self, path: str, value, *, positive=False, nonnegative=False, integer=False) -> float:
+    def number(self, path: str, value, *, positive=False, nonnegative=False, integer=False,
+               limit: float | None = MAX_MAGNITUDE) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(path, f"expected a number, got {_describe(value)}")
         if isinstance(value, int) and abs(value) > 1e300:
             self.fail(path, f"expected a number of sensible size, got an integer of {len(str(abs(value)))} digits")
         if not math.isfinite(value):
             self.fail(path, f"expected a finite number, got {value}")
+        if limit is not None and abs(value) > limit:
+            self.fail(path, f"expected a number of magnitude at most {limit:g} (MuJoCo treats larger values as "
+                      f"bad), got {value:g}")
         if integer and int(value) != value:
             self.fail(path, f"expected a whole number, got {value}")
         if positive and value <= 0:
@@ -178,11 +186,11 @@ class _Checker:
             return self.vector(path, value, n, **number_kw)
         return np.full(n, self.number(path, value, **number_kw))
 
-    def axis_vector(self, path: str, value, p: int) -> np.ndarray:
+    def axis_vector(self, path: str, value, p: int, **number_kw) -> np.ndarray:
         """A scalar for every axis or a list of p numbers."""
         if isinstance(value, (list, tuple)):
-            return self.vector(path, value, p)
-        return np.full(p, self.number(path, value))
+            return self.vector(path, value, p, **number_kw)
+        return np.full(p, self.number(path, value, **number_kw))
 
 
 def _describe(value) -> str:
@@ -218,6 +226,7 @@ _FAULT_PARAMS = {"actuator_failure": {"scale"}, "actuator_bias": {"value", "unti
                  "sensor_dropout": {"until"}, "robot_lost": set()}
 
 MAX_ROBOTS = 256
+MAX_OBSTACLES = 256  # thousands of bodies overflow MuJoCo's collision stack
 MAX_CONTROL_STEPS = 10 ** 9  # a longer run cannot finish on a laptop (hours at ~10⁵ steps/s)
 
 
@@ -431,7 +440,10 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         ck.fail("duration", f"{duration:g} s is {duration / (timestep * decimation):.3g} control steps of "
                 f"{timestep * decimation:g} s (limit {MAX_CONTROL_STEPS:.0e}): shorten it, or raise timestep "
                 "or control_decimation")
-    seed = ck.number("seed", raw.get("seed", 0), nonnegative=True, integer=True)
+    seed = ck.number("seed", raw.get("seed", 0), nonnegative=True, integer=True, limit=None)
+    divergence = ck.mapping("divergence", raw.get("divergence"), {"position", "velocity"})
+    position_bound = ck.number("divergence.position", divergence.get("position", 1e3), positive=True)
+    velocity_bound = ck.number("divergence.velocity", divergence.get("velocity", 1e3), positive=True)
 
     robots = ck.mapping("robots", raw["robots"], _ROBOT_KEYS, {"initial_positions"})
     q0_raw = robots["initial_positions"]
@@ -441,6 +453,10 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         ck.fail("robots.initial_positions", f"expected 3 to {MAX_ROBOTS} robots, got {len(q0_raw)}")
     q0 = np.stack([ck.vector(f"robots.initial_positions[{i}]", v, p) for i, v in enumerate(q0_raw)])
     n = len(q0)
+    if np.abs(q0).max() > position_bound:
+        i, a = np.argwhere(np.abs(q0) > position_bound)[0]
+        ck.fail(f"robots.initial_positions[{i}][{a}]", f"{q0[i, a]:g} m lies beyond divergence.position "
+                f"(±{position_bound:g} m): the run would diverge at its first step")
     gaps = np.linalg.norm(q0[:, None] - q0[None], axis=-1) + np.eye(n)
     if np.any(gaps < 1e-9):
         i, j = np.argwhere(gaps < 1e-9)[0]
@@ -456,6 +472,8 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
     obstacles_raw = [] if obstacles_raw is None else obstacles_raw
     if not isinstance(obstacles_raw, list):
         ck.fail("obstacles", f"expected a list, got {_describe(obstacles_raw)}")
+    if len(obstacles_raw) > MAX_OBSTACLES:
+        ck.fail("obstacles", f"expected at most {MAX_OBSTACLES} obstacles, got {len(obstacles_raw)}")
     obstacles = []
     for k, item in enumerate(obstacles_raw):
         item = ck.mapping(f"obstacles[{k}]", item, {"motion", "radius"}, {"motion"})
@@ -467,8 +485,12 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
     controller = ck.mapping("controller", controller_raw,
                             set(controller_raw) if isinstance(controller_raw, dict) else set())
     noise = ck.mapping("noise", raw.get("noise"), {"position_std", "velocity_std"})
-    divergence = ck.mapping("divergence", raw.get("divergence"), {"position", "velocity"})
     physics = ck.mapping("physics", raw.get("physics"), {"gravity", "contacts"})
+    mass = ck.per_robot("robots.mass", robots.get("mass", 1.0), n, positive=True)
+    if mass.min() < MIN_MASS:
+        i = int(np.argmin(mass))
+        ck.fail("robots.mass" + (f"[{i}]" if isinstance(robots.get("mass"), list) else ""),
+                f"expected at least {MIN_MASS:g} kg (MuJoCo's smallest mass of a moving body), got {mass[i]:g}")
 
     return Scenario(
         name=str(raw.get("name", Path(source).stem)),
@@ -476,7 +498,7 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         description=str(raw.get("description") or ""),
         dim=p, duration=duration, timestep=timestep, control_decimation=decimation, seed=seed,
         initial_positions=q0,
-        mass=ck.per_robot("robots.mass", robots.get("mass", 1.0), n, positive=True),
+        mass=mass,
         damping=ck.per_robot("robots.damping", robots.get("damping", 0.0), n, nonnegative=True),
         robot_radius=ck.number("robots.radius", robots.get("radius", 0.3), positive=True),
         ctrlrange=ctrlrange,
@@ -491,8 +513,8 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
                        isinstance(raw["outer"], dict) and raw["outer"].get("l", "auto") == "auto"),
         position_noise_std=ck.number("noise.position_std", noise.get("position_std", 0.0), nonnegative=True),
         velocity_noise_std=ck.number("noise.velocity_std", noise.get("velocity_std", 0.0), nonnegative=True),
-        position_bound=ck.number("divergence.position", divergence.get("position", 1e3), positive=True),
-        velocity_bound=ck.number("divergence.velocity", divergence.get("velocity", 1e3), positive=True),
+        position_bound=position_bound,
+        velocity_bound=velocity_bound,
         raw=raw,
     )
 

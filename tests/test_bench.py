@@ -202,3 +202,15 @@ def test_ray_executor_on_a_local_instance(tmp_path):
     for a, b in zip(rows, read_csv(local / "results.csv")):
         assert a["tracking_rms"] == b["tracking_rms"]  # the same numbers wherever they ran
     assert (tmp_path / "figures" / "paper_case1_2d__comparison.png").exists()
+
+
+def test_bench_video_tiles_the_controllers(tmp_path):
+    import imageio.v3 as iio
+
+    units = plan(["paper_case1_2d"], "irpd_smc,pd_smc", seeds=1, duration=0.5)
+    res = run_bench(units, tmp_path, figures=False, video=True, workers=1)
+    video = tmp_path / "videos" / "paper_case1_2d.mp4"
+    assert video in res.figures
+    frames = iio.imread(video)
+    assert frames.shape[0] >= 10 and frames.shape[2] == 2 * 480 and frames.shape[1] == 360
+    assert "videos/paper_case1_2d.mp4" in (tmp_path / "report.md").read_text()

@@ -43,6 +43,37 @@ def test_nsb_kernel_matches_the_reference(p, ring, feedforward, chi_mode):
     assert errs.obstacle[0, 1].max() > 0 and errs.obstacle[1, 3].max() > 0  # task 1 really active
 
 
+@pytest.mark.parametrize("p", [2, 3])
+@pytest.mark.parametrize("ring", ["gradient", "paper"])
+@pytest.mark.parametrize("feedforward", ["none", "radial"])
+def test_nsb_kernel_matches_the_reference_on_a_ring_over_a_subset(p, ring, feedforward):
+    """Robots lost: the ring covers 5 of 7 robots; the others get zero desired velocity and task errors."""
+    rng = np.random.default_rng(hash((p, ring, feedforward, "subset")) % 2 ** 32)
+    B, n = 3, 7
+    q = rng.normal(size=(B, n, p)) * 4
+    order = np.array([5, 0, 3, 6, 1])  # robots 2 and 4 lost
+    cfg = config(n, ring_order=order, ring_gain=np.linspace(1.5, 2.5, 5), ring_jacobian=ring,
+                 target_feedforward=feedforward)
+    obstacles = np.stack([q[0, 0] + 0.5, q[1, 2] - 0.8, q[2, 3] + 0.3])  # near a ring robot and a lost one
+    e_norm, qdot_norm = rng.uniform(0, 1, (B, n)), rng.uniform(0, 2, (B, n))
+    target, qdot_t = rng.normal(size=p), rng.normal(size=p)
+    got, errs = nsb_velocity(q, target, qdot_t, obstacles, cfg, e_norm, qdot_norm, use_kernel=True)
+    want, ref = nsb_velocity_reference(q, target, qdot_t, obstacles, cfg, e_norm, qdot_norm)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-10)
+    for a, b in zip(errs, ref):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    assert np.all(got[:, [2, 4]] == 0) and np.all(errs.radius[:, [2, 4]] == 0)
+    assert np.all(errs.obstacle[1, 2] == 0) and errs.obstacle[0, 0].max() > 0  # a lost robot avoids nothing
+    assert np.all(errs.ring[:, 5:] == 0) and np.all(errs.ring[:, :5] != 0)
+    # the ring's robots move as the same 5 robots would on their own
+    members = np.sort(order)
+    alone = config(5, ring_order=np.searchsorted(members, order), ring_gain=cfg.ring_gain,
+                   radius_gain=cfg.radius_gain[members], ring_jacobian=ring, target_feedforward=feedforward)
+    solo, _ = nsb_velocity(q[:, members], target, qdot_t, obstacles, alone, e_norm[:, members], qdot_norm[:, members],
+                           use_kernel=True)
+    np.testing.assert_allclose(got[:, members], solo, rtol=1e-12, atol=1e-12)
+
+
 def test_nsb_kernel_falls_back_where_it_must():
     p, n, B = 2, 5, 3
     rng = np.random.default_rng(5)

@@ -84,15 +84,16 @@ def configure(gains_cls, overrides: dict, controller: str, paths: dict | None = 
                 raise ScenarioError(f"{path}: expected one of {', '.join(SWITCH_FUNCTIONS)}, got {value!r}")
         elif isinstance(default, tuple):
             if (not isinstance(value, (list, tuple)) or not value
-                    or not all(_is_number(v) and np.isfinite(v) for v in value)):
-                raise ScenarioError(f"{path}: expected a non-empty list of finite numbers, got {value!r}")
+                    or not all(_is_number(v) and _finite(v) for v in value)):
+                raise ScenarioError(f"{path}: expected a non-empty list of finite numbers (each of magnitude at most "
+                                    f"{MAX_OPTION:g}), got {_text(value)}")
             value = tuple(float(v) for v in value)
         else:
             if not _is_number(value):
                 raise ScenarioError(f"{path}: expected a number, got {value!r}")
-            if not np.isfinite(value) or value < 0 or (value == 0 and key in _POSITIVE):
+            if not _finite(value) or value < 0 or (value == 0 and key in _POSITIVE):
                 raise ScenarioError(f"{path}: expected a {'positive' if key in _POSITIVE else 'non-negative'} "
-                                    f"finite number, got {value}")
+                                    f"finite number (at most {MAX_OPTION:g}), got {_text(value)}")
             value = float(value)
         values[key] = value
     return gains_cls(**values)
@@ -100,6 +101,23 @@ def configure(gains_cls, overrides: dict, controller: str, paths: dict | None = 
 
 # gains that divide or set a scale, so zero is meaningless
 _POSITIVE = {"sigma", "kappa", "lam"}
+
+
+MAX_OPTION = 1e10  # as for scenario numbers: larger gains only overflow
+
+
+def _finite(value) -> bool:
+    """A finite number of magnitude at most MAX_OPTION; an integer too large for a float is not."""
+    try:
+        return abs(float(value)) <= MAX_OPTION
+    except OverflowError:
+        return False
+
+
+def _text(value) -> str:
+    """repr of an option's value, cut to 60 characters (a huge integer is hundreds of digits)."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _is_number(value) -> bool:

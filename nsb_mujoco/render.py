@@ -1,0 +1,781 @@
+"""Offscreen rendering of logged runs: frames, tiled mp4/GIF videos and still PNGs, headless.
+
+Rendering replays logged states: it builds the scenario's MuJoCo model with
+:func:`nsb_mujoco.model.build_spec` (less the floor plane, which it draws itself), writes
+the logged positions into ``qpos`` and the mocap bodies, and draws; it never steps the
+physics nor runs a controller.
+
+API (also used by the Gymnasium env's ``render_mode="rgb_array"`` and by the bench):
+
+``Renderer(scenario, width=640, height=480, camera="auto", trail_seconds=3.0)``
+    ``frame(q, target, obstacles, t, caption="", trail=None) -> (height, width, 3) uint8``
+    with ``q (n, p)``, ``target (p,)``, ``obstacles (m, p)``, ``trail (K, n, p)`` past
+    positions, oldest first (``None``: the positions given to the previous ``frame``
+    calls over the last ``trail_seconds``; an empty array: no trail); ``close()``.
+    camera: ``"auto"`` (``"top"`` for 2D, ``"follow"`` for 3D), ``"top"`` (top-down,
+    framing the formation and the circle of radius R), ``"follow"`` (oblique, centred
+    on the target, framing the formation), ``"free"`` (``renderer.camera``, an
+    ``MjvCamera`` you may move; starts at MuJoCo's default free camera) or the name of
+    a camera of the model (``"iso"``).
+``render_video(runs, out_path, fps=30, speed=1.0, ...) -> Path``
+    runs: a list of ``(label, scenario, arrays)``, arrays a mapping with at least ``t (T,)``,
+    ``q (T, n, p)``, ``target (T, p)``, ``obstacles (T, m, p)`` (the ``trajectory.npz`` /
+    ``Trajectory.row(b)`` layout). Several runs are tiled, one tile per run, in lockstep.
+``render_still(runs, out_path, time_s, ...) -> Path``: one PNG of the frame at ``time_s``.
+
+What a frame shows: the robots (``ROBOT_COLOURS``), the target (red), the circle (2D)
+or translucent sphere (3D) of radius R around it, the ring edges between neighbours
+in ``outer.ring_order``, each obstacle with its safety distance d as a translucent
+sphere, fading trails (line geoms), and a caption with the time and the label.
+
+OpenGL: ``MUJOCO_GL=egl`` unless the user set ``MUJOCO_GL``, then OSMesa; if neither
+works, :class:`RenderError` names what to install.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco's GL is first imported
+
+import collections  # noqa: E402
+import itertools  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+from dataclasses import replace  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .errors import ScenarioError  # noqa: E402
+from .model import build_spec  # noqa: E402
+
+CAMERA_MODES = ("auto", "top", "follow", "free")
+VIDEO_SUFFIXES = (".mp4", ".gif")
+MAX_SIZE = 4096  # pixels per side of one tile
+MAX_TRAIL_POINTS = 48  # per robot and frame; longer trails are subsampled
+MAX_GRID_LINES = 25  # per direction
+GIF_MEMORY_LIMIT = 2 * 1024**3  # bytes of frames a GIF may buffer (Pillow writes them at the end)
+
+_TARGET_RGBA = np.array([0.85, 0.1, 0.1, 0.45], np.float32)
+_SPHERE_R_RGBA = np.array([0.85, 0.1, 0.1, 0.07], np.float32)
+_RING_RGBA = np.array([0.15, 0.15, 0.15, 0.75], np.float32)
+_SAFETY_RGBA = np.array([0.45, 0.45, 0.45, 0.22], np.float32)
+_SAFETY_LINE_RGBA = np.array([0.3, 0.3, 0.3, 0.6], np.float32)
+_TRAIL_ALPHA = 1.0
+_EYE9 = np.eye(3).reshape(-1)
+_ZERO3 = np.zeros(3)
+_CIRCLE_SEGMENTS = 72
+_TRAIL_SHADES = 8  # a trail fades in at least this many steps
+_TRAIL_TURN = math.cos(math.radians(4.0))  # a trail point where the path turns less is dropped
+_FLOOR_RGBA = np.array([0.93, 0.93, 0.93, 1.0], np.float32)
+_GRID_RGBA = np.array([0.78, 0.78, 0.78, 1.0], np.float32)
+_CAPTION_BOX = (0.1, 0.1, 0.1, 0.8)
+
+
+class RenderError(RuntimeError):
+    """Rendering cannot run here (no working OpenGL backend, no video encoder)."""
+
+
+# ---------------------------------------------------------------- OpenGL backend
+
+def _purge_opengl() -> None:
+    """Forget PyOpenGL (its platform is fixed at import) so that another backend can load it."""
+    for name in [m for m in sys.modules if m == "OpenGL" or m.startswith("OpenGL.")
+                 or m.startswith("mujoco.egl") or m.startswith("mujoco.osmesa")]:
+        del sys.modules[name]
+
+
+def _context_class(backend: str):
+    if backend == "glfw":
+        from mujoco.glfw import GLContext
+        return GLContext
+    platform = os.environ.get("PYOPENGL_PLATFORM", "")
+    if platform and platform.lower() != backend:
+        _purge_opengl()  # an earlier backend failed in this process; let PyOpenGL load the other one
+        os.environ["PYOPENGL_PLATFORM"] = backend
+    if backend == "egl":
+        from mujoco.egl import GLContext
+    else:
+        from mujoco.osmesa import GLContext
+    return GLContext
+
+
+_WORKING_BACKEND = None  # the backend that worked in this process; PyOpenGL stays bound to it
+
+
+def _gl_context(width: int, height: int):
+    """A current OpenGL context: MUJOCO_GL's backend, else EGL, else OSMesa."""
+    global _WORKING_BACKEND
+    wanted = os.environ.get("MUJOCO_GL", "").lower().strip()
+    if _WORKING_BACKEND is not None:
+        order = [_WORKING_BACKEND]
+    else:
+        order = [wanted] if wanted in ("egl", "osmesa", "glfw") else []
+        order += [b for b in ("egl", "osmesa") if b not in order]
+    failures = []
+    for backend in order:
+        try:
+            ctx = _context_class(backend)(width, height)
+            ctx.make_current()
+        except Exception as err:  # noqa: BLE001 (each backend fails in its own way)
+            failures.append(f"{backend}: {str(err).splitlines()[0] if str(err) else type(err).__name__}")
+            continue
+        _WORKING_BACKEND = backend
+        return ctx, backend
+    raise RenderError(
+        "no OpenGL backend for offscreen rendering works (" + "; ".join(failures) + "); "
+        "install EGL (Debian/Ubuntu: apt-get install libegl1 libgl1, Mesa or a GPU driver) "
+        "or OSMesa (apt-get install libosmesa6), or set MUJOCO_GL=glfw on a machine with a display")
+
+
+def _font_scale(height: int) -> int:
+    for limit, scale in ((200, mujoco.mjtFontScale.mjFONTSCALE_50), (420, mujoco.mjtFontScale.mjFONTSCALE_100),
+                         (800, mujoco.mjtFontScale.mjFONTSCALE_150)):
+        if height <= limit:
+            return int(scale)
+    return int(mujoco.mjtFontScale.mjFONTSCALE_200)
+
+
+def _nice(x: float) -> float:
+    """The smallest of 1, 2, 2.5, 5 × 10^k that is ≥ x."""
+    k = 10.0 ** math.floor(math.log10(x))
+    return next(k * f for f in (1.0, 2.0, 2.5, 5.0, 10.0) if k * f >= x * (1 - 1e-12))
+
+
+def _xyz(a: np.ndarray) -> np.ndarray:
+    """Positions (..., p) as (..., 3), z = 0 in 2D."""
+    a = np.asarray(a, dtype=float)
+    if a.shape[-1] == 3:
+        return a
+    return np.concatenate([a, np.zeros(a.shape[:-1] + (3 - a.shape[-1],))], axis=-1)
+
+
+def _check_size(width, height) -> tuple[int, int]:
+    for name, value in (("width", width), ("height", height)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 16 <= value <= MAX_SIZE:
+            raise ScenarioError(f"{name}: expected an integer number of pixels in 16..{MAX_SIZE}, got {value!r}")
+    return int(width), int(height)
+
+
+def _check_number(name: str, value, *, positive=True) -> float:
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{name}: expected a number, got {value!r}") from None
+    if not math.isfinite(x) or (x <= 0 if positive else x < 0):
+        raise ScenarioError(f"{name}: expected a {'positive' if positive else 'non-negative'} finite number, got {value!r}")
+    return x
+
+
+# ---------------------------------------------------------------- one frame
+
+class Renderer:
+    """Offscreen frames of one scenario's model from given states (see the module docstring)."""
+
+    def __init__(self, scenario, width=640, height=480, camera="auto", trail_seconds=3.0):
+        self.width, self.height = _check_size(width, height)
+        self.trail_seconds = _check_number("trail_seconds", trail_seconds, positive=False)
+        self.scenario = scenario
+        self.n, self.p = scenario.n, scenario.dim
+        spec, moving = build_spec(scenario)
+        # the scene's plane is drawn as many small textured quads, which software GL fills slowly
+        # (and its texture makes the GL context slow to create): drop it from this render-only
+        # model and draw a flat slab with grid lines instead (see _floor)
+        floor = spec.geom("floor")
+        self._floor_z = None if floor is None else float(floor.pos[2])
+        material = "" if floor is None else floor.material
+        if floor is not None:
+            spec.delete(floor)
+        if material and spec.material(material) is not None:
+            texture = spec.material(material).textures[mujoco.mjtTextureRole.mjTEXROLE_RGB]
+            spec.delete(spec.material(material))
+            if texture and spec.texture(texture) is not None:
+                spec.delete(spec.texture(texture))
+        spec.visual.global_.offwidth = max(int(spec.visual.global_.offwidth), self.width)
+        spec.visual.global_.offheight = max(int(spec.visual.global_.offheight), self.height)
+        spec.visual.quality.offsamples = 0  # no multisampling: software GL spends most of its time there
+        spec.visual.quality.shadowsize = 0
+        m = self.model = spec.compile()
+        self._target_mocap = int(m.body("target_body").mocapid[0])
+        self._grid_step = _nice(self.scenario.outer.R / 2)
+        self.mode, camera_id = self._camera_mode(camera)
+        self.data = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, self.data, 0)
+
+        obstacles = scenario.obstacles
+        self._moving = np.array(moving, dtype=bool).reshape(-1)
+        self._obstacle_mocap = np.array([m.body(f"obstacle{k}_body").mocapid[0] for k in range(len(obstacles))
+                                         if self._moving[k]], dtype=int)
+        self._static_body = np.array([m.body(f"obstacle{k}_body").id for k in range(len(obstacles))
+                                      if not self._moving[k]], dtype=int)
+        self._R, self._d = float(scenario.outer.R), float(scenario.outer.d)
+        order = np.asarray(scenario.outer.ring_order, dtype=int)
+        self._ring_from, self._ring_to = np.roll(order, 1), order
+        angle = np.linspace(0.0, 2 * np.pi, _CIRCLE_SEGMENTS + 1)
+        self._circle = np.stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)], axis=1)
+        self._line_width = max(1.0, self.height / 240.0)
+        self._history = collections.deque(maxlen=4096)
+        self._robot_rgba = m.geom_rgba[[m.geom(f"robot{i}_sphere").id for i in range(self.n)]].copy()
+
+        n_decor = (self.n * (MAX_TRAIL_POINTS - 1) + self.n + _CIRCLE_SEGMENTS * (1 + len(obstacles))
+                   + len(obstacles) + 2 * MAX_GRID_LINES + 8)
+        self._gl = self._con = None
+        self._gl, self.backend = _gl_context(self.width, self.height)
+        self._con = mujoco.MjrContext(m, _font_scale(self.height))
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        self.scene = mujoco.MjvScene(m, maxgeom=m.ngeom + n_decor)
+        for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION,
+                     mujoco.mjtRndFlag.mjRND_SKYBOX, mujoco.mjtRndFlag.mjRND_HAZE):
+            self.scene.flags[flag] = 0
+        self._geoms = self.scene.geoms
+        self.option = mujoco.MjvOption()
+        self.camera = mujoco.MjvCamera()
+        if camera_id >= 0:
+            self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            self.camera.fixedcamid = camera_id
+        else:
+            self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+            mujoco.mjv_defaultFreeCamera(m, self.camera)
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._pixels = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        fovy = math.radians(float(m.vis.global_.fovy))
+        aspect = self.width / self.height
+        self._tan_v = math.tan(fovy / 2)  # vertical half-angle of the free camera
+        self._tan_h = self._tan_v * aspect
+        self._sin_fit = math.sin(min(fovy / 2, math.atan(self._tan_h)))
+
+    def _camera_mode(self, camera) -> tuple[str, int]:
+        if not isinstance(camera, str):
+            raise ScenarioError(f"camera: expected a name, got {camera!r}")
+        if camera == "auto":
+            return ("top" if self.p == 2 else "follow"), -1
+        if camera in CAMERA_MODES:
+            return camera, -1
+        cam_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if cam_id < 0:
+            names = [self.model.camera(i).name for i in range(self.model.ncam)]
+            names = list(CAMERA_MODES) + [c for c in names if c not in CAMERA_MODES]
+            raise ScenarioError(f"camera: unknown camera {camera!r}; expected one of {', '.join(names)}")
+        return "fixed", cam_id
+
+    # ------------------------------------------------------------ state → model
+
+    def _set_state(self, q, target, obstacles) -> None:
+        m, d, n, p = self.model, self.data, self.n, self.p
+        q = np.asarray(q, dtype=float)
+        if q.shape != (n, p):
+            raise ValueError(f"q: expected shape {(n, p)}, got {q.shape}")
+        d.qpos[:] = q.reshape(-1)
+        d.mocap_pos[self._target_mocap, :p] = np.asarray(target, dtype=float)[:p]
+        obstacles = np.asarray(obstacles, dtype=float).reshape(-1, p)
+        if len(obstacles):
+            if len(self._obstacle_mocap):
+                d.mocap_pos[self._obstacle_mocap, :p] = obstacles[self._moving]
+            if len(self._static_body):
+                m.body_pos[self._static_body, :p] = obstacles[~self._moving]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)
+
+    def _aim(self, q3: np.ndarray, target3: np.ndarray, trail3: np.ndarray | None) -> None:
+        """Point the top or follow camera so that the robots, the circle of R and the trails fit.
+
+        Top: the bounding box of all of them. Follow: centred on the target, out to the
+        farthest robot, or trail point within 1.6 times that (a long trail does not shrink
+        the formation to a dot).
+        """
+        cam, margin = self.camera, 1.12
+        r_robot = float(self.scenario.robot_radius)
+        q3 = q3[np.isfinite(q3).all(axis=1)]
+        if not len(q3):
+            q3 = target3[None]
+        if trail3 is not None:
+            trail3 = trail3[np.isfinite(trail3).all(axis=1)]
+        if self.mode == "top":
+            points = q3 if trail3 is None else np.concatenate([q3, trail3])
+            lo = np.minimum(points.min(axis=0) - r_robot, target3 - self._R)
+            hi = np.maximum(points.max(axis=0) + r_robot, target3 + self._R)
+            centre, half = (lo + hi) / 2, (hi - lo) / 2
+            cam.lookat[:] = [centre[0], centre[1], 0.0 if self.p == 2 else centre[2]]
+            cam.azimuth, cam.elevation = 90.0, -90.0
+            top_z = hi[2] if self.p == 3 else 0.0
+            cam.distance = max(half[1] / self._tan_v, half[0] / self._tan_h) * margin + (top_z - cam.lookat[2])
+        elif self.mode == "follow":
+            reach = max(self._R, float(np.linalg.norm(q3 - target3, axis=1).max()))
+            if trail3 is not None and len(trail3):
+                reach = min(1.6 * reach, max(reach, float(np.linalg.norm(trail3 - target3, axis=1).max())))
+            cam.lookat[:] = target3
+            cam.azimuth, cam.elevation = 135.0, -30.0
+            cam.distance = (reach + r_robot) / self._sin_fit * margin
+
+    # ------------------------------------------------------------ decorations
+
+    def _add(self, geom_type, size, pos, rgba) -> None:
+        scn = self.scene
+        if scn.ngeom >= scn.maxgeom:
+            return
+        mujoco.mjv_initGeom(self._geoms[scn.ngeom], geom_type, size, pos, _EYE9, rgba)
+        scn.ngeom += 1
+
+    def _add_lines(self, start: np.ndarray, end: np.ndarray, rgba: np.ndarray, width: float) -> None:
+        """Line geoms start[i] → end[i]; rgba (4,) or (N, 4). Zero-length or non-finite ones are skipped."""
+        rgba = np.broadcast_to(np.asarray(rgba, np.float32), (len(start), 4))
+        seg = end - start
+        keep = np.isfinite(seg).all(axis=1) & (np.einsum("ij,ij->i", seg, seg) > 1e-18)
+        scn, geoms, line = self.scene, self._geoms, mujoco.mjtGeom.mjGEOM_LINE
+        first = scn.ngeom
+        idx = np.flatnonzero(keep)[: scn.maxgeom - first]
+        for j, k in enumerate(idx):
+            g = geoms[first + j]
+            mujoco.mjv_initGeom(g, line, _ZERO3, _ZERO3, _EYE9, rgba[k])
+            mujoco.mjv_connector(g, line, width, start[k], end[k])
+        scn.ngeom = first + len(idx)
+
+    def _trail(self, trail, q, t) -> np.ndarray | None:
+        """Trail (K, n, 3) to draw, at most MAX_TRAIL_POINTS points, or None."""
+        if trail is None:
+            if self._history and t < self._history[-1][0] - 1e-9:
+                self._history.clear()  # time went back: a new episode
+            self._history.append((float(t), np.array(q, dtype=float)))
+            while self._history and self._history[0][0] < t - self.trail_seconds - 1e-9:
+                self._history.popleft()
+            if self.trail_seconds <= 0 or len(self._history) < 2:
+                return None
+            trail = np.stack([h[1] for h in self._history])
+        else:
+            trail = np.asarray(trail, dtype=float)
+            if trail.size == 0:
+                return None
+            if trail.ndim != 3 or trail.shape[1:] != (self.n, self.p):
+                raise ValueError(f"trail: expected shape (K, {self.n}, {self.p}), got {trail.shape}")
+        K = len(trail)
+        if K > MAX_TRAIL_POINTS:
+            trail = trail[np.linspace(0, K - 1, MAX_TRAIL_POINTS).round().astype(int)]
+        return _xyz(trail) if len(trail) >= 2 else None
+
+    def _floor(self) -> None:
+        """A flat slab at the floor's height and grid lines (fixed in the world) around the view."""
+        cam, z = self.camera, self._floor_z
+        if z is None:
+            return
+        if self.mode == "fixed":
+            centre, reach = self.model.cam_pos[self.camera.fixedcamid, :2], 2.0 * float(self.model.stat.extent)
+        else:
+            centre, reach = np.array(cam.lookat[:2]), 1.5 * (float(cam.distance) + abs(cam.lookat[2] - z))
+        step = self._grid_step
+        while 2 * reach / step > MAX_GRID_LINES - 1:
+            step = _nice(step * 1.01)
+        centre = np.round(centre / step) * step
+        self._add(mujoco.mjtGeom.mjGEOM_BOX, np.array([1e3, 1e3, 0.01]), np.array([centre[0], centre[1], z - 0.01]),
+                  _FLOOR_RGBA)
+        k = np.arange(-(MAX_GRID_LINES // 2), MAX_GRID_LINES // 2 + 1) * step
+        half = k[-1]
+        zz = np.full(len(k), z + 0.002)
+        start = np.concatenate([np.stack([centre[0] + k, np.full(len(k), centre[1] - half), zz], axis=1),
+                                np.stack([np.full(len(k), centre[0] - half), centre[1] + k, zz], axis=1)])
+        end = np.concatenate([np.stack([centre[0] + k, np.full(len(k), centre[1] + half), zz], axis=1),
+                              np.stack([np.full(len(k), centre[0] + half), centre[1] + k, zz], axis=1)])
+        self._add_lines(start, end, _GRID_RGBA, 1.0)
+
+    def _decorate(self, q3, target3, obstacles3, trail3) -> None:
+        lw = self._line_width
+        sphere = mujoco.mjtGeom.mjGEOM_SPHERE
+        self._floor()
+        if self.p == 2:
+            ring = target3 + self._R * self._circle
+            self._add_lines(ring[:-1], ring[1:], _TARGET_RGBA, lw)
+        else:
+            self._add(sphere, np.full(3, self._R), target3, _SPHERE_R_RGBA)
+        for centre in obstacles3:
+            self._add(sphere, np.full(3, self._d), centre, _SAFETY_RGBA)
+            if self.p == 2:
+                ring = centre + self._d * self._circle
+                self._add_lines(ring[:-1], ring[1:], _SAFETY_LINE_RGBA, lw)
+        self._add_lines(q3[self._ring_from], q3[self._ring_to], _RING_RGBA, 1.5 * lw)
+        if trail3 is not None:
+            start, end, robot, age = _trail_segments(trail3, 2.5 * self._pixel_size())
+            rgba = np.empty((len(start), 4), np.float32)
+            rgba[:, :3] = self._robot_rgba[robot, :3]
+            rgba[:, 3] = _TRAIL_ALPHA * (1.0 - age)  # the oldest part faint, the newest strong
+            self._add_lines(start, end, rgba, 1.5 * lw)
+
+    def _pixel_size(self) -> float:
+        """About how many metres one pixel spans at the centre of the view."""
+        if self.mode == "fixed":
+            cam_id = self.camera.fixedcamid
+            dist = float(np.linalg.norm(self.data.cam_xpos[cam_id] - self.data.mocap_pos[self._target_mocap]))
+            return 2 * dist * math.tan(math.radians(float(self.model.cam_fovy[cam_id])) / 2) / self.height
+        return 2 * float(self.camera.distance) * self._tan_v / self.height
+
+    # ------------------------------------------------------------ render
+
+    def frame(self, q, target, obstacles, t, caption="", trail=None) -> np.ndarray:
+        """The (height, width, 3) uint8 image of the given state (see the module docstring)."""
+        if self._con is None:
+            raise RuntimeError("Renderer.frame called after close()")
+        self._set_state(q, target, obstacles)
+        q3 = _xyz(np.asarray(q, dtype=float))
+        target3 = _xyz(np.asarray(target, dtype=float)[: self.p])
+        obstacles3 = _xyz(np.asarray(obstacles, dtype=float).reshape(-1, self.p))
+        trail3 = self._trail(trail, q, t)
+        self._aim(q3, target3, None if trail3 is None else trail3.reshape(-1, 3))
+        mujoco.mjv_updateScene(self.model, self.data, self.option, None, self.camera,
+                               mujoco.mjtCatBit.mjCAT_ALL, self.scene)
+        self._decorate(q3, target3, obstacles3, trail3)
+        self._gl.make_current()
+        mujoco.mjr_render(self._rect, self.scene, self._con)
+        self._caption(f"t = {float(t):.2f} s   {caption}".rstrip())
+        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._con)
+        return np.flipud(self._pixels).copy()
+
+    def _caption(self, text: str) -> None:
+        """White text on a dark box in the top-left corner (MuJoCo's own font)."""
+        con = self._con
+        widths = np.asarray(con.charWidth)
+        text = "".join(c if ord(c) < len(widths) and widths[ord(c)] > 0 else "?" for c in text)
+        h = int(con.charHeight)
+        pad = max(2, h // 5)
+        w = int(sum(int(widths[ord(c)]) for c in text))
+        box = mujoco.MjrRect(0, self.height - h - 2 * pad, min(w + 3 * pad, self.width), h + 2 * pad)
+        mujoco.mjr_rectangle(box, *_CAPTION_BOX)
+        # mjr_text places the bottom-left of the text cell relative to the last viewport: the box
+        mujoco.mjr_text(mujoco.mjtFont.mjFONT_NORMAL, text, con, pad / box.width, pad / box.height, 1.0, 1.0, 1.0)
+
+    def close(self) -> None:
+        if self._con is not None:
+            if self._gl is not None:
+                with self._gl.as_current():
+                    self._con.free()
+            else:
+                self._con.free()
+            self._con = None
+        if self._gl is not None:
+            self._gl.free()
+            self._gl = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 (interpreter shutdown)
+            pass
+
+
+def _trail_segments(trail: np.ndarray, min_length: float):
+    """Line segments of trails (K, n, 3), oldest point first.
+
+    A point is dropped when the path moved less than ``min_length`` (about a pixel or
+    two) since the previous one, or when the path goes straight on through it (turn
+    under ``_TRAIL_TURN``), except every K / _TRAIL_SHADES points, where the shade of the
+    fading changes: a settled or straight trail is a few segments, not K − 1 (each line
+    geom costs a draw call). Returns start (S, 3), end (S, 3), robot (S,) and age (S,) in
+    [0, 1) of each segment's newer end (0 = now).
+    """
+    K, n = trail.shape[:2]
+    path = trail.transpose(1, 0, 2)  # (n, K, 3)
+    delta = np.diff(path, axis=1)  # (n, K−1, 3)
+    step = np.linalg.norm(delta, axis=2)
+    step = np.where(np.isfinite(step), step, 0.0)
+    cum = np.concatenate([np.zeros((n, 1)), np.cumsum(step, axis=1)], axis=1)
+    bucket = np.floor(cum / max(min_length, 1e-12))
+    moved = bucket[:, 1:-1] != bucket[:, :-2]  # interior points 1 … K−2
+    unit = np.divide(delta, step[..., None], out=np.zeros_like(delta), where=step[..., None] > 0)
+    straight = np.einsum("nkc,nkc->nk", unit[:, :-1], unit[:, 1:]) > _TRAIL_TURN
+    shade = (np.arange(1, K - 1) % max(1, (K - 1) // _TRAIL_SHADES)) == 0
+    keep = np.ones((n, K), dtype=bool)
+    keep[:, 1:-1] = moved & (~straight | shade)
+    robot, index = np.nonzero(keep)  # row-major: robot by robot, in time order
+    points = path[robot, index]
+    same = robot[1:] == robot[:-1]
+    return (points[:-1][same], points[1:][same], robot[1:][same],
+            1.0 - index[1:][same] / (K - 1))
+
+
+# ---------------------------------------------------------------- runs → frames
+
+def _check_runs(runs) -> list:
+    runs = list(runs)
+    if not runs:
+        raise ScenarioError("render: no runs to render")
+    checked = []
+    for label, scenario, arrays in runs:
+        try:
+            t = np.asarray(arrays["t"], dtype=float)
+            q = np.asarray(arrays["q"], dtype=float)
+            target = np.asarray(arrays["target"], dtype=float)
+            obstacles = np.asarray(arrays["obstacles"], dtype=float)
+        except KeyError as err:
+            raise ScenarioError(f"render: run {label!r}: arrays lack {err.args[0]!r}") from None
+        T, n, p = len(t), scenario.n, scenario.dim
+        m = len(scenario.obstacles)
+        want = {"q": (T, n, p), "target": (T, p), "obstacles": (T, m, p)}
+        for key, value in (("q", q), ("target", target), ("obstacles", obstacles.reshape(T, -1, p)
+                                                             if obstacles.size == 0 else obstacles)):
+            if value.shape != want[key]:
+                raise ScenarioError(f"render: run {label!r}: {key} has shape {value.shape}, expected {want[key]} "
+                                    f"for scenario {scenario.name} ({n} robots, {p}D, {m} obstacles)")
+        if T == 0:
+            raise ScenarioError(f"render: run {label!r}: the log is empty")
+        if T > 1 and not np.all(np.diff(t) > 0):
+            raise ScenarioError(f"render: run {label!r}: t is not increasing")
+        checked.append((str(label), scenario, t, q, target, obstacles.reshape(T, m, p)))
+    return checked
+
+
+def frame_times(runs, fps=30, speed=1.0) -> np.ndarray:
+    """Simulated time of each video frame: one every speed/fps s from the first logged step to the last.
+
+    All runs share these times (lockstep); a run whose log ends earlier shows its last state.
+    """
+    checked = _check_runs(runs)
+    fps, speed = _check_number("fps", fps), _check_number("speed", speed)
+    t0 = min(r[2][0] for r in checked)
+    t1 = max(r[2][-1] for r in checked)
+    step = speed / fps
+    return t0 + step * np.arange(int(math.floor((t1 - t0) / step + 1e-9)) + 1)
+
+
+def _index(t: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Index of the last logged step at or before each time (the first one before the log starts)."""
+    return np.clip(np.searchsorted(t, times + 1e-9, side="right") - 1, 0, len(t) - 1)
+
+
+class _Tiles:
+    """One Renderer per run; frames tiled in a grid (one row for up to three runs)."""
+
+    def __init__(self, checked, width, height, camera, trail_seconds):
+        self.runs = checked
+        self.trail_seconds = _check_number("trail_seconds", trail_seconds, positive=False)
+        self.width, self.height = _check_size(width, height)
+        W, H = tiled_size(len(checked), self.width, self.height)
+        self.cols, self.rows = W // self.width, H // self.height
+        self.renderers = []
+        try:
+            for _, scenario, *_ in checked:
+                self.renderers.append(Renderer(scenario, width, height, camera, trail_seconds))
+        except BaseException:
+            self.close()
+            raise
+
+    def frame(self, time_s: float) -> np.ndarray:
+        W, H = self.width, self.height
+        canvas = np.full((self.rows * H, self.cols * W, 3), 255, dtype=np.uint8)
+        for j, ((label, _, t, q, target, obstacles), r) in enumerate(zip(self.runs, self.renderers)):
+            i = int(_index(t, np.array([time_s]))[0])
+            trail = None
+            if self.trail_seconds > 0:
+                K = MAX_TRAIL_POINTS
+                back = time_s - self.trail_seconds * (1.0 - np.arange(K) / (K - 1))
+                idx = np.unique(np.minimum(_index(t, back), i))
+                trail = q[idx]
+            ended = len(t) > 1 and time_s - t[-1] > 1.5 * (t[-1] - t[0]) / (len(t) - 1)
+            caption = f"{label} (log ends at {t[-1]:.2f} s)" if ended else label
+            image = r.frame(q[i], target[i], obstacles[i], t[i], caption,
+                            trail if trail is not None else np.empty((0, r.n, r.p)))
+            row, col = divmod(j, self.cols)
+            canvas[row * H:(row + 1) * H, col * W:(col + 1) * W] = image
+        return canvas
+
+    def close(self) -> None:
+        for r in self.renderers:
+            r.close()
+        self.renderers = []
+
+
+# ---------------------------------------------------------------- writers
+
+class _GifWriter:
+    def __init__(self, path: Path, fps: float):
+        import imageio.v3 as iio
+
+        self._file = iio.imopen(path, "w", plugin="pillow", extension=".gif")
+        self._duration = 1000.0 / fps
+
+    def append(self, image: np.ndarray) -> None:
+        self._file.write(image, duration=self._duration, loop=0, is_batch=False)
+
+    def close(self) -> None:
+        self._file.close()
+
+
+class _Mp4Writer:
+    def __init__(self, path: Path, fps: float):
+        import imageio.v2 as iio2
+
+        self._writer = iio2.get_writer(path, format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                                       pixelformat="yuv420p", quality=7, macro_block_size=1,
+                                       ffmpeg_log_level="error", output_params=["-preset", "veryfast"])
+
+    def append(self, image: np.ndarray) -> None:
+        self._writer.append_data(image)
+
+    def close(self) -> None:
+        self._writer.close()
+
+
+def ffmpeg_available() -> tuple[bool, str]:
+    """Whether imageio can write mp4 (the ffmpeg of the imageio-ffmpeg wheel), and why not."""
+    try:
+        import imageio_ffmpeg
+
+        imageio_ffmpeg.get_ffmpeg_exe()
+    except (ImportError, RuntimeError, OSError) as err:
+        return False, str(err).splitlines()[0] if str(err) else type(err).__name__
+    return True, ""
+
+
+def check_out_path(out_path, suffixes=VIDEO_SUFFIXES) -> Path:
+    """``out_path`` as a Path if it ends in one of ``suffixes``, else ScenarioError."""
+    path = Path(out_path)
+    if path.suffix.lower() not in suffixes:
+        raise ScenarioError(f"{out_path}: expected a file name ending in {' or '.join(suffixes)}")
+    if path.is_dir():
+        raise ScenarioError(f"{out_path}: is a directory; expected a file name ending in {' or '.join(suffixes)}")
+    return path
+
+
+def iter_frames(runs, times, width=640, height=480, camera="auto", trail_seconds=3.0):
+    """Yield the (tiled) frame at each simulated time of ``times`` (e.g. :func:`frame_times`).
+
+    Each frame is ``(rows·height, cols·width, 3)`` uint8: one tile per run, one row for up
+    to three runs, a square-ish grid beyond. The trail of a tile is its logged positions
+    over the last ``trail_seconds`` (at most MAX_TRAIL_POINTS samples).
+    """
+    tiles = _Tiles(_check_runs(runs), width, height, camera, trail_seconds)
+    try:
+        for time_s in np.atleast_1d(np.asarray(times, dtype=float)):
+            yield tiles.frame(float(time_s))
+    finally:
+        tiles.close()
+
+
+def tiled_size(n_runs: int, width=640, height=480) -> tuple[int, int]:
+    """(width, height) in pixels of the frames of n_runs tiles."""
+    cols = n_runs if n_runs <= 3 else math.ceil(math.sqrt(n_runs))
+    return cols * int(width), math.ceil(n_runs / cols) * int(height)
+
+
+def render_video(runs, out_path, fps=30, speed=1.0, width=640, height=480, camera="auto",
+                 trail_seconds=3.0, progress=None) -> Path:
+    """Write the runs as a video (tiled in lockstep for several runs); returns the path written.
+
+    One frame every ``speed / fps`` s of simulated time (:func:`frame_times`). ``out_path``
+    ends in .mp4 (H.264 through imageio and the ffmpeg of the imageio-ffmpeg wheel) or .gif;
+    without ffmpeg an .mp4 request falls back to a GIF beside it (the returned path says
+    which). ``progress(done, total)`` is called after each frame.
+    """
+    path = check_out_path(out_path, VIDEO_SUFFIXES)
+    runs = list(runs)
+    times = frame_times(runs, fps, speed)
+    width, height = _check_size(width, height)
+    if path.suffix.lower() == ".mp4":
+        ok, _ = ffmpeg_available()
+        if ok and (width % 2 or height % 2):
+            raise ScenarioError(f"width, height: an mp4 (yuv420p) needs even sizes, got {width}x{height}")
+        if not ok:
+            path = path.with_suffix(".gif")
+    gif = path.suffix.lower() == ".gif"
+    W, H = tiled_size(len(runs), width, height)
+    if gif and len(times) * W * H * 3 > GIF_MEMORY_LIMIT:
+        raise ScenarioError(f"{path}: {len(times)} frames of {W}x{H} are too many for a GIF (all are held "
+                            "in memory until written); raise the speed, lower fps or size, or write an mp4")
+    frames = iter_frames(runs, times, width, height, camera, trail_seconds)
+    first = next(frames)  # GL and camera errors before a file is opened
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer = (_GifWriter if gif else _Mp4Writer)(path, float(fps))
+    try:
+        for k, image in enumerate(itertools.chain([first], frames)):
+            writer.append(image)
+            if progress is not None:
+                progress(k + 1, len(times))
+    except (OSError, BrokenPipeError) as err:
+        raise RenderError(f"{path}: writing the video failed ({err})") from None
+    finally:
+        frames.close()
+        writer.close()
+    return path
+
+
+render_runs = render_video  # the name the bench uses
+
+
+def probe(scenario, width=640, height=480, camera="auto") -> None:
+    """Make and close one Renderer: RenderError without OpenGL, ScenarioError for a bad camera or size."""
+    Renderer(scenario, width, height, camera).close()
+
+
+def render_still(runs, out_path, time_s, width=640, height=480, camera="auto", trail_seconds=3.0) -> Path:
+    """Write one PNG: the (tiled) frame at simulated time ``time_s``, as in the video; returns the path."""
+    import imageio.v3 as iio
+
+    path = check_out_path(out_path, (".png",))
+    runs = list(runs)
+    time_s = _check_number("time_s", time_s, positive=False)
+    frames = iter_frames(runs, [time_s], width, height, camera, trail_seconds)
+    try:
+        image = next(frames)
+    finally:
+        frames.close()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(path, image)
+    return path
+
+
+# ---------------------------------------------------------------- saved runs
+
+def load_saved_run(run_dir, scenario=None):
+    """``(label, scenario, arrays)`` of a directory written by ``nsb-mujoco run --out DIR``.
+
+    The scenario is the one named in metrics.json unless given; the task constants
+    saved with the trajectory (R, d, l, ring_order) replace the scenario's, so the
+    picture shows what ran.
+    """
+    import json
+
+    from .scenario import load_scenario
+
+    run_dir = Path(run_dir)
+    metrics_path, traj_path = run_dir / "metrics.json", run_dir / "trajectory.npz"
+    for path in (metrics_path, traj_path):
+        if not path.is_file():
+            raise ScenarioError(f"--from {run_dir}: no {path.name} (expected a directory written by "
+                                "`nsb-mujoco run --out DIR`)")
+    try:
+        metrics = json.loads(metrics_path.read_text())
+        name, controller = metrics["scenario"], metrics["controller"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ScenarioError(f"{metrics_path}: not a run's metrics.json naming scenario and controller ({err})") \
+            from None
+    if scenario is None:
+        try:
+            scenario = load_scenario(str(name))
+        except ScenarioError:
+            raise ScenarioError(f"{metrics_path}: scenario {name!r} is not a shipped scenario; pass its file: "
+                                f"nsb-mujoco render FILE.yaml --from {run_dir}") from None
+    try:
+        with np.load(traj_path) as z:
+            arrays = {key: z[key] for key in z.files}
+    except (OSError, ValueError) as err:
+        raise ScenarioError(f"{traj_path}: not a readable trajectory.npz ({err})") from None
+    missing = [k for k in ("t", "q", "target", "obstacles") if k not in arrays]
+    if missing:
+        raise ScenarioError(f"{traj_path}: missing {', '.join(missing)}")
+    q = arrays["q"]
+    if q.ndim != 3 or q.shape[1:] != (scenario.n, scenario.dim):
+        raise ScenarioError(f"{traj_path}: q has shape {q.shape}, but scenario {scenario.name} has "
+                            f"{scenario.n} robots in {scenario.dim}D")
+    if arrays["obstacles"].ndim != 3 or arrays["obstacles"].shape[1] != len(scenario.obstacles):
+        raise ScenarioError(f"{traj_path}: obstacles has shape {arrays['obstacles'].shape}, but scenario "
+                            f"{scenario.name} has {len(scenario.obstacles)} obstacles")
+    outer = scenario.outer
+    updates = {key: float(arrays[key]) for key in ("R", "d", "l") if key in arrays}
+    if "ring_order" in arrays and sorted(np.asarray(arrays["ring_order"]).tolist()) == list(range(scenario.n)):
+        updates["ring_order"] = np.asarray(arrays["ring_order"], dtype=int)
+    scenario = replace(scenario, outer=replace(outer, **updates))
+    return str(controller), scenario, arrays
