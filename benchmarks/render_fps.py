@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
-import re
 import statistics
 import tempfile
 import time
@@ -27,22 +25,13 @@ from nsb_mujoco import render  # sets MUJOCO_GL=egl unless set (before mujoco is
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+from _report import cpu_model, write_section  # noqa: E402
 
 from nsb_mujoco.scenario import load_scenario  # noqa: E402
 from nsb_mujoco.simulation import simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 WIDTH, HEIGHT = 640, 480
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def gl_renderer() -> str:
@@ -93,18 +82,6 @@ def measure(sc, runs, frames: int, repeats: int) -> tuple[float, float, int]:
     return statistics.median(frame_rates), statistics.median(video_rates), len(pick)
 
 
-def write_section(text: str) -> Path:
-    path = ROOT / "BENCHMARKS.md"
-    old = path.read_text() if path.exists() else "# Benchmarks\n"
-    pattern = re.compile(r"^## Rendering\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(old):
-        new = pattern.sub(lambda _: text, old)
-    else:
-        new = old.rstrip("\n") + "\n\n" + text
-    path.write_text(new)
-    return path
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=5)
@@ -131,7 +108,7 @@ def main() -> None:
             "| scenario | frames/s (rendered, read back) | frames/s (`render_video`, with H.264 encoding) |\n"
             f"|---|---|---|\n{table}\n")
     if not args.no_write:
-        print(f"wrote {write_section(text)}")
+        print(f"wrote {write_section('Rendering', text)}")
 
 
 if __name__ == "__main__":

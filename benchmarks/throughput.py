@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import re
 import statistics
 import time
 from pathlib import Path
@@ -20,6 +19,7 @@ from pathlib import Path
 import mujoco
 import mujoco.batch
 import numpy as np
+from _report import cpu_model, write_section
 
 from nsb_mujoco.controllers import CONTROLLERS
 from nsb_mujoco.model import build_model
@@ -164,28 +164,6 @@ def env_step(mode: str, num_envs: int, steps: int, repeats: int):
 
 # ---------------------------------------------------------------- report
 
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def write_section(text: str) -> Path:
-    path = ROOT / "BENCHMARKS.md"
-    old = path.read_text() if path.exists() else "# Benchmarks\n"
-    pattern = re.compile(r"^## Throughput\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(old):
-        new = pattern.sub(text, old)
-    else:
-        new = old.rstrip("\n") + "\n\n" + text
-    path.write_text(new)
-    return path
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=5)
@@ -237,7 +215,7 @@ def main() -> None:
     for a, b, c in rows:
         print(f"{a:<{width}}  {b:>28}  {c}")
     if not args.no_write:
-        print(f"wrote {write_section(text)}")
+        print(f"wrote {write_section('Throughput', text)}")
 
 
 if __name__ == "__main__":

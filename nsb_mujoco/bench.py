@@ -22,7 +22,6 @@ import itertools
 import json
 import math
 import os
-import tempfile
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
@@ -34,6 +33,7 @@ import numpy as np
 from . import __version__
 from .controllers import CONTROLLERS, controller_overrides, make_controller, option_paths
 from .errors import ScenarioError
+from .files import atomic_write, ensure_writable_dir
 from .metrics import METRIC_KEYS, trajectory_metrics
 from .scenario import load_scenario, parse_override
 from .simulation import PER_RUN_KEYS, check_size, simulate
@@ -210,21 +210,6 @@ def _figure_trajectory(traj, sc) -> dict:
 
 # ---------------------------------------------------------------- results files
 
-def _atomic_write(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def columns(grid_keys) -> list[str]:
     return [*BASE_COLUMNS, *grid_keys, *TAIL_COLUMNS]
 
@@ -243,7 +228,7 @@ def write_results(path: Path, rows, grid_keys) -> None:
     writer.writeheader()
     for row in rows:
         writer.writerow({k: _cell(row.get(k)) for k in writer.fieldnames})
-    _atomic_write(path, lambda f: f.write(buf.getvalue().encode()))
+    atomic_write(path, lambda f: f.write(buf.getvalue().encode()))
 
 
 def read_results(path: Path, grid_keys) -> list[dict]:
@@ -404,21 +389,14 @@ def write_report(path: Path, summary, grid_keys, figures, units) -> None:
         if videos:
             lines += ["", "Video: " + ", ".join(f"[{Path(f).name}](videos/{Path(f).name})" for f in videos)]
         lines.append("")
-    _atomic_write(path, lambda f: f.write("\n".join(lines).encode()))
+    atomic_write(path, lambda f: f.write("\n".join(lines).encode()))
 
 
 # ---------------------------------------------------------------- the bench
 
 def prepare_output(out_dir, grid_keys, resume: bool) -> list[dict]:
     """Check the output directory is writable; return the finished rows to keep when resuming."""
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".nsb-mujoco-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as err:
-        raise ScenarioError(f"--out {out_dir}: not a writable directory ({err.strerror or err})") from None
+    out = ensure_writable_dir(out_dir)
     results = out / "results.csv"
     if not results.exists():
         return []
@@ -456,7 +434,7 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     def finished(unit, result):
         unit_rows, arrays = result
         if arrays is not None:
-            _atomic_write(out / "trajectories" / f"{unit.slug}.npz", lambda f: np.savez(f, **arrays))
+            atomic_write(out / "trajectories" / f"{unit.slug}.npz", lambda f: np.savez(f, **arrays))
         rows.extend(unit_rows)
         write_results(out / "results.csv", _ordered(rows, units, grid_keys), grid_keys)
         count[0] += 1
@@ -483,7 +461,7 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     rows = _ordered(rows, units, grid_keys)
     write_results(out / "results.csv", rows, grid_keys)
     summary = summarize(rows, grid_keys)
-    _atomic_write(out / "summary.json", lambda f: f.write(json.dumps(summary, indent=2).encode() + b"\n"))
+    atomic_write(out / "summary.json", lambda f: f.write(json.dumps(summary, indent=2).encode() + b"\n"))
     figure_paths = []
     if figures:
         from .figures import bench_figures

@@ -8,6 +8,7 @@ import sys
 from . import __version__
 from .controllers import CONTROLLERS, controller_names
 from .errors import ScenarioError
+from .files import ensure_writable_dir
 from .metrics import METRIC_KEYS
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -149,7 +150,7 @@ def _cmd_run(args) -> int:
     if args.seed is not None and args.seed < 0:
         raise ScenarioError(f"--seed: expected a non-negative integer, got {args.seed}")
     if args.out:
-        _check_writable(args.out)
+        ensure_writable_dir(args.out)
     progress, close = _progress(args.quiet)
     try:
         result = run_scenario(scenario, args.controller, seed=args.seed, duration=args.duration,
@@ -160,19 +161,6 @@ def _cmd_run(args) -> int:
     if not args.quiet:
         print(_summary(result.metrics, paths))
     return EXIT_RUN_FAILED if result.metrics["diverged"] else EXIT_OK
-
-
-def _check_writable(out: str) -> None:
-    from pathlib import Path
-
-    path = Path(out)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".nsb-mujoco-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as err:
-        raise ScenarioError(f"--out {out}: not a writable directory ({err.strerror or err})") from None
 
 
 def _cmd_bench(args) -> int:
@@ -263,7 +251,7 @@ def _cmd_render(args) -> int:
     out = render.check_out_path(args.out, suffixes)
     if out.suffix.lower() == ".mp4" and (args.width % 2 or args.height % 2):
         raise ScenarioError(f"--width, --height: an mp4 needs even sizes, got {args.width}x{args.height}")
-    _check_writable(str(out.parent))
+    ensure_writable_dir(str(out.parent))
 
     runs = []
     if args.from_dirs:

@@ -24,7 +24,7 @@ from gymnasium import spaces, utils
 from .controllers import make_controller
 from .errors import ScenarioError
 from .metrics import obstacle_distances, radius_errors, spacing_errors
-from .scenario import Scenario, apply_override, load_scenario, parse_override, validate
+from .scenario import Scenario, load_scenario, validate_with_overrides
 from .simulation import ClosedLoop
 from .tasks import obstacle_error
 
@@ -78,14 +78,7 @@ def load_env_scenario(scenario, overrides=(), frame_skip=None) -> Scenario:
     if frame_skip is not None:
         overrides.append(f"control_decimation={_positive_int('frame_skip', frame_skip)}")
     if isinstance(scenario, Scenario):
-        raw, source = copy.deepcopy(scenario.raw), scenario.source
-        for text in overrides:
-            try:
-                parts, value = parse_override(text)
-                apply_override(raw, parts, value, text)
-            except ScenarioError as err:
-                raise ScenarioError(f"{source}: {err}") from None
-        return validate(raw, source)
+        return validate_with_overrides(copy.deepcopy(scenario.raw), scenario.source, overrides)
     if not isinstance(scenario, (str, Path)):
         _fail(f"scenario: expected a shipped scenario name, a YAML path or a Scenario, got {scenario!r}")
     return load_scenario(str(scenario), overrides)

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from .files import atomic_write
 from .metrics import METRIC_KEYS, trajectory_metrics
 from .simulation import PER_RUN_KEYS, Trajectory, simulate
 
@@ -25,8 +24,8 @@ class RunResult:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         metrics_path, traj_path = out / "metrics.json", out / "trajectory.npz"
-        _atomic_write(metrics_path, lambda f: f.write(json.dumps(self.metrics, indent=2).encode() + b"\n"))
-        _atomic_write(traj_path, lambda f: np.savez(f, **self.trajectory_arrays()))
+        atomic_write(metrics_path, lambda f: f.write(json.dumps(self.metrics, indent=2).encode() + b"\n"))
+        atomic_write(traj_path, lambda f: np.savez(f, **self.trajectory_arrays()))
         return metrics_path, traj_path
 
     def trajectory_arrays(self) -> dict:
@@ -39,20 +38,6 @@ class RunResult:
                       log_every=np.int64(self.trajectory.log_every))
         arrays.update(self.trajectory.fault_arrays())
         return arrays
-
-
-def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def run_scenario(scenario, controller: str = "irpd_smc", *, seed=None, duration=None,

@@ -610,9 +610,8 @@ def read_raw(name_or_path: str) -> tuple[dict, str]:
     return raw, str(path)
 
 
-def load_scenario(name_or_path: str, overrides=()) -> Scenario:
-    """Read, override (``key=value`` strings) and validate a scenario."""
-    raw, source = read_raw(name_or_path)
+def validate_with_overrides(raw: dict, source: str, overrides=()) -> Scenario:
+    """Apply ``key=value`` overrides to a raw scenario mapping (in place), then validate it."""
     for text in overrides:
         try:
             parts, value = parse_override(text)
@@ -620,3 +619,9 @@ def load_scenario(name_or_path: str, overrides=()) -> Scenario:
         except ScenarioError as err:
             raise ScenarioError(f"{source}: {err}") from None
     return validate(raw, source)
+
+
+def load_scenario(name_or_path: str, overrides=()) -> Scenario:
+    """Read, override (``key=value`` strings) and validate a scenario."""
+    raw, source = read_raw(name_or_path)
+    return validate_with_overrides(raw, source, overrides)

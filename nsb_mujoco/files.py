@@ -1,0 +1,40 @@
+"""Output files that survive interruption: atomic writes and an early check of the output directory."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from .errors import ScenarioError
+
+
+def atomic_write(path, write) -> None:
+    """Write a file through ``write(binary_file)`` to a temporary file, then rename it over ``path``:
+    readers see the old file or the whole new one, never a part."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def ensure_writable_dir(path, flag: str = "--out") -> Path:
+    """Create ``path`` if needed and check a file can be written there; ScenarioError naming ``flag`` if not."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".nsb-mujoco-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise ScenarioError(f"{flag} {path}: not a writable directory ({err.strerror or err})") from None
+    return out
