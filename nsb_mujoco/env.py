@@ -325,7 +325,9 @@ class EscortCore:
         """A quantity of the scene (time, target, obstacles) per row, (B, ...): the loop gives one
         value of ``ndim`` dimensions while the rows' clocks agree, one per row after a row restart."""
         x = np.asarray(x)
-        return x if x.ndim > ndim else np.broadcast_to(x, (self.B,) + x.shape)
+        if x.ndim > ndim:
+            return x
+        return x[None] if self.B == 1 else np.broadcast_to(x, (self.B,) + x.shape)  # a view either way
 
     def _errors(self) -> dict:
         """Errors of the true state against the task (SPEC §6, per step), (B, ...)."""
