@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .controllers import CONTROLLERS, controller_overrides, make_controller, option_paths
+from .controllers import CONTROLLERS, make_scenario_controller
 from .errors import ScenarioError
 from .files import atomic_write, ensure_writable_dir
 from .metrics import METRIC_KEYS, trajectory_metrics
@@ -157,11 +157,7 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
 
 
 def _check_controller(scenario, name: str) -> None:
-    try:
-        make_controller(name, controller_overrides(name, scenario.controller),
-                        option_paths(name, scenario.controller))
-    except ScenarioError as err:
-        raise ScenarioError(f"{scenario.source}: {err}") from None
+    make_scenario_controller(name, scenario.controller, scenario.source)
 
 
 # ---------------------------------------------------------------- running one unit

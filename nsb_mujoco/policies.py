@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controllers import CONTROLLERS, ControlInput, controller_overrides, make_controller, option_paths
+from .controllers import CONTROLLERS, ControlInput, make_scenario_controller
 from .errors import ScenarioError
 
 POLICIES = (*CONTROLLERS, "nsb")
@@ -98,14 +98,7 @@ class ControllerPolicy(_Policy):
     def __init__(self, name: str, desc: dict, options: dict):
         super().__init__(desc)
         sc = desc["scenario"]
-        try:
-            if options:
-                self.controller = make_controller(name, options)
-            else:
-                self.controller = make_controller(name, controller_overrides(name, sc.controller),
-                                                  option_paths(name, sc.controller))
-        except ScenarioError as err:
-            raise ScenarioError(f"{sc.source}: {err}") from None
+        self.controller = make_scenario_controller(name, sc.controller, sc.source, options or None)
         self.name = getattr(self.controller, "name", name)
         self._B = None
 

@@ -31,7 +31,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from .controllers import ControlInput, controller_overrides, make_controller, option_paths
+from .controllers import ControlInput, make_scenario_controller
 from .disturbance import Disturbance, MeasurementNoise
 from .errors import ScenarioError
 from .faults import FaultSchedule
@@ -134,16 +134,8 @@ class ClosedLoop:
         self.duration = float(scenario.duration if duration is None else duration)
         self.h = scenario.control_dt
         self.steps, self.log_every = check_size(scenario, self.B, self.duration, log_every)
-        try:
-            if not isinstance(controller, str):
-                self.controller = controller
-            elif controller_options is not None:
-                self.controller = make_controller(controller, controller_options)
-            else:
-                self.controller = make_controller(controller, controller_overrides(controller, scenario.controller),
-                                                  option_paths(controller, scenario.controller))
-        except ScenarioError as err:
-            raise ScenarioError(f"{scenario.source}: {err}") from None
+        self.controller = controller if not isinstance(controller, str) else make_scenario_controller(
+            controller, scenario.controller, scenario.source, controller_options)
         self.controller_name = getattr(self.controller, "name", str(controller))
         self.sm = build_model(scenario)
         self.batch = mujoco.batch.Batch(self.sm.model, self.B, nthread=min(nthread or 2, self.B))

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 import yaml
 
-from nsb_mujoco import cli, simulation
+from nsb_mujoco import cli
 from nsb_mujoco.controllers import CONTROLLERS, controller_overrides, make_controller
 from nsb_mujoco.disturbance import Disturbance
 from nsb_mujoco.errors import ScenarioError
@@ -548,14 +548,16 @@ def test_set_outer_R_and_other_paths():
 
 
 def test_cli_set_reaches_run(tmp_path, monkeypatch, capsys):
+    import nsb_mujoco.controllers as controllers
+
     seen = {}
-    real = simulation.make_controller
+    real = controllers.make_controller
 
     def spy(name, options=None, paths=None):
         seen[name] = dict(options or {})
         return real(name, options, paths)
 
-    monkeypatch.setattr(simulation, "make_controller", spy)
+    monkeypatch.setattr(controllers, "make_controller", spy)
     status = run_cli(["run", str(CASE1), *RUN_ARGS, "--set", "controller.k_a=4", "--set", "outer.R=6",
                       "--out", str(tmp_path)])
     out, err = capsys.readouterr()

@@ -20,7 +20,7 @@ from .rpd_smc import RPDSMC
 CONTROLLERS = {cls.name: cls for cls in (IRPDSMC, RPDSMC, PDSMC, APDSMC, ASMC)}
 
 __all__ = ["CONTROLLERS", "ControlInput", "Controller", "GainsController", "controller_names",
-           "make_controller", "controller_overrides"]
+           "make_controller", "make_scenario_controller", "controller_overrides"]
 
 
 def controller_names() -> list[str]:
@@ -60,6 +60,17 @@ def option_paths(name: str, section: dict) -> dict:
     """Where each option of controller ``name`` came from, for error messages."""
     return {k: f"controller.{name}.{k}" if k in (section.get(name) or {}) else f"controller.{k}"
             for k in controller_overrides(name, section)}
+
+
+def make_scenario_controller(name: str, section: dict, source: str, options: dict | None = None):
+    """Controller ``name`` with the options of a scenario's ``controller`` section (or ``options``
+    instead); a bad option's error names the scenario file ``source``."""
+    try:
+        if options is not None:
+            return make_controller(name, options)
+        return make_controller(name, controller_overrides(name, section), option_paths(name, section))
+    except ScenarioError as err:
+        raise ScenarioError(f"{source}: {err}") from None
 
 
 def make_controller(name: str, options: dict | None = None, paths: dict | None = None):
