@@ -8,11 +8,9 @@ import pytest
 from nsb_mujoco.tasks import (
     ObstacleJacobian,
     PaperRingJacobian,
-    RadiusJacobian,
     RingJacobian,
     obstacle_task,
     radius_task,
-    ring_edges,
     ring_task,
 )
 
