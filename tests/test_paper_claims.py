@@ -78,7 +78,9 @@ def test_obstacle_on_the_path_is_avoided_and_the_formation_recovers():
     assert blind["obstacle_clearance_min"] < 0.7 * m["obstacle_clearance_min"]
 
 
-def test_case2_reaches_the_octahedral_ring_despite_noise():
+def test_case2_reaches_the_ring_on_the_sphere_despite_noise():
+    """SPEC §7 says the octahedral ring: the ring's six edges reach l = √2 R on the sphere of
+    radius R. (The ring alone does not make an octahedron: the robots may gather on one side.)"""
     sc = load_scenario("paper_case2_3d", ["duration=40"])
     r = run_scenario(sc, "irpd_smc")
     m = r.metrics
@@ -87,3 +89,5 @@ def test_case2_reaches_the_octahedral_ring_despite_noise():
     q = r.trajectory.q[0, -1]
     target = r.trajectory.target[-1]
     np.testing.assert_allclose(np.linalg.norm(q - target, axis=1), 5.0, atol=0.4)
+    edges = np.linalg.norm(q - np.roll(q, 1, axis=0), axis=1)  # index ring order in 3D
+    np.testing.assert_allclose(edges, np.sqrt(2) * 5.0, atol=0.3)
