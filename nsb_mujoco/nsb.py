@@ -179,9 +179,12 @@ class OuterLayer:
 
     def step(self, q_meas, qdot_meas, q_target, qdot_target, q_obs) -> Reference:
         q_d = self.q_d
-        e = q_d - q_meas
-        e_norm = np.sqrt(np.einsum("bnp,bnp->bn", e, e))
-        qdot_norm = np.sqrt(np.einsum("bnp,bnp->bn", qdot_meas, qdot_meas))
+        if self.cfg.chi.mode == "adaptive" and q_obs is not None and np.shape(q_obs)[-2]:
+            e = q_d - q_meas  # ‖e_i‖ and ‖q̂̇_i‖ feed the adaptive obstacle gain (eq. 26) only
+            e_norm = np.sqrt(np.einsum("bnp,bnp->bn", e, e))
+            qdot_norm = np.sqrt(np.einsum("bnp,bnp->bn", qdot_meas, qdot_meas))
+        else:
+            e_norm = qdot_norm = np.zeros(q_d.shape[:2])
         at = q_d if self.cfg.evaluate_on == "reference" else q_meas
         qdot_d, errors = nsb_velocity(at, q_target, qdot_target, q_obs, self.cfg, e_norm, qdot_norm)
         return self._advance(qdot_d, errors)

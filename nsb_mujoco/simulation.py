@@ -153,6 +153,10 @@ class ClosedLoop:
         self.row_k = np.zeros(self.B, dtype=int)  # each row's own step count (differs after reset_rows)
         self._restarted = None
         self._in_step = True  # all rows on one clock (self.k)
+        self._static_obstacles = (None if any(o.motion.moving for o in scenario.obstacles)
+                                  else scenario.obstacle_positions(0.0))
+        if self._static_obstacles is not None:
+            self._static_obstacles.setflags(write=False)  # shared by every step's Sensed
 
     # ------------------------------------------------------------ stepping
 
@@ -239,7 +243,10 @@ class ClosedLoop:
     def _mocap(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sc, p = self.scenario, self.p
         target = sc.target.position(t)
-        obstacles = sc.obstacle_positions(t)
+        if self._static_obstacles is not None and np.ndim(t) == 0:
+            obstacles = self._static_obstacles  # none moves: the same (m, p) array every step
+        else:
+            obstacles = sc.obstacle_positions(t)
         self._mocap_pos[:, self.sm.target_mocap, :p] = target
         for k, idx in enumerate(self.sm.obstacle_mocap):
             if idx >= 0:
