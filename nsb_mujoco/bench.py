@@ -168,8 +168,7 @@ def run_unit(unit: RunUnit, keep_trajectory: bool = True, step_progress=None) ->
     Never raises: a failure becomes rows with status error. Runs in a worker process or
     on a Ray node, so it returns everything instead of writing files.
     """
-    base = [{"scenario": unit.name, "controller": unit.controller, "seed": s, **dict(unit.grid)}
-            for s in unit.seeds]
+    base = _base_rows(unit)
     try:
         sc = load_scenario(unit.scenario, unit.overrides)
         traj = simulate(sc, unit.controller, seeds=list(unit.seeds), duration=unit.duration, progress=step_progress)
@@ -180,7 +179,7 @@ def run_unit(unit: RunUnit, keep_trajectory: bool = True, step_progress=None) ->
         tb = traceback.extract_tb(err.__traceback__)
         if tb:
             message += f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})"
-        return [{**row, "status": "error", "message": message, "version": __version__} for row in base], None
+        return _error_rows(unit, message), None
     rows = []
     for b, (row, m) in enumerate(zip(base, metrics)):
         step = int(traj.diverged_step[b])
@@ -517,14 +516,17 @@ def _run_on_ray(order, address, finished, figures: bool) -> None:
             result = ray.get(ready[0])
         except Exception as err:  # the task's worker died or Ray failed it
             message = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
-            result = ([{"scenario": unit.name, "controller": unit.controller, "seed": s, **dict(unit.grid),
-                        "status": "error", "message": message, "version": __version__} for s in unit.seeds], None)
+            result = (_error_rows(unit, message), None)
         finished(unit, result)
 
 
+def _base_rows(unit: RunUnit) -> list[dict]:
+    """The identifying columns of a unit's rows, one per seed."""
+    return [{"scenario": unit.name, "controller": unit.controller, "seed": s, **dict(unit.grid)} for s in unit.seeds]
+
+
 def _error_rows(unit: RunUnit, message: str) -> list[dict]:
-    return [{"scenario": unit.name, "controller": unit.controller, "seed": s, **dict(unit.grid),
-             "status": "error", "message": message, "version": __version__} for s in unit.seeds]
+    return [{**row, "status": "error", "message": message, "version": __version__} for row in _base_rows(unit)]
 
 
 def _pool_result(unit: RunUnit, fut):
