@@ -74,19 +74,13 @@ def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm, use_ke
     obstacles = _per_row(obstacles, (B, m, p))
     out = np.empty((B, n, p))
     err1, err2, err3 = np.empty((B, n, m)), np.empty((B, n)), np.empty((B, n))
-    fallback = np.zeros(B, dtype=np.bool_)
     chi = cfg.chi
     kernels.nsb_velocity_kernel(
         np.ascontiguousarray(q, dtype=float), q_target, qdot_target, obstacles, cfg.ring_order, cfg.R, cfg.d, cfg.l,
         cfg.ring_gain, cfg.radius_gain, kernels.FEEDFORWARD_CODES[cfg.target_feedforward],
         cfg.ring_jacobian == "paper", chi.mode == "adaptive", chi.value, chi.rho, chi.r, chi.gamma, chi.min, chi.max,
         np.ascontiguousarray(e_norm, dtype=float), np.ascontiguousarray(qdot_norm, dtype=float),
-        out, err1, err2, err3, fallback)
-    if fallback.any():
-        bad = np.flatnonzero(fallback)
-        v, errs = nsb_velocity_reference(q[bad], q_target[bad], qdot_target[bad], obstacles[bad], cfg,
-                                         e_norm[bad], qdot_norm[bad])
-        out[bad], err1[bad], err2[bad], err3[bad] = v, errs.obstacle, errs.ring, errs.radius
+        out, err1, err2, err3)
     return out, TaskErrors(err1, err2, err3)
 
 

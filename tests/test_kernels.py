@@ -74,17 +74,37 @@ def test_nsb_kernel_matches_the_reference_on_a_ring_over_a_subset(p, ring, feedf
     np.testing.assert_allclose(got[:, members], solo, rtol=1e-12, atol=1e-12)
 
 
-def test_nsb_kernel_falls_back_where_it_must():
-    p, n, B = 2, 5, 3
+@pytest.mark.parametrize("p", [2, 3])
+def test_nsb_kernel_handles_the_rank_deficient_cases(p):
+    """A singular ring Gram matrix (robots collinear) and robots inside two or three obstacles' safety
+    distances (three in 2D: more rows than axes) take the pseudoinverse, as the reference does."""
+    n, B = 5, 3
     rng = np.random.default_rng(5)
     q = rng.normal(size=(B, n, p)) * 4
-    q[2] = np.stack([np.arange(n), np.zeros(n)], axis=1)  # row 2 collinear: singular ring Gram matrix
-    obstacles = np.stack([q[0, 2] + [0.5, 0], q[0, 2] - [0.5, 0.3]])  # row 0 robot 2 inside two obstacles
+    q[2] = 0.0
+    q[2, :, 0] = np.arange(n)  # row 2 collinear: singular ring Gram matrix
+    offsets = np.zeros((3, p))
+    offsets[0, 0], offsets[1, :2], offsets[2, 1] = 0.5, [-0.5, -0.3], 0.6
+    obstacles = q[0, 2] + offsets  # row 0, robot 2 inside all three
+    obstacles = np.concatenate([obstacles, q[1, 4] + offsets[:2]])  # row 1, robot 4 inside two
     cfg = config(n)
     z = np.zeros((B, n))
-    got, _ = nsb_velocity(q, np.zeros(p), np.zeros(p), obstacles, cfg, z, z, use_kernel=True)
+    got, errs = nsb_velocity(q, np.zeros(p), np.zeros(p), obstacles, cfg, z, z, use_kernel=True)
     want, _ = nsb_velocity_reference(q, np.zeros(p), np.zeros(p), obstacles, cfg, z, z)
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-10)
+    assert (errs.obstacle[0, 2] > 0).sum() == 3 and (errs.obstacle[1, 4] > 0).sum() == 2
+
+
+@pytest.mark.parametrize("rank", [1, 2, 4, 5])
+def test_symmetric_pinv_solve_matches_numpy(rank):
+    rng = np.random.default_rng(rank)
+    k = 5
+    X = rng.normal(size=(k, rank)) * rng.uniform(0.1, 10, rank)
+    A = X @ X.T
+    y = rng.normal(size=k)
+    got = y.copy()
+    kernels.symmetric_pinv_solve(A.copy(), got, np.empty((k, k)), np.empty(k), 1e-10)
+    np.testing.assert_allclose(got, np.linalg.pinv(A, rcond=1e-10, hermitian=True) @ y, rtol=1e-8, atol=1e-10)
 
 
 def random_inputs(rng, B, n, p, steps):
