@@ -86,12 +86,27 @@ class GaussianStream:
 
     def draw(self) -> np.ndarray:
         if self._next == len(self._buffer):
-            self._buffer = np.stack(
-                [g.standard_normal((self._chunk, *self._shape)) for g in self._generators], axis=1)
-            self._next = 0
+            self._refill()
         out = self._buffer[self._next]
         self._next += 1
         return out
+
+    def draw_many(self, count: int) -> np.ndarray:
+        """The next ``count`` draws at once, (count, B, *shape): the same numbers as ``count`` calls of draw()."""
+        out = np.empty((count, len(self._generators), *self._shape))
+        filled = 0
+        while filled < count:
+            if self._next == len(self._buffer):
+                self._refill()
+            take = min(count - filled, len(self._buffer) - self._next)
+            out[filled:filled + take] = self._buffer[self._next:self._next + take]
+            self._next += take
+            filled += take
+        return out
+
+    def _refill(self) -> None:
+        self._buffer = np.stack([g.standard_normal((self._chunk, *self._shape)) for g in self._generators], axis=1)
+        self._next = 0
 
 
 class Disturbance:
@@ -136,6 +151,26 @@ class Disturbance:
         return out
 
 
+    def forces(self, times: np.ndarray) -> np.ndarray:
+        """τ^d at the physics steps ``times`` (T,) of every row, (T, B, n, p); (T, 1, n, p), shared by the
+        rows, without a gaussian piece. The same numbers as ``force`` at each time in turn."""
+        times = np.asarray(times, dtype=float)
+        T = len(times)
+        normal = self._gauss.draw_many(T) if self._gauss is not None else None
+        out = np.zeros((T, 1 if normal is None else normal.shape[1]) + self._out.shape[1:])
+        for piece, mask in zip(self.pieces, self._masks):
+            active = piece.active(times)
+            if not active.any():
+                continue
+            force = np.asarray(piece.deterministic_force(times), dtype=float)
+            if force.ndim == 2:  # (T, p) or (T, 1): one value per time
+                force = force[:, None, None, :]
+            if piece.kind == "gaussian":
+                force = force + piece.std * normal
+            out += np.where(active[:, None, None, None], mask * force, 0.0)
+        return out
+
+
 class MeasurementNoise:
     """Adds seeded zero-mean Gaussian noise to measured positions and velocities."""
 
@@ -151,6 +186,11 @@ class MeasurementNoise:
         for stream in (self._pos, self._vel):
             if stream is not None:
                 stream.reset_rows(ids, seeds)
+
+    def draws(self, count: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The standard normal draws of the next ``count`` steps, (count, B, n, p) for positions and for
+        velocities (None where that noise is off); ``measure`` would have added std × them."""
+        return tuple(None if stream is None else stream.draw_many(count) for stream in (self._pos, self._vel))
 
     def measure(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self._pos is not None:

@@ -169,12 +169,40 @@ class MetricAccumulator:
         if self._fill == self.chunk:
             self._flush()
 
+    def update_chunk(self, k, t, q, qdot, q_d, qdot_d, tau, target, obstacles, rows) -> None:
+        """Steps k (C,) at times t (C,) at once: arrays (C, B, n, p), target (C, p), obstacles (C, m, p),
+        rows (C, B). Chunks aligned with ``chunk`` give the same numbers as ``update`` step by step."""
+        if self._buf is None:
+            self._allocate(q.shape[-1], obstacles.shape[1])
+        self._flush()
+        self._reduce({"q": q, "qdot": qdot, "q_d": q_d, "qdot_d": qdot_d, "tau": tau, "target": target,
+                      "obstacles": obstacles, "rows": rows, "k": np.asarray(k), "t": np.asarray(t)})
+
+    def set_totals(self, *, p: int, steps, win_count, has_obstacles: bool, **sums) -> None:
+        """Take a batch's sums as the compiled loop (:mod:`nsb_mujoco.fused`) accumulated them, over every
+        robot of p axes: ``steps`` (B,) logged steps, ``win_count`` (B, n), and the fields of the same
+        names (sum_e2, win_steps, peak, ..., win_spacing)."""
+        self.p = p
+        self.steps = np.asarray(steps).astype(int)
+        self.robot_steps = self.steps * self.n
+        self.actuator_steps = self.robot_steps * p
+        self.win_count = np.asarray(win_count).astype(int)
+        self.has_obstacles = bool(has_obstacles)
+        for key, value in sums.items():
+            current = getattr(self, key)
+            setattr(self, key, np.asarray(value).astype(np.asarray(current).dtype).reshape(np.shape(current)))
+
     def _flush(self) -> None:
         C = self._fill
         if C == 0:
             return
         buf = {key: v[:C] for key, v in self._buf.items()}
         self._fill = 0
+        self._reduce(buf)
+
+    def _reduce(self, buf: dict) -> None:
+        """Fold a chunk of steps (the arrays of ``update_chunk``) into the sums."""
+        C = len(buf["k"])
         q, tau, m = buf["q"], buf["tau"], buf["rows"]  # (C, B, n, p), (C, B)
         B, n, p = self.batch, self.n, self.p
         a = self.active

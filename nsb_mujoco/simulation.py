@@ -31,6 +31,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from . import fused
 from .controllers import ControlInput, make_scenario_controller
 from .disturbance import Disturbance, MeasurementNoise
 from .errors import ScenarioError
@@ -138,7 +139,8 @@ class ClosedLoop:
             controller, scenario.controller, scenario.source, controller_options)
         self.controller_name = getattr(self.controller, "name", str(controller))
         self.sm = build_model(scenario)
-        self.batch = mujoco.batch.Batch(self.sm.model, self.B, nthread=min(nthread or 2, self.B))
+        self.nthread = min(nthread or 2, self.B)
+        self.batch = mujoco.batch.Batch(self.sm.model, self.B, nthread=self.nthread)
         self._qpos, self._qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
         self._ctrl, self._qfrc = self.batch.bind("ctrl"), self.batch.bind("qfrc_applied")
         self._force = self.batch.bind("actuator_force")
@@ -149,6 +151,7 @@ class ClosedLoop:
         # a failed actuator is its gain: MuJoCo then applies scale · clip(ctrl), and actuator_force shows it
         self._gain = self.batch.expand("actuator_gainprm")[:, :, 0] if self.faults.has_gain else None
         self.outer = OuterLayer(scenario.outer, self.h)
+        self._fused = None  # the compiled loop (fused.FusedRun), made at the first run() it covers
         self.k = 0
         self.row_k = np.zeros(self.B, dtype=int)  # each row's own step count (differs after reset_rows)
         self._restarted = None
@@ -384,19 +387,47 @@ class ClosedLoop:
 
     # ------------------------------------------------------------ a whole run
 
-    def run(self, progress=None) -> Trajectory:
-        """Step every run to the end; metrics are accumulated at every step, the log every ``log_every``."""
+    def run(self, progress=None, compiled: bool | None = None) -> Trajectory:
+        """Step every run to the end; metrics are accumulated at every step, the log every ``log_every``.
+
+        ``compiled``: None runs the compiled loop (:mod:`nsb_mujoco.fused`) where it covers the scenario
+        and the controller, else step by step; True requires it (ValueError saying why it cannot);
+        False steps through ``sense``/``reference``/``command``/``check``/``actuate``. Both give the
+        same numbers.
+        """
         sc, B, n, p, T, K = self.scenario, self.B, self.n, self.p, self.steps, self.log_every
+        why_not = fused.unsupported(self) if compiled is not False else "not asked for"
+        if compiled and why_not:
+            raise ValueError(f"the compiled loop cannot run this: {why_not}")
         self.reset()
         L = (T + K - 1) // K
-        shape = (B, L, n, p)
-        logs = {key: np.full(shape, np.nan) for key in PER_RUN_KEYS}
+        log = np.full((len(PER_RUN_KEYS), B, L, n, p), np.nan)
+        logs = dict(zip(PER_RUN_KEYS, log))
         logs["t"] = np.arange(L) * (K * self.h)
         logs["target"] = np.zeros((L, p))
         logs["obstacles"] = np.zeros((L, len(sc.obstacles), p))
         acc = MetricAccumulator(B, n, R=sc.outer.R, l=sc.outer.l, d=sc.outer.d, order=sc.outer.ring_order,
                                 ctrlrange=sc.ctrlrange, dt=self.h, duration=self.duration, steps=T)
         start = time.perf_counter()
+        if why_not is None:
+            if self._fused is None:
+                self._fused = fused.FusedRun(self)
+            self._fused.run(acc, log, logs["target"], logs["obstacles"], K, progress)
+        else:
+            self._run_steps(acc, logs, progress)
+        wall = time.perf_counter() - start
+        return Trajectory(arrays=logs, diverged_step=self.diverged_step.copy(),
+                          diverged_reason=list(self.diverged_reason), wall_time_s=wall, steps=T,
+                          metrics=acc.result(self.diverged_step >= 0), log_every=K,
+                          meta={"scenario": sc.name, "controller": self.controller_name,
+                                "seeds": list(self.seeds), "dt": self.h, "duration": self.duration,
+                                "faults": self.faults.events(),
+                                "ring_changes": [(k, cfg.ring_order.tolist(), cfg.l) for k, cfg in self.ring_changes],
+                                "compiled": why_not is None})
+
+    def _run_steps(self, acc, logs, progress) -> None:
+        """run()'s loop through the stepping API, one control step at a time."""
+        T, K = self.steps, self.log_every
         rings = 0
         for k in range(T):
             s = self.sense()
@@ -421,14 +452,6 @@ class ClosedLoop:
                 logs["tau_applied"][:, row], logs["disturbance"][:, row] = applied, dist
             if progress is not None and (k % 1000 == 0 or k == T - 1):
                 progress(k + 1, T)
-        wall = time.perf_counter() - start
-        return Trajectory(arrays=logs, diverged_step=self.diverged_step.copy(),
-                          diverged_reason=list(self.diverged_reason), wall_time_s=wall, steps=T,
-                          metrics=acc.result(self.diverged_step >= 0), log_every=K,
-                          meta={"scenario": sc.name, "controller": self.controller_name,
-                                "seeds": list(self.seeds), "dt": self.h, "duration": self.duration,
-                                "faults": self.faults.events(),
-                                "ring_changes": [(k, cfg.ring_order.tolist(), cfg.l) for k, cfg in self.ring_changes]})
 
 
 def _first_line(text: str) -> str:

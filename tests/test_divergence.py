@@ -175,7 +175,7 @@ def test_a_mujoco_error_in_one_simulation_marks_that_run_only():
     sc = load_scenario("paper_case2_3d")
     loop = ClosedLoop(sc, "irpd_smc", seeds=[0, 1, 2], duration=0.02)
     loop.batch = _FailingBatch(loop.batch)
-    traj = loop.run()
+    traj = loop.run(compiled=False)  # the step-by-step path: the compiled one covers no model that can fail so
     assert traj.diverged_step.tolist() == [-1, 5, -1]
     assert traj.diverged_reason[1] == "MuJoCo error: mj_stackAlloc: out of memory, stack overflow at mj_collision"
     alone = ClosedLoop(sc, "irpd_smc", seeds=[2], duration=0.02).run()

@@ -90,7 +90,7 @@ def test_a_robot_lost_from_the_start_is_the_scenario_without_it():
     t = 0 the others move, bit for bit, as in the scenario that never had it, and score the same."""
     lost, _, _ = run("paper_case1_2d", ["{kind: robot_lost, robots: [1]}"], duration=1.0)
     sc4 = load_scenario("paper_case1_2d", ["robots.initial_positions=[[5, 10], [-5, -5], [5, -10], [5, 0]]"])
-    four = ClosedLoop(sc4, "irpd_smc", duration=1.0).run()
+    four = ClosedLoop(sc4, "irpd_smc", duration=1.0).run(compiled=False)  # the path a run with faults takes
     keep = [0, 2, 3, 4]
     for key in ("q", "q_d", "tau_cmd", "tau_applied"):
         np.testing.assert_array_equal(lost.arrays[key][0][:, keep], four.arrays[key][0], err_msg=key)

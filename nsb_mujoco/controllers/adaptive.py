@@ -6,7 +6,7 @@ import numpy as np
 
 from .. import kernels
 
-from .base import sliding_surface
+from .base import KernelSpec, sliding_surface
 
 
 class AdaptiveSwitchingController:
@@ -33,6 +33,13 @@ class AdaptiveSwitchingController:
                 g.r, law, k_p, k_d, g.k, g.mu, self.dt, g.switch == "sign", True, tau)
             return tau
         return self.reference_call(x)
+
+    def kernel_spec(self) -> KernelSpec:
+        g = self.gains
+        law, k_p, k_d = self.kernel_law()
+        B, n, p = self.rho.shape
+        return KernelSpec(1, law, k_p, k_d, 0.0, g.k, g.r, g.mu, 1.0, g.switch == "sign", True, self.dt,
+                          np.zeros(0), np.zeros((B, n, 0, p)), self.rho)
 
     def reference_call(self, x):
         """The numpy reference of __call__."""

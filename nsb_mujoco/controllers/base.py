@@ -48,6 +48,31 @@ class ControlInput(NamedTuple):
         return self.qdot_d - self.qdot
 
 
+class KernelSpec(NamedTuple):
+    """A built-in controller as the compiled closed loop (:mod:`nsb_mujoco.fused`) runs it.
+
+    family 0: RBF network + robust terms (kernels.rbf_controller_row), 1: switching
+    (kernels.switching_controller_row); ``law``, ``g0``–``g2`` as those kernels take them.
+    ``W`` (B, n, v, p) and ``rho`` (B, n, p) are the controller's own state, advanced in place.
+    """
+
+    family: int
+    law: int
+    g0: float
+    g1: float
+    g2: float
+    k: float
+    r: float
+    mu: float
+    sigma: float
+    use_sign: bool
+    adaptive: bool
+    dt: float
+    centres: np.ndarray
+    W: np.ndarray
+    rho: np.ndarray
+
+
 @runtime_checkable
 class Controller(Protocol):
     name: str

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import kernels
-from .base import GainsController, sliding_surface
+from .base import GainsController, KernelSpec, sliding_surface
 from .rpd_smc import pd_sliding_terms
 
 
@@ -40,6 +40,12 @@ class PDSMC(GainsController):
                 g.r, 0, g.k_p, g.k_d, g.k, 0.0, self.dt, g.switch == "sign", False, tau)
             return tau
         return self.reference_call(x)
+
+    def kernel_spec(self) -> KernelSpec:
+        g = self.gains
+        B, n, p = self._no_rho.shape
+        return KernelSpec(1, 0, g.k_p, g.k_d, 0.0, g.k, g.r, 0.0, 1.0, g.switch == "sign", False, self.dt,
+                          np.zeros(0), np.zeros((B, n, 0, p)), self._no_rho)
 
     def reference_call(self, x):
         """The numpy reference of __call__."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import kernels
+from .base import KernelSpec
 
 
 def rbf_input(e, edot, q_d, qdot_d, qddot_d) -> np.ndarray:
@@ -85,6 +86,12 @@ class NetworkController:
                 g.k, g.switch == "sign", tau)
             return tau
         return self.reference_call(x)
+
+    def kernel_spec(self) -> KernelSpec:
+        g, W = self.gains, self.network.W
+        law, g0, g1, g2 = self.kernel_law()
+        return KernelSpec(0, law, g0, g1, g2, g.k, g.r, g.mu, g.sigma, g.switch == "sign", True, self.dt,
+                          self.network.centres, W, np.zeros(W.shape[:2] + W.shape[3:]))
 
     def reference_call(self, x) -> np.ndarray:
         """The numpy reference of __call__."""
