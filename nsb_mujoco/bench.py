@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, fused
 from .controllers import CONTROLLERS, make_scenario_controller
 from .errors import ScenarioError
 from .files import atomic_write, ensure_writable_dir
@@ -445,6 +445,7 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
         for u in todo:
             finished(u, run_unit(u, figures or video, step_progress if len(todo) == 1 else None))
     else:
+        fused.warm_up()  # compiled once here, inherited by the forked workers
         with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = {pool.submit(run_unit, u, figures or video): u for u in order}
             try:

@@ -104,6 +104,18 @@ def unsupported(loop) -> str | None:
     return None
 
 
+def warm_up() -> None:
+    """Compile the kernel in this process (or load it from numba's on-disk cache: ~20 s the first time
+    on a machine, then well under a second), by a run of two control steps. Call it before forking
+    workers, which then inherit it instead of each compiling it again."""
+    if kernels.AVAILABLE and FUNCTIONS is not None:
+        from .scenario import load_scenario
+        from .simulation import ClosedLoop
+
+        sc = load_scenario("paper_case1_2d")
+        ClosedLoop(sc, "irpd_smc", duration=2 * sc.control_dt).run()
+
+
 def chunk_steps(batch: int, n: int, p: int) -> int:
     """Control steps per compiled call: a power of two, 16 to 1024, so that a chunk's per-step arrays
     stay near 8 MB each."""
