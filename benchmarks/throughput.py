@@ -58,10 +58,11 @@ def raw_mujoco(sc, steps: int, batch: int, repeats: int, use_batch: bool = False
     return median_rate(go, steps * batch, repeats)
 
 
-def closed_loop(sc, controller: str, steps: int, batch: int, repeats: int) -> float:
-    """Control steps per second of ClosedLoop.run (all batch rows counted)."""
+def closed_loop(sc, controller: str, steps: int, batch: int, repeats: int, compiled=None) -> float:
+    """Control steps per second of ClosedLoop.run (all batch rows counted); compiled=False: step by step."""
     loop = ClosedLoop(sc, controller, seeds=list(range(batch)), duration=steps * sc.control_dt)
-    return median_rate(lambda: loop.run(), steps * batch, repeats)
+    loop.run(compiled=compiled)  # the compiled loop's per-row MjData are made once per ClosedLoop
+    return median_rate(lambda: loop.run(compiled=compiled), steps * batch, repeats)
 
 
 # ---------------------------------------------------------------- the comparison a user would write
@@ -183,12 +184,15 @@ def main() -> None:
             single[(label, name)] = rate
             rows.append((f"closed loop, {label}, {name}, B = 1", f"{rate:,.0f} control steps/s",
                          f"{rate * sc.control_dt:.1f}× real time"))
-    plain = median_rate(lambda: plain_numpy_case1(S // 4), S // 4, R)
+    stepwise = closed_loop(case1, "irpd_smc", S, 1, R, compiled=False)
     ours = single[("Case 1", "irpd_smc")]
+    rows.append(("closed loop, Case 1, irpd_smc, B = 1, step by step (`run(compiled=False)`)",
+                 f"{stepwise:,.0f} control steps/s", f"the compiled loop is {ours / stepwise:.1f}× this"))
+    plain = median_rate(lambda: plain_numpy_case1(S // 4), S // 4, R)
     rows.append(("plain numpy closed loop, Case 1, IRPD-SMC (dense pinv, loops over robots)",
                  f"{plain:,.0f} control steps/s", f"nsb-mujoco is {ours / plain:.1f}× this"))
     for B in (1, 16, 64, 256):
-        steps = max(50, S // max(1, B // 8))
+        steps = max(200, 4 * S // max(1, B // 8))
         raw = raw_mujoco(case1, steps, B, R, use_batch=True)
         rate = closed_loop(case1, "irpd_smc", steps, B, R)
         rows.append((f"batched closed loop, Case 1, IRPD-SMC, B = {B}", f"{rate * case1.n:,.0f} robot-steps/s",

@@ -104,6 +104,21 @@ class GaussianStream:
             filled += take
         return out
 
+    def peek(self, count: int) -> np.ndarray:
+        """The next ``count`` draws, (count, B, *shape), without taking them (``advance`` does): the
+        numbers ``draw_many(count)`` would give."""
+        rest = len(self._buffer) - self._next
+        if rest < count:
+            more = -(-(count - rest) // self._chunk) * self._chunk
+            fresh = np.stack([g.standard_normal((more, *self._shape)) for g in self._generators], axis=1)
+            self._buffer = np.concatenate([self._buffer[self._next:], fresh], axis=0)
+            self._next = 0
+        return self._buffer[self._next:self._next + count]
+
+    def advance(self, count: int) -> None:
+        """Take ``count`` draws that ``peek`` showed."""
+        self._next += count
+
     def _refill(self) -> None:
         self._buffer = np.stack([g.standard_normal((self._chunk, *self._shape)) for g in self._generators], axis=1)
         self._next = 0
@@ -151,12 +166,15 @@ class Disturbance:
         return out
 
 
-    def forces(self, times: np.ndarray) -> np.ndarray:
+    def forces(self, times: np.ndarray, peek: bool = False) -> np.ndarray:
         """τ^d at the physics steps ``times`` (T,) of every row, (T, B, n, p); (T, 1, n, p), shared by the
-        rows, without a gaussian piece. The same numbers as ``force`` at each time in turn."""
+        rows, without a gaussian piece. The same numbers as ``force`` at each time in turn. With ``peek``
+        the gaussian draws are not taken (``advance(T)`` takes them)."""
         times = np.asarray(times, dtype=float)
         T = len(times)
-        normal = self._gauss.draw_many(T) if self._gauss is not None else None
+        normal = None
+        if self._gauss is not None:
+            normal = self._gauss.peek(T) if peek else self._gauss.draw_many(T)
         out = np.zeros((T, 1 if normal is None else normal.shape[1]) + self._out.shape[1:])
         for piece, mask in zip(self.pieces, self._masks):
             active = piece.active(times)
@@ -169,6 +187,12 @@ class Disturbance:
                 force = force + piece.std * normal
             out += np.where(active[:, None, None, None], mask * force, 0.0)
         return out
+
+
+    def advance(self, count: int) -> None:
+        """Take ``count`` physics steps of gaussian draws that ``forces(..., peek=True)`` showed."""
+        if self._gauss is not None:
+            self._gauss.advance(count)
 
 
 class MeasurementNoise:
@@ -187,10 +211,17 @@ class MeasurementNoise:
             if stream is not None:
                 stream.reset_rows(ids, seeds)
 
-    def draws(self, count: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    def draws(self, count: int, peek: bool = False) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The standard normal draws of the next ``count`` steps, (count, B, n, p) for positions and for
-        velocities (None where that noise is off); ``measure`` would have added std × them."""
-        return tuple(None if stream is None else stream.draw_many(count) for stream in (self._pos, self._vel))
+        velocities (None where that noise is off); ``measure`` would have added std × them. With ``peek``
+        they are not taken (``advance(count)`` takes them)."""
+        return tuple(None if stream is None else (stream.peek(count) if peek else stream.draw_many(count))
+                     for stream in (self._pos, self._vel))
+
+    def advance(self, count: int) -> None:
+        for stream in (self._pos, self._vel):
+            if stream is not None:
+                stream.advance(count)
 
     def measure(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self._pos is not None:

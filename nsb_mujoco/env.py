@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces, utils
 
+from . import fused_env
 from .controllers import make_controller
 from .errors import ScenarioError
 from .metrics import obstacle_distances, radius_errors, spacing_errors
@@ -148,7 +149,32 @@ class EscortCore:
         ctrl = self.loop.sm.model.actuator_ctrlrange.reshape(self.n, self.p, 2)
         self._force_max = np.maximum(np.abs(ctrl[..., 0]), np.abs(ctrl[..., 1]))  # (n, p)
         self._ctrl_lo, self._ctrl_hi = ctrl[..., 0], ctrl[..., 1]
-        self.s = self.ref = None
+        self._s = self._ref = None
+        self._pending = None  # the compiled step whose buffers hold s and ref, until they are asked for
+        self._compiled = fused_env.CompiledEnvStep(self) if fused_env.unsupported(self) is None else None
+
+    # the last sense and reference (simulation.Sensed, nsb.Reference); after a compiled step made when asked
+    @property
+    def s(self):
+        if self._pending is not None:
+            self._s, self._ref = self._pending.materialize()
+            self._pending = None
+        return self._s
+
+    @s.setter
+    def s(self, value):
+        self.s  # noqa: B018  (keeps ref of a pending compiled step)
+        self._s = value
+
+    @property
+    def ref(self):
+        self.s  # noqa: B018
+        return self._ref
+
+    @ref.setter
+    def ref(self, value):
+        self.s  # noqa: B018
+        self._ref = value
 
     # ------------------------------------------------------------ spaces
 
@@ -209,6 +235,9 @@ class EscortCore:
 
     def reset(self, seeds, initial_positions=None):
         """Start all rows at t = 0 with the closed loop's seeds (B,); initial positions (B, n, p) or None."""
+        if self._compiled is not None:
+            self._compiled.sync()
+        self._pending = None
         self.loop.reset(seeds=list(seeds), initial_positions=initial_positions)
         self.terminated = np.zeros(self.B, dtype=bool)
         self.truncated = np.zeros(self.B, dtype=bool)
@@ -238,6 +267,14 @@ class EscortCore:
                   f"got shape {a.shape}")
         return (self.action_offset + self.action_scale * a.reshape(self.B, -1)).reshape(self.B, self.n, self.p)
 
+    def step_row(self, action):
+        """``step`` of a single row (B = 1): obs, reward, terminated, truncated as Python values, info of the row."""
+        loop = self.loop
+        if self._compiled is not None and loop._restarted is None and loop._in_step:
+            return self._compiled.step_row(action)
+        obs, reward, terminated, truncated, info = self.step(action)
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _row(info, 0)
+
     def step(self, action, restart=None):
         """One control period for every row; a row that has finished is frozen (reward 0, same flags).
 
@@ -246,7 +283,12 @@ class EscortCore:
         reward 0, both flags false, and the info of a reset. From then on the rows' clocks may
         differ (``Sensed.t`` (B,), per-row target and obstacles), which everything here accepts.
         """
-        loop, s, ref = self.loop, self.s, self.ref
+        loop = self.loop
+        if self._compiled is not None:
+            if restart is None and loop._restarted is None and loop._in_step:
+                return self._compiled.step(action)  # the rows on one clock, force mode: one compiled call
+            self._compiled.sync()
+        s, ref = self.s, self.ref
         u = self.physical_action(action)
         if self.action_mode == "force":
             tau = u
@@ -286,7 +328,7 @@ class EscortCore:
             w["radius_cost_weight"] * e["radius_error"],
             w["spacing_cost_weight"] * spacing,
             w["tracking_cost_weight"] * e["tracking_error"],
-            w["ctrl_cost_weight"] / self.p * np.einsum("bnp,bnp->bn", scaled, scaled),
+            w["ctrl_cost_weight"] / self.p * (scaled * scaled).sum(axis=-1),
             w["obstacle_cost_weight"] * (obstacle_error(e["distances"], self.scenario.outer.d).sum(axis=-1)
                                          if self.m else np.zeros((self.B, self.n))),
         ])  # (5, B, n)
@@ -337,8 +379,8 @@ class EscortCore:
         e = q - ref.q_d
         edot = s.qdot - ref.qdot_d
         return {
-            "tracking_error": np.sqrt(np.einsum("bnp,bnp->bn", e, e)),
-            "velocity_error": np.sqrt(np.einsum("bnp,bnp->bn", edot, edot)),
+            "tracking_error": np.sqrt((e * e).sum(axis=-1)),  # sums in axis order, as the compiled step does
+            "velocity_error": np.sqrt((edot * edot).sum(axis=-1)),
             "radius_error": radius_errors(q, self.per_row(s.target, 1), sc.outer.R),
             "spacing_error": spacing_errors(q, sc.outer.ring_order, sc.outer.l),
             "distances": dist,
@@ -741,11 +783,12 @@ class EscortEnv(gym.Env, utils.EzPickle):
         return obs[0], _row(info, 0)
 
     def step(self, action):
-        obs, reward, terminated, truncated, info = self.core.step(action)
-        self.frames.record(self.core.s.q[0])
-        if self.render_mode == "human":
-            self.render()
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _row(info, 0)
+        out = self.core.step_row(action)
+        if self.render_mode is not None:
+            self.frames.record(self.core.s.q[0])
+            if self.render_mode == "human":
+                self.render()
+        return out
 
     def render(self):
         if self.render_mode is None:

@@ -377,6 +377,22 @@ if kernels.AVAILABLE:
             _row_chunk(rows[r], *args)
 
 
+class RowData:
+    """One MjData per batch row, and the addresses the kernels reach its fields by."""
+
+    def __init__(self, model, batch: int):
+        self.datas = [mujoco.MjData(model) for _ in range(batch)]
+        self.data_addr = np.array([d._address for d in self.datas], dtype=np.int64)
+        # d.warning is mjWarningStat[mjNWARNING], {int lastinfo; int number} each: lastinfo's view starts it
+        self.fields = np.array([[getattr(d, f).ctypes.data for f in FIELDS] + [d.warning.lastinfo.ctypes.data]
+                                for d in self.datas], dtype=np.int64)
+        stat = self.datas[0].warning
+        self.nwarn = len(stat.number)
+        if stat.lastinfo.strides != (8,) or stat.number.ctypes.data - stat.lastinfo.ctypes.data != 4:
+            raise RuntimeError("MjData.warning is not the {int lastinfo; int number} array the kernels read")
+        self.spec = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+
+
 class FusedRun:
     """The compiled form of a simulation.ClosedLoop's ``run``: state, parameters and per-row MjData."""
 
@@ -385,16 +401,9 @@ class FusedRun:
         sc, B = loop.scenario, loop.B
         model = loop.sm.model
         self.model = model
-        self.datas = [mujoco.MjData(model) for _ in range(B)]  # one per row, for the whole run
-        self.data_addr = np.array([d._address for d in self.datas], dtype=np.int64)
-        # d.warning is mjWarningStat[mjNWARNING], {int lastinfo; int number} each: lastinfo's view starts it
-        self.fields = np.array([[getattr(d, f).ctypes.data for f in FIELDS] + [d.warning.lastinfo.ctypes.data]
-                                for d in self.datas], dtype=np.int64)
-        self.nwarn = len(self.datas[0].warning.number)
-        stat = self.datas[0].warning
-        if stat.lastinfo.strides != (8,) or stat.number.ctypes.data - stat.lastinfo.ctypes.data != 4:
-            raise RuntimeError("MjData.warning is not the {int lastinfo; int number} array the kernel reads")
-        self.spec = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+        self.rows = RowData(model, B)
+        self.data_addr, self.fields, self.nwarn, self.spec = (self.rows.data_addr, self.rows.fields,
+                                                              self.rows.nwarn, self.rows.spec)
         if mujoco.mj_stateSize(model, self.spec) != loop.batch.nstate:
             raise RuntimeError("the batch's state rows are not mjSTATE_INTEGRATION")
         outer, chi = loop.outer.cfg, loop.outer.cfg.chi

@@ -175,8 +175,8 @@ class OuterLayer:
         q_d = self.q_d
         if self.cfg.chi.mode == "adaptive" and q_obs is not None and np.shape(q_obs)[-2]:
             e = q_d - q_meas  # ‖e_i‖ and ‖q̂̇_i‖ feed the adaptive obstacle gain (eq. 26) only
-            e_norm = np.sqrt(np.einsum("bnp,bnp->bn", e, e))
-            qdot_norm = np.sqrt(np.einsum("bnp,bnp->bn", qdot_meas, qdot_meas))
+            e_norm = np.sqrt((e * e).sum(axis=-1))  # summed in axis order, as the compiled loop does
+            qdot_norm = np.sqrt((qdot_meas * qdot_meas).sum(axis=-1))
         else:
             e_norm = qdot_norm = np.zeros(q_d.shape[:2])
         at = q_d if self.cfg.evaluate_on == "reference" else q_meas

@@ -7,7 +7,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import nsb_mujoco
-from nsb_mujoco import ScenarioError, policies
+from nsb_mujoco import ScenarioError, fused_env, policies
 from nsb_mujoco.env import EscortEnv
 from nsb_mujoco.vector_env import EscortVectorEnv
 
@@ -38,20 +38,22 @@ def episode_lengths(done_flags):
 # ---------------------------------------------------------------- make_vec, spaces
 
 @pytest.mark.parametrize("env_id", IDS)
-def test_make_vec_vector_entry_point_gives_the_batched_env(env_id):
+def test_make_vec_vector_entry_point_gives_the_batched_env(env_id, monkeypatch):
     venv = make_vec(env_id, 8)
     assert type(venv) is EscortVectorEnv and venv.num_envs == 8 and venv.core.B == 8
     assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     assert venv.spec.id == env_id and venv.max_episode_steps == 50
     obs, info = venv.reset(seed=0)
     calls = []
-    step = venv.core.loop.actuate
+    # the compiled step (force mode) or the closed loop's actuate (step by step) moves all rows at once
+    owner, name = (fused_env, "_env_step") if venv.core._compiled is not None else (venv.core.loop, "actuate")
+    step = getattr(owner, name)
 
     def counted(*args):
         calls.append(1)
         return step(*args)
 
-    venv.core.loop.actuate = counted
+    monkeypatch.setattr(owner, name, counted)
     obs, reward, terminated, truncated, info = venv.step(venv.action_space.sample())
     assert len(calls) == 1  # all 8 envs in one batched call
     assert obs.shape == (8,) + venv.single_observation_space.shape and reward.shape == (8,)
