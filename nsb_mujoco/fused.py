@@ -79,14 +79,19 @@ FUNCTIONS = (np.array([_address(_LIB.mj_step), _address(_LIB.mj_setState), _addr
 
 def unsupported(loop) -> str | None:
     """Why the compiled loop cannot run ``loop`` (a simulation.ClosedLoop), or None if it can."""
+    if not hasattr(loop.controller, "kernel_spec"):
+        return f"controller {loop.controller_name!r} has no compiled form"
+    return scene_unsupported(loop)
+
+
+def scene_unsupported(loop) -> str | None:
+    """Why no compiled kernel (this module's or fused_env's) can step ``loop``'s scenario, or None."""
     if not kernels.AVAILABLE:
         return "numba is not available (or NSB_MUJOCO_KERNELS=0)"
     if os.environ.get("NSB_MUJOCO_FUSED", "1") == "0":
         return "disabled by NSB_MUJOCO_FUSED=0"
     if FUNCTIONS is None:
         return "MuJoCo's shared library was not found beside the Python bindings"
-    if not hasattr(loop.controller, "kernel_spec"):
-        return f"controller {loop.controller_name!r} has no compiled form"
     if loop.faults:
         return "the scenario has faults"
     if loop.scenario.contacts:
@@ -96,7 +101,7 @@ def unsupported(loop) -> str | None:
         return "the model's joints or actuators are not the robots' slide joints"
     if len(loop.scenario.outer.ring_order) != loop.n:
         return "the ring does not cover every robot"
-    try:  # MuJoCo's errors (arena overflow, ...) cannot be caught inside the kernel: a model that raises in
+    try:  # MuJoCo's errors (arena overflow, ...) cannot be caught inside a kernel: a model that raises in
         # its first step goes step by step; without contacts, every later step needs the same memory
         mujoco.mj_step(m, mujoco.MjData(m))
     except mujoco.FatalError as err:
@@ -162,14 +167,70 @@ if kernels.AVAILABLE:
         return types.void(types.int64, types.int64, types.int64, types.int64, types.int64), codegen
 
     @njit(cache=True, nogil=True)
-    def _accumulate(b, k, t, q, qdot, q_d, qdot_d, tau, target, obstacles, order, fp, sums, robot_sums, prev_tau):
-        """Fold control step k of row b into its SPEC §6 sums (MetricAccumulator's, step by step)."""
+    def row_fields(fields, b, n, p, nmocap, nw):
+        """Views of row b's MjData fields: qpos, qvel, ctrl, qfrc_applied, actuator_force (n, p), mocap_pos
+        (nmocap, 3), warning (nw, 2) (mjWarningStat: lastinfo, number)."""
+        return (carray(_pointer(fields[b, F_QPOS]), (n, p), np.float64),
+                carray(_pointer(fields[b, F_QVEL]), (n, p), np.float64),
+                carray(_pointer(fields[b, F_CTRL]), (n, p), np.float64),
+                carray(_pointer(fields[b, F_QFRC]), (n, p), np.float64),
+                carray(_pointer(fields[b, F_FORCE]), (n, p), np.float64),
+                carray(_pointer(fields[b, F_MOCAP]), (max(nmocap, 1), 3), np.float64),
+                carray(_pointer(fields[b, F_WARNING]), (nw, 2), np.int32))
+
+    @njit(cache=True, nogil=True)
+    def actuate_row(fn, model, data, ctrl, qfrc, mocap_pos, tau, dist, first, bd, mocap):
+        """ClosedLoop.actuate for one row: ctrl = τ (MuJoCo clips it to ctrlrange), then per physics step j
+        qfrc_applied = −τ^d (dist[first + j, bd]) and the mocap bodies at mocap[j], and mj_step."""
+        n, p = tau.shape
+        for i in range(n):
+            for a in range(p):
+                ctrl[i, a] = tau[i, a]
+        for j in range(mocap.shape[0]):
+            for i in range(n):
+                for a in range(p):
+                    qfrc[i, a] = -dist[first + j, bd, i, a]
+            for mm in range(mocap.shape[1]):
+                for y in range(3):
+                    mocap_pos[mm, y] = mocap[j, mm, y]
+            _call_step(fn, model, data)
+
+    @njit(cache=True, nogil=True)
+    def sense_row(qpos, qvel, noise_q, noise_v, c, b, std_q, std_v, has_q, has_v, q, qdot, qm, vm):
+        """ClosedLoop.sense for row b: the true state (qpos, qvel views of its MjData) and the measured one,
+        with std × the draws of step c where that noise is on."""
         n, p = q.shape
-        m = obstacles.shape[0]
-        R, l, d = fp[P_R], fp[P_L], fp[P_D]
-        window = t >= fp[P_WINDOW_START]
-        sums[b, S_STEPS] += 1.0
-        worst = 0.0  # max over robots of the radius and spacing errors, for settling
+        for i in range(n):
+            for a in range(p):
+                q[i, a], qdot[i, a] = qpos[i, a], qvel[i, a]
+                qm[i, a] = q[i, a] + std_q * noise_q[c, b, i, a] if has_q else q[i, a]
+                vm[i, a] = qdot[i, a] + std_v * noise_v[c, b, i, a] if has_v else qdot[i, a]
+
+    @njit(cache=True, nogil=True)
+    def reference_velocity_row(q_d, qm, vm, target, target_vel, obstacles, order, ring_gain, radius_gain, fp,
+                               feedforward, paper_ring, chi_adaptive, on_reference, e_norm, qdot_norm, vd, err1,
+                               err2, err3, work):
+        """OuterLayer.step's q̇_d for one row: the norms the adaptive obstacle gain takes, then
+        kernels.nsb_velocity_row at q_d (or at q̂); fp holds the outer layer's numbers at P_R … P_CHI_MAX."""
+        n, p = qm.shape
+        if chi_adaptive and obstacles.shape[0] > 0:
+            for i in range(n):
+                se, sv = 0.0, 0.0
+                for a in range(p):
+                    u = q_d[i, a] - qm[i, a]
+                    se += u * u
+                    sv += vm[i, a] * vm[i, a]
+                e_norm[i], qdot_norm[i] = np.sqrt(se), np.sqrt(sv)
+        kernels.nsb_velocity_row(q_d if on_reference else qm, target, target_vel, obstacles, order, fp[P_R],
+                                 fp[P_D], fp[P_L], ring_gain, radius_gain, feedforward, paper_ring, chi_adaptive,
+                                 fp[P_CHI_VALUE], fp[P_CHI_RHO], fp[P_CHI_R], fp[P_CHI_GAMMA], fp[P_CHI_MIN],
+                                 fp[P_CHI_MAX], e_norm, qdot_norm, vd, err1, err2, err3, work)
+
+    @njit(cache=True, nogil=True)
+    def task_errors_row(q, qdot, q_d, qdot_d, target, order, R, l, tracking, velocity, radius, spacing):
+        """SPEC §6's per-step errors of one row at the true state: ‖q_d,i − q_i‖, ‖q̇_d,i − q̇_i‖ and
+        |‖q_i − q_t‖ − R| per robot (n,), |‖q_{k_j} − q_{k_{j−1}}‖ − l| per ring edge j (n,)."""
+        n, p = q.shape
         for i in range(n):
             se, sv, sr = 0.0, 0.0, 0.0
             for a in range(p):
@@ -179,14 +240,7 @@ if kernels.AVAILABLE:
                 sv += u * u
                 u = q[i, a] - target[a]
                 sr += u * u
-            sums[b, S_E2] += se
-            radius = abs(np.sqrt(sr) - R)
-            worst = max(worst, radius)
-            if window:
-                robot_sums[b, 0, i] += np.sqrt(se)
-                robot_sums[b, 1, i] += np.sqrt(sv)
-                robot_sums[b, 2, i] += radius
-                robot_sums[b, 4, i] += 1.0
+            tracking[i], velocity[i], radius[i] = np.sqrt(se), np.sqrt(sv), abs(np.sqrt(sr) - R)
         nr = order.shape[0]
         for j in range(nr):
             prev = order[j - 1] if j > 0 else order[nr - 1]
@@ -194,10 +248,33 @@ if kernels.AVAILABLE:
             for a in range(p):
                 u = q[order[j], a] - q[prev, a]
                 sq += u * u
-            spacing = abs(np.sqrt(sq) - l)
-            worst = max(worst, spacing)
+            spacing[j] = abs(np.sqrt(sq) - l)
+
+    @njit(cache=True, nogil=True)
+    def _accumulate(b, k, t, q, qdot, q_d, qdot_d, tau, target, obstacles, order, fp, sums, robot_sums, prev_tau,
+                    errs):
+        """Fold control step k of row b into its SPEC §6 sums (MetricAccumulator's, step by step); errs (4, n)
+        is workspace."""
+        n, p = q.shape
+        m = obstacles.shape[0]
+        d = fp[P_D]
+        window = t >= fp[P_WINDOW_START]
+        sums[b, S_STEPS] += 1.0
+        tracking, velocity, radius, spacing = errs[0], errs[1], errs[2], errs[3]
+        task_errors_row(q, qdot, q_d, qdot_d, target, order, fp[P_R], fp[P_L], tracking, velocity, radius, spacing)
+        worst = 0.0  # max over robots of the radius and spacing errors, for settling
+        for i in range(n):
+            sums[b, S_E2] += tracking[i] * tracking[i]
+            worst = max(worst, radius[i])
             if window:
-                robot_sums[b, 3, order[j]] += spacing
+                robot_sums[b, 0, i] += tracking[i]
+                robot_sums[b, 1, i] += velocity[i]
+                robot_sums[b, 2, i] += radius[i]
+                robot_sums[b, 4, i] += 1.0
+        for j in range(order.shape[0]):
+            worst = max(worst, spacing[j])
+            if window:
+                robot_sums[b, 3, order[j]] += spacing[j]
         if not worst < SETTLING:
             sums[b, S_UNSETTLED] = k
         peak, saturated, change = 0.0, 0.0, 0.0
@@ -240,13 +317,7 @@ if kernels.AVAILABLE:
         n, p, m, dec, nmocap = ip[I_N], ip[I_P], ip[I_M], ip[I_DEC], ip[I_NMOCAP]
         nw = ip[I_NWARN]
         h, pos_bound, vel_bound = fp[P_H], fp[P_POS_BOUND], fp[P_VEL_BOUND]
-        qpos = carray(_pointer(fields[b, F_QPOS]), (n, p), np.float64)
-        qvel = carray(_pointer(fields[b, F_QVEL]), (n, p), np.float64)
-        ctrl = carray(_pointer(fields[b, F_CTRL]), (n, p), np.float64)
-        qfrc = carray(_pointer(fields[b, F_QFRC]), (n, p), np.float64)
-        force = carray(_pointer(fields[b, F_FORCE]), (n, p), np.float64)
-        mocap_pos = carray(_pointer(fields[b, F_MOCAP]), (max(nmocap, 1), 3), np.float64)
-        warning = carray(_pointer(fields[b, F_WARNING]), (nw, 2), np.int32)  # mjWarningStat: lastinfo, number
+        qpos, qvel, ctrl, qfrc, force, mocap_pos, warning = row_fields(fields, b, n, p, nmocap, nw)
         row_state = state + b * nstate * 8
         _call_state(fn[1], model, data[b], row_state, ip[I_SPEC])
         for w in range(nw):
@@ -264,37 +335,23 @@ if kernels.AVAILABLE:
         e_norm = np.zeros(n)
         qdot_norm = np.zeros(n)
         phi = np.empty(max(centres.shape[0], 1))
-        adaptive_chi = ip[I_CHI_ADAPTIVE] != 0 and m > 0
+        errs = np.empty((4, n))
         bd = b if dist.shape[1] > 1 else 0
         for c in range(C):
             if not alive[b]:
                 break
             k = k0 + c
             # 1. true and measured state
-            for i in range(n):
-                for a in range(p):
-                    q[i, a], qdot[i, a] = qpos[i, a], qvel[i, a]
-                    qm[i, a] = q[i, a] + fp[P_STD_Q] * noise_q[c, b, i, a] if ip[I_NOISE_Q] else q[i, a]
-                    vm[i, a] = qdot[i, a] + fp[P_STD_V] * noise_v[c, b, i, a] if ip[I_NOISE_V] else qdot[i, a]
+            sense_row(qpos, qvel, noise_q, noise_v, c, b, fp[P_STD_Q], fp[P_STD_V], ip[I_NOISE_Q] != 0,
+                      ip[I_NOISE_V] != 0, q, qdot, qm, vm)
             if k == 0:  # q_d(0) = q̂(0)
                 for i in range(n):
                     for a in range(p):
                         q_d[b, i, a] = qm[i, a]
             # 2. outer layer at q_d (or q̂), then q̈_d and the next q_d
-            if adaptive_chi:
-                for i in range(n):
-                    se, sv = 0.0, 0.0
-                    for a in range(p):
-                        u = q_d[b, i, a] - qm[i, a]
-                        se += u * u
-                        sv += vm[i, a] * vm[i, a]
-                    e_norm[i], qdot_norm[i] = np.sqrt(se), np.sqrt(sv)
-            at = q_d[b] if ip[I_ON_REFERENCE] else qm
-            kernels.nsb_velocity_row(at, target[c], target_vel[c], obstacles[c], order, fp[P_R], fp[P_D], fp[P_L],
-                                     ring_gain, radius_gain, ip[I_FEEDFORWARD], ip[I_PAPER_RING] != 0,
-                                     ip[I_CHI_ADAPTIVE] != 0, fp[P_CHI_VALUE], fp[P_CHI_RHO], fp[P_CHI_R],
-                                     fp[P_CHI_GAMMA], fp[P_CHI_MIN], fp[P_CHI_MAX], e_norm, qdot_norm, vd,
-                                     err1, err2, err3, work)
+            reference_velocity_row(q_d[b], qm, vm, target[c], target_vel[c], obstacles[c], order, ring_gain,
+                                   radius_gain, fp, ip[I_FEEDFORWARD], ip[I_PAPER_RING] != 0, ip[I_CHI_ADAPTIVE] != 0,
+                                   ip[I_ON_REFERENCE] != 0, e_norm, qdot_norm, vd, err1, err2, err3, work)
             for i in range(n):
                 for a in range(p):
                     qdd[i, a] = 0.0 if k == 0 else (vd[i, a] - qdot_prev[b, i, a]) / h
@@ -339,17 +396,8 @@ if kernels.AVAILABLE:
                         applied[i, a] = np.nan  # never applied
             else:
                 # 5. actuate: MuJoCo clips ctrl to ctrlrange; qfrc_applied = −τ^d at every physics step
-                for i in range(n):
-                    for a in range(p):
-                        ctrl[i, a] = tau[i, a]
-                for j in range(dec):
-                    for i in range(n):
-                        for a in range(p):
-                            qfrc[i, a] = -dist[c * dec + j, bd, i, a]
-                    for mm in range(nmocap):
-                        for y in range(3):
-                            mocap_pos[mm, y] = mocap[c, j, mm, y]
-                    _call_step(fn[0], model, data[b])
+                actuate_row(fn[0], model, data[b], ctrl, qfrc, mocap_pos[:nmocap], tau, dist, c * dec, bd,
+                            mocap[c, :, :nmocap])
                 for i in range(n):
                     for a in range(p):
                         applied[i, a] = force[i, a]
@@ -359,7 +407,7 @@ if kernels.AVAILABLE:
                         diverged_step[b] = k
                         reason[b] = REASON_WARNING
             _accumulate(b, k, k * h, q, qdot, qd, vd, tau, target[c], obstacles[c], order, fp, sums, robot_sums,
-                        prev_tau)
+                        prev_tau, errs)
             if k % log_every == 0:
                 row = k // log_every
                 for key in range(L_COUNT):

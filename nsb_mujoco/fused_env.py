@@ -31,29 +31,17 @@ WINDOW = 256  # steps of exogenous inputs (motion, noise, disturbance) computed 
 
 def unsupported(core) -> str | None:
     """Why the compiled step cannot run ``core`` (an env.EscortCore), or None if it can."""
-    loop = core.loop
     if core.action_mode != "force":
         return "velocity mode"
-    if not kernels.AVAILABLE or fused.FUNCTIONS is None:
-        return "numba or MuJoCo's shared library is not available"
-    import os
-    if os.environ.get("NSB_MUJOCO_FUSED", "1") == "0":
-        return "disabled by NSB_MUJOCO_FUSED=0"
-    if loop.faults:
-        return "the scenario has faults"
-    if loop.scenario.contacts:
-        return "the scenario has contacts"
-    m, size = loop.sm.model, loop.n * loop.p
-    if not (m.nq == m.nv == m.nu == size and m.na == 0):
-        return "the model's joints or actuators are not the robots' slide joints"
-    return None
+    return fused.scene_unsupported(core.loop)
 
 
 if kernels.AVAILABLE:
-    from numba import carray, njit
+    from numba import njit
 
-    from .fused import (F_CTRL, F_FORCE, F_MOCAP, F_QFRC, F_QPOS, F_QVEL, F_WARNING, REASON_COMMAND,
-                        REASON_POSITION, REASON_VELOCITY, REASON_WARNING, _call_state, _call_step, _pointer)
+    from .fused import (P_CHI_MAX, P_H, P_R, REASON_COMMAND, REASON_POSITION, REASON_VELOCITY, REASON_WARNING,
+                        _call_state, actuate_row, reference_velocity_row, row_fields, sense_row,
+                        task_errors_row)
 
     # integer and float parameters, by index
     (J_N, J_P, J_M, J_DEC, J_NMOCAP, J_SPEC, J_NOISE_Q, J_NOISE_V, J_FEEDFORWARD, J_PAPER_RING, J_CHI_ADAPTIVE,
@@ -62,6 +50,17 @@ if kernels.AVAILABLE:
     (G_H, G_R, G_D, G_L, G_CHI_VALUE, G_CHI_RHO, G_CHI_R, G_CHI_GAMMA, G_CHI_MIN, G_CHI_MAX, G_STD_Q, G_STD_V,
      G_POS_BOUND, G_VEL_BOUND, G_W_RADIUS, G_W_SPACING, G_W_TRACKING, G_W_CTRL, G_W_OBSTACLE,
      G_TERMINATION) = range(20)
+    # the shared row kernels read fp by fused's indices: the same places here
+    assert (G_H, G_R, G_CHI_MAX) == (P_H, P_R, P_CHI_MAX)
+
+    @njit(cache=True, nogil=True)
+    def _put(dst, at, src):
+        """Write the 2-D array src into dst from index at, row-major; returns the index after it."""
+        for i in range(src.shape[0]):
+            for a in range(src.shape[1]):
+                dst[at] = src[i, a]
+                at += 1
+        return at
 
     @njit(cache=True, nogil=True)
     def _check(q, qdot, tau, pos_bound, vel_bound):
@@ -138,7 +137,6 @@ if kernels.AVAILABLE:
         qdot_norm = np.zeros(n)
         zeros = np.zeros((n, p))
         spacing_owner = np.empty(n)
-        adaptive_chi = ip[J_CHI_ADAPTIVE] != 0 and m > 0
         nr = order.shape[0]
         t1 = (k + 1) * h
         # ClosedLoop.check at the last sense, on the policy's forces: as its one test over the whole batch
@@ -170,28 +168,15 @@ if kernels.AVAILABLE:
             # ClosedLoop.actuate: one control period on the row's MjData
             row_state = state + b * ip[J_NSTATE] * 8
             _call_state(fn[1], model, data[b], row_state, ip[J_SPEC])
-            qpos = carray(_pointer(fields[b, F_QPOS]), (n, p), np.float64)
-            qvel = carray(_pointer(fields[b, F_QVEL]), (n, p), np.float64)
-            ctrl = carray(_pointer(fields[b, F_CTRL]), (n, p), np.float64)
-            qfrc = carray(_pointer(fields[b, F_QFRC]), (n, p), np.float64)
-            force = carray(_pointer(fields[b, F_FORCE]), (n, p), np.float64)
-            mocap_pos = carray(_pointer(fields[b, F_MOCAP]), (max(nmocap, 1), 3), np.float64)
-            warning = carray(_pointer(fields[b, F_WARNING]), (nw, 2), np.int32)
+            qpos, qvel, ctrl, qfrc, force, mocap_pos, warning = row_fields(fields, b, n, p, nmocap, nw)
             for i in range(n):
                 for a in range(p):
                     disturbance[i, a] = dist[c * dec, bd, i, a]
             if alive[b]:
                 for w in range(nw):
                     warning[w, 1] = 0
-                ctrl[:] = tau
-                for j in range(dec):
-                    for i in range(n):
-                        for a in range(p):
-                            qfrc[i, a] = -dist[c * dec + j, bd, i, a]
-                    for mm in range(nmocap):
-                        for y in range(3):
-                            mocap_pos[mm, y] = mocap_physics[c, j, mm, y]
-                    _call_step(fn[0], model, data[b])
+                actuate_row(fn[0], model, data[b], ctrl, qfrc, mocap_pos[:nmocap], tau, dist, c * dec, bd,
+                            mocap_physics[c, :, :nmocap])
                 applied[:] = force
                 for w in range(nw):
                     warn[b, w, 0], warn[b, w, 1] = warning[w, 0], warning[w, 1]
@@ -207,25 +192,12 @@ if kernels.AVAILABLE:
                 for y in range(3):
                     mocap_pos[mm, y] = mocap_sense[c, mm, y]
             _call_state(fn[2], model, data[b], row_state, ip[J_SPEC])
-            for i in range(n):
-                for a in range(p):
-                    q[i, a], qdot[i, a] = qpos[i, a], qvel[i, a]
-                    qm[i, a] = q[i, a] + fp[G_STD_Q] * noise_q[c, b, i, a] if ip[J_NOISE_Q] else q[i, a]
-                    vm[i, a] = qdot[i, a] + fp[G_STD_V] * noise_v[c, b, i, a] if ip[J_NOISE_V] else qdot[i, a]
+            sense_row(qpos, qvel, noise_q, noise_v, c, b, fp[G_STD_Q], fp[G_STD_V], ip[J_NOISE_Q] != 0,
+                      ip[J_NOISE_V] != 0, q, qdot, qm, vm)
             # the NSB reference (OuterLayer.step)
-            if adaptive_chi:
-                for i in range(n):
-                    se, sv = 0.0, 0.0
-                    for a in range(p):
-                        u = q_d[b, i, a] - qm[i, a]
-                        se += u * u
-                        sv += vm[i, a] * vm[i, a]
-                    e_norm[i], qdot_norm[i] = np.sqrt(se), np.sqrt(sv)
-            kernels.nsb_velocity_row(q_d[b] if ip[J_ON_REFERENCE] else qm, target[c], target_vel[c], obstacles[c],
-                                     order, fp[G_R], fp[G_D], fp[G_L], ring_gain, radius_gain, ip[J_FEEDFORWARD],
-                                     ip[J_PAPER_RING] != 0, ip[J_CHI_ADAPTIVE] != 0, fp[G_CHI_VALUE],
-                                     fp[G_CHI_RHO], fp[G_CHI_R], fp[G_CHI_GAMMA], fp[G_CHI_MIN], fp[G_CHI_MAX],
-                                     e_norm, qdot_norm, vd, err1, err2, err3, work)
+            reference_velocity_row(q_d[b], qm, vm, target[c], target_vel[c], obstacles[c], order, ring_gain,
+                                   radius_gain, fp, ip[J_FEEDFORWARD], ip[J_PAPER_RING] != 0, ip[J_CHI_ADAPTIVE] != 0,
+                                   ip[J_ON_REFERENCE] != 0, e_norm, qdot_norm, vd, err1, err2, err3, work)
             for i in range(n):
                 for a in range(p):
                     qdd[i, a] = (vd[i, a] - qdot_prev[b, i, a]) / h
@@ -243,23 +215,9 @@ if kernels.AVAILABLE:
             tracking, velocity = row[ROW_SCALARS:ROW_SCALARS + n], row[ROW_SCALARS + n:ROW_SCALARS + 2 * n]
             radius, spacing = row[ROW_SCALARS + 2 * n:ROW_SCALARS + 3 * n], row[ROW_SCALARS + 3 * n:ROW_SCALARS + 4 * n]
             reward_robots = row[ROW_SCALARS + 4 * n:ROW_SCALARS + 5 * n]
-            for i in range(n):
-                se, sv, sr = 0.0, 0.0, 0.0
-                for a in range(p):
-                    u = q[i, a] - q_d[b, i, a]
-                    se += u * u
-                    u = qdot[i, a] - vd[i, a]
-                    sv += u * u
-                    u = q[i, a] - target[c, a]
-                    sr += u * u
-                tracking[i], velocity[i], radius[i] = np.sqrt(se), np.sqrt(sv), abs(np.sqrt(sr) - fp[G_R])
+            task_errors_row(q, qdot, q_d[b], vd, target[c], order, fp[G_R], fp[G_L], tracking, velocity, radius,
+                            spacing)
             for j in range(nr):
-                prev = order[j - 1] if j > 0 else order[nr - 1]
-                sq = 0.0
-                for a in range(p):
-                    u = q[order[j], a] - q[prev, a]
-                    sq += u * u
-                spacing[j] = abs(np.sqrt(sq) - fp[G_L])
                 spacing_owner[order[j]] = spacing[j]
             collision = False
             clearance = np.inf
@@ -317,17 +275,9 @@ if kernels.AVAILABLE:
             row[R_REWARD] = reward / n
             at = ROW_SCALARS + 5 * n  # then τ_cmd, τ_applied, τ^d, q, q̇ (n·p each), target (p), obstacles (m·p)
             for src in (tau, applied, disturbance, q, qdot):
-                for i in range(n):
-                    for a in range(p):
-                        row[at] = src[i, a]
-                        at += 1
-            for a in range(p):
-                row[at] = target[c, a]
-                at += 1
-            for o in range(m):
-                for a in range(p):
-                    row[at] = obstacles[c, o, a]
-                    at += 1
+                at = _put(row, at, src)
+            at = _put(row, at, target[c:c + 1])
+            _put(row, at, obstacles[c])
             stopped[b] = was_alive[b] and not alive[b]
             if stopped[b] != 0:
                 events[0] += 1
@@ -335,41 +285,15 @@ if kernels.AVAILABLE:
             if live:
                 ob = obs[b]
                 ob[0] = t1
-                at = 1
-                for src in (qm, vm):
+                at = _put(ob, _put(ob, 1, qm), vm)
+                at = _put(ob, _put(ob, at, target[c:c + 1]), target_vel[c:c + 1])
+                at = _put(ob, _put(ob, at, obstacles[c]), q_d[b])
+                at = _put(ob, _put(ob, at, vd), qdd)
+                for src in (err3, err2):
                     for i in range(n):
-                        for a in range(p):
-                            ob[at] = src[i, a]
-                            at += 1
-                for a in range(p):
-                    ob[at] = target[c, a]
-                    at += 1
-                for a in range(p):
-                    ob[at] = target_vel[c, a]
-                    at += 1
-                for o in range(m):
-                    for a in range(p):
-                        ob[at] = obstacles[c, o, a]
+                        ob[at] = src[i]
                         at += 1
-                for i in range(n):
-                    for a in range(p):
-                        ob[at] = q_d[b, i, a]
-                        at += 1
-                for src in (vd, qdd):
-                    for i in range(n):
-                        for a in range(p):
-                            ob[at] = src[i, a]
-                            at += 1
-                for i in range(n):
-                    ob[at] = err3[i]
-                    at += 1
-                for i in range(n):
-                    ob[at] = err2[i]
-                    at += 1
-                for i in range(n):
-                    for o in range(m):
-                        ob[at] = err1[i, o]
-                        at += 1
+                _put(ob, at, err1)
                 for j in range(D):
                     x = ob[j]
                     if not np.isfinite(x):
