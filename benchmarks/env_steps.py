@@ -16,6 +16,7 @@ script, not a test.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -96,9 +97,13 @@ def main(argv=None) -> None:
     vec_steps = max(1, steps // 10)
 
     wrapped = gym.make("nsb_mujoco/Escort2D-v0")
+    os.environ["NSB_MUJOCO_FUSED"] = "0"  # an env made now takes the step-by-step path
+    stepwise = gym.make("nsb_mujoco/Escort2D-v0").unwrapped
+    del os.environ["NSB_MUJOCO_FUSED"]
     rows = [
         ("gym.make Escort2D-v0, fixed action", env_rate(wrapped, steps, repeats)),
         ("unwrapped, fixed action", env_rate(wrapped.unwrapped, steps, repeats)),
+        ("unwrapped, fixed action, step by step (NSB_MUJOCO_FUSED=0)", env_rate(stepwise, steps // 10, repeats)),
         ("unwrapped + irpd_smc policy", env_rate(wrapped.unwrapped, steps, repeats,
                                                  policies.make("irpd_smc", wrapped.unwrapped))),
         (f"EscortVectorEnv num_envs={N} (all rows)", vector_rate(N, vec_steps, repeats)),

@@ -148,6 +148,7 @@ def env_step(mode: str, num_envs: int, steps: int, repeats: int):
     try:
         if num_envs == 1:
             env = gym.make("nsb_mujoco/Escort2D-v0")
+            env = env if mode == "single" else env.unwrapped
         else:
             env = gym.make_vec("nsb_mujoco/Escort2D-v0", num_envs=num_envs, vectorization_mode=mode)
     except Exception:  # the env issue has not landed
@@ -192,7 +193,7 @@ def main() -> None:
     rows.append(("plain numpy closed loop, Case 1, IRPD-SMC (dense pinv, loops over robots)",
                  f"{plain:,.0f} control steps/s", f"nsb-mujoco is {ours / plain:.1f}× this"))
     for B in (1, 16, 64, 256):
-        steps = max(200, 4 * S // max(1, B // 8))
+        steps = max(1000, 16 * S // B)  # long enough that allocating the run's log is a small part
         raw = raw_mujoco(case1, steps, B, R, use_batch=True)
         rate = closed_loop(case1, "irpd_smc", steps, B, R)
         rows.append((f"batched closed loop, Case 1, IRPD-SMC, B = {B}", f"{rate * case1.n:,.0f} robot-steps/s",
@@ -201,10 +202,11 @@ def main() -> None:
         raw = raw_mujoco(case1, max(50, S // 32), 256, R, use_batch=True, nthread=nthread)
         rows.append((f"raw MuJoCo Batch, Case 1 model, B = 256, nthread = {nthread}",
                      f"{raw * case1.n:,.0f} robot-steps/s", ""))
-    for mode, num in (("single", 1), ("sync", 8), ("vector_entry_point", 64)):
-        rate = env_step(mode, num, S // 2, R)
+    for mode, num in (("single", 1), ("single, unwrapped", 1), ("sync", 8), ("vector_entry_point", 64)):
+        rate = env_step(mode, num, 10 * S if num == 1 else S // 2, R)
         if rate is not None:
-            rows.append((f"env.step(), force mode, Case 1, {mode}" + ("" if num == 1 else f", {num} envs"),
+            label = {"single": "single (gym.make, Gymnasium's wrappers)"}.get(mode, mode)
+            rows.append((f"env.step(), force mode, Case 1, {label}" + ("" if num == 1 else f", {num} envs"),
                          f"{rate:,.0f} env-steps/s", ""))
     mpe = mpe2_formation(S // 2, R)
     if mpe is not None:

@@ -137,7 +137,7 @@ def nsb_work_size(n, p, m):
 @_jit
 def _ring_gram_solve(delta, nr, y, G, Gc, V, yc, z):
     """y ← (J₂J₂ᵀ)⁺ y for the ring edges delta (nr, p): a plain solve unless it fails or looks
-    ill-conditioned (as the reference judges it), then the pseudoinverse with GRAM_RCOND."""
+    ill-conditioned (as RingJacobian._gram_solve judges it), then the pseudoinverse with GRAM_RCOND."""
     p = delta.shape[1]
     for i in range(nr):
         for k in range(nr):
@@ -161,18 +161,11 @@ def _ring_gram_solve(delta, nr, y, G, Gc, V, yc, z):
             Gc[i, k] = G[i, k]
             scale = max(scale, abs(G[i, k]))
     ok = _solve_in_place(G, y)
-    if ok:
+    if ok:  # the reference's test: a solution far larger than the data is a near-singular matrix's
         zmax = 0.0
         for i in range(nr):
             zmax = max(zmax, abs(y[i]))
         ok = zmax == zmax and zmax * scale <= 1e8 * (ymax + 1e-300)
-        if ok:
-            for i in range(nr):
-                acc = -yc[i]
-                for k in range(nr):
-                    acc += Gc[i, k] * y[k]
-                if not abs(acc) <= 1e-8 * (1.0 + scale * zmax):
-                    ok = False
     if not ok:
         for i in range(nr):
             y[i] = yc[i]
@@ -380,15 +373,19 @@ def rbf_controller_row(e, edot, q_d, qdot_d, qddot_d, W, centres, sigma, mu, dt,
     Ŵ += dt μ Φ sᵀ. Writes τ."""
     n, p = e.shape
     v = centres.shape[0]
-    inv_s2 = 1.0 / (sigma * sigma)
+    s2 = sigma * sigma
+    width = 5 * p  # the input's length
     for i in range(n):
+        # ‖X − c_j 1‖² = ‖X‖² − 2 c_j ΣX + 5p c_j², as rbf_features computes it
+        sq = 0.0
+        total = 0.0
+        for a in range(p):
+            for x in (e[i, a], edot[i, a], q_d[i, a], qdot_d[i, a], qddot_d[i, a]):
+                sq += x * x
+                total += x
         for j in range(v):
             c = centres[j]
-            acc = 0.0
-            for a in range(p):
-                acc += (e[i, a] - c) ** 2 + (edot[i, a] - c) ** 2 + (q_d[i, a] - c) ** 2 \
-                    + (qdot_d[i, a] - c) ** 2 + (qddot_d[i, a] - c) ** 2
-            phi[j] = np.exp(-acc * inv_s2)
+            phi[j] = np.exp(-max(sq - 2.0 * total * c + width * c * c, 0.0) / s2)
         for a in range(p):
             ea, ed = e[i, a], edot[i, a]
             s = ed + r * ea
