@@ -425,6 +425,9 @@ if kernels.AVAILABLE:
             _row_chunk(rows[r], *args)
 
 
+    kernels.key_caches_to_sources(globals(), (kernels.__file__, __file__))
+
+
 class RowData:
     """One MjData per batch row, and the addresses the kernels reach its fields by."""
 

@@ -301,6 +301,9 @@ if kernels.AVAILABLE:
                     ob[j] = min(max(x, low[j]), high[j])
 
 
+    kernels.key_caches_to_sources(globals(), (kernels.__file__, fused.__file__, __file__))
+
+
 class CompiledEnvStep:
     """EscortCore's force-mode step through ``_env_step`` (see the module docstring)."""
 

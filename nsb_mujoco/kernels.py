@@ -36,6 +36,22 @@ _EPS = 1e-12
 GRAM_RCOND = 1e-10  # the reference's rcond for a singular ring Gram matrix
 
 
+def key_caches_to_sources(namespace: dict, sources) -> None:
+    """Key the on-disk cache of every compiled function in ``namespace`` to the text of ``sources``.
+
+    numba keys a cached function to its own file's timestamp only, so a kernel that inlines row
+    functions of another module would load stale code after that module changes; with the
+    sources' digest added to the key, it is compiled again instead.
+    """
+    import hashlib
+
+    digest = hashlib.sha256(b"".join(open(path, "rb").read() for path in sources)).hexdigest()
+    for value in list(namespace.values()):
+        cache_file = getattr(getattr(value, "_cache", None), "_cache_file", None)
+        if cache_file is not None and hasattr(cache_file, "_source_stamp"):
+            cache_file._source_stamp = (cache_file._source_stamp, digest)
+
+
 def _jit(fn):
     return njit(cache=True, fastmath=False, nogil=True)(fn) if AVAILABLE else fn
 
