@@ -5,7 +5,9 @@
 and is shared with the batched :class:`~nsb_mujoco.vector_env.EscortVectorEnv` and the
 PettingZoo wrapper. Nothing here re-implements the plant, the NSB layer, the controllers
 or the metrics: the closed loop's stepping API does the work, and the reward and the
-``info`` quantities come from :mod:`nsb_mujoco.metrics` and :mod:`nsb_mujoco.tasks`.
+``info`` quantities come from :mod:`nsb_mujoco.metrics` and :mod:`nsb_mujoco.tasks`. In force mode
+with the rows on one clock, :mod:`nsb_mujoco.fused_env` does the whole step in one compiled call
+instead, with the same results.
 """
 
 from __future__ import annotations

@@ -19,6 +19,10 @@ controls of one with a NaN control, and only prints) or raised an error; a non-f
 command is never handed to MuJoCo. The scenario's faults (:mod:`nsb_mujoco.faults`)
 act at control steps: actuator gains, command bias, frozen measurements, and the
 outer layer's ring once robots are lost.
+
+``ClosedLoop.run`` hands a built-in controller's runs without faults or contacts to the compiled
+loop (:mod:`nsb_mujoco.fused`), which does these same steps for every row inside one numba call per
+chunk of steps and gives the same numbers; ``run(compiled=False)`` takes the stepping API's path.
 """
 
 from __future__ import annotations
