@@ -27,6 +27,7 @@ INFO_ROBOT_KEYS = ("tracking_error", "velocity_error", "radius_error", "spacing_
 # then per robot and axis (n, p): the step's forces and the new true state
 FORCE_KEYS = ("tau_cmd", "tau_applied", "disturbance", "q", "qdot")
 WINDOW = 256  # steps of exogenous inputs (motion, noise, disturbance) computed at once
+INFO_BLOCK = 256  # steps whose info values share one array (each step's info holds views of its row)
 
 
 def unsupported(core) -> str | None:
@@ -45,8 +46,9 @@ if kernels.AVAILABLE:
 
     # integer and float parameters, by index
     (J_N, J_P, J_M, J_DEC, J_NMOCAP, J_SPEC, J_NOISE_Q, J_NOISE_V, J_FEEDFORWARD, J_PAPER_RING, J_CHI_ADAPTIVE,
-     J_ON_REFERENCE, J_NWARN, J_D, J_COLLISION_ENDS, J_MAX_STEPS, J_C, J_K, J_NSTATE, J_F, J_NR, J_STEP) = range(22)
-    J_ORDER = 22  # the ring order follows
+     J_ON_REFERENCE, J_NWARN, J_D, J_COLLISION_ENDS, J_MAX_STEPS, J_C, J_K, J_NSTATE, J_F, J_NR, J_STEP,
+     J_INFO_ROW) = range(23)
+    J_ORDER = 23  # the ring order follows
     (G_H, G_R, G_D, G_L, G_CHI_VALUE, G_CHI_RHO, G_CHI_R, G_CHI_GAMMA, G_CHI_MIN, G_CHI_MAX, G_STD_Q, G_STD_V,
      G_POS_BOUND, G_VEL_BOUND, G_W_RADIUS, G_W_SPACING, G_W_TRACKING, G_W_CTRL, G_W_OBSTACLE,
      G_TERMINATION) = range(20)
@@ -81,15 +83,16 @@ if kernels.AVAILABLE:
         return 0
 
     @njit(cache=True, nogil=True)
-    def _env_step(ip, fp, consts, addr, action, window, dist, noise_q, noise_v, buf, q_d, qdot_prev, reference,
-                  alive, terminated, truncated, row_k, diverged_step, ints, warn):
+    def _env_step(ip, fp, consts, addr, action, window, dist, noise_q, noise_v, buf, info_block, q_d, qdot_prev,
+                  reference, alive, terminated, truncated, row_k, diverged_step, ints, warn):
         """One env step of every row (see the module docstring); arrays packed as CompiledEnvStep lays them.
 
         addr: mj_step, mj_setState, mj_getState, the model, the batch's state rows, each row's MjData,
         then each row's fields (fused.FIELDS and the warnings). window: target, target velocity and
         obstacles at the senses, mocap positions at the physics steps and the senses. buf: sensed
         (7, B, n, p): q, q̇, q̂, q̂̇ of the last sense, τ_cmd, τ_applied, τ^d (updated); errors
-        (B, n, m + 2): f̃_1, f̃_2, f̃_3; bad (B, 3, n, p); info (B, F); obs (B, D). q_d, qdot_prev
+        (B, n, m + 2): f̃_1, f̃_2, f̃_3; bad (B, 3, n, p); obs (B, D). info_block[ip[J_INFO_ROW]]
+        (B, F): this step's info values (written). q_d, qdot_prev
         (B, n, p): OuterLayer's state; reference (3, B, n, p): q̇_d, q̈_d, next q_d (written); alive,
         terminated, truncated (B,): the loop's and the env's flags (updated); ints: rows stopped now,
         rows MuJoCo warned in, reason (B,), stopped (B,).
@@ -100,7 +103,7 @@ if kernels.AVAILABLE:
         data = addr[5:5 + B]
         fields = addr[5 + B:5 + B + B * 7].reshape((B, 7))
         n, p, m, dec, nmocap = ip[J_N], ip[J_P], ip[J_M], ip[J_DEC], ip[J_NMOCAP]
-        nu, D, c, k, nw, F = n * p, ip[J_D], ip[J_C], ip[J_K], ip[J_NWARN], ip[J_F]
+        nu, D, c, k, nw = n * p, ip[J_D], ip[J_C], ip[J_K], ip[J_NWARN]
         step = ip[J_STEP]  # the loop's step count (ClosedLoop.k, Sensed.k); k is the rows' clock
         order = ip[J_ORDER:J_ORDER + ip[J_NR]]
         C, nm1 = WINDOW, max(nmocap, 1)
@@ -118,8 +121,7 @@ if kernels.AVAILABLE:
         at += B * n * (m + 2)
         bad = buf[at:at + 3 * B * nu].reshape((B, 3, n, p))
         at += 3 * B * nu
-        info = buf[at:at + B * F].reshape((B, F))
-        at += B * F
+        info = info_block[ip[J_INFO_ROW]]
         obs = buf[at:at + B * D].reshape((B, D))
         events, reason, stopped = ints[0:2], ints[2:2 + B], ints[2 + B:2 + 2 * B]
         events[0] = 0
@@ -340,11 +342,13 @@ class CompiledEnvStep:
         F = ROW_SCALARS + 5 * n + 5 * n * p + p + m * p
         self.ip[J_F] = F
         # the kernel's persistent arrays, in one buffer (as _env_step carves it) and one of integers
-        sizes = [7 * B * n * p, B * n * (m + 2), 3 * B * n * p, B * F, B * self.D]
+        sizes = [7 * B * n * p, B * n * (m + 2), 3 * B * n * p, B * self.D]
         self.buf = np.zeros(sum(sizes))
         parts = np.split(self.buf, np.cumsum(sizes)[:-1])
         self.sensed, self.errors = parts[0].reshape(7, B, n, p), parts[1].reshape(B, n, m + 2)
-        self.bad, self.info, self.obs = parts[2].reshape(B, 3, n, p), parts[3].reshape(B, F), parts[4].reshape(B, self.D)
+        self.bad, self.obs = parts[2].reshape(B, 3, n, p), parts[3].reshape(B, self.D)
+        self.F = F
+        self.info_row = INFO_BLOCK  # the next step's row of the info block: a new block first
         self.ints = np.zeros(2 + 2 * B, dtype=np.int64)
         self.events, self.reason, self.stopped = self.ints[:2], self.ints[2:2 + B], self.ints[2 + B:]
         rows = self.rows
@@ -437,8 +441,7 @@ class CompiledEnvStep:
 
     def step(self, action):
         """EscortCore.step(action) without a restart; the same return values."""
-        self._step(action)
-        return self._outputs(self.window[2])  # target, target velocity, obstacles
+        return self._outputs(self._step(action))
 
     def _step(self, action):
         core, loop = self.core, self.loop
@@ -461,8 +464,13 @@ class CompiledEnvStep:
         outer = loop.outer
         q_d = outer.q_d  # the reference at this sense: OuterLayer.step's
         reference = np.empty(self.reference_shape)
+        if self.info_row == INFO_BLOCK:
+            self._new_info_block()
+        self.ip[J_INFO_ROW] = j = self.info_row
+        self.info_row += 1
         ev = self.events
-        _env_step(self.ip, self.fp, self.consts, self.addr, a, *window[3], self.buf, q_d, outer._qdot_prev, reference,
+        _env_step(self.ip, self.fp, self.consts, self.addr, a, *window[3], self.buf, self.info_block, q_d,
+                  outer._qdot_prev, reference,
                   loop.alive, core.terminated, core.truncated, loop.row_k, loop.diverged_step, self.ints, self.warn)
         window[1] += 1
         loop.k += 1
@@ -476,7 +484,7 @@ class CompiledEnvStep:
         outer.q_d, outer._qdot_prev = reference[2], reference[0]
         self.prev_ref = Reference(q_d, reference[0], reference[1], None)
         core._pending = self  # core.s and core.ref are made from the buffers when asked for
-        return self.obs, None, None, None, None
+        return j
 
     def _reasons(self, stopped) -> None:
         from .simulation import _divergence_reason, _warning_reason
@@ -505,34 +513,37 @@ class CompiledEnvStep:
                         TaskErrors(errors[:, :, :m], errors[:, :, m], errors[:, :, m + 1]))
         return s, ref
 
-    def _outputs(self, window):
-        """EscortCore.step's return values: batched info arrays (B, ...)."""
-        core, loop = self.core, self.loop
-        B = core.B
-        f = self.info.copy()
-        info = {}
+    def _new_info_block(self) -> None:
+        """INFO_BLOCK steps' info arrays at once, and views of each entry over the steps: a step's info is
+        then one index per entry (a step's entries stay valid as long as they are held)."""
+        B = self.core.B
+        block = self.info_block = np.zeros((INFO_BLOCK, B, self.F))
+        self.batch_views, self.row_views = [], []
         for key, first, last, shape, kind in self.plan:
             if kind == 0:
-                info[key] = f[:, first:last].reshape((B,) + shape)
+                self.batch_views.append((key, block[:, :, first:last].reshape((INFO_BLOCK, B) + shape), 0))
+                self.row_views.append((key, block[:, 0, first:last].reshape((INFO_BLOCK,) + shape)))
             else:
-                info[key] = f[:, first] > 0 if kind == 2 else f[:, first]
+                self.batch_views.append((key, block[:, :, first], kind))
+        self.reward_view = block[:, :, R_REWARD]
+        self.info_row = 0
+
+    def _outputs(self, j: int):
+        """EscortCore.step's return values: batched info arrays (B, ...)."""
+        core, loop = self.core, self.loop
+        info = {key: (view[j] > 0 if kind == 2 else view[j]) for key, view, kind in self.batch_views}
         info["diverged_reason"] = np.array(loop.diverged_reason, dtype=object)
-        return self.obs.copy(), f[:, R_REWARD], core.terminated.copy(), core.truncated.copy(), info
+        return self.obs.copy(), self.reward_view[j], core.terminated.copy(), core.truncated.copy(), info
 
     def step_row(self, action):
         """EscortEnv.step's return values (B = 1): obs, reward, terminated, truncated, the row's info."""
-        self._step(action)
-        f = self.info[0].copy()
-        n, p, m = self.core.n, self.core.p, self.core.m
+        j = self._step(action)
+        f = self.info_block[j, 0]
         info = dict(zip(self.float_keys, f[self.float_index].tolist()))
         for key, value in zip(self.bool_keys, f[self.bool_index].tolist()):
             info[key] = value > 0.0
-        at = ROW_SCALARS
-        info.update(zip(INFO_ROBOT_KEYS, f[at:at + 5 * n].reshape(5, n)))
-        at += 5 * n
-        info.update(zip(FORCE_KEYS, f[at:at + 5 * n * p].reshape(5, n, p)))
-        at += 5 * n * p
-        info["target"], info["obstacles"] = f[at:at + p], f[at + p:at + p + m * p].reshape(m, p)
+        for key, view in self.row_views:
+            info[key] = view[j]
         info["diverged_reason"] = self.loop.diverged_reason[0]
         core = self.core
         return self.obs[0].copy(), float(f[R_REWARD]), bool(core.terminated[0]), bool(core.truncated[0]), info
