@@ -83,8 +83,8 @@ if kernels.AVAILABLE:
         return 0
 
     @njit(cache=True, nogil=True)
-    def _env_step(ip, fp, consts, addr, action, window, dist, noise_q, noise_v, buf, info_block, q_d, qdot_prev,
-                  reference, alive, terminated, truncated, row_k, diverged_step, ints, warn):
+    def _env_step(ip, fp, consts, addr, action, window, dist, noise_q, noise_v, buf, info_block, before, reference,
+                  alive, terminated, truncated, row_k, diverged_step, ints, warn):
         """One env step of every row (see the module docstring); arrays packed as CompiledEnvStep lays them.
 
         addr: mj_step, mj_setState, mj_getState, the model, the batch's state rows, each row's MjData,
@@ -92,8 +92,9 @@ if kernels.AVAILABLE:
         obstacles at the senses, mocap positions at the physics steps and the senses. buf: sensed
         (7, B, n, p): q, q̇, q̂, q̂̇ of the last sense, τ_cmd, τ_applied, τ^d (updated); errors
         (B, n, m + 2): f̃_1, f̃_2, f̃_3; bad (B, 3, n, p); obs (B, D). info_block[ip[J_INFO_ROW]]
-        (B, F): this step's info values (written). q_d, qdot_prev
-        (B, n, p): OuterLayer's state; reference (3, B, n, p): q̇_d, q̈_d, next q_d (written); alive,
+        (B, F): this step's info values (written). before, reference (3, B, n, p): q̇_d, q̈_d and the next
+        q_d of the last step (OuterLayer's state: before[2] is q_d here, before[0] the last q̇_d) and of
+        this one (written); alive,
         terminated, truncated (B,): the loop's and the env's flags (updated); ints: rows stopped now,
         rows MuJoCo warned in, reason (B,), stopped (B,).
         """
@@ -124,6 +125,7 @@ if kernels.AVAILABLE:
         info = info_block[ip[J_INFO_ROW]]
         obs = buf[at:at + B * D].reshape((B, D))
         events, reason, stopped = ints[0:2], ints[2:2 + B], ints[2 + B:2 + 2 * B]
+        q_d, qdot_prev = before[2], before[0]
         events[0] = 0
         events[1] = 0
         h = fp[G_H]
@@ -418,7 +420,10 @@ class CompiledEnvStep:
                         none if noise_v is None else np.ascontiguousarray(noise_v))]
 
     def sync(self) -> None:
-        """Hand over to the step-by-step path: take the random draws the steps used, forget the window."""
+        """Hand over to the step-by-step path: OuterLayer's state back, the random draws the steps used
+        taken, the window forgotten."""
+        if self.synced:
+            self.loop.outer.q_d, self.loop.outer._qdot_prev = self.block[2], self.block[0]
         if self.window is not None:
             taken = self.window[1]
             self.loop.noise.advance(taken)
@@ -433,10 +438,9 @@ class CompiledEnvStep:
         self.sensed[0], self.sensed[1], self.sensed[2], self.sensed[3] = s.q, s.qdot, s.q_meas, s.qdot_meas
         self.sensed[5] = loop._force.reshape(self.sensed[5].shape)  # MuJoCo's last applied forces
         self.obs[:] = core.obs
-        self.prev_ref = ref
-        outer = loop.outer
-        outer.q_d, outer._qdot_prev = (np.ascontiguousarray(outer.q_d, dtype=float),
-                                       np.ascontiguousarray(outer._qdot_prev, dtype=float))
+        # OuterLayer's state moves into the blocks of the steps (and back at sync())
+        self.block = np.empty(self.reference_shape)
+        self.block[0], self.block[1], self.block[2] = loop.outer._qdot_prev, ref.qddot_d, loop.outer.q_d
         self.synced = True
 
     def step(self, action):
@@ -461,17 +465,16 @@ class CompiledEnvStep:
         a = a.reshape(core.B, -1)
         if not a.flags.c_contiguous:
             a = np.ascontiguousarray(a)
-        outer = loop.outer
-        q_d = outer.q_d  # the reference at this sense: OuterLayer.step's
-        reference = np.empty(self.reference_shape)
+        before, reference = self.block, np.empty(self.reference_shape)
         if self.info_row == INFO_BLOCK:
             self._new_info_block()
         self.ip[J_INFO_ROW] = j = self.info_row
         self.info_row += 1
         ev = self.events
-        _env_step(self.ip, self.fp, self.consts, self.addr, a, *window[3], self.buf, self.info_block, q_d,
-                  outer._qdot_prev, reference,
-                  loop.alive, core.terminated, core.truncated, loop.row_k, loop.diverged_step, self.ints, self.warn)
+        _env_step(self.ip, self.fp, self.consts, self.addr, a, *window[3], self.buf, self.info_block, before,
+                  reference, loop.alive, core.terminated, core.truncated, loop.row_k, loop.diverged_step, self.ints,
+                  self.warn)
+        self.before, self.block = before, reference
         window[1] += 1
         loop.k += 1
         if ev[1]:
@@ -481,8 +484,6 @@ class CompiledEnvStep:
             self.warn[:] = 0
         if ev[0]:
             self._reasons(self.stopped)
-        outer.q_d, outer._qdot_prev = reference[2], reference[0]
-        self.prev_ref = Reference(q_d, reference[0], reference[1], None)
         core._pending = self  # core.s and core.ref are made from the buffers when asked for
         return j
 
@@ -509,7 +510,7 @@ class CompiledEnvStep:
         s = Sensed(loop.k, loop.row_k[0] * loop.h, sensed[0], sensed[1], sensed[2], sensed[3], target, target_vel, obstacles)
         m = self.core.m
         errors = self.errors.copy()
-        ref = Reference(self.prev_ref.q_d, self.prev_ref.qdot_d, self.prev_ref.qddot_d,
+        ref = Reference(self.before[2], self.block[0], self.block[1],
                         TaskErrors(errors[:, :, :m], errors[:, :, m], errors[:, :, m + 1]))
         return s, ref
 
