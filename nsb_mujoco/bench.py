@@ -2,7 +2,9 @@
 
 ``plan`` validates everything and lists the work before any run starts; ``run_bench``
 runs it on local worker processes (one unit = one scenario variant and one controller,
-all seeds as one batch) and writes, under the output directory:
+all seeds as one batch; the units that differ only in swept robot masses and damping,
+simulation.PLANT_KEYS, as one batch too, ``plant_groups``; on Ray, unit by unit) and
+writes, under the output directory:
 
 * ``results.csv``: one row per scenario × grid point × controller × seed, rewritten
   atomically after every finished unit, so an interrupted bench keeps what finished
@@ -36,7 +38,7 @@ from .errors import ScenarioError
 from .files import atomic_write, ensure_writable_dir
 from .metrics import METRIC_KEYS, trajectory_metrics
 from .scenario import load_scenario, parse_override
-from .simulation import PER_RUN_KEYS, check_size, simulate
+from .simulation import PLANT_KEYS, PER_RUN_KEYS, check_size, simulate
 
 DEFAULT_SCENARIOS = ("paper_case1_2d", "paper_case2_3d")
 BASE_COLUMNS = ("scenario", "controller", "seed")
@@ -168,33 +170,60 @@ def run_unit(unit: RunUnit, keep_trajectory: bool = True, step_progress=None) ->
     Never raises: a failure becomes rows with status error. Runs in a worker process or
     on a Ray node, so it returns everything instead of writing files.
     """
-    base = _base_rows(unit)
+    return run_units([unit], keep_trajectory, step_progress)[0]
+
+
+def run_units(units, keep_trajectory: bool = True, step_progress=None) -> list[tuple[list[dict], dict | None]]:
+    """Run units that differ only in swept PLANT_KEYS (robot masses, damping) as one batch: every seed of
+    every unit a row, each on its unit's plant (``ClosedLoop``'s plants); run_unit's results, per unit.
+    A batch too large to run at once runs unit by unit. Never raises."""
     try:
-        sc = load_scenario(unit.scenario, unit.overrides)
-        traj = simulate(sc, unit.controller, seeds=list(unit.seeds), duration=unit.duration, progress=step_progress)
-        metrics = trajectory_metrics(traj, sc)
-        arrays = _figure_trajectory(traj, sc) if keep_trajectory else None
+        scenarios = [load_scenario(u.scenario, u.overrides) for u in units]
+        seeds = [s for u in units for s in u.seeds]
+        plants = [sc for u, sc in zip(units, scenarios) for _ in u.seeds]
+        if len(units) > 1:
+            try:
+                check_size(scenarios[0], len(seeds), units[0].duration)
+            except ScenarioError:
+                return [r for u in units for r in run_units([u], keep_trajectory, step_progress)]
+        traj = simulate(scenarios[0], units[0].controller, seeds=seeds, duration=units[0].duration,
+                        progress=step_progress, plants=plants if len(units) > 1 else None)
+        metrics = trajectory_metrics(traj, scenarios[0])
     except Exception as err:  # recorded in the results, the others go on
         message = f"{type(err).__name__}: {err}".splitlines()[0]
         tb = traceback.extract_tb(err.__traceback__)
         if tb:
             message += f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})"
-        return _error_rows(unit, message), None
-    rows = []
-    for b, (row, m) in enumerate(zip(base, metrics)):
-        step = int(traj.diverged_step[b])
-        steps = traj.steps if step < 0 else step + 1
-        status, message = ("ok", "") if step < 0 else (
-            "diverged", f"at step {step} (t = {step * traj.meta['dt']:.3f} s): {traj.diverged_reason[b]}")
-        rows.append({**row, "status": status, "message": message, **m, "steps": steps,
-                     "wall_time_s": traj.wall_time_s / len(unit.seeds),
-                     "steps_per_s": steps * len(unit.seeds) / traj.wall_time_s, "version": __version__})
-    return rows, arrays
+        return [(_error_rows(u, message), None) for u in units]
+    out, first = [], 0
+    per_row_wall = traj.wall_time_s / len(seeds)
+    for u, sc in zip(units, scenarios):
+        rows = []
+        for b, (row, m) in enumerate(zip(_base_rows(u), metrics[first:first + len(u.seeds)]), start=first):
+            step = int(traj.diverged_step[b])
+            steps = traj.steps if step < 0 else step + 1
+            status, message = ("ok", "") if step < 0 else (
+                "diverged", f"at step {step} (t = {step * traj.meta['dt']:.3f} s): {traj.diverged_reason[b]}")
+            rows.append({**row, "status": status, "message": message, **m, "steps": steps,
+                         "wall_time_s": per_row_wall, "steps_per_s": steps / per_row_wall, "version": __version__})
+        out.append((rows, _figure_trajectory(traj, sc, first) if keep_trajectory else None))
+        first += len(u.seeds)
+    return out
 
 
-def _figure_trajectory(traj, sc) -> dict:
-    """The first seed's run, decimated to at most MAX_FIGURE_SAMPLES steps."""
-    row = traj.row(0)
+def plant_groups(units) -> list[list[RunUnit]]:
+    """The units, those that differ only in swept PLANT_KEYS grouped (one batch each), in their order."""
+    groups = {}
+    for u in units:
+        key = (u.scenario, u.controller, u.duration, tuple(kv for kv in u.grid if kv[0] not in PLANT_KEYS),
+               tuple(o for o in u.overrides if o.split("=", 1)[0].strip() not in PLANT_KEYS))
+        groups.setdefault(key, []).append(u)
+    return list(groups.values())
+
+
+def _figure_trajectory(traj, sc, b: int = 0) -> dict:
+    """Batch row b's run (a unit's first seed), decimated to at most MAX_FIGURE_SAMPLES steps."""
+    row = traj.row(b)
     every = max(1, math.ceil(len(row["t"]) / MAX_FIGURE_SAMPLES))
     arrays = {k: v[::every] for k, v in row.items() if k in ("t", "target", "obstacles", *PER_RUN_KEYS)}
     arrays.update(ring_order=sc.outer.ring_order, R=sc.outer.R, l=sc.outer.l, d=sc.outer.d,
@@ -442,15 +471,17 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     if executor == "ray":
         _run_on_ray(order, address, finished, figures or video)
     elif workers <= 1 or len(todo) <= 1:
-        for u in todo:
-            finished(u, run_unit(u, figures or video, step_progress if len(todo) == 1 else None))
+        for group in plant_groups(todo):
+            for u, result in zip(group, run_units(group, figures or video, step_progress if len(todo) == 1 else None)):
+                finished(u, result)
     else:
         fused.warm_up()  # compiled once here, inherited by the forked workers
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(run_unit, u, figures or video): u for u in order}
+            futures = {pool.submit(run_units, group, figures or video): group for group in plant_groups(order)}
             try:
                 for fut in as_completed(futures):
-                    finished(futures[fut], _pool_result(futures[fut], fut))
+                    for u, result in zip(futures[fut], _pool_result(futures[fut], fut)):
+                        finished(u, result)
             except KeyboardInterrupt:  # the finished rows are written; the queued units do not start
                 pool.shutdown(wait=False, cancel_futures=True)
                 raise
@@ -530,14 +561,15 @@ def _error_rows(unit: RunUnit, message: str) -> list[dict]:
     return [{**row, "status": "error", "message": message, "version": __version__} for row in _base_rows(unit)]
 
 
-def _pool_result(unit: RunUnit, fut):
-    """A worker's result; if a worker process died (killed, out of memory, a crash in native code),
-    error rows for each unit that had not finished, so that the bench goes on and --resume reruns them."""
+def _pool_result(units, fut):
+    """A worker's results for its units; if a worker process died (killed, out of memory, a crash in native
+    code), error rows for each unit that had not finished, so that the bench goes on and --resume reruns them."""
     try:
         return fut.result()
     except BrokenProcessPool:
-        return _error_rows(unit, "BrokenProcessPool: a worker process died (killed, out of memory or crashed) "
-                                 "before this unit finished; run the bench again with --resume to rerun it"), None
+        return [(_error_rows(u, "BrokenProcessPool: a worker process died (killed, out of memory or crashed) "
+                                "before this unit finished; run the bench again with --resume to rerun it"), None)
+                for u in units]
 
 
 def _unit_cost(unit: RunUnit) -> float:

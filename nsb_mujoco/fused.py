@@ -310,7 +310,7 @@ if kernels.AVAILABLE:
                 sums[b, S_VIOLATIONS] += 1.0
 
     @njit(cache=True, nogil=True)
-    def _row_chunk(b, C, k0, fn, model, data, fields, state, nstate, ip, fp, order, ring_gain, radius_gain,
+    def _row_chunk(b, C, k0, fn, models, data, fields, state, nstate, ip, fp, order, ring_gain, radius_gain,
                    centres, target, target_vel, obstacles, mocap, noise_q, noise_v, dist, q_d, qdot_prev, W, rho,
                    alive, diverged_step, reason, bad, sums, robot_sums, prev_tau, log_every, logs, warn):
         """C control steps of batch row b from step k0 (see the module docstring)."""
@@ -319,6 +319,7 @@ if kernels.AVAILABLE:
         h, pos_bound, vel_bound = fp[P_H], fp[P_POS_BOUND], fp[P_VEL_BOUND]
         qpos, qvel, ctrl, qfrc, force, mocap_pos, warning = row_fields(fields, b, n, p, nmocap, nw)
         row_state = state + b * nstate * 8
+        model = models[b]
         _call_state(fn[1], model, data[b], row_state, ip[I_SPEC])
         for w in range(nw):
             warning[w, 1] = 0
@@ -429,10 +430,13 @@ if kernels.AVAILABLE:
 
 
 class RowData:
-    """One MjData per batch row, and the addresses the kernels reach its fields by."""
+    """One MjData per batch row (of ``model``, or of each row's own in a list), and the addresses the
+    kernels reach their fields and models by."""
 
     def __init__(self, model, batch: int):
-        self.datas = [mujoco.MjData(model) for _ in range(batch)]
+        self.models = list(model) if isinstance(model, (list, tuple)) else [model] * batch
+        self.model_addr = np.array([m._address for m in self.models], dtype=np.int64)
+        self.datas = [mujoco.MjData(m) for m in self.models]
         self.data_addr = np.array([d._address for d in self.datas], dtype=np.int64)
         # d.warning is mjWarningStat[mjNWARNING], {int lastinfo; int number} each: lastinfo's view starts it
         self.fields = np.array([[getattr(d, f).ctypes.data for f in FIELDS] + [d.warning.lastinfo.ctypes.data]
@@ -452,7 +456,7 @@ class FusedRun:
         sc, B = loop.scenario, loop.B
         model = loop.sm.model
         self.model = model
-        self.rows = RowData(model, B)
+        self.rows = RowData(loop.row_models, B)
         self.data_addr, self.fields, self.nwarn, self.spec = (self.rows.data_addr, self.rows.fields,
                                                               self.rows.nwarn, self.rows.spec)
         if mujoco.mj_stateSize(model, self.spec) != loop.batch.nstate:
@@ -543,7 +547,7 @@ class FusedRun:
                 ip, fp = self._parameters(spec, noise_q, noise_v, acc)
             before = loop.alive.copy()
             warn[:] = 0
-            args = (C_now, done, FUNCTIONS, self.model._address, self.data_addr, self.fields, state.ctypes.data,
+            args = (C_now, done, FUNCTIONS, self.rows.model_addr, self.data_addr, self.fields, state.ctypes.data,
                     state.shape[1], ip, fp, self.order, self.ring_gain, self.radius_gain, centres, target,
                     target_vel, obstacles, mocap, no_noise if noise_q is None else noise_q,
                     no_noise if noise_v is None else noise_v, dist, q_d, qdot_prev, W, rho, loop.alive,

@@ -131,7 +131,7 @@ class ClosedLoop:
     """
 
     def __init__(self, scenario, controller="irpd_smc", seeds=None, controller_options=None,
-                 duration=None, nthread: int = 0, log_every: int | None = None):
+                 duration=None, nthread: int = 0, log_every: int | None = None, plants=None, initial_positions=None):
         self.scenario = scenario
         self.seeds = [scenario.seed] if seeds is None else [int(s) for s in seeds]
         self.B = len(self.seeds)
@@ -145,6 +145,10 @@ class ClosedLoop:
         self.sm = build_model(scenario)
         self.nthread = min(nthread or 2, self.B)
         self.batch = mujoco.batch.Batch(self.sm.model, self.B, nthread=self.nthread)
+        # per-row physics: each row's MjModel (the batch's own, or one of plants' with their numbers expanded)
+        self.row_models = [self.sm.model] * self.B if plants is None else self._expand_plants(plants)
+        self.initial_positions = (None if initial_positions is None
+                                  else self._row_positions(initial_positions, "initial_positions"))
         self._qpos, self._qvel = self.batch.bind("qpos"), self.batch.bind("qvel")
         self._ctrl, self._qfrc = self.batch.bind("ctrl"), self.batch.bind("qfrc_applied")
         self._force = self.batch.bind("actuator_force")
@@ -164,6 +168,42 @@ class ClosedLoop:
                                   else scenario.obstacle_positions(0.0))
         if self._static_obstacles is not None:
             self._static_obstacles.setflags(write=False)  # shared by every step's Sensed
+
+    def _expand_plants(self, plants) -> list:
+        """Rows on their own plants: scenarios (one per row) that differ from this one at most in
+        PLANT_KEYS. Every model number that differs from the batch's model is expanded (Batch.expand)
+        and set per row, so that a row is the separate run of its plant."""
+        plants = list(plants)
+        if len(plants) != self.B:
+            raise ValueError(f"plants: expected one scenario per batch row ({self.B}), got {len(plants)}")
+        base = _without_plant_keys(self.scenario.raw)
+        models, built = [], {}
+        for b, plant in enumerate(plants):
+            if _without_plant_keys(plant.raw) != base:
+                raise ValueError(f"plants[{b}] ({plant.source}): differs from {self.scenario.source} in more than "
+                                 f"{', '.join(PLANT_KEYS)}")
+            key = repr(plant.raw.get("robots"))
+            if key not in built:
+                built[key] = build_model(plant).model
+            models.append(built[key])
+        reference = self.sm.model
+        for name in mujoco.batch.MODEL_FIELDS:
+            ours = getattr(reference, name, None)
+            if not isinstance(ours, np.ndarray):
+                continue
+            if all(np.array_equal(getattr(m, name), ours) for m in built.values()):
+                continue
+            rows = self.batch.expand(name)
+            for b, m in enumerate(models):
+                rows[b] = np.asarray(getattr(m, name)).reshape(rows[b].shape)
+        return models
+
+    def _row_positions(self, positions, what: str) -> np.ndarray:
+        q0 = np.asarray(positions, dtype=float)
+        if q0.shape != (self.B, self.n, self.p) or not np.isfinite(q0).all():
+            raise ValueError(f"{what}: expected {self.B} × {self.n} × {self.p} finite numbers (rows × robots × axes), "
+                             f"got shape {q0.shape}")
+        return q0
 
     # ------------------------------------------------------------ stepping
 
@@ -403,7 +443,7 @@ class ClosedLoop:
         why_not = fused.unsupported(self) if compiled is not False else "not asked for"
         if compiled and why_not:
             raise ValueError(f"the compiled loop cannot run this: {why_not}")
-        self.reset()
+        self.reset(initial_positions=self.initial_positions)
         L = (T + K - 1) // K
         log = np.full((len(PER_RUN_KEYS), B, L, n, p), np.nan)
         logs = dict(zip(PER_RUN_KEYS, log))
@@ -487,6 +527,19 @@ def _divergence_reason(q, qdot, tau, pos_bound, vel_bound) -> str:
     return "unknown"
 
 
+# the scenario keys that may differ between the rows of one batch (ClosedLoop's plants): model numbers
+PLANT_KEYS = ("robots.mass", "robots.damping")
+
+
+def _without_plant_keys(raw: dict) -> dict:
+    out = {key: value for key, value in raw.items() if key != "robots"}
+    robots = dict(raw.get("robots") or {})
+    for key in PLANT_KEYS:
+        robots.pop(key.split(".", 1)[1], None)
+    out["robots"] = robots
+    return out
+
+
 LOG_BUDGET_BYTES = 64 * 2 ** 20  # the default log decimates beyond this
 MAX_LOG_BYTES = 4 * 2 ** 30  # a log larger than this is refused before anything is allocated
 
@@ -533,5 +586,8 @@ def default_log_every(steps: int, batch: int, n: int, p: int) -> int:
 
 
 def simulate(scenario, controller="irpd_smc", seeds=None, duration=None, progress=None, **kw) -> Trajectory:
-    """Run a scenario closed-loop; B = len(seeds) runs in one batch (default: the scenario's seed)."""
+    """Run a scenario closed-loop; B = len(seeds) runs in one batch (default: the scenario's seed).
+
+    ``plants`` (one scenario per row, differing at most in PLANT_KEYS: robot masses and damping) and
+    ``initial_positions`` (B, n, p) give the rows their own physics and starts."""
     return ClosedLoop(scenario, controller, seeds=seeds, duration=duration, **kw).run(progress)

@@ -163,6 +163,33 @@ def test_a_batch_row_gives_the_metrics_of_a_single_run(tmp_path):
         assert float(row[key]) == single[key]
 
 
+def test_a_mass_and_damping_sweep_runs_as_one_batch_with_the_numbers_of_single_runs(tmp_path, monkeypatch):
+    """Grid points that differ only in robot masses and damping are the rows of one batch (each row on
+    its own plant, Batch.expand), and each row scores as the single run of its point."""
+    from nsb_mujoco import bench
+    from nsb_mujoco.run import run_scenario
+
+    units = plan(["paper_case1_2d"], "irpd_smc", seeds=2, duration=0.3,
+                 grid=["robots.mass=1,2.5", "robots.damping=0,0.4", "outer.R=5,6"])
+    groups = bench.plant_groups(units)
+    assert len(units) == 8 and sorted(len(g) for g in groups) == [4, 4]  # one batch per outer.R
+    calls = []
+    simulate = bench.simulate
+    monkeypatch.setattr(bench, "simulate", lambda *a, **kw: (calls.append(len(kw["seeds"])), simulate(*a, **kw))[1])
+    run_bench(units, tmp_path, figures=False, workers=1)
+    assert calls == [8, 8]  # 4 grid points × 2 seeds per batch
+    rows = read_csv(tmp_path / "results.csv")
+    row = next(r for r in rows if (r["robots.mass"], r["robots.damping"], r["outer.R"], r["seed"]) == ("2.5", "0.4",
+                                                                                                        "6", "1"))
+    alone = run_scenario(load_scenario("paper_case1_2d", ["robots.mass=2.5", "robots.damping=0.4", "outer.R=6"]),
+                         "irpd_smc", seed=1, duration=0.3).metrics
+    for key in ("tracking_rms", "torque_peak", "control_variation", "spacing_error_final"):
+        assert float(row[key]) == pytest.approx(alone[key], rel=1e-12)
+    heavy = [float(r["tracking_rms"]) for r in rows if r["robots.mass"] == "2.5" and r["robots.damping"] == "0"]
+    light = [float(r["tracking_rms"]) for r in rows if r["robots.mass"] == "1" and r["robots.damping"] == "0"]
+    assert min(heavy) > max(light)  # the rows really ran on their own plants
+
+
 @pytest.mark.parametrize("args, fragment", [
     (["no_such_scenario"], "neither a file nor a shipped scenario"),
     (["paper_case1_2d", "--controllers", "lqr"], "unknown controller 'lqr'"),

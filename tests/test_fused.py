@@ -147,3 +147,23 @@ def test_what_the_compiled_loop_does_not_cover_runs_step_by_step():
     with pytest.raises(ValueError, match="the compiled loop cannot run this: the scenario has faults"):
         loop.run(compiled=True)
     assert make_controller("irpd_smc").kernel_spec  # the built-in ones have one
+
+
+def test_rows_on_their_own_plants_and_starts_are_the_separate_runs():
+    """plants (masses, damping) and initial_positions per row: each row is the separate run of its plant
+    and start, on both paths."""
+    base = features()
+    plants = [features(robots__mass=[1, 1, 2, 1, 1]), features(robots__mass=3.0, robots__damping=0.5)]
+    q0 = np.asarray(FEATURES["robots"]["initial_positions"], dtype=float)
+    starts = np.stack([q0, q0 + 0.25])
+    for compiled in (True, False):
+        batch = ClosedLoop(base, "irpd_smc", seeds=[1, 2], plants=plants, initial_positions=starts).run(compiled=compiled)
+        np.testing.assert_array_equal(batch.q[:, 0], starts)
+        for b, plant in enumerate(plants):
+            alone = ClosedLoop(plant, "irpd_smc", seeds=[b + 1], initial_positions=starts[b:b + 1]).run(compiled=compiled)
+            for key in PER_RUN_KEYS:
+                np.testing.assert_array_equal(batch.arrays[key][b], alone.arrays[key][0], err_msg=key)
+    with pytest.raises(ValueError, match=r"plants\[0\] \(features.yaml\): differs from features.yaml in more than"):
+        ClosedLoop(base, "irpd_smc", seeds=[0], plants=[features(outer__R=6.0)])
+    with pytest.raises(ValueError, match="initial_positions: expected 2 × 5 × 2 finite numbers"):
+        ClosedLoop(base, "irpd_smc", seeds=[0, 1], initial_positions=q0)
