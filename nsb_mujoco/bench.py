@@ -3,7 +3,7 @@
 ``plan`` validates everything and lists the work before any run starts; ``run_bench``
 runs it on local worker processes (one unit = one scenario variant and one controller,
 all seeds as one batch; the units that differ only in swept robot masses and damping,
-simulation.PLANT_KEYS, as one batch too, ``plant_groups``; on Ray, unit by unit) and
+simulation.PLANT_KEYS, as one batch too, ``plant_groups``), or on a Ray cluster, and
 writes, under the output directory:
 
 * ``results.csv``: one row per scenario × grid point × controller × seed, rewritten
@@ -536,20 +536,21 @@ def connect_ray(address: str | None):
 
 
 def _run_on_ray(order, address, finished, figures: bool) -> None:
-    """Each unit a Ray task; rows are written as the tasks complete. A task whose worker dies
-    becomes error rows (the others go on)."""
+    """Each batch (plant_groups) a Ray task; rows are written as the tasks complete. A task whose
+    worker dies becomes error rows (the others go on)."""
     ray = connect_ray(address)
-    task = ray.remote(run_unit)
-    pending = {task.remote(u, figures): u for u in order}
+    task = ray.remote(run_units)
+    pending = {task.remote(group, figures): group for group in plant_groups(order)}
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)
-        unit = pending.pop(ready[0])
+        group = pending.pop(ready[0])
         try:
-            result = ray.get(ready[0])
+            results = ray.get(ready[0])
         except Exception as err:  # the task's worker died or Ray failed it
             message = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
-            result = (_error_rows(unit, message), None)
-        finished(unit, result)
+            results = [(_error_rows(u, message), None) for u in group]
+        for unit, result in zip(group, results):
+            finished(unit, result)
 
 
 def _base_rows(unit: RunUnit) -> list[dict]:

@@ -202,7 +202,7 @@ def test_a_mass_and_damping_sweep_runs_as_one_batch_with_the_numbers_of_single_r
 def test_bad_input_fails_before_any_run(args, fragment, capsys, monkeypatch):
     import nsb_mujoco.bench as bench
 
-    monkeypatch.setattr(bench, "run_unit", lambda *a, **k: pytest.fail("a run started"))
+    monkeypatch.setattr(bench, "run_units", lambda *a, **k: pytest.fail("a run started"))
     rc = cli.main(["bench", *args, "--quiet"])
     err = capsys.readouterr().err
     assert rc == 2

@@ -76,7 +76,7 @@ def test_a_bench_too_large_for_memory_is_refused_before_any_run(capsys, monkeypa
     import nsb_mujoco.bench as bench
     from nsb_mujoco import cli
 
-    monkeypatch.setattr(bench, "run_unit", lambda *a, **k: pytest.fail("a run started"))
+    monkeypatch.setattr(bench, "run_units", lambda *a, **k: pytest.fail("a run started"))
     rc = cli.main(["bench", "paper_case2_3d", "--seeds", "100000", "--duration", "10", "--quiet",
                    "--out", str(tmp_path)])
     err = capsys.readouterr().err
