@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 
 from . import kernels
+from . import metrics
 from .metrics import SETTLING_THRESHOLD
 
 # the per-row MjData fields the kernel reads and writes, by their addresses
@@ -94,6 +95,9 @@ def scene_unsupported(loop) -> str | None:
         return "MuJoCo's shared library was not found beside the Python bindings"
     if loop.faults:
         return "the scenario has faults"
+    for name in ("control", "passive", "act_dyn", "act_gain", "act_bias", "sensor", "time"):
+        if getattr(mujoco, f"get_mjcb_{name}", lambda: None)() is not None:
+            return f"a MuJoCo callback (mjcb_{name}) is installed"
     if loop.scenario.contacts:
         return "the scenario has contacts"
     m, size = loop.sm.model, loop.n * loop.p
@@ -123,7 +127,8 @@ def warm_up() -> None:
 
 def chunk_steps(batch: int, n: int, p: int) -> int:
     """Control steps per compiled call: a power of two, 16 to 1024, so that a chunk's per-step arrays
-    stay near 8 MB each."""
+    of (B, n, p) (the noise draws; the disturbance's and mocap's, control_decimation times that) stay
+    near 8 MB each."""
     steps = 1024
     while steps > 16 and steps * batch * n * p > 2 ** 20:
         steps //= 2
@@ -394,7 +399,7 @@ if kernels.AVAILABLE:
                 for i in range(n):
                     for a in range(p):
                         tau[i, a] = 0.0  # as the step-by-step check() zeroes it
-                        applied[i, a] = np.nan  # never applied
+                        applied[i, a] = force[i, a]  # not stepped: MuJoCo's output of the row's last step
             else:
                 # 5. actuate: MuJoCo clips ctrl to ctrlrange; qfrc_applied = −τ^d at every physics step
                 actuate_row(fn[0], model, data[b], ctrl, qfrc, mocap_pos[:nmocap], tau, dist, c * dec, bd,
@@ -426,7 +431,7 @@ if kernels.AVAILABLE:
             _row_chunk(rows[r], *args)
 
 
-    kernels.key_caches_to_sources(globals(), (kernels.__file__, __file__))
+    kernels.key_caches_to_sources(globals(), (kernels.__file__, __file__, metrics.__file__))
 
 
 class RowData:
@@ -539,6 +544,7 @@ class FusedRun:
         pool = ThreadPoolExecutor(threads) if threads > 1 else None
         state = loop.batch.state
         done, ip, fp = 0, None, None
+        stopped_at = {}
         no_noise = np.zeros((0, 0, 0, 0))
         while done < T and loop.alive.any():
             C_now = min(C, T - done)
@@ -562,6 +568,8 @@ class FusedRun:
             loop.batch.warning[:, :, 1] += warn[:, :, 1]
             loop.batch.warning[:, :, 0] = np.where(warned, warn[:, :, 0], loop.batch.warning[:, :, 0])
             self._reasons(before & ~loop.alive, reason, bad)
+            for b in np.flatnonzero(before & ~loop.alive):  # (step, after the physics) at which each row stopped
+                stopped_at[b] = (int(loop.diverged_step[b]), bool(reason[b] == REASON_WARNING))
             logged = np.flatnonzero(ks % K == 0)
             if len(logged):
                 loop_rows = ks[logged] // K
@@ -579,7 +587,14 @@ class FusedRun:
                        last_unsettled=sums[:, S_UNSETTLED], win_e=robot_sums[:, 0], win_edot=robot_sums[:, 1],
                        win_radius=robot_sums[:, 2], win_spacing=robot_sums[:, 3], win_count=robot_sums[:, 4],
                        has_obstacles=self.m > 0)
-        loop.outer.q_d, loop.outer._qdot_prev = q_d, qdot_prev
+        loop.outer.set_state(q_d, qdot_prev)
+        if not loop.alive.any() and len(stopped_at):
+            # the step-by-step loop stops at the step where the last rows diverged (after the physics, for a
+            # MuJoCo warning), and logs no applied force or disturbance at a step it stopped at
+            last = max(stopped_at.values())
+            done = last[0] + 1 if last[1] else last[0]
+            if not last[1] and last[0] % K == 0:
+                logs[[L_APPLIED, L_DIST], :, last[0] // K] = np.nan
         loop.k = done
         loop.row_k[:] = done
         return done

@@ -420,10 +420,14 @@ class CompiledEnvStep:
                         none if noise_v is None else np.ascontiguousarray(noise_v))]
 
     def sync(self) -> None:
-        """Hand over to the step-by-step path: OuterLayer's state back, the random draws the steps used
-        taken, the window forgotten."""
+        """Hand over to the step-by-step path: the last step's s and ref made, OuterLayer's state back,
+        the random draws the steps used taken, the window forgotten."""
+        core = self.core
+        if core._pending is self:
+            core._s, core._ref = self.materialize()
+            core._pending = None
         if self.synced:
-            self.loop.outer.q_d, self.loop.outer._qdot_prev = self.block[2], self.block[0]
+            self.loop.outer.set_state(self.block[2].copy(), self.block[0].copy())
         if self.window is not None:
             taken = self.window[1]
             self.loop.noise.advance(taken)
@@ -500,7 +504,8 @@ class CompiledEnvStep:
                                                              sc.position_bound, sc.velocity_bound)
 
     def materialize(self):
-        """(Sensed, Reference) of the last step, as EscortCore's step-by-step path keeps them (copies)."""
+        """(Sensed, Reference) of the last step, as EscortCore's step-by-step path keeps them: copies of the
+        buffers, and the reference's arrays (blocks no step writes again)."""
         from .simulation import Sensed
         loop, window = self.loop, self.window
         clock = int(loop.row_k[0])

@@ -47,6 +47,8 @@ def key_caches_to_sources(namespace: dict, sources) -> None:
 
     digest = hashlib.sha256(b"".join(open(path, "rb").read() for path in sources)).hexdigest()
     for value in list(namespace.values()):
+        if getattr(getattr(value, "py_func", None), "__module__", None) != namespace["__name__"]:
+            continue  # imported from another module: keyed there
         cache_file = getattr(getattr(value, "_cache", None), "_cache_file", None)
         if cache_file is not None and hasattr(cache_file, "_source_stamp"):
             cache_file._source_stamp = (cache_file._source_stamp, digest)

@@ -158,6 +158,13 @@ class OuterLayer:
         self._qdot_prev = None
         self._fresh = None
 
+    def set_state(self, q_d, qdot_prev) -> None:
+        """Take the reference's state from outside (the compiled loop's, nsb_mujoco.fused): q_d for the
+        next step and the last q̇_d (None before the first step)."""
+        self.q_d = q_d
+        self._qdot_prev = qdot_prev
+        self._fresh = None
+
     def set_config(self, cfg) -> None:
         """Swap the task configuration mid-run, keeping q_d (a robot lost: ``cfg.ring_order`` then
         covers the remaining robots only, and the others get zero desired velocity)."""

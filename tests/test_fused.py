@@ -54,16 +54,16 @@ def features(**changes):
 
 
 def assert_same_runs(sc, controller, seeds, duration=None, **kw):
-    fast = ClosedLoop(sc, controller, seeds=seeds, duration=duration, **kw).run(compiled=True)
-    slow = ClosedLoop(sc, controller, seeds=seeds, duration=duration, **kw).run(compiled=False)
+    loops = [ClosedLoop(sc, controller, seeds=seeds, duration=duration, **kw) for _ in range(2)]
+    fast, slow = loops[0].run(compiled=True), loops[1].run(compiled=False)
     assert fast.meta["compiled"] and not slow.meta["compiled"]
     np.testing.assert_array_equal(fast.diverged_step, slow.diverged_step)
     assert fast.diverged_reason == slow.diverged_reason
+    assert loops[0].k == loops[1].k and np.array_equal(loops[0].row_k, loops[1].row_k)  # where each stopped
     for b in range(len(seeds)):
         a, c = fast.row(b), slow.row(b)
-        stop = len(a["t"]) - (1 if fast.diverged_step[b] >= 0 else 0)  # a diverged step's force was never applied
         for key in PER_RUN_KEYS + ("t", "target", "obstacles"):
-            np.testing.assert_array_equal(a[key][:stop], c[key][:stop], err_msg=f"row {b} {key}")
+            np.testing.assert_array_equal(a[key], c[key], err_msg=f"row {b} {key}")
     for a, c in zip(fast.metrics, slow.metrics):
         assert a.keys() == c.keys()
         for key in a:
@@ -113,16 +113,31 @@ def test_the_compiled_loop_steps_each_row_as_a_run_of_its_own():
     assert batch.metrics[1] == alone.metrics[0]
 
 
-def test_the_state_after_a_compiled_run_continues_step_by_step():
+@pytest.mark.parametrize("controller", ["apd_smc", "irpd_smc"])
+def test_the_state_after_a_compiled_run_continues_step_by_step(controller):
     """The compiled loop leaves the batch's state rows, the controller and the reference where the
-    step-by-step loop would: stepping on gives the same commands."""
+    step-by-step loop would: stepping on gives the same commands and states."""
     sc = features()
-    a, b = ClosedLoop(sc, "apd_smc", seeds=[1], duration=0.2), ClosedLoop(sc, "apd_smc", seeds=[1], duration=0.2)
+    a, b = (ClosedLoop(sc, controller, seeds=[1, 2], duration=0.2) for _ in range(2))
     a.run(compiled=True)
     b.run(compiled=False)
     np.testing.assert_array_equal(a.batch.state, b.batch.state)
-    np.testing.assert_array_equal(a.controller.rho, b.controller.rho)
     np.testing.assert_array_equal(a.outer.q_d, b.outer.q_d)
+    for _ in range(3):
+        taus = []
+        for loop in (a, b):
+            s = loop.sense()
+            tau = loop.check(s, loop.command(s, loop.reference(s)))
+            loop.actuate(s, tau)
+            taus.append(tau)
+        np.testing.assert_array_equal(*taus)
+    np.testing.assert_array_equal(a.batch.state, b.batch.state)
+
+
+def test_every_row_stopping_ends_the_run_where_the_step_by_step_loop_ends_it():
+    sc = features(divergence={"position": 1000, "velocity": 0.3}, noise={"position_std": 0.0, "velocity_std": 0.0})
+    fast, _ = assert_same_runs(sc, "pd_smc", seeds=[3])
+    assert fast.diverged_step[0] > 0 and len(fast.row(0)["t"]) == fast.diverged_step[0] + 1
 
 
 class Proportional:

@@ -78,6 +78,22 @@ def test_the_vector_env_leaves_the_compiled_step_for_a_restart_and_comes_back():
     assert 0 < len(calls) < 50  # both paths ran
 
 
+def test_a_row_restart_right_after_a_compiled_step():
+    """EscortCore.step with a restart right after a compiled step (nothing asked for core.s between)."""
+    from nsb_mujoco.env import EscortCore
+
+    cores = [EscortCore(2, "paper_case2_3d", overrides=["duration=0.05"]) for _ in range(2)]
+    cores[1]._compiled = None
+    rng = np.random.default_rng(0)
+    outs = [[], []]
+    actions = rng.uniform(-0.3, 0.3, (8, 2, 18))
+    for core, out in zip(cores, outs):
+        out.append(core.reset([1, 2]))
+        for k, a in enumerate(actions):
+            out.append(core.step(a, restart=([0], [5], None) if k == 3 else None))
+    assert_same(tuple(outs[0]), tuple(outs[1]), "core")
+
+
 def test_what_the_compiled_env_step_does_not_cover():
     assert fused_env.unsupported(EscortEnv(action_mode="velocity").core) == "velocity mode"
     faulty = EscortEnv(overrides=["faults=[{kind: actuator_failure, robots: [0], start: 0.01}]"])
