@@ -331,21 +331,8 @@ def nsb_velocity_row(q, target, target_vel, obstacles, order, R, d, l, ring_gain
         if count == 0:
             continue
         en, qn = e_norm[i], qdot_norm[i]
-        if count == 1:
-            o = int(active[0])
-            f1 = err1[i, o]
-            inv = 1.0 / max(d - f1, _EPS)
-            chi = _adaptive_chi(f1, en, qn, chi_rho, chi_r, chi_gamma, chi_min, chi_max) if chi_adaptive \
-                else chi_value
-            # q̇_d,i = χ f̃ r̂ + (I − r̂ r̂ᵀ) v_i
-            proj = 0.0
-            for a in range(p):
-                proj += (q[i, a] - obstacles[o, a]) * inv * out[i, a]
-            for a in range(p):
-                rh = (q[i, a] - obstacles[o, a]) * inv
-                out[i, a] += (chi * f1 - proj) * rh
-            continue
-        # several obstacles: q̇_d,i = v_i + J⁺(χ f̃ − J v_i), J's rows the unit vectors r̂_o, J⁺ = Jᵀ(JJᵀ)⁺
+        # q̇_d,i = v_i + J⁺(χ f̃ − J v_i), J's rows the unit vectors r̂_o of the active obstacles; with one,
+        # J⁺ = r̂ (q̇_d,i = χ f̃ r̂ + (I − r̂ r̂ᵀ) v_i), with several J⁺ = Jᵀ(JJᵀ)⁺
         for c in range(count):
             o = int(active[c])
             f1 = err1[i, o]
@@ -357,14 +344,15 @@ def nsb_velocity_row(q, target, target_vel, obstacles, order, R, d, l, ring_gain
                 rows[c, a] = (q[i, a] - obstacles[o, a]) * inv
                 proj += rows[c, a] * out[i, a]
             rhs[c] = chi * f1 - proj
-        Hk = H[:count * count].reshape((count, count))
-        for c in range(count):
-            for c2 in range(count):
-                acc = 0.0
-                for a in range(p):
-                    acc += rows[c, a] * rows[c2, a]
-                Hk[c, c2] = acc
-        symmetric_pinv_solve(Hk, rhs[:count], HV[:count * count].reshape((count, count)), hz[:count], 1e-12)
+        if count > 1:
+            Hk = H[:count * count].reshape((count, count))
+            for c in range(count):
+                for c2 in range(count):
+                    acc = 0.0
+                    for a in range(p):
+                        acc += rows[c, a] * rows[c2, a]
+                    Hk[c, c2] = acc
+            symmetric_pinv_solve(Hk, rhs[:count], HV[:count * count].reshape((count, count)), hz[:count], 1e-12)
         for c in range(count):
             for a in range(p):
                 out[i, a] += rows[c, a] * rhs[c]
