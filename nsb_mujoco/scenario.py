@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .disturbance import DISTURBANCE_KINDS, DisturbancePiece
+from .schedules.disturbance import DISTURBANCE_KINDS, DisturbancePiece
 from .errors import ScenarioError
-from .faults import FAULT_KINDS, FaultPiece
-from .motion import Motion
+from .schedules.faults import FAULT_KINDS, FaultPiece
+from .schedules.motion import Motion
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "validate", "shipped_scenarios"]
 

@@ -47,21 +47,19 @@ class DisturbancePiece:
     std: np.ndarray | float = 0.0
 
     def active(self, t):
-        """Whether the window holds t (a bool), or each of the times t (B,) (a (B,) mask)."""
+        """Whether the window holds each of the times t (a mask of t's shape)."""
         return (self.start < t) & (t <= self.until)
 
-    def deterministic_force(self, t):
-        """The piece's force at t, (p,) or a scalar; at times t (B,), (B, p) or (B, 1).
+    def deterministic_force(self, t: np.ndarray):
+        """The piece's force at times t (any shape): (*t.shape, p), or (p,) where it does not depend on t.
         Gaussian pieces give their mean."""
-        if np.ndim(t):
-            t = np.asarray(t, dtype=float)[:, None]
         if self.kind == "sine":
-            return self.amplitude * np.sin(self.omega * t + self.phase)
+            return self.amplitude * np.sin(self.omega * t[..., None] + self.phase)
         if self.kind == "constant":
-            return self.value
+            return np.asarray(self.value, dtype=float)
         if self.kind == "step":
-            return np.where(t >= self.at, self.value, 0.0) if np.ndim(t) else (self.value if t >= self.at else 0.0)
-        return self.mean
+            return np.where(t[..., None] >= self.at, self.value, 0.0)
+        return np.asarray(self.mean, dtype=float)
 
 
 class GaussianStream:
@@ -125,11 +123,11 @@ class GaussianStream:
 
 
 class Disturbance:
-    """τ^d(t) for a batch: ``force(t)`` returns (B, n, p)."""
+    """τ^d of a batch at given times: ``forces(times)`` (T, B, n, p)."""
 
     def __init__(self, pieces, batch: int, n: int, p: int, seeds):
         self.pieces = tuple(pieces)
-        self._out = np.zeros((batch, n, p))
+        self.batch, self.n, self.p = batch, n, p
         self._masks = [self._robot_mask(piece, n) for piece in self.pieces]
         self._gauss = (GaussianStream(seeds, STREAM_DISTURBANCE, (n, p))
                        if any(pc.kind == "gaussian" for pc in self.pieces) else None)
@@ -144,50 +142,32 @@ class Disturbance:
         mask[slice(None) if piece.robots is None else piece.robots] = 1.0
         return mask
 
-    def force(self, t) -> np.ndarray:
-        """τ^d (B, n, p) at time t, or at one time per batch row t (B,)."""
-        out = self._out
-        out[...] = 0.0
-        # the gaussian stream advances every step, active or not, so that a run's
-        # numbers do not depend on the windows of its pieces
-        normal = self._gauss.draw() if self._gauss is not None else None
-        per_row = np.ndim(t) > 0
-        for piece, mask in zip(self.pieces, self._masks):
-            active = piece.active(t)
-            if not (active.any() if per_row else active):
-                continue
-            force = piece.deterministic_force(t)
-            if per_row:
-                force = np.asarray(force, dtype=float)
-                force = force[:, None, :] if force.ndim == 2 else force  # (B, 1, p) over the robots
-            if piece.kind == "gaussian":
-                force = force + piece.std * normal
-            out += (mask * force) * (active[:, None, None] if per_row else 1.0)
-        return out
-
-
-    def forces(self, times: np.ndarray, peek: bool = False) -> np.ndarray:
-        """τ^d at the physics steps ``times`` (T,) of every row, (T, B, n, p); (T, 1, n, p), shared by the
-        rows, without a gaussian piece. The same numbers as ``force`` at each time in turn. With ``peek``
-        the gaussian draws are not taken (``advance(T)`` takes them)."""
+    def forces(self, times, peek: bool = False) -> np.ndarray:
+        """τ^d (T, B, n, p) at physics-step times (T,) shared by the rows or (T, B) one per row. The gaussian
+        stream gives one draw per time and row, active or not, so that a run's numbers do not depend on
+        the windows of its pieces; with ``peek`` the draws are not taken (``advance(T)`` takes them)."""
         times = np.asarray(times, dtype=float)
+        times = times[:, None] if times.ndim == 1 else times  # (T, B) or (T, 1)
         T = len(times)
         normal = None
         if self._gauss is not None:
             normal = self._gauss.peek(T) if peek else self._gauss.draw_many(T)
-        out = np.zeros((T, 1 if normal is None else normal.shape[1]) + self._out.shape[1:])
+        out = np.zeros((T, self.batch, self.n, self.p))
         for piece, mask in zip(self.pieces, self._masks):
             active = piece.active(times)
             if not active.any():
                 continue
-            force = np.asarray(piece.deterministic_force(times), dtype=float)
-            if force.ndim == 2:  # (T, p) or (T, 1): one value per time
-                force = force[:, None, None, :]
+            force = piece.deterministic_force(times)
+            if force.ndim > 1:  # (T, B or 1, p): one value per time
+                force = force[:, :, None, :]
             if piece.kind == "gaussian":
                 force = force + piece.std * normal
-            out += np.where(active[:, None, None, None], mask * force, 0.0)
+            out += np.where(active[:, :, None, None], mask * force, 0.0)
         return out
 
+    def force(self, t) -> np.ndarray:
+        """τ^d (B, n, p) at one time t (a scalar, or one per row (B,)); takes one gaussian draw."""
+        return self.forces(np.asarray(t, dtype=float)[None])[0]
 
     def advance(self, count: int) -> None:
         """Take ``count`` physics steps of gaussian draws that ``forces(..., peek=True)`` showed."""
@@ -196,7 +176,7 @@ class Disturbance:
 
 
 class MeasurementNoise:
-    """Adds seeded zero-mean Gaussian noise to measured positions and velocities."""
+    """Seeded zero-mean Gaussian noise on the measured positions and velocities: the standard normal draws."""
 
     def __init__(self, position_std: float, velocity_std: float, batch: int, n: int, p: int, seeds):
         self.position_std = float(position_std)
@@ -213,8 +193,8 @@ class MeasurementNoise:
 
     def draws(self, count: int, peek: bool = False) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The standard normal draws of the next ``count`` steps, (count, B, n, p) for positions and for
-        velocities (None where that noise is off); ``measure`` would have added std × them. With ``peek``
-        they are not taken (``advance(count)`` takes them)."""
+        velocities (None where that noise is off): the measurement adds std × them. With ``peek`` they are
+        not taken (``advance(count)`` takes them)."""
         return tuple(None if stream is None else (stream.peek(count) if peek else stream.draw_many(count))
                      for stream in (self._pos, self._vel))
 
@@ -222,10 +202,3 @@ class MeasurementNoise:
         for stream in (self._pos, self._vel):
             if stream is not None:
                 stream.advance(count)
-
-    def measure(self, q: np.ndarray, qdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if self._pos is not None:
-            q = q + self.position_std * self._pos.draw()
-        if self._vel is not None:
-            qdot = qdot + self.velocity_std * self._vel.draw()
-        return q, qdot

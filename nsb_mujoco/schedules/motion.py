@@ -1,12 +1,11 @@
 """Prescribed motion of the target and of moving obstacles.
 
-A motion is data, evaluated at a time ``t`` (seconds) to a position ``(p,)`` and a
-velocity ``(p,)``. Two forms, one of them per motion:
+A motion is data, evaluated at times ``t`` (seconds, any shape) to positions ``(*t.shape, p)`` and
+velocities of the same shape. Two forms, one of them per motion:
 
-* ``periodic`` (the paper's form), per axis:
-  ``start + velocity·t + amplitude·sin(omega·t + phase)``;
-* ``waypoints``: piecewise-linear through ``(t_k, pos_k)``, held at the first and
-  last waypoint outside their time span.
+* ``periodic`` (the paper's form), per axis: ``start + velocity·t + amplitude·sin(omega·t + phase)``;
+* ``waypoints``: piecewise-linear through ``(t_k, pos_k)``, held at the first and last waypoint
+  outside their time span.
 
 Nothing here evaluates strings from a file: a motion is numbers only.
 """
@@ -38,8 +37,7 @@ class Motion:
     def from_waypoints(cls, times, positions) -> "Motion":
         positions = np.asarray(positions, dtype=float)
         zero = np.zeros(positions.shape[1])
-        return cls(positions[0], zero, zero, zero, zero,
-                   np.asarray(times, dtype=float), positions)
+        return cls(positions[0], zero, zero, zero, zero, np.asarray(times, dtype=float), positions)
 
     @property
     def moving(self) -> bool:
@@ -48,27 +46,25 @@ class Motion:
         return bool(np.any(self.velocity != 0) or np.any((self.amplitude != 0) & (self.omega != 0)))
 
     def position(self, t) -> np.ndarray:
-        """(p,) at a time t, or (B, p) at times t of shape (B,) (one clock per batch row)."""
-        if np.ndim(t):
-            t = np.asarray(t, dtype=float)[:, None]
+        """Positions at times t: (p,) at a scalar time, (*t.shape, p) at an array of times."""
+        t = np.asarray(t, dtype=float)
         if self.waypoint_times is not None:
             times, pos = self.waypoint_times, self.waypoint_positions
-            return np.stack([np.interp(t, times, pos[:, a]) for a in range(pos.shape[1])], axis=-1).reshape(
-                np.shape(t)[:1] + (pos.shape[1],))
+            return np.stack([np.interp(t, times, pos[:, a]) for a in range(pos.shape[1])], axis=-1)
+        t = t[..., None]
         return self.start + self.velocity * t + self.amplitude * np.sin(self.omega * t + self.phase)
 
     def velocity_at(self, t) -> np.ndarray:
-        """(p,) at a time t, or (B, p) at times t of shape (B,)."""
+        """Velocities at times t: (p,) at a scalar time, (*t.shape, p) at an array of times."""
+        t = np.asarray(t, dtype=float)
         if self.waypoint_times is not None:
             times, pos = self.waypoint_times, self.waypoint_positions
-            ts = np.atleast_1d(np.asarray(t, dtype=float))
-            out = np.zeros((len(ts), pos.shape[1]))
+            out = np.zeros(t.shape + (pos.shape[1],))
             if len(times) >= 2:
-                inside = (ts >= times[0]) & (ts < times[-1])
-                k = np.clip(np.searchsorted(times, ts, side="right") - 1, 0, len(times) - 2)
-                slope = (pos[k + 1] - pos[k]) / (times[k + 1] - times[k])[:, None]
-                out = np.where(inside[:, None], slope, 0.0)
-            return out if np.ndim(t) else out[0]
-        if np.ndim(t):
-            t = np.asarray(t, dtype=float)[:, None]
+                inside = (t >= times[0]) & (t < times[-1])
+                k = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+                slope = (pos[k + 1] - pos[k]) / (times[k + 1] - times[k])[..., None]
+                out = np.where(inside[..., None], slope, 0.0)
+            return out
+        t = t[..., None]
         return self.velocity + self.amplitude * self.omega * np.cos(self.omega * t + self.phase)

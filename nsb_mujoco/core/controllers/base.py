@@ -1,0 +1,291 @@
+"""The inner-layer controller protocol, the compiled laws' dispatch, and what every controller shares.
+
+A controller turns the tracking error into commanded actuator forces, for a whole batch at once.
+Any object with these two methods is a controller (your own, in Python, runs as it is):
+
+    class MyController:
+        name = "my_controller"
+        def reset(self, batch: int, n: int, p: int, dt: float) -> None:
+            ...  # allocate state (B, n, ...) ; dt is the control period (s)
+        def __call__(self, x: ControlInput) -> np.ndarray:
+            ...  # return the commanded force (B, n, p); may advance internal state by dt
+
+Optionally, ``reset_rows(ids)`` puts the state of some batch rows back to its initial value, which
+a vector env with per-env reset needs.
+
+A built-in controller is a :class:`CompiledController`: a frozen dataclass ``Gains`` of its options
+(checked by :func:`configure`), and a compiled row function, its law, registered with
+:func:`register_law` for the record type made from ``Gains`` (:func:`gains_record_type`):
+
+    law(gains, table, memory, x, tau, scratch)
+
+on one batch row: ``gains`` the record (options as scalar fields, the switching function as a code,
+and ``dt``), ``table`` the option vectors (the RBF centres), ``memory`` the controller's state of the
+row (n, k, p) (its adaptive weights or gains, advanced in place), ``x`` a :class:`TrackingRow`, ``tau``
+(n, p) the commanded force to write, ``scratch`` (at least len(table), and 1) workspace. The closed
+loop calls the law through :func:`control_law`, which numba resolves per record type, so a run
+compiles only the law it uses; ``__call__`` calls it for every batch row (:func:`apply_law`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import NamedTuple, Protocol, runtime_checkable
+
+import numba
+import numpy as np
+from numba.extending import overload
+
+from ...errors import ScenarioError
+from ..jit import jit
+from ..records import records
+
+SWITCH_FUNCTIONS = ("tanh", "sign")
+
+
+class ControlInput(NamedTuple):
+    """What a controller sees at a control step, each (B, n, p): the measured (possibly noisy) state and
+    the NSB reference."""
+
+    t: float
+    q: np.ndarray  # measured positions (B, n, p)
+    qdot: np.ndarray  # measured velocities
+    q_d: np.ndarray  # reference from the outer layer
+    qdot_d: np.ndarray
+    qddot_d: np.ndarray
+
+    @property
+    def e(self) -> np.ndarray:
+        """e = q_d − q̂."""
+        return self.q_d - self.q
+
+    @property
+    def edot(self) -> np.ndarray:
+        """ė = q̇_d − q̂̇."""
+        return self.qdot_d - self.qdot
+
+
+class TrackingRow(NamedTuple):
+    """A law's input for one batch row, each (n, p): the errors and the reference (the RBF input)."""
+
+    e: np.ndarray
+    edot: np.ndarray
+    q_d: np.ndarray
+    qdot_d: np.ndarray
+    qddot_d: np.ndarray
+
+
+@runtime_checkable
+class Controller(Protocol):
+    name: str
+
+    def reset(self, batch: int, n: int, p: int, dt: float) -> None: ...
+
+    def __call__(self, x: ControlInput) -> np.ndarray: ...
+
+
+# ---------------------------------------------------------------- shared pieces of the laws
+
+@jit
+def sliding_surface(e, edot, r):
+    """s = ė + r e (eq. 6)."""
+    return edot + r * e
+
+
+@jit
+def switch(s, use_sign):
+    """sgn(s), or its chatter-free replacement tanh(s) (Remark 4.1)."""
+    return np.sign(s) if use_sign else np.tanh(s)
+
+
+# ---------------------------------------------------------------- the laws' dispatch
+
+_LAWS = {}  # numba record type (and, for plain Python, the field names) → the law's row function
+
+
+def register_law(dtype: np.dtype, law) -> None:
+    """Make ``law`` the row function of gains records of ``dtype`` (one law per record type)."""
+    key = numba.from_dtype(dtype)
+    other = _LAWS.get(key)
+    if other is not None and other is not law:
+        raise ValueError(f"gains record {dtype} is already the record of another law: give it a field of its own")
+    _LAWS[key] = _LAWS[dtype.names] = law
+
+
+def control_law(gains, table, memory, x, tau, scratch):
+    """The registered law of ``gains``' record type on one batch row (see the module docstring)."""
+    _LAWS[gains.dtype.names](gains, table, memory, x, tau, scratch)  # plain Python (NUMBA_DISABLE_JIT)
+
+
+@overload(control_law)
+def _control_law(gains, table, memory, x, tau, scratch):
+    law = _LAWS.get(gains)
+    if law is None:
+        return None
+
+    def impl(gains, table, memory, x, tau, scratch):
+        law(gains, table, memory, x, tau, scratch)
+    return impl
+
+
+# the forces come from outside (a controller in Python, a policy): the loop's law that writes nothing
+GIVEN_FORCES = np.dtype([("given_forces", "f8"), ("dt", "f8")], align=True)
+
+
+@jit
+def given_forces_law(gains, table, memory, x, tau, scratch):
+    """τ is what was written into it."""
+
+
+register_law(GIVEN_FORCES, given_forces_law)
+
+
+@jit
+def apply_law(gains, table, memory, e, edot, q_d, qdot_d, qddot_d, tau):
+    """control_law for every batch row: gains (1,) records, memory (B, n, k, p), the rest (B, n, p)."""
+    g = gains[0]
+    scratch = np.empty(max(table.shape[0], 1))
+    for b in range(e.shape[0]):
+        control_law(g, table, memory[b], TrackingRow(e[b], edot[b], q_d[b], qdot_d[b], qddot_d[b]), tau[b],
+                    scratch)
+
+
+# ---------------------------------------------------------------- options
+
+def gains_record_type(gains_cls) -> np.dtype:
+    """The record type of a Gains dataclass: a float field per number, ``switch`` as an integer code
+    (SWITCH_FUNCTIONS order), tuples left to the table; then ``dt``, the control period."""
+    fields = []
+    for f in dataclasses.fields(gains_cls):
+        if isinstance(f.default, str):
+            fields.append((f.name, "i8"))
+        elif not isinstance(f.default, tuple):
+            fields.append((f.name, "f8"))
+    fields.append(("dt", "f8"))
+    return np.dtype(fields, align=True)
+
+
+def configure(gains_cls, overrides: dict, controller: str, paths: dict | None = None):
+    """Build ``gains_cls`` from defaults and overrides; a bad key is named by ``paths[key]``
+    (default ``controller.key``)."""
+    fields = {f.name: f for f in dataclasses.fields(gains_cls)}
+    values = {}
+    paths = paths or {}
+    for key, value in overrides.items():
+        path = paths.get(key, f"controller.{key}")
+        if key not in fields:
+            raise ScenarioError(f"{path}: not an option of {controller} "
+                                f"(options: {', '.join(fields)})")
+        default = fields[key].default
+        if isinstance(default, str):
+            if value not in SWITCH_FUNCTIONS:
+                raise ScenarioError(f"{path}: expected one of {', '.join(SWITCH_FUNCTIONS)}, got {value!r}")
+        elif isinstance(default, tuple):
+            if (not isinstance(value, (list, tuple)) or not value
+                    or not all(_is_number(v) and _finite(v) for v in value)):
+                raise ScenarioError(f"{path}: expected a non-empty list of finite numbers (each of magnitude at most "
+                                    f"{MAX_OPTION:g}), got {_text(value)}")
+            value = tuple(float(v) for v in value)
+        else:
+            if not _is_number(value):
+                raise ScenarioError(f"{path}: expected a number, got {value!r}")
+            if not _finite(value) or value < 0 or (value == 0 and key in _POSITIVE):
+                raise ScenarioError(f"{path}: expected a {'positive' if key in _POSITIVE else 'non-negative'} "
+                                    f"finite number (at most {MAX_OPTION:g}), got {_text(value)}")
+            value = float(value)
+        values[key] = value
+    return gains_cls(**values)
+
+
+# gains that divide or set a scale, so zero is meaningless
+_POSITIVE = {"sigma", "kappa", "lam"}
+MAX_OPTION = 1e10  # as for scenario numbers: larger gains only overflow
+
+
+def _finite(value) -> bool:
+    """A finite number of magnitude at most MAX_OPTION; an integer too large for a float is not."""
+    try:
+        return abs(float(value)) <= MAX_OPTION
+    except OverflowError:
+        return False
+
+
+def _text(value) -> str:
+    """repr of an option's value, cut to 60 characters (a huge integer is hundreds of digits)."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+# ---------------------------------------------------------------- the built-in controllers' base
+
+class GainsController:
+    """A controller whose keyword options are a frozen dataclass ``Gains``, checked by configure()."""
+
+    name = ""
+    Gains = None
+
+    def __init__(self, _paths=None, **gains):
+        self.gains = configure(self.Gains, gains, self.name, _paths)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.gains})"
+
+
+class CompiledController(GainsController):
+    """A controller with a compiled law (see the module docstring). Subclasses set ``name``, ``Gains``,
+    ``law`` (the row function, registered for ``record_type(Gains)``) and ``memory_slots(p, table)``
+    and ``memory_start`` (the per-robot state's size and initial value).
+
+    After ``reset``: ``params`` (1,) the gains record (with dt), ``table`` the option vectors,
+    ``memory`` (B, n, k, p) the state, which the closed loop advances in place.
+    """
+
+    law = None
+    memory_start = 0.0
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        if cls.law is not None:
+            cls.record = gains_record_type(cls.Gains)
+            register_law(cls.record, cls.law)
+
+    def __init__(self, _paths=None, **gains):
+        super().__init__(_paths, **gains)
+        vectors = [getattr(self.gains, f.name) for f in dataclasses.fields(self.Gains)]
+        self.table = np.array([v for vector in vectors if isinstance(vector, tuple) for v in vector], dtype=float)
+        self.params = self.memory = None
+
+    def memory_slots(self, p: int) -> int:
+        """Per robot, the state's rows of p values (k of memory (B, n, k, p))."""
+        return 0
+
+    def gains_record(self, dt: float) -> np.ndarray:
+        values = {}
+        for f in dataclasses.fields(self.Gains):
+            value = getattr(self.gains, f.name)
+            if isinstance(value, str):
+                values[f.name] = SWITCH_FUNCTIONS.index(value)
+            elif not isinstance(value, tuple):
+                values[f.name] = value
+        return records(self.record, dt=float(dt), **values)
+
+    def reset(self, batch: int, n: int, p: int, dt: float) -> None:
+        self.dt = float(dt)
+        self.params = self.gains_record(dt)
+        self.memory = np.full((batch, n, self.memory_slots(p), p), float(self.memory_start))
+
+    def reset_rows(self, ids) -> None:
+        """Back to the initial state for the batch rows ids (a per-env reset)."""
+        self.memory[ids] = self.memory_start
+
+    def __call__(self, x: ControlInput) -> np.ndarray:
+        q = np.asarray(x.q, dtype=float)
+        tau = np.empty(q.shape)
+        parts = [np.ascontiguousarray(a, dtype=float) for a in (x.e, x.edot, x.q_d, x.qdot_d, x.qddot_d)]
+        apply_law(self.params, self.table, self.memory, *parts, tau)
+        return tau
+

@@ -1,0 +1,117 @@
+"""How the package compiles: ``jit`` is numba's ``njit`` with the disk cache in nsb-mujoco's own directory.
+
+Every compiled function of the package is a module-level ``@jit`` function, so numba's disk
+cache holds it and a second process loads it instead of compiling. The cache lives in
+``$XDG_CACHE_HOME/nsb-mujoco/numba-<digest>`` (``~/.cache`` by default), the digest taken over
+the sources of every module that compiles (``core/`` and ``sim/``): numba keys a cached
+function to its own file only, so a change to a row function it inlines from another file
+would otherwise load stale code; a new digest is a new directory. The directory is given to
+numba through its documented setting ``numba.config.CACHE_DIR`` (``NUMBA_CACHE_DIR``) only while
+the package's functions are decorated, so a cache directory the user set for their own numba
+code is neither used nor written. Where the user's cache location cannot be written, a folder
+under the system's temporary directory is used instead.
+
+``NUMBA_DISABLE_JIT=1`` runs the same functions as plain Python (slow, but pdb steps through
+them); the record arrays of :mod:`nsb_mujoco.core.records` then become ``np.recarray`` views so
+that attribute access (``outer.R``) works the same way.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from pathlib import Path
+
+import numba
+
+PACKAGE = Path(__file__).resolve().parent.parent
+# the folders whose sources compiled functions are made of
+COMPILED_SOURCES = ("core", "sim")
+DISABLED = bool(numba.config.DISABLE_JIT)
+
+
+def source_digest(root: Path = PACKAGE, folders=COMPILED_SOURCES) -> str:
+    """SHA-256 (16 hex digits) over the names and contents of the .py files under ``folders``."""
+    digest = hashlib.sha256()
+    for folder in folders:
+        for path in sorted((root / folder).rglob("*.py")):
+            digest.update(str(path.relative_to(root)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+        return True
+    except OSError:
+        return False
+
+
+def cache_directory() -> Path:
+    """The package's numba cache directory for the sources as they are now (created if needed)."""
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nsb-mujoco"
+    name = f"numba-{numba.__version__}-{source_digest()}"
+    folder = base / name
+    if not _writable(folder):
+        folder = Path(tempfile.gettempdir()) / f"nsb-mujoco-{os.getuid() if hasattr(os, 'getuid') else 0}" / name
+        folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+CACHE_DIR = None if DISABLED else str(cache_directory())
+
+
+def jit(fn=None, **options):
+    """``numba.njit(cache=True, nogil=True)`` with the cache in CACHE_DIR; ``@jit`` or ``@jit(inline=...)``."""
+    if fn is None:
+        return lambda f: jit(f, **options)
+    if DISABLED:
+        return fn
+    saved = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = CACHE_DIR  # read when the dispatcher makes its cache locator, right here
+    try:
+        return numba.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
+    finally:
+        numba.config.CACHE_DIR = saved
+
+
+# ---------------------------------------------------------------- borrowed arrays
+
+from numba import carray, types  # noqa: E402
+from numba.core import cgutils  # noqa: E402
+from numba.extending import intrinsic, overload  # noqa: E402
+
+
+@intrinsic
+def pointer(typingctx, address):
+    """An int64 address as a void pointer (for numba.carray)."""
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], cgutils.voidptr_t)
+    return types.voidptr(types.int64), codegen
+
+
+@jit
+def borrow(a):
+    """A view of the C-contiguous array ``a`` that compiled code does not reference-count (numba counts
+    every array it passes or slices with atomic operations, which costs more than the arithmetic of a row
+    function). Only for arrays the caller keeps alive for the whole call: the arguments of an entry point."""
+    return carray(pointer(a.ctypes.data), a.shape, a.dtype)
+
+
+def borrowed(arrays):
+    """The tuple of borrow(a) for each array of a tuple (compiled code only)."""
+    return tuple(arrays)  # plain Python: the arrays themselves
+
+
+@overload(borrowed)
+def _borrowed(arrays):
+    source = ("def impl(arrays):\n    return (" + "".join(f"borrow(arrays[{i}]), " for i in range(len(arrays)))
+              + ")\n")
+    namespace = {"borrow": borrow}
+    exec(source, namespace)  # noqa: S102 (a fixed template: one borrow per tuple element)
+    return namespace["impl"]

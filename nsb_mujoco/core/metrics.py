@@ -1,0 +1,271 @@
+"""The benchmark's metrics (docs/metrics.md): per-step errors, their sums, and the values of a run.
+
+One batch row at a time, every control step: :func:`step_errors` gives the errors of the true state
+against the task (also the env's ``info`` and reward terms), :func:`accumulate` folds the step into
+the row's sums (:data:`SUMS`, per robot :data:`ROBOT_SUMS`, the last command), so that the log may
+be decimated; :func:`metric_values` turns the sums of a batch into each row's metrics.
+:func:`log_metrics` runs the same functions over a logged run.
+
+"Final window": the last 10 s, or the last 10 % of a run shorter than 100 s. Norms are Euclidean per
+robot; "max" is over robots. A metric that does not apply (no obstacle, never settled) is ``None``.
+A robot removed from the formation (a ``robot_lost`` fault) no longer counts in any metric.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .jit import jit
+from .records import record_type, records
+
+METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
+               "spacing_error_final", "torque_peak", "torque_final", "saturation_fraction",
+               "control_variation", "obstacle_clearance_min", "safety_violation_time",
+               "settling_time", "diverged")
+
+SETTLING_THRESHOLD = 0.05  # m: radius and spacing errors below this count as settled
+
+# what the sums need to know of the task and the run
+METRIC_PARAMS = record_type({
+    "R": "f8",  # distance to the target, m
+    "d": "f8",  # safety distance, m
+    "lower": "f8",  # the actuators' ctrlrange, N
+    "upper": "f8",
+    "window_start": "f8",  # first time (s) in the final window
+    "settling_threshold": "f8",
+})
+
+# a row's sums over its steps (counts as floats)
+SUMS = record_type({
+    "steps": "f8",  # control steps folded in
+    "robot_steps": "f8",  # Σ over steps of the robots that count
+    "actuator_steps": "f8",
+    "sum_e2": "f8",  # Σ ‖e_i‖²
+    "win_steps": "f8",  # steps in the final window
+    "peak": "f8",  # max |τ_cmd|
+    "peak_final": "f8",  # max |τ_cmd| in the final window
+    "saturated": "f8",  # actuator-steps with the command outside ctrlrange
+    "variation": "f8",  # Σ |Δτ| over actuator-steps with a previous step
+    "diff_steps": "f8",  # those actuator-steps
+    "clearance": "f8",  # min ‖q_i − q_o‖
+    "violations": "f8",  # steps with some robot inside d of an obstacle
+    "last_unsettled": "f8",  # last step whose worst radius or spacing error was not below the threshold (−1: none)
+})
+
+# a row's per-robot sums over the final window
+ROBOT_SUMS = record_type({
+    "tracking": "f8",  # Σ ‖e_i‖
+    "velocity": "f8",  # Σ ‖ė_i‖
+    "radius": "f8",  # Σ |‖q_i − q_t‖ − R|
+    "spacing": "f8",  # Σ |‖q_{k_j} − q_{k_{j−1}}‖ − l| of the ring edge ending at robot i
+    "count": "f8",  # window steps in which the robot counted
+})
+
+
+class StepErrors(NamedTuple):
+    """The errors of one step, each (n,): per robot, and per ring position for spacing."""
+
+    tracking: np.ndarray  # ‖q_d,i − q_i‖
+    velocity: np.ndarray  # ‖q̇_d,i − q̇_i‖
+    radius: np.ndarray  # |‖q_i − q_t‖ − R|
+    spacing: np.ndarray  # |‖q_{k_j} − q_{k_{j−1}}‖ − l| at ring position j
+
+
+class Step(NamedTuple):
+    """One control step of one batch row as the sums take it (true state, state at t_k before the step)."""
+
+    k: int
+    t: float
+    q: np.ndarray  # (n, p)
+    qdot: np.ndarray
+    q_d: np.ndarray
+    qdot_d: np.ndarray
+    tau: np.ndarray  # commanded force
+    target: np.ndarray  # (p,)
+    obstacles: np.ndarray  # (m, p)
+    lost: np.ndarray  # (n,) nonzero for a robot removed from the formation
+
+
+def final_window_length(duration: float) -> float:
+    return min(10.0, 0.1 * duration)
+
+
+def metric_params(R, d, ctrlrange, dt: float, duration: float, steps: int) -> np.ndarray:
+    """The METRIC_PARAMS record of a run of ``steps`` control steps of dt (its final window ends at the
+    planned last step)."""
+    return records(METRIC_PARAMS, R=R, d=d, lower=ctrlrange[0], upper=ctrlrange[1],
+                   window_start=(steps - 1) * dt - final_window_length(duration) + 0.5 * dt,
+                   settling_threshold=SETTLING_THRESHOLD)
+
+
+def start_sums(batch: int, n: int):
+    """Zeroed sums of a batch: SUMS (B,), ROBOT_SUMS (B, n)."""
+    sums = records(SUMS, batch, clearance=np.inf, last_unsettled=-1.0)
+    return sums, records(ROBOT_SUMS, (batch, n))
+
+
+@jit
+def step_errors(q, qdot, q_d, qdot_d, target, ring, R, out):
+    """The errors of the true state q, qdot against the reference q_d, qdot_d and the task (R, ring)."""
+    n, p = q.shape
+    for i in range(n):
+        se, sv, sr = 0.0, 0.0, 0.0
+        for a in range(p):
+            u = q_d[i, a] - q[i, a]
+            se += u * u
+            u = qdot_d[i, a] - qdot[i, a]
+            sv += u * u
+            u = q[i, a] - target[a]
+            sr += u * u
+        out.tracking[i], out.velocity[i], out.radius[i] = np.sqrt(se), np.sqrt(sv), abs(np.sqrt(sr) - R)
+    order = ring.order
+    nr = order.shape[0]
+    for j in range(nr):
+        prev = order[j - 1] if j > 0 else order[nr - 1]
+        sq = 0.0
+        for a in range(p):
+            u = q[order[j], a] - q[prev, a]
+            sq += u * u
+        out.spacing[j] = abs(np.sqrt(sq) - ring.spacing)
+    for j in range(nr, n):
+        out.spacing[j] = 0.0
+
+
+@jit
+def accumulate(sums, robot_sums, tau_last, step, ring, params, errors):
+    """Fold a Step into a row's sums (sums a SUMS record, robot_sums (n,) ROBOT_SUMS, tau_last (n, p) the
+    previous step's command, updated); errors (StepErrors) receives the step's errors."""
+    q, tau, obstacles, lost = step.q, step.tau, step.obstacles, step.lost
+    n, p = q.shape
+    m = obstacles.shape[0]
+    step_errors(q, step.qdot, step.q_d, step.qdot_d, step.target, ring, params.R, errors)
+    window = step.t >= params.window_start
+    counting = 0
+    for i in range(n):
+        if lost[i] == 0:
+            counting += 1
+    sums.steps += 1.0
+    sums.robot_steps += counting
+    sums.actuator_steps += counting * p
+    worst = 0.0  # max over robots of the radius and spacing errors, for settling
+    for i in range(n):
+        if lost[i] != 0:
+            continue
+        sums.sum_e2 += errors.tracking[i] * errors.tracking[i]
+        worst = max(worst, errors.radius[i])
+        if window:
+            robot_sums[i].tracking += errors.tracking[i]
+            robot_sums[i].velocity += errors.velocity[i]
+            robot_sums[i].radius += errors.radius[i]
+            robot_sums[i].count += 1.0
+    order = ring.order
+    for j in range(order.shape[0]):
+        worst = max(worst, errors.spacing[j])
+        if window:
+            robot_sums[order[j]].spacing += errors.spacing[j]
+    if not worst < params.settling_threshold:
+        sums.last_unsettled = step.k
+    peak, saturated, change = 0.0, 0.0, 0.0
+    for i in range(n):
+        for a in range(p):
+            x = tau[i, a]
+            if lost[i] == 0:
+                peak = max(peak, abs(x))
+                if x < params.lower or x > params.upper:
+                    saturated += 1.0
+                if step.k > 0:
+                    change += abs(x - tau_last[i, a])
+            tau_last[i, a] = x
+    sums.peak = max(sums.peak, peak)
+    sums.saturated += saturated
+    if step.k > 0:
+        sums.variation += change
+        sums.diff_steps += counting * p
+    if window:
+        sums.win_steps += 1.0
+        sums.peak_final = max(sums.peak_final, peak)
+    if m:
+        violated = False
+        for i in range(n):
+            if lost[i] != 0:
+                continue
+            for o in range(m):
+                sq = 0.0
+                for a in range(p):
+                    u = q[i, a] - obstacles[o, a]
+                    sq += u * u
+                dist = np.sqrt(sq)
+                sums.clearance = min(sums.clearance, dist)
+                violated = violated or dist < params.d
+        if violated:
+            sums.violations += 1.0
+
+
+def metric_values(sums, robot_sums, diverged, dt: float, has_obstacles: bool) -> list[dict]:
+    """Each row's metrics from its sums (SUMS (B,), ROBOT_SUMS (B, n)), ``diverged`` (B,) bool."""
+    out = []
+    for b in range(len(sums)):
+        s, r = sums[b], robot_sums[b]
+        T, W = int(s["steps"]), int(s["win_steps"])
+        if T == 0:  # stopped before its first step: nothing to measure
+            out.append({**dict.fromkeys(METRIC_KEYS), "diverged": bool(diverged[b])})
+            continue
+        count = r["count"]
+        counted = count > 0
+        if W:
+            def mean(key):
+                return float((r[key][counted] / count[counted]).max())
+        else:
+            def mean(key):
+                return None
+        last = int(s["last_unsettled"])
+        settle = 0.0 if last < 0 else (None if last == T - 1 else (last + 1) * dt)
+        out.append({
+            "tracking_rms": float(np.sqrt(s["sum_e2"] / s["robot_steps"])),
+            "tracking_final": mean("tracking"),
+            "velocity_error_final": mean("velocity"),
+            "radius_error_final": mean("radius"),
+            "spacing_error_final": mean("spacing"),
+            "torque_peak": float(s["peak"]),
+            "torque_final": float(s["peak_final"]) if W else None,
+            "saturation_fraction": float(s["saturated"] / s["actuator_steps"]),
+            "control_variation": float(s["variation"] / s["diff_steps"]) if T > 1 else 0.0,
+            "obstacle_clearance_min": float(s["clearance"]) if has_obstacles else None,
+            "safety_violation_time": float(s["violations"] * dt),
+            "settling_time": settle,
+            "diverged": bool(diverged[b]),
+        })
+    return out
+
+
+@jit
+def _fold_log(sums, robot_sums, tau_last, t, q, qdot, q_d, qdot_d, tau, target, obstacles, lost, ring, params,
+              errors):
+    for k in range(t.shape[0]):
+        accumulate(sums[0], robot_sums[0], tau_last, Step(k, t[k], q[k], qdot[k], q_d[k], qdot_d[k], tau[k],
+                                                          target[k], obstacles[k], lost), ring, params[0], errors)
+
+
+def log_metrics(run: dict, *, R, d, l, order, ctrlrange, dt: float, duration: float, diverged: bool,
+                t_end: float | None = None) -> dict:
+    """The metrics of one run from its full log (every control step): ``run`` holds t, q, qdot, q_d,
+    qdot_d, tau_cmd, target, obstacles (time-leading). The final window ends at ``t_end`` (default: the
+    last logged step; a diverged run's planned end, whose final-window metrics are then None)."""
+    from .outer import Ring
+
+    t = np.ascontiguousarray(run["t"], dtype=float)
+    T = len(t)
+    n, p = np.shape(run["q"])[1:]
+    end = t[-1] if t_end is None else t_end
+    steps = int(round(end / dt)) + 1
+    params = metric_params(R, d, ctrlrange, dt, duration, steps)
+    sums, robot_sums = start_sums(1, n)
+    arrays = [np.ascontiguousarray(run[key], dtype=float) for key in ("q", "qdot", "q_d", "qdot_d", "tau_cmd")]
+    target = np.ascontiguousarray(run["target"], dtype=float)
+    obstacles = np.ascontiguousarray(np.reshape(run["obstacles"], (T, -1, p)), dtype=float)
+    errors = StepErrors(np.empty(n), np.empty(n), np.empty(n), np.empty(n))
+    ring = Ring(np.asarray(order, dtype=np.int64), np.ones(len(order)), float(l))
+    _fold_log(sums, robot_sums, np.zeros((n, p)), t, *arrays, target, obstacles, np.zeros(n), ring, params, errors)
+    return metric_values(sums, robot_sums, [diverged], dt, obstacles.shape[1] > 0)[0]

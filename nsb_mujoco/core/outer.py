@@ -1,0 +1,310 @@
+"""The NSB outer layer (the paper's eqs. 2–5 and 26): task errors, Jacobian products, composition.
+
+Row functions on one batch row: positions ``q`` (n, p), a :class:`Scene` (target, its velocity,
+obstacles), the outer layer's :data:`OUTER` record, a :class:`Ring` and preallocated workspace
+(:func:`workspace`); they allocate nothing. Stacked vectors are (n, p) arrays, robot-major.
+
+Tasks, highest priority first (task k's error f̃_k = f_d − f, Jacobian J_k, q̇_k = J_k⁺ Λ_k f̃_k):
+
+1. obstacle avoidance (:func:`obstacle_task`): f̃ = max(d − ‖q_i − q_o‖, 0), row r̂ᵀ in robot i's block,
+   active only inside d, with the gain χ of eq. 26 (:func:`adaptive_chi`) or a constant;
+2. even spacing on the ring (:func:`ring_task`): f̃_j = l²/2 − ‖q_{k_j} − q_{k_{j−1}}‖²/2, with the true
+   gradient (δ_jᵀ in block k_j, −δ_jᵀ in block k_{j−1}) or the paper's printed block-diagonal form;
+3. distance R to the target (:func:`radius_task`): f̃_i = R²/2 − ‖q_i − q_t‖²/2, J_3 = blockdiag((q_i − q_t)ᵀ).
+
+:func:`task_velocity` composes them (eq. 2): q̇_d = q̇_1 + N_1 [q̇_2 + N_2 q̇_3], with N_k x = x − J_k⁺(J_k x)
+applied without forming N_k. The ring of a :class:`Ring` may cover a subset of the robots (the others lost:
+their desired velocity and task errors are zero).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .jit import jit
+from .linalg import solve_in_place, symmetric_pinv_solve
+from .records import record_type
+
+EPS = 1e-12
+GRAM_RCOND = 1e-10  # eigenvalues of a singular ring Gram matrix below this share of the largest count as zero
+OBSTACLE_RCOND = 1e-12
+
+RING_JACOBIANS = ("gradient", "paper")  # the true gradient of f_2 | the paper's printed form
+FEEDFORWARDS = ("none", "radial", "translation")  # target velocity feedforward (docs/math.md)
+EVALUATE_ON = ("reference", "measured")  # where the tasks are evaluated: q_d or the measured q̂
+CHI_MODES = ("constant", "adaptive")
+
+# the outer layer's numbers (a scenario's outer section); codes index the tuples above
+OUTER = record_type({
+    "R": "f8",  # distance to the target, m
+    "d": "f8",  # safety distance to an obstacle (centre to centre), m
+    "ring_jacobian": "i8",
+    "feedforward": "i8",
+    "evaluate_on": "i8",
+    "chi_mode": "i8",
+    "chi_value": "f8",  # χ in constant mode
+    "chi_rho": "f8",  # ϱ in eq. 26
+    "chi_r": "f8",  # r in eq. 26
+    "chi_gamma": "f8",  # γ in eq. 26
+    "chi_min": "f8",
+    "chi_max": "f8",
+})
+
+
+class Scene(NamedTuple):
+    """What the outer layer sees of the world at one step, for one batch row."""
+
+    target: np.ndarray  # (p,)
+    target_velocity: np.ndarray  # (p,)
+    obstacles: np.ndarray  # (m, p) centres
+
+
+class Ring(NamedTuple):
+    """The ring of task 2: robots in ring order, the gain Λ_2 of each ring row, the spacing l."""
+
+    order: np.ndarray  # (nr,) int64: k_1 … k_nr (k_0 ≡ k_nr)
+    gain: np.ndarray  # (nr,) diagonal of Λ_2
+    spacing: float  # l, m
+
+
+class TaskErrors(NamedTuple):
+    """f̃ of each task at one step (zero where inactive or for a robot outside the ring)."""
+
+    obstacle: np.ndarray  # (n, m) f̃_1
+    ring: np.ndarray  # (n,) f̃_2 by ring position (rows past the ring's length zero)
+    radius: np.ndarray  # (n,) f̃_3
+
+
+class Workspace(NamedTuple):
+    """Scratch arrays of task_velocity for n robots, p axes and m obstacles (see workspace())."""
+
+    task3: np.ndarray  # (n, p) q̇_3
+    edges: np.ndarray  # (n, p) ring edges δ_j
+    gram: np.ndarray  # (n, n) J_2 J_2ᵀ
+    gram_copy: np.ndarray  # (n, n)
+    eig: np.ndarray  # (n, n) eigenvectors for the pseudoinverse
+    rhs: np.ndarray  # (n,) right-hand side, then solution, of the ring solve
+    rhs_copy: np.ndarray  # (n,)
+    tmp: np.ndarray  # (n,)
+    member: np.ndarray  # (n,) 1 for a robot in the ring
+    rows: np.ndarray  # (m, p) unit rows r̂ of the active obstacles of one robot
+    normal: np.ndarray  # (m, m) their Gram matrix
+    normal_eig: np.ndarray  # (m, m)
+    obstacle_rhs: np.ndarray  # (m,)
+    obstacle_tmp: np.ndarray  # (m,)
+    active: np.ndarray  # (m,) int64 indices of the active obstacles
+
+
+@jit
+def workspace(n, p, m):
+    """The scratch arrays of task_velocity (allocated once per caller, reused every step)."""
+    return Workspace(np.empty((n, p)), np.empty((n, p)), np.empty((n, n)), np.empty((n, n)), np.empty((n, n)),
+                     np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((m, p)), np.empty((m, m)),
+                     np.empty((m, m)), np.empty(m), np.empty(m), np.empty(m, dtype=np.int64))
+
+
+@jit
+def adaptive_chi(error, tracking_norm, speed, outer):
+    """χ = χ* + ϱ of eq. 26 for a task-1 error f̃ > 0, the robot's ‖e_i‖ and ‖q̂̇_i‖:
+    χ* = (b + √(b² + 4ac)) / (2a), a = f̃², b = 2f̃(‖q̇‖ − 2r‖e‖), c = γ²‖e‖² + 2r‖e‖‖q̇‖ − ‖q̇‖²;
+    χ_min where a ≈ 0 or the discriminant is negative; kept in [χ_min, χ_max]."""
+    a = error * error
+    b = 2.0 * error * (speed - 2.0 * outer.chi_r * tracking_norm)
+    c = (outer.chi_gamma * outer.chi_gamma * tracking_norm * tracking_norm
+         + 2.0 * outer.chi_r * tracking_norm * speed - speed * speed)
+    disc = b * b + 4.0 * a * c
+    if a > 1e-12 and disc >= 0.0:
+        chi = (b + np.sqrt(disc)) / (2.0 * a) + outer.chi_rho
+    else:
+        chi = outer.chi_min
+    return min(max(chi, outer.chi_min), outer.chi_max)
+
+
+@jit
+def radius_task(q, scene, outer, gain, member, errors, out):
+    """Task 3: f̃_3 into errors.radius and q̇_3 = J_3⁺ Λ_3 f̃_3 into out (n, p), J_3⁺ = (q_i − q_t)/‖q_i − q_t‖²;
+    with the target feedforward ``radial`` (+ J_3⁺ J_3 (1 ⊗ q̇_t)) or ``translation`` (+ 1 ⊗ q̇_t)."""
+    n, p = q.shape
+    target, target_velocity = scene.target, scene.target_velocity
+    for i in range(n):
+        if member[i] == 0.0:
+            errors.radius[i] = 0.0
+            for a in range(p):
+                out[i, a] = 0.0
+            continue
+        sq = 0.0
+        for a in range(p):
+            u = q[i, a] - target[a]
+            sq += u * u
+        errors.radius[i] = 0.5 * outer.R * outer.R - 0.5 * sq
+        inv = 1.0 / max(sq, EPS)
+        coef = gain[i] * errors.radius[i] * inv
+        if outer.feedforward == 1:
+            proj = 0.0
+            for a in range(p):
+                proj += (q[i, a] - target[a]) * target_velocity[a]
+            coef += proj * inv
+        for a in range(p):
+            out[i, a] = (q[i, a] - target[a]) * coef
+            if outer.feedforward == 2:
+                out[i, a] += target_velocity[a]
+
+
+@jit
+def ring_gram_solve(edges, nr, y, work):
+    """y ← (J_2 J_2ᵀ)⁺ y for the ring edges (nr, p): the cyclic tridiagonal Gram matrix (G_jj = 2‖δ_j‖²,
+    G_{j,j+1} = −δ_j·δ_{j+1}) by a plain solve, unless it fails or the solution is far larger than the
+    data (a near-singular matrix), then by the pseudoinverse with GRAM_RCOND."""
+    p = edges.shape[1]
+    G = work.gram[:nr, :nr]
+    for i in range(nr):
+        for k in range(nr):
+            G[i, k] = 0.0
+    for j in range(nr):
+        nxt = (j + 1) % nr
+        sq = 0.0
+        dot = 0.0
+        for a in range(p):
+            sq += edges[j, a] * edges[j, a]
+            dot += edges[j, a] * edges[nxt, a]
+        G[j, j] = 2.0 * sq
+        G[j, nxt] += -dot
+        G[nxt, j] += -dot
+    Gc, yc = work.gram_copy[:nr, :nr], work.rhs_copy[:nr]
+    scale = 0.0
+    ymax = 0.0
+    for i in range(nr):
+        yc[i] = y[i]
+        ymax = max(ymax, abs(y[i]))
+        for k in range(nr):
+            Gc[i, k] = G[i, k]
+            scale = max(scale, abs(G[i, k]))
+    ok = solve_in_place(G, y)
+    if ok:
+        zmax = 0.0
+        for i in range(nr):
+            zmax = max(zmax, abs(y[i]))
+        ok = zmax == zmax and zmax * scale <= 1e8 * (ymax + 1e-300)
+    if not ok:
+        for i in range(nr):
+            y[i] = yc[i]
+        symmetric_pinv_solve(Gc, y, work.eig[:nr, :nr], work.tmp[:nr], GRAM_RCOND)
+
+
+@jit
+def ring_task(q, outer, ring, errors, task3, out, work):
+    """Task 2 on top of task 3: f̃_2 into errors.ring and out = q̇_2 + N_2 q̇_3 = q̇_3 + J_2⁺(Λ_2 f̃_2 − J_2 q̇_3),
+    one solve with J_2 J_2ᵀ (the true gradient) or the printed pseudoinverse δ_j/‖δ_j‖² in block k_j."""
+    n, p = q.shape
+    order = ring.order
+    nr = order.shape[0]
+    paper = outer.ring_jacobian == 1
+    edges, y = work.edges, work.rhs
+    for j in range(nr, n):
+        errors.ring[j] = 0.0
+    for j in range(nr):
+        prev = order[j - 1] if j > 0 else order[nr - 1]
+        sq = 0.0
+        jx = 0.0
+        for a in range(p):
+            dl = q[order[j], a] - q[prev, a]
+            edges[j, a] = dl
+            sq += dl * dl
+            if paper:
+                jx += dl * task3[order[j], a]
+            else:
+                jx += dl * (task3[order[j], a] - task3[prev, a])
+        errors.ring[j] = 0.5 * ring.spacing * ring.spacing - 0.5 * sq
+        y[j] = ring.gain[j] * errors.ring[j] - jx
+    for i in range(n):
+        for a in range(p):
+            out[i, a] = task3[i, a]
+    if paper:
+        for j in range(nr):
+            sq = 0.0
+            for a in range(p):
+                sq += edges[j, a] * edges[j, a]
+            coef = y[j] / max(sq, EPS)
+            for a in range(p):
+                out[order[j], a] += edges[j, a] * coef
+    else:
+        ring_gram_solve(edges, nr, y, work)
+        for j in range(nr):
+            prev = order[j - 1] if j > 0 else order[nr - 1]
+            for a in range(p):
+                w = edges[j, a] * y[j]
+                out[order[j], a] += w
+                out[prev, a] -= w
+
+
+@jit
+def obstacle_task(q, scene, outer, tracking_norm, speed, errors, out, work):
+    """Task 1 on top of the others (out holds q̇_2 + N_2 q̇_3, per robot v_i): f̃_1 into errors.obstacle and
+    out_i = v_i + J⁺(χ f̃ − J v_i) for each robot inside the safety distance of some obstacle, J's rows the
+    unit vectors r̂_o of its active obstacles: with one, J⁺ = r̂ (χ f̃ r̂ + (I − r̂ r̂ᵀ) v_i); with several
+    J⁺ = Jᵀ(JJᵀ)⁺. χ by eq. 26 from tracking_norm ‖e_i‖ and speed ‖q̂̇_i‖ (n,), or constant."""
+    n, p = q.shape
+    obstacles = scene.obstacles
+    m = obstacles.shape[0]
+    rows, rhs, active = work.rows, work.obstacle_rhs, work.active
+    for i in range(n):
+        if work.member[i] == 0.0:
+            for o in range(m):
+                errors.obstacle[i, o] = 0.0
+            continue
+        count = 0
+        for o in range(m):
+            sq = 0.0
+            for a in range(p):
+                r = q[i, a] - obstacles[o, a]
+                sq += r * r
+            depth = outer.d - np.sqrt(sq)
+            errors.obstacle[i, o] = depth if depth > 0.0 else 0.0
+            if depth > 0.0:
+                active[count] = o
+                count += 1
+        if count == 0:
+            continue
+        for c in range(count):
+            o = active[c]
+            depth = errors.obstacle[i, o]
+            inv = 1.0 / max(outer.d - depth, EPS)
+            if outer.chi_mode == 1:
+                chi = adaptive_chi(depth, tracking_norm[i], speed[i], outer)
+            else:
+                chi = outer.chi_value
+            proj = 0.0
+            for a in range(p):
+                rows[c, a] = (q[i, a] - obstacles[o, a]) * inv
+                proj += rows[c, a] * out[i, a]
+            rhs[c] = chi * depth - proj
+        if count > 1:
+            H = work.normal[:count, :count]
+            for c in range(count):
+                for c2 in range(count):
+                    acc = 0.0
+                    for a in range(p):
+                        acc += rows[c, a] * rows[c2, a]
+                    H[c, c2] = acc
+            symmetric_pinv_solve(H, rhs[:count], work.normal_eig[:count, :count], work.obstacle_tmp[:count],
+                                 OBSTACLE_RCOND)
+        for c in range(count):
+            for a in range(p):
+                out[i, a] += rows[c, a] * rhs[c]
+
+
+@jit
+def task_velocity(q, scene, outer, ring, radius_gain, tracking_norm, speed, errors, out, work):
+    """q̇_d = q̇_1 + N_1 [q̇_2 + N_2 q̇_3] (eq. 2) at positions q (n, p) into out (n, p), the task errors
+    into errors. tracking_norm and speed (n,) feed the adaptive obstacle gain (eq. 26)."""
+    n = q.shape[0]
+    member = work.member
+    for i in range(n):
+        member[i] = 0.0
+    for j in range(ring.order.shape[0]):
+        member[ring.order[j]] = 1.0
+    radius_task(q, scene, outer, radius_gain, member, errors, work.task3)
+    ring_task(q, outer, ring, errors, work.task3, out, work)
+    obstacle_task(q, scene, outer, tracking_norm, speed, errors, out, work)

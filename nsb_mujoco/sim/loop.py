@@ -1,0 +1,556 @@
+"""The closed loop: MuJoCo plant + NSB outer layer + inner controller, for a batch of runs.
+
+B runs of one scenario and one controller (different seeds, or each on its own plant) step
+together; every per-step quantity is a ``(B, n, p)`` array. :class:`ClosedLoop` owns the state
+(:mod:`nsb_mujoco.sim.state`) and drives the stages (:mod:`nsb_mujoco.sim.stages`) through one
+compiled entry point:
+
+* ``run()`` with a built-in controller: a chunk of control steps of every row per call (the rows
+  split over threads);
+* with a controller in Python: per step, the stages up to the reference in one call, the
+  controller, then the rest in a second call;
+* ``run(compiled=False)`` and the stepping API (``sense``, ``reference``, ``command``, ``check``,
+  ``actuate``): one stage per call;
+* a scenario with contacts (MuJoCo may raise an error mid-run): the physics through the Python
+  bindings, which catch it, one row at a time.
+
+A run whose command or state becomes non-finite, or leaves the scenario's bounds, or in which
+MuJoCo warned or raised an error, is marked diverged at that step and no longer stepped; its log
+stops there. A non-finite command is never handed to MuJoCo.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from ..core.controllers import CompiledController, ControlInput, make_scenario_controller
+from ..core.controllers.base import GIVEN_FORCES
+from ..core.metrics import metric_params, metric_values, start_sums
+from ..core.outer import CHI_MODES, EVALUATE_ON, FEEDFORWARDS, OUTER, RING_JACOBIANS, workspace
+from ..core.records import records
+from ..schedules.faults import FAULT_KINDS, FaultSchedule
+from . import stages
+from .model import build_model
+from .plant import Plant
+from .state import (COMMAND, ERROR, FAULT, LOG, LOOP, POSITION, REASONS, RING, UNSENT, VELOCITY, WARNING, Control,
+                    Record, Setup, State, allocate_state, empty_record)
+from .trajectory import PER_RUN_KEYS, PLANT_KEYS, Trajectory, check_size, window_steps, without_plant_keys
+from .window import Inputs
+
+
+class Sensed(NamedTuple):
+    """What the loop knows at control step k (copies, each with the batch axis)."""
+
+    k: int
+    t: np.ndarray  # (B,) each row's time
+    q: np.ndarray  # true positions (B, n, p)
+    qdot: np.ndarray
+    q_meas: np.ndarray  # measured (noisy) positions
+    qdot_meas: np.ndarray
+    target: np.ndarray  # (B, p)
+    target_vel: np.ndarray  # (B, p)
+    obstacles: np.ndarray  # (B, m, p)
+
+
+class TaskErrors(NamedTuple):
+    obstacle: np.ndarray  # (B, n, m) f̃_1, zero where inactive
+    ring: np.ndarray  # (B, n) f̃_2 by ring position
+    radius: np.ndarray  # (B, n) f̃_3
+
+
+class Reference(NamedTuple):
+    """The outer layer's reference at a step (copies)."""
+
+    q_d: np.ndarray  # (B, n, p)
+    qdot_d: np.ndarray
+    qddot_d: np.ndarray
+    errors: TaskErrors
+
+
+def outer_record(cfg) -> np.ndarray:
+    """The OUTER record of a scenario's outer configuration."""
+    chi = cfg.chi
+    return records(OUTER, R=cfg.R, d=cfg.d, ring_jacobian=RING_JACOBIANS.index(cfg.ring_jacobian),
+                   feedforward=FEEDFORWARDS.index(cfg.target_feedforward),
+                   evaluate_on=EVALUATE_ON.index(cfg.evaluate_on), chi_mode=CHI_MODES.index(chi.mode),
+                   chi_value=chi.value, chi_rho=chi.rho, chi_r=chi.r, chi_gamma=chi.gamma, chi_min=chi.min,
+                   chi_max=chi.max)
+
+
+def first_step_after(start: float, h: float) -> int:
+    """The first control step k with k·h > start (a piece's window opens after its start)."""
+    if not np.isfinite(start):
+        return 0
+    k = max(0, int(np.floor(start / h)) + 1)
+    while k * h <= start:
+        k += 1
+    while k > 0 and (k - 1) * h > start:
+        k -= 1
+    return k
+
+
+class ClosedLoop:
+    """A batch of closed-loop runs of one scenario and one controller.
+
+    ``run()`` steps them to the end and returns the Trajectory. Step by step (one stage per call),
+    per control step: ``s = sense()``, ``ref = reference(s)``, ``tau = command(s, ref)`` (or a
+    policy's forces), ``tau = check(s, tau)``, then ``actuate(s, tau)``; ``reset()`` starts over.
+    ``velocity_given=True``: the reference follows velocities written with ``give_velocity`` instead
+    of the NSB layer's (the env's velocity mode).
+    """
+
+    def __init__(self, scenario, controller="irpd_smc", seeds=None, controller_options=None,
+                 duration=None, nthread: int = 0, log_every: int | None = None, plants=None, initial_positions=None,
+                 velocity_given: bool = False, record: bool = True):
+        self.scenario = sc = scenario
+        self.seeds = [sc.seed] if seeds is None else [int(s) for s in seeds]
+        self.B = B = len(self.seeds)
+        self.n, self.p, self.m = n, p, m = sc.n, sc.dim, len(sc.obstacles)
+        self.duration = float(sc.duration if duration is None else duration)
+        self.h = sc.control_dt
+        self.steps, self.log_every = check_size(sc, B, self.duration, log_every)
+        self.controller = controller if not isinstance(controller, str) else make_scenario_controller(
+            controller, sc.controller, sc.source, controller_options)
+        self.controller_name = getattr(self.controller, "name", str(controller))
+        self.compiled_law = isinstance(self.controller, CompiledController)
+        self.sm = build_model(sc)
+        self.nthread = max(1, min(nthread or 2, B))
+        self.faults = FaultSchedule(sc.faults)
+        models = [self.sm.model] * B if plants is None else self._plant_models(plants)
+        self.row_models = models
+        self.plant = (Plant.own_models(models, B, safe=sc.contacts) if self.faults.has_gain
+                      else Plant(models, B, safe=sc.contacts))
+        self.initial_positions = (None if initial_positions is None
+                                  else self._row_positions(initial_positions, "initial_positions"))
+        self.inputs = Inputs(sc, self.sm, B, self.seeds)
+        self.window_steps = window_steps(B, n, p)
+        self.velocity_given = bool(velocity_given)
+        self._record = bool(record)
+        self.state = allocate_state(B, n, p, m)
+        # scratch arrays of the compiled stages, one set per thread
+        self.work = [(*workspace(n, p, m), np.empty(max(len(getattr(self.controller, "table", ())), 1)))
+                     for _ in range(self.nthread)]
+        self._rings, self._fault_table, self._fault_robots = self._ring_and_fault_tables()
+        self.ring_changes = self._ring_changes()
+        self.window = None  # the state.Window in use, and the entry of the current step in it
+        self.cursor = 0
+        self.errors = {}  # row → MuJoCo's error message
+        self.k = 0  # control steps taken by the batch (the rows' clocks agree unless rows restarted)
+        self.reset(initial_positions=self.initial_positions)
+
+    # ------------------------------------------------------------ construction
+
+    def _plant_models(self, plants) -> list:
+        """Rows on their own plants: scenarios (one per row) that differ from this one at most in PLANT_KEYS."""
+        plants = list(plants)
+        if len(plants) != self.B:
+            raise ValueError(f"plants: expected one scenario per batch row ({self.B}), got {len(plants)}")
+        base = without_plant_keys(self.scenario.raw)
+        models, built = [], {}
+        for b, plant in enumerate(plants):
+            if without_plant_keys(plant.raw) != base:
+                raise ValueError(f"plants[{b}] ({plant.source}): differs from {self.scenario.source} in more than "
+                                 f"{', '.join(PLANT_KEYS)}")
+            key = repr(plant.raw.get("robots"))
+            if key not in built:
+                built[key] = build_model(plant).model
+            models.append(built[key])
+        return models
+
+    def _row_positions(self, positions, what: str) -> np.ndarray:
+        q0 = np.asarray(positions, dtype=float)
+        if q0.shape != (self.B, self.n, self.p) or not np.isfinite(q0).all():
+            raise ValueError(f"{what}: expected {self.B} × {self.n} × {self.p} finite numbers (rows × robots × axes), "
+                             f"got shape {q0.shape}")
+        return q0
+
+    def _ring_and_fault_tables(self):
+        sc, n, p = self.scenario, self.n, self.p
+        outers = [sc.outer] + [pc.outer for pc in self.faults.pieces if pc.kind == "robot_lost"]
+        rings = records(RING, len(outers))
+        order, gain = np.zeros((len(outers), n), dtype=np.int64), np.zeros((len(outers), n))
+        for k, cfg in enumerate(outers):
+            size = len(cfg.ring_order)
+            rings[k] = (size, cfg.l)
+            order[k, :size], gain[k, :size] = cfg.ring_order, cfg.ring_gain
+        table = records(FAULT, len(self.faults.pieces))
+        robots = np.zeros((len(self.faults.pieces), n))
+        lost = 0
+        for f, pc in enumerate(self.faults.pieces):
+            scale, value = np.resize(np.asarray(pc.scale, float), 3), np.resize(np.asarray(pc.value, float), 3)
+            ring = 0
+            if pc.kind == "robot_lost":
+                lost += 1
+                ring = lost
+            table[f] = (FAULT_KINDS.index(pc.kind), pc.start, pc.until, *scale, *value, ring)
+            robots[f, pc.robots] = 1.0
+        return (rings, order, gain), table, robots
+
+    def _ring_changes(self) -> list:
+        """(time, ring order, l) of each robot_lost piece within the run: the ring from then on."""
+        out = []
+        for start, cfg in self.faults.rings():
+            k = first_step_after(start, self.h)
+            if k < self.steps:
+                out.append((k * self.h, np.asarray(cfg.ring_order).tolist(), cfg.l))
+        return out
+
+    def _setup(self) -> tuple[Setup, Control]:
+        sc = self.scenario
+        loop = records(LOOP, h=self.h, timestep=sc.timestep, decimation=sc.control_decimation,
+                       position_bound=sc.position_bound, velocity_bound=sc.velocity_bound,
+                       position_noise=sc.position_noise_std, velocity_noise=sc.velocity_noise_std,
+                       given_velocity=int(self.velocity_given), record=int(self._record), log_every=self.log_every,
+                       faults=len(self.faults.pieces), gain_faults=int(self.faults.has_gain),
+                       safe=int(self.plant.safe), mj_step=self.plant.mj_step, nwarning=self.plant.nwarning)
+        rings, order, gain = self._rings
+        if self.compiled_law:
+            gains, table, memory = self.controller.params, self.controller.table, self.controller.memory
+        else:
+            gains, table = records(GIVEN_FORCES, dt=self.h), np.zeros(0)
+            memory = np.zeros((self.B, self.n, 0, self.p))
+        return (Setup(loop, outer_record(sc.outer), np.asarray(sc.outer.radius_gain, dtype=float), order, gain, rings,
+                      self._fault_table, self._fault_robots), Control(gains, table, memory))
+
+    # ------------------------------------------------------------ state
+
+    @property
+    def rows(self) -> np.ndarray:
+        return self.state.rows
+
+    @property
+    def alive(self) -> np.ndarray:
+        """(B,) bool: the rows still stepped (a copy)."""
+        return self.state.rows["alive"] != 0
+
+    @property
+    def row_k(self) -> np.ndarray:
+        """(B,) each row's control steps since its start."""
+        return self.state.rows["clock"]
+
+    @property
+    def diverged_step(self) -> np.ndarray:
+        return self.state.rows["diverged_step"]
+
+    @property
+    def diverged_reason(self) -> list[str]:
+        """The reason each row diverged ('' if it did not)."""
+        return [self.reason(b) for b in range(self.B)]
+
+    def reason(self, b: int) -> str:
+        row = self.state.rows[b]
+        code, robot = int(row["reason"]), int(row["reason_robot"])
+        if code == 0:
+            return ""
+        if code == WARNING:
+            return warning_reason(self.plant.datas[b].warning, self.p)
+        if code == ERROR:
+            return self.errors.get(b, "MuJoCo error")
+        if code == UNSENT:
+            return f"command of robot {robot} non-finite (not sent to MuJoCo)"
+        bound = {POSITION: self.scenario.position_bound, VELOCITY: self.scenario.velocity_bound}.get(code, np.inf)
+        what = "non-finite" if row["nonfinite"] or code == COMMAND else f"beyond {bound:g}"
+        return f"{REASONS[code]} of robot {robot} {what}"
+
+    def mujoco_warnings(self) -> np.ndarray:
+        """(B, W) MuJoCo warning counters of each run since its reset, W = mjNWARNING, in
+        ``mujoco.mjtWarning`` order; any non-zero entry has marked that run diverged."""
+        return self.plant.warning_counts()
+
+    def _fail(self, failed, prefix: str) -> None:
+        for b, message in failed:
+            row = self.state.rows[b]
+            if row["alive"]:
+                row["alive"], row["diverged_step"], row["reason"] = 0, row["clock"], ERROR
+                self.errors[b] = f"{prefix}: {first_line(message)}"
+
+    def reset(self, seeds=None, initial_positions=None) -> None:
+        """Back to t = 0: the keyframe (or ``initial_positions`` (B, n, p)), fresh random streams."""
+        B, n, p = self.B, self.n, self.p
+        if seeds is not None:
+            if len(seeds) != B:
+                raise ValueError(f"reset: expected {B} seeds, got {len(seeds)}")
+            self.seeds = [int(s) for s in seeds]
+        qpos = None if initial_positions is None else np.asarray(initial_positions, dtype=float).reshape(B, n * p)
+        failed = self.plant.reset(None, qpos)
+        self.inputs.reset(self.seeds)
+        self.controller.reset(B, n, p, self.h)
+        self.state = allocate_state(B, n, p, self.m)
+        self.state.rows["alive"] = 1
+        self.errors = {}
+        self._fail(failed, "MuJoCo error at reset")
+        self.setup, self.control = self._setup()
+        sc = self.scenario
+        self.metric = metric_params(sc.outer.R, sc.outer.d, sc.ctrlrange, self.h, self.duration, self.steps)
+        self.record = self._allocate_record() if self._record else empty_record(n, p, self.m, self.metric)
+        self.window, self.cursor, self.k = None, 0, 0
+
+    def _allocate_record(self) -> Record:
+        B, n, p, m = self.B, self.n, self.p, self.m
+        L = -(-self.steps // self.log_every)
+        log = records(LOG, (B, L, n, p))
+        for key in LOG.names:
+            log[key] = np.nan
+        sums, robot_sums = start_sums(B, n)
+        return Record(self.metric, sums, robot_sums, log, np.full((B, L, p), np.nan), np.full((B, L, m, p), np.nan))
+
+    def reset_rows(self, ids, seeds, initial_positions=None) -> None:
+        """Restart batch rows ids at t = 0 (a per-env reset) while the others go on: their physics, random
+        streams (from ``seeds``), controller state and reference restart; each row keeps its own clock."""
+        ids = np.atleast_1d(np.asarray(ids, dtype=np.int64))
+        if self.faults.has_lost:
+            raise ValueError(f"{self.scenario.source}: a scenario with robot_lost faults changes the ring of every "
+                             "batch row at once: it cannot restart single batch rows")
+        if not hasattr(self.controller, "reset_rows"):
+            raise TypeError(f"controller {self.controller_name!r} has no reset_rows(ids): "
+                            "it cannot restart single batch rows")
+        qpos = None if initial_positions is None else np.asarray(initial_positions, dtype=float).reshape(len(ids), -1)
+        failed = self.plant.reset(ids, qpos)
+        self.inputs.take(self.cursor)  # the window's steps so far are used; it is made again from the new clocks
+        self.window, self.cursor = None, 0
+        for b, s in zip(ids, seeds):
+            self.seeds[b] = int(s)
+        self.inputs.reset_rows(ids, seeds)
+        self.controller.reset_rows(ids)
+        fresh = allocate_state(len(ids), self.n, self.p, self.m)
+        for part, new in zip(self.state, fresh):
+            part[ids] = new
+        self.state.rows["alive"][ids] = 1
+        for b in ids:
+            self.errors.pop(int(b), None)
+        self._fail(failed, "MuJoCo error at reset")
+
+    # ------------------------------------------------------------ stages
+
+    def _arrays(self, thread: int = 0) -> tuple:
+        return (*self.setup, *self.control, *self.state, *self.window, self.plant.rows, *self.record,
+                *self.work[thread])
+
+    def _ensure_window(self, steps: int = 1) -> None:
+        """A window that holds the current step and the next ``steps − 1``."""
+        if self.window is not None and self.cursor + steps <= len(self.window.target):
+            return
+        if self.window is not None:
+            self.inputs.take(self.cursor)
+        self.window = self.inputs.window(self.state.rows["clock"], max(self.window_steps, steps))
+        self.cursor = 0
+
+    def run_stages(self, begin: int, count: int, rows=None) -> None:
+        """``count`` stages from stage ``begin`` (stages.SENSE …) of the current step for ``rows`` (default
+        all), in one compiled call; the window's cursor moves past the steps completed."""
+        ids = np.arange(self.B, dtype=np.int64) if rows is None else rows
+        steps = (begin + count - 1) // stages.STAGES + 1
+        self._ensure_window(steps)
+        stages.advance(ids, self.cursor, begin, count, *self._arrays())
+        done = (begin + count) // stages.STAGES
+        self.cursor += done
+        self.k += done
+
+    def _input(self, s=None) -> ControlInput:
+        axes = self.state.axes
+        return ControlInput(self.state.rows["clock"] * self.h, axes["q_meas"].copy(), axes["qdot_meas"].copy(),
+                            axes["q_d"].copy(), axes["qdot_d"].copy(), axes["qddot_d"].copy())
+
+    def sense(self) -> Sensed:
+        """Stage 1 at every row's t_k: the true and the measured state (draws the measurement noise)."""
+        self.run_stages(stages.SENSE, 1)
+        axes, w, c = self.state.axes, self.window, self.cursor
+        return Sensed(self.k, self.state.rows["clock"] * self.h, axes["q"].copy(), axes["qdot"].copy(),
+                      axes["q_meas"].copy(), axes["qdot_meas"].copy(), w.target["position"][c].copy(),
+                      w.target["velocity"][c].copy(), w.obstacles[c].copy())
+
+    def reference(self, s: Sensed = None) -> Reference:
+        """Stages 2 and 3: the NSB outer layer at this step, and the step's reference (advances q_d)."""
+        self.run_stages(stages.OUTER, 2)
+        return self.current_reference()
+
+    def current_reference(self) -> Reference:
+        axes, robots = self.state.axes, self.state.robots
+        return Reference(axes["q_d"].copy(), axes["qdot_d"].copy(), axes["qddot_d"].copy(),
+                         TaskErrors(self.state.obstacle_errors.copy(), robots["ring_task"].copy(),
+                                    robots["radius_task"].copy()))
+
+    def give_velocity(self, qdot) -> None:
+        """The desired velocities (B, n, p) the reference follows at this step (``velocity_given``)."""
+        self.state.axes["qdot_given"] = qdot
+
+    def command(self, s: Sensed = None, ref: Reference = None) -> np.ndarray:
+        """Stage 4: the inner controller's commanded forces (B, n, p) (advances its state); zero for a lost robot."""
+        if self.compiled_law:
+            self.run_stages(stages.COMMAND_STAGE, 1)
+        else:
+            self._python_command()
+        return self.state.axes["tau"].copy()
+
+    def _python_command(self) -> None:
+        tau = np.asarray(self.controller(self._input()), dtype=float)
+        self.state.axes["tau"] = np.where(self.state.robots["lost"][..., None] != 0, 0.0, tau)
+
+    def check(self, s: Sensed = None, tau=None) -> np.ndarray:
+        """Stage 5: mark runs whose state or command is non-finite or out of bounds; returns τ with theirs zeroed."""
+        if tau is not None:
+            self.state.axes["tau"] = tau
+        self.run_stages(stages.CHECK, 1)
+        return self.state.axes["tau"].copy()
+
+    def actuate(self, s: Sensed = None, tau=None) -> tuple[np.ndarray, np.ndarray]:
+        """Stages 6 and 7: τ for one control period of the live runs, the step recorded; returns (τ applied,
+        τ^d at t_k), (B, n, p)."""
+        if tau is not None:
+            self.state.axes["tau"] = tau
+        if self.plant.safe:
+            self._actuate_safely()
+            self.run_stages(stages.RECORD, 1)
+        else:
+            self.run_stages(stages.ACTUATE, 2)
+        axes = self.state.axes
+        return axes["tau_applied"].copy(), axes["disturbance"].copy()
+
+    def _actuate_safely(self) -> None:
+        """Stage 6 with the physics through the bindings (a model that may raise a MuJoCo error)."""
+        self._ensure_window(1)
+        ids = np.arange(self.B, dtype=np.int64)
+        arrays = self._arrays()
+        for j in range(self.scenario.control_decimation):
+            stages.safe_substep(ids, self.cursor, j, *arrays)
+            live = np.flatnonzero(self.state.rows["alive"])
+            self._fail(self.plant.step_safely(live), "MuJoCo error")
+        stages.safe_outputs(ids, self.cursor, *arrays)
+
+    # ------------------------------------------------------------ a whole run
+
+    def run(self, progress=None, compiled: bool | None = None) -> Trajectory:
+        """Step every run to the end; metrics are summed at every step, the log kept every ``log_every``.
+
+        ``compiled``: None runs whole chunks of steps per call where it can (a built-in controller, a model
+        that cannot raise), else stage by stage; True requires it (ValueError saying why it cannot); False
+        runs one stage per call. All give the same numbers.
+        """
+        why_not = self.chunks_unsupported() if compiled is not False else "not asked for"
+        if compiled and why_not:
+            raise ValueError(f"the compiled loop cannot run this: {why_not}")
+        self.reset(initial_positions=self.initial_positions)
+        start = time.perf_counter()
+        if why_not is None:
+            self._run_chunks(progress)
+        elif not self.compiled_law and not self.plant.safe and compiled is not False:
+            self._run_python_controller(progress)
+        else:
+            self._run_stage_by_stage(progress)
+        wall = time.perf_counter() - start
+        return self._trajectory(wall, compiled=why_not is None)
+
+    def chunks_unsupported(self) -> str | None:
+        """Why run() cannot step whole chunks in one call, or None."""
+        if not self.compiled_law:
+            return f"controller {self.controller_name!r} is Python code"
+        if self.plant.safe:
+            return "the scenario has contacts (MuJoCo may raise an error mid-run)"
+        for name in ("control", "passive", "act_dyn", "act_gain", "act_bias", "sensor", "time"):
+            if getattr(mujoco, f"get_mjcb_{name}", lambda: None)() is not None:
+                return f"a MuJoCo callback (mjcb_{name}) is installed"
+        return None
+
+    def _run_chunks(self, progress) -> None:
+        T, B = self.steps, self.B
+        threads = min(self.nthread, B)
+        pool = ThreadPoolExecutor(threads) if threads > 1 else None
+        try:
+            while self.k < T and self.state.rows["alive"].any():
+                C = min(self.window_steps, T - self.k)
+                self._ensure_window(C)
+                rows = np.flatnonzero(self.state.rows["alive"]).astype(np.int64)
+                if pool is None or len(rows) < 2:
+                    stages.advance(rows, self.cursor, stages.SENSE, C * stages.STAGES, *self._arrays())
+                else:
+                    jobs = [pool.submit(stages.advance, part, self.cursor, stages.SENSE, C * stages.STAGES,
+                                        *self._arrays(t)) for t, part in enumerate(np.array_split(rows, threads))]
+                    for job in jobs:
+                        job.result()
+                self.cursor += C
+                self.k += C
+                if progress is not None:
+                    progress(self.k, T)
+        finally:
+            if pool is not None:
+                pool.shutdown()
+        self._stop_where_the_rows_stopped()
+
+    def _run_python_controller(self, progress) -> None:
+        T = self.steps
+        for k in range(T):
+            if not self.state.rows["alive"].any():
+                break
+            self.run_stages(stages.SENSE, 3)
+            self._python_command()
+            self.run_stages(stages.COMMAND_STAGE, 4)
+            if progress is not None and (k % 1000 == 0 or k == T - 1):
+                progress(k + 1, T)
+        self._stop_where_the_rows_stopped()
+
+    def _run_stage_by_stage(self, progress) -> None:
+        T = self.steps
+        for k in range(T):
+            if not self.state.rows["alive"].any():
+                break
+            self.sense()
+            self.reference()
+            self.command()
+            self.check()
+            self.actuate()
+            if progress is not None and (k % 1000 == 0 or k == T - 1):
+                progress(k + 1, T)
+        self._stop_where_the_rows_stopped()
+
+    def _stop_where_the_rows_stopped(self) -> None:
+        """When every row stopped early, the batch's step count is the last step any row took."""
+        if not self.state.rows["alive"].any() and (self.diverged_step >= 0).any():
+            self.k = int(self.state.rows["clock"].max())
+
+    def _trajectory(self, wall: float, compiled: bool) -> Trajectory:
+        rec, K = self.record, self.log_every
+        L = rec.log.shape[1]
+        arrays = {"t": np.arange(L) * (K * self.h)}
+        for key in PER_RUN_KEYS:
+            arrays[key] = rec.log[key]
+        arrays["target"], arrays["obstacles"] = rec.target[0], rec.obstacles[0]
+        diverged = self.diverged_step.copy()
+        sc = self.scenario
+        return Trajectory(arrays=arrays, diverged_step=diverged, diverged_reason=self.diverged_reason,
+                          wall_time_s=wall, steps=self.steps,
+                          metrics=metric_values(rec.sums, rec.robot_sums, diverged >= 0, self.h, self.m > 0),
+                          log_every=K,
+                          meta={"scenario": sc.name, "controller": self.controller_name, "seeds": list(self.seeds),
+                                "dt": self.h, "duration": self.duration, "faults": self.faults.events(),
+                                "ring_changes": self.ring_changes, "compiled": compiled})
+
+
+def first_line(text: str) -> str:
+    return text.strip().splitlines()[0] if text.strip() else "(no message)"
+
+
+def warning_reason(warning, p: int) -> str:
+    """'MuJoCo warning mjWARN_BADQACC: <MuJoCo's text> (robot i)' for the first warning raised (MjData.warning)."""
+    w = int(np.flatnonzero(warning.number)[0])
+    kind, info = mujoco.mjtWarning(w), int(warning.lastinfo[w])
+    text = mujoco.mju_warningText(kind, info).rstrip(". ")
+    robot = f" (robot {info // p})" if kind.name in ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC",
+                                                     "mjWARN_BADCTRL") else ""
+    effect = {"mjWARN_BADCTRL": "MuJoCo zeroed every control of the run",
+              "mjWARN_INERTIA": "MuJoCo found a bad inertia"}.get(kind.name, "MuJoCo reset the simulation")
+    if kind.name in ("mjWARN_CONTACTFULL", "mjWARN_CNSTRFULL"):
+        effect = "MuJoCo ran out of arena memory"
+    return f"MuJoCo warning {kind.name}: {text}{robot}; {effect}"
+
+
+def simulate(scenario, controller="irpd_smc", seeds=None, duration=None, progress=None, **kw) -> Trajectory:
+    """Run a scenario closed-loop; B = len(seeds) runs in one batch (default: the scenario's seed).
+
+    ``plants`` (one scenario per row, differing at most in PLANT_KEYS: robot masses and damping) and
+    ``initial_positions`` (B, n, p) give the rows their own physics and starts."""
+    return ClosedLoop(scenario, controller, seeds=seeds, duration=duration, **kw).run(progress)

@@ -1,0 +1,166 @@
+"""The closed loop's state and settings as record arrays, and the tuples compiled code takes them in.
+
+One owner: :class:`nsb_mujoco.sim.loop.ClosedLoop` allocates these (``allocate_state``) and hands
+them to the compiled stages (:mod:`nsb_mujoco.sim.stages`) as the namedtuples below; the
+controller owns its own memory (``CompiledController.memory``), the plant its MjData.
+
+Per robot and axis, :data:`AXIS` (B, n, p); per robot, :data:`ROBOT` (B, n); per batch row,
+:data:`ROW` (B,); the task-1 errors (B, n, m) as a plain array. Time-dependent inputs of the next
+W control steps of every row are a :class:`Window`; the log a :class:`Log`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..core.records import record_type, records
+
+AXIS = record_type({
+    "q": "f8",  # true position at t_k, m
+    "qdot": "f8",  # true velocity, m/s
+    "q_meas": "f8",  # measured position (noise, held under sensor dropout)
+    "qdot_meas": "f8",
+    "held_q": "f8",  # the last measurement, for sensor dropout
+    "held_qdot": "f8",
+    "q_d": "f8",  # reference position at t_k
+    "qdot_d": "f8",  # reference velocity
+    "qddot_d": "f8",  # reference acceleration (q̇_d(k) − q̇_d(k−1))/h, 0 at the start
+    "q_d_next": "f8",  # q_d(k+1) = q_d(k) + h q̇_d(k)
+    "qdot_nsb": "f8",  # the NSB layer's q̇_d (eq. 2) at this step
+    "qdot_given": "f8",  # a desired velocity given from outside (velocity mode)
+    "e": "f8",  # q_d − q̂
+    "edot": "f8",  # q̇_d − q̂̇
+    "tau": "f8",  # commanded force, N
+    "tau_last": "f8",  # the previous step's commanded force (control_variation)
+    "tau_applied": "f8",  # what MuJoCo applied (clipped, times a fault's gain)
+    "disturbance": "f8",  # τ^d at t_k
+    "gain": "f8",  # actuator gain (1 healthy, 0 dead)
+    "bias": "f8",  # force added to the command by a fault
+})
+
+ROBOT = record_type({
+    "tracking_error": "f8",  # ‖q_d − q‖ (true state)
+    "velocity_error": "f8",  # ‖q̇_d − q̇‖
+    "radius_error": "f8",  # |‖q − q_t‖ − R|
+    "spacing_error": "f8",  # |ring edge − l| by ring position
+    "radius_task": "f8",  # f̃_3
+    "ring_task": "f8",  # f̃_2 by ring position
+    "tracking_norm": "f8",  # ‖q_d − q̂‖, for the adaptive obstacle gain
+    "speed": "f8",  # ‖q̂̇‖
+    "frozen": "f8",  # 1: measurement held (sensor dropout)
+    "lost": "f8",  # 1: removed from the formation (robot_lost)
+    "reward": "f8",  # the env's per-robot reward
+})
+
+ROW = record_type({
+    "alive": "i8",  # 1 while the row is stepped
+    "clock": "i8",  # the row's control steps since its start
+    "diverged_step": "i8",  # −1, or the step at which it diverged
+    "reason": "i8",  # REASONS index, 0: none
+    "reason_robot": "i8",
+    "nonfinite": "i8",  # 1: the bad value was non-finite, 0: beyond its bound
+    "ring": "i8",  # the ring in effect (0: the scenario's; robots lost: a later one)
+})
+REASONS = ("", "command", "position", "velocity", "warning", "unsent", "error")
+COMMAND, POSITION, VELOCITY, WARNING, UNSENT, ERROR = range(1, 7)
+
+# the loop's settings
+LOOP = record_type({
+    "h": "f8",  # control period, s
+    "timestep": "f8",  # physics step, s
+    "decimation": "i8",  # physics steps per control step
+    "position_bound": "f8",  # divergence bounds
+    "velocity_bound": "f8",
+    "position_noise": "f8",  # standard deviations of the measurement noise
+    "velocity_noise": "f8",
+    "given_velocity": "i8",  # 1: the reference follows qdot_given (velocity mode), 0: the NSB layer
+    "given_forces": "i8",  # 1: tau is written from outside (a Python controller, a policy)
+    "record": "i8",  # 1: metric sums and log at every step
+    "log_every": "i8",
+    "faults": "i8",  # number of fault pieces
+    "gain_faults": "i8",  # 1: fault gains go to the models' actuator_gainprm
+    "safe": "i8",  # 1: the physics is stepped outside (Plant.step_safely)
+    "mj_step": "i8",  # address
+    "nwarning": "i8",  # MuJoCo's warning kinds
+})
+
+FAULT = record_type({
+    "kind": "i8",  # FAULT_KINDS index
+    "start": "f8",
+    "until": "f8",
+    "scale0": "f8", "scale1": "f8", "scale2": "f8",  # actuator_failure: factor per axis
+    "value0": "f8", "value1": "f8", "value2": "f8",  # actuator_bias: force per axis, N
+    "ring": "i8",  # robot_lost: the ring from then on
+})
+
+RING = record_type({"size": "i8", "spacing": "f8"})
+
+TARGET = record_type({"position": "f8", "velocity": "f8"})
+NOISE = record_type({"position": "f8", "velocity": "f8"})
+
+LOG = record_type({key: "f8" for key in ("q", "qdot", "q_meas", "q_d", "qdot_d", "qddot_d", "tau_cmd", "tau_applied",
+                                          "disturbance")})
+
+
+class Setup(NamedTuple):
+    """The settings of a run, fixed while it runs: loop, outer layer, rings, faults."""
+
+    loop: np.ndarray  # (1,) LOOP
+    outer: np.ndarray  # (1,) core.outer.OUTER
+    radius_gain: np.ndarray  # (n,) Λ_3
+    ring_order: np.ndarray  # (K, n) int64: each ring's robots, padded
+    ring_gain: np.ndarray  # (K, n) Λ_2 per ring row
+    rings: np.ndarray  # (K,) RING
+    faults: np.ndarray  # (P,) FAULT
+    fault_robots: np.ndarray  # (P, n) 1 for the robots a piece acts on
+
+
+class Control(NamedTuple):
+    """The inner controller as its law takes it (the only part whose type depends on the controller)."""
+
+    gains: np.ndarray  # (1,) the controller's gains record
+    table: np.ndarray  # (v,) the controller's option vectors
+    memory: np.ndarray  # (B, n, k, p) the controller's state, advanced in place
+
+
+class State(NamedTuple):
+    axes: np.ndarray  # (B, n, p) AXIS
+    robots: np.ndarray  # (B, n) ROBOT
+    rows: np.ndarray  # (B,) ROW
+    obstacle_errors: np.ndarray  # (B, n, m) f̃_1
+
+
+class Window(NamedTuple):
+    """The time-dependent inputs of the next W control steps of every row (entry c: the row's c-th step)."""
+
+    target: np.ndarray  # (W, B, p) TARGET
+    obstacles: np.ndarray  # (W, B, m, p)
+    mocap: np.ndarray  # (W, dec, B, nmocap, 3): mocap_pos at each physics step
+    disturbance: np.ndarray  # (W, dec, B, n, p): τ^d at each physics step
+    noise: np.ndarray  # (W, B, n, p) NOISE standard normal draws
+
+
+class Record(NamedTuple):
+    """What a run keeps: the metric sums (every step) and the log (every log_every-th step)."""
+
+    metric: np.ndarray  # (1,) core.metrics.METRIC_PARAMS
+    sums: np.ndarray  # (B,) SUMS
+    robot_sums: np.ndarray  # (B, n) ROBOT_SUMS
+    log: np.ndarray  # (B, L, n, p) LOG
+    target: np.ndarray  # (B, L, p)
+    obstacles: np.ndarray  # (B, L, m, p)
+
+
+def allocate_state(batch: int, n: int, p: int, m: int) -> State:
+    return State(records(AXIS, (batch, n, p), gain=1.0), records(ROBOT, (batch, n)),
+                 records(ROW, batch, diverged_step=-1), np.zeros((batch, n, m)))
+
+
+def empty_record(n: int, p: int, m: int, metric) -> Record:
+    """A Record that keeps nothing (the env's loop)."""
+    from ..core.metrics import start_sums
+
+    sums, robot_sums = start_sums(0, n)
+    return Record(metric, sums, robot_sums, records(LOG, (0, 0, n, p)), np.zeros((0, 0, p)), np.zeros((0, 0, m, p)))

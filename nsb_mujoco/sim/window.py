@@ -1,0 +1,82 @@
+"""The time-dependent inputs of the next W control steps of every batch row, as a state.Window.
+
+:class:`Inputs` evaluates the scenario's schedules (target and obstacle motion, disturbance) at each
+row's own times and reads the rows' random streams (measurement noise, gaussian disturbances)
+ahead with ``peek``; ``take(steps)`` then takes the draws of the steps that ran. Every array has the
+batch axis, also when the rows share one clock.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.records import records
+from ..schedules.disturbance import Disturbance, MeasurementNoise
+from .state import NOISE, TARGET, Window
+
+
+class Inputs:
+    """The scenario's inputs for B rows with their seeds; ``window(clocks, W)`` gives a Window."""
+
+    def __init__(self, scenario, model, batch: int, seeds):
+        self.scenario, self.B = scenario, batch
+        self.n, self.p = scenario.n, scenario.dim
+        self.m = len(scenario.obstacles)
+        self.h, self.dt, self.dec = scenario.control_dt, scenario.timestep, scenario.control_decimation
+        self.target_mocap = model.target_mocap
+        self.moving = [(k, idx) for k, idx in enumerate(model.obstacle_mocap) if idx >= 0]
+        self.mocap_base = np.asarray(model.model.key_mpos[0], dtype=float).reshape(-1, 3)
+        self.static_obstacles = (None if self.moving or any(o.motion.moving for o in scenario.obstacles)
+                                 else scenario.obstacle_positions(0.0))
+        self.reset(seeds)
+
+    def reset(self, seeds) -> None:
+        sc = self.scenario
+        self.disturbance = Disturbance(sc.disturbance, self.B, self.n, self.p, seeds)
+        self.noise = MeasurementNoise(sc.position_noise_std, sc.velocity_noise_std, self.B, self.n, self.p, seeds)
+
+    def reset_rows(self, ids, seeds) -> None:
+        self.noise.reset_rows(ids, seeds)
+        self.disturbance.reset_rows(ids, seeds)
+
+    def take(self, steps: int) -> None:
+        """The random draws of ``steps`` control steps of every row are used."""
+        self.noise.advance(steps)
+        self.disturbance.advance(steps * self.dec)
+
+    def scene(self, times: np.ndarray):
+        """Target positions and velocities (*times.shape, p), obstacle centres (*times.shape, m, p) at times."""
+        sc = self.scenario
+        if self.static_obstacles is not None:
+            obstacles = np.broadcast_to(self.static_obstacles, times.shape + self.static_obstacles.shape)
+        else:
+            obstacles = sc.obstacle_positions(times)
+        return sc.target.position(times), sc.target.velocity_at(times), obstacles
+
+    def window(self, clocks: np.ndarray, steps: int) -> Window:
+        """The inputs of the next ``steps`` control steps of each row, whose clocks (B,) count its steps so far."""
+        B, n, p, dec = self.B, self.n, self.p, self.dec
+        times = (np.asarray(clocks)[None, :] + np.arange(steps)[:, None]) * self.h  # (W, B)
+        position, velocity, obstacles = self.scene(times)
+        target = records(TARGET, (steps, B, p))
+        target["position"], target["velocity"] = position, velocity
+        mocap = np.empty((steps, dec, B) + self.mocap_base.shape)
+        mocap[...] = self.mocap_base
+        for j in range(dec):
+            tj = times if j == 0 else times + j * self.dt
+            if j == 0:
+                at_j, obstacles_j = position, obstacles
+            else:
+                at_j, _, obstacles_j = self.scene(tj)
+            mocap[:, j, :, self.target_mocap, :p] = at_j
+            for k, idx in self.moving:
+                mocap[:, j, :, idx, :p] = obstacles_j[..., k, :]
+        physics_times = (times[:, None, :] + np.arange(dec)[None, :, None] * self.dt).reshape(steps * dec, B)
+        disturbance = self.disturbance.forces(physics_times, peek=True).reshape(steps, dec, B, n, p)
+        noise = records(NOISE, (steps, B, n, p))
+        position_draws, velocity_draws = self.noise.draws(steps, peek=True)
+        if position_draws is not None:
+            noise["position"] = position_draws
+        if velocity_draws is not None:
+            noise["velocity"] = velocity_draws
+        return Window(target, np.ascontiguousarray(obstacles, dtype=float), mocap, disturbance, noise)
