@@ -7,9 +7,9 @@ from .scenario import load_scenario  # noqa: E402
 
 __all__ = ["ScenarioError", "load_scenario", "__version__"]
 
-# Gymnasium ids (nsb_mujoco/env.py); max_episode_steps = duration / control period of the
+# Gymnasium ids (nsb_mujoco/envs/escort.py); max_episode_steps = duration / control period of the
 # default scenario (tests/test_env.py checks them against the scenario files). Each id's
-# vector_entry_point is the batched EscortVectorEnv (nsb_mujoco/vector_env.py, per-env autoreset):
+# vector_entry_point is the batched EscortVectorEnv (nsb_mujoco/envs/vector.py, per-env autoreset):
 # gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")
 ENV_IDS = {
     "nsb_mujoco/Escort2D-v0": ({"scenario": "paper_case1_2d"}, 80_000),
@@ -25,8 +25,8 @@ def _register_envs() -> None:
         return
     for env_id, (kwargs, steps) in ENV_IDS.items():
         if env_id not in registry:
-            register(id=env_id, entry_point="nsb_mujoco.env:EscortEnv",
-                     vector_entry_point="nsb_mujoco.vector_env:EscortVectorEnv", kwargs=kwargs,
+            register(id=env_id, entry_point="nsb_mujoco.envs.escort:EscortEnv",
+                     vector_entry_point="nsb_mujoco.envs.vector:EscortVectorEnv", kwargs=kwargs,
                      max_episode_steps=steps)
 
 

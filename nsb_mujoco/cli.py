@@ -6,10 +6,10 @@ import argparse
 import sys
 
 from . import __version__
-from .controllers import CONTROLLERS, controller_names
+from .core.controllers import CONTROLLERS, controller_class, controller_names
 from .errors import ScenarioError
 from .files import ensure_writable_dir
-from .metrics import METRIC_KEYS
+from .core.metrics import METRIC_KEYS
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -278,7 +278,7 @@ def _cmd_render(args) -> int:
             raise ScenarioError(f"--controller: expected NAME[,NAME...], got {args.controller!r}")
         if cannot_render(scenario):
             return EXIT_RUN_FAILED
-        from .simulation import simulate
+        from .sim import simulate
 
         span = args.duration if args.duration is not None else scenario.duration
         duration = args.duration
@@ -331,8 +331,9 @@ def _cmd_list(args) -> int:
         sc = load_scenario(name)
         print(f"  {name:<24} {sc.dim}D, {sc.n} robots, {sc.duration:g} s  {sc.description}")
     print("controllers:")
-    for name, cls in CONTROLLERS.items():
-        print(f"  {name:<24} {(cls.__module__ and sys.modules[cls.__module__].__doc__ or '').splitlines()[0]}")
+    for name in CONTROLLERS:
+        cls = controller_class(name)
+        print(f"  {name:<24} {(sys.modules[cls.__module__].__doc__ or '').splitlines()[0]}")
     return EXIT_OK
 
 

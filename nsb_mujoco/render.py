@@ -49,7 +49,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .errors import ScenarioError  # noqa: E402
-from .model import build_spec  # noqa: E402
+from .sim.model import build_spec  # noqa: E402
 
 CAMERA_MODES = ("auto", "top", "follow", "free")
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -702,7 +702,6 @@ def render_video(runs, out_path, fps=30, speed=1.0, width=640, height=480, camer
     return path
 
 
-render_runs = render_video  # the name the bench uses
 
 
 def probe(scenario, width=640, height=480, camera="auto") -> None:

@@ -10,15 +10,15 @@ import numpy as np
 
 from . import __version__
 from .files import atomic_write
-from .metrics import METRIC_KEYS, trajectory_metrics
-from .simulation import PER_RUN_KEYS, Trajectory, simulate
+from .core.metrics import METRIC_KEYS
+from .sim import PER_RUN_KEYS, Trajectory, simulate, trajectory_metrics
 
 
 @dataclass
 class RunResult:
     scenario: object
     trajectory: Trajectory
-    metrics: dict  # SPEC §6 keys plus the run's description
+    metrics: dict  # the metric keys (docs/metrics.md) plus the run's description
 
     def save(self, out_dir) -> tuple[Path, Path]:
         out = Path(out_dir)

@@ -20,8 +20,8 @@ import pytest
 import yaml
 
 from nsb_mujoco import cli
-from nsb_mujoco.controllers import CONTROLLERS, controller_overrides, make_controller
-from nsb_mujoco.disturbance import Disturbance
+from nsb_mujoco.core.controllers import CONTROLLERS, controller_overrides, make_controller
+from nsb_mujoco.schedules.disturbance import Disturbance
 from nsb_mujoco.errors import ScenarioError
 from nsb_mujoco.run import run_scenario
 from nsb_mujoco.scenario import load_scenario
@@ -548,7 +548,7 @@ def test_set_outer_R_and_other_paths():
 
 
 def test_cli_set_reaches_run(tmp_path, monkeypatch, capsys):
-    import nsb_mujoco.controllers as controllers
+    import nsb_mujoco.core.controllers as controllers
 
     seen = {}
     real = controllers.make_controller

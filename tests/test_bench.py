@@ -9,7 +9,7 @@ import pytest
 
 from nsb_mujoco import cli
 from nsb_mujoco.bench import TAIL_COLUMNS, plan, run_bench
-from nsb_mujoco.metrics import METRIC_KEYS
+from nsb_mujoco.core.metrics import METRIC_KEYS
 from nsb_mujoco.scenario import load_scenario
 
 SHORT = ["--duration", "0.3", "--quiet"]

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from nsb_mujoco import cli
-from nsb_mujoco.metrics import METRIC_KEYS
+from nsb_mujoco.core.metrics import METRIC_KEYS
 from nsb_mujoco.scenario import load_scenario
-from nsb_mujoco.simulation import simulate
+from nsb_mujoco.sim import simulate
 
 RUN_KEYS = {"scenario", "controller", "seed", "duration", "dt", "steps", "wall_time_s", "steps_per_s", "version"}
 

@@ -4,10 +4,12 @@ import math
 
 import numpy as np
 import pytest
+from oracle import controllers as oracle_controllers
 
-from nsb_mujoco.controllers import ControlInput, controller_overrides, make_controller
-from nsb_mujoco.controllers.irpd_smc import IRPDSMCGains, irpd_smc_bound
-from nsb_mujoco.controllers.rbf import rbf_features, rbf_input
+from nsb_mujoco.core.controllers import ControlInput, controller_overrides, make_controller
+from nsb_mujoco.core.controllers.irpd_smc import IRPDSMCGains, irpd_smc_bound
+from nsb_mujoco.core.controllers.base import TrackingRow
+from nsb_mujoco.core.controllers.rbf import rbf_features
 from nsb_mujoco.errors import ScenarioError
 
 DT = 0.001
@@ -53,18 +55,22 @@ def test_irpd_smc_weight_update_and_network_term():
     s = np.array([EDOT[a] + 4 * E[a] for a in range(2)])
     phi = hand_phi(x)
     want_W = DT * 2.0 * np.outer(phi, s)  # Ŵ̇ = μ Φ sᵀ, explicit Euler from Ŵ(0) = 0
-    np.testing.assert_allclose(c.network.W[0, 0], want_W, rtol=1e-12)
+    np.testing.assert_allclose(c.memory[0, 0], want_W, rtol=1e-12)  # the controller's memory: Ŵ per robot
     tau1 = c(x)  # same input: the only change is the network output Ŵᵀ Φ
     np.testing.assert_allclose(tau1 - tau0, (want_W.T @ phi)[None, None], rtol=1e-10)
 
 
 def test_rbf_features_match_the_definition():
+    """Φ_j = exp(−‖X − c_j 1‖²/σ²), X = [e, ė, q_d, q̇_d, q̈_d], computed without forming X − c_j."""
     rng = np.random.default_rng(1)
-    e, ed, qd, qdd, qddd = (rng.normal(size=(3, 4, 2)) * 3 for _ in range(5))
-    X = rbf_input(e, ed, qd, qdd, qddd)
-    phi = rbf_features(X, np.array(CENTRES, float), 25.0)
-    want = np.exp(-((X[..., None, :] - np.array(CENTRES)[:, None]) ** 2).sum(-1) / 625.0)
-    np.testing.assert_allclose(phi, want, rtol=1e-12)
+    e, ed, qd, qdd, qddd = (rng.normal(size=(4, 2)) * 3 for _ in range(5))
+    centres = np.array(CENTRES, float)
+    phi = np.empty(len(CENTRES))
+    for i in range(4):
+        rbf_features(TrackingRow(e, ed, qd, qdd, qddd), i, centres, 25.0, phi)
+        X = np.concatenate([e[i], ed[i], qd[i], qdd[i], qddd[i]])
+        want = np.exp(-((X[None, :] - centres[:, None]) ** 2).sum(-1) / 625.0)
+        np.testing.assert_allclose(phi, want, rtol=1e-12)
 
 
 def test_irpd_smc_command_is_bounded():
@@ -76,8 +82,9 @@ def test_irpd_smc_command_is_bounded():
         q_d = rng.normal(size=(4, 5, 3)) * 1e3
         x = ControlInput(0.0, rng.normal(size=(4, 5, 3)) * 1e3, rng.normal(size=(4, 5, 3)) * 1e3,
                          q_d, rng.normal(size=(4, 5, 3)) * 1e3, np.zeros((4, 5, 3)))
-        W = c.network.W.copy()
-        phi = rbf_features(rbf_input(x.e, x.edot, x.q_d, x.qdot_d, x.qddot_d), np.array(CENTRES, float), 25.0)
+        W = c.memory.copy()  # Ŵ (B, n, v, p) before the step
+        phi = oracle_controllers.rbf_features(oracle_controllers.rbf_input(x.e, x.edot, x.q_d, x.qdot_d, x.qddot_d),
+                                              CENTRES, 25.0)
         tau = c(x)
         net = np.einsum("bnvp,bnv->bnp", W, phi)
         assert np.all(np.abs(tau) <= irpd_smc_bound(g, net) + 1e-9)

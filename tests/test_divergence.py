@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from nsb_mujoco import cli
-from nsb_mujoco.controllers import make_controller
+from nsb_mujoco.core.controllers import make_controller
 from nsb_mujoco.run import run_scenario
 from nsb_mujoco.scenario import load_scenario
-from nsb_mujoco.simulation import ClosedLoop
+from nsb_mujoco.sim import ClosedLoop
 
 BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 BADCTRL = int(mujoco.mjtWarning.mjWARN_BADCTRL)

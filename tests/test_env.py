@@ -11,12 +11,15 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import nsb_mujoco
-from nsb_mujoco import ScenarioError, policies
-from nsb_mujoco.env import EscortEnv
-from nsb_mujoco.metrics import METRIC_KEYS, compute_metrics
+from nsb_mujoco import ScenarioError
+from nsb_mujoco.envs import policies
+from nsb_mujoco.envs.escort import EscortEnv
+from oracle.metrics import compute_metrics
+
+from nsb_mujoco.core.metrics import METRIC_KEYS
 from nsb_mujoco.run import run_scenario
 from nsb_mujoco.scenario import load_scenario
-from nsb_mujoco.vector_env import EscortVectorEnv
+from nsb_mujoco.envs.vector import EscortVectorEnv
 
 IDS = list(nsb_mujoco.ENV_IDS)
 SHORT = ["duration=0.05"]
@@ -450,7 +453,7 @@ def test_pettingzoo_parallel_api_and_seed_tests():
     pytest.importorskip("pettingzoo")
     from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-    from nsb_mujoco.pettingzoo_env import EscortParallelEnv
+    from nsb_mujoco.envs.pettingzoo import EscortParallelEnv
 
     for kw in (dict(scenario="paper_case2_3d", overrides=SHORT),
                dict(scenario="obstacle_path_2d", overrides=SHORT, action_mode="velocity", shared_reward=False)):
@@ -462,7 +465,7 @@ def test_pettingzoo_parallel_api_and_seed_tests():
 
 def test_pettingzoo_agents_see_their_own_part():
     pytest.importorskip("pettingzoo")
-    from nsb_mujoco.pettingzoo_env import EscortParallelEnv
+    from nsb_mujoco.envs.pettingzoo import EscortParallelEnv
 
     env = EscortParallelEnv(scenario="paper_case2_3d", overrides=SHORT, shared_reward=False)
     obs, infos = env.reset(seed=0)

@@ -10,10 +10,10 @@ import pytest
 
 from nsb_mujoco import cli
 from nsb_mujoco.errors import ScenarioError
-from nsb_mujoco.figures import _errors, run_figure
+from nsb_mujoco.bench.figures import run_figure, series
 from nsb_mujoco.run import run_scenario
 from nsb_mujoco.scenario import load_scenario
-from nsb_mujoco.simulation import ClosedLoop
+from nsb_mujoco.sim import ClosedLoop
 
 
 def faults(*pieces: str) -> str:
@@ -115,9 +115,11 @@ def test_a_robot_lost_mid_run_leaves_a_ring_of_the_others(tmp_path):
     arrays = res.trajectory_arrays()
     assert arrays["ring_t"].tolist() == [pytest.approx(5.001)] and arrays["ring_orders"][0].tolist() == [2, 3, 4, 0, -1]
     # the figures follow the ring of the others and hide the lost robot
-    e, _, radius, adjacent, l_t = _errors(arrays)
+    errors = series(arrays)
+    e, spacing = errors["tracking"], errors["spacing"]
     assert np.isnan(e[-1, 1]) and not np.isnan(e[-1, [0, 2, 3, 4]]).any()
-    assert np.isnan(adjacent[-1, 4]) and l_t[-1] == pytest.approx(l4) and l_t[0] == pytest.approx(arrays["l"])
+    assert np.isnan(spacing[-1, 4]) and np.all(spacing[-1, :4] < 0.02)  # the ring of 4, against l4
+    assert spacing[0].max() > 1.0  # the start: far from the ring of 5
     path = run_figure(arrays, "paper_case1_2d", "irpd_smc", tmp_path / "fig.png")
     assert path.stat().st_size > 20_000
 

@@ -21,10 +21,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from nsb_mujoco.controllers import CONTROLLERS
+from nsb_mujoco.core.controllers import CONTROLLERS
 from nsb_mujoco.errors import ScenarioError
 from nsb_mujoco.scenario import _TOP_KEYS, load_scenario, parse_override, apply_override, validate
-from nsb_mujoco.simulation import ClosedLoop
+from nsb_mujoco.sim import ClosedLoop
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 SOURCE = "fuzz.yaml"

@@ -1,9 +1,12 @@
-"""SPEC §6 metrics on hand-made trajectories."""
+"""The metrics (core.metrics: the sums of every step, log_metrics over a log) on hand-made trajectories,
+and against the oracle's numpy forms."""
 
 import numpy as np
 import pytest
+from oracle.metrics import compute_metrics as oracle_metrics
+from oracle.metrics import settling_time
 
-from nsb_mujoco.metrics import compute_metrics, final_window_length, settling_time
+from nsb_mujoco.core.metrics import METRIC_KEYS, final_window_length, log_metrics
 
 R, N, DT = 5.0, 5, 0.1
 L = 2 * R * np.sin(np.pi / N)
@@ -24,8 +27,15 @@ def run_dict(T=200, **over):
 
 
 def metrics(run, duration=20.0, d=2.0):
-    return compute_metrics(run, R=R, l=L, d=d, order=np.arange(N), ctrlrange=(-10.0, 10.0), dt=DT,
-                           duration=duration, diverged=False)
+    """The package's metrics of the run, checked against the oracle's on the way."""
+    kw = dict(R=R, l=L, d=d, order=np.arange(N), ctrlrange=(-10.0, 10.0), dt=DT, duration=duration, diverged=False)
+    ours, theirs = log_metrics(run, **kw), oracle_metrics(run, **kw)
+    for key in METRIC_KEYS:
+        if ours[key] is None or isinstance(ours[key], bool):
+            assert ours[key] == theirs[key], key
+        else:
+            assert ours[key] == pytest.approx(theirs[key], rel=1e-9, abs=1e-12), key
+    return ours
 
 
 def test_perfect_formation_has_zero_errors():
@@ -77,8 +87,16 @@ def test_obstacle_clearance_and_violation_time():
 def test_settling_time_is_after_the_last_excursion():
     t = np.arange(10) * 1.0
     err = np.array([1, 0.5, 0.01, 0.2, 0.04, 0.01, 0.0, 0.0, 0.01, 0.0])
-    assert settling_time(t, err) == 4.0
+    assert settling_time(t, err) == 4.0  # the oracle's definition
     assert settling_time(t, np.append(err[:-1], 0.3)) is None
+    # the package's: robot 0 off the circle by err (m), at 1 s steps
+    run = run_dict(T=10)
+    run["t"] = t
+    run["q"][:, 0, 0] += err
+    run["q_d"] = run["q"].copy()
+    m = log_metrics(run, R=R, l=L, d=2.0, order=np.arange(N), ctrlrange=(-10.0, 10.0), dt=1.0, duration=10.0,
+                    diverged=False)
+    assert m["settling_time"] == 4.0
 
 
 def test_final_window():

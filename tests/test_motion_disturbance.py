@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from nsb_mujoco.disturbance import Disturbance, DisturbancePiece, GaussianStream, MeasurementNoise
-from nsb_mujoco.motion import Motion
+from nsb_mujoco.schedules.disturbance import Disturbance, DisturbancePiece, GaussianStream, MeasurementNoise
+from nsb_mujoco.schedules.motion import Motion
 from nsb_mujoco.scenario import load_scenario
 
 
@@ -108,7 +108,7 @@ def test_reset_rows_restarts_a_stream_as_if_new():
 
 @pytest.mark.parametrize("name", ["irpd_smc", "rpd_smc", "pd_smc", "apd_smc", "asmc"])
 def test_controller_reset_rows(name):
-    from nsb_mujoco.controllers import ControlInput, make_controller
+    from nsb_mujoco.core.controllers import ControlInput, make_controller
 
     c, fresh = make_controller(name), make_controller(name)
     c.reset(2, 3, 2, 1e-3)

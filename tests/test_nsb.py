@@ -1,5 +1,5 @@
-"""NSB composition (eq. 2), the adaptive obstacle gain (eq. 26) and the OuterLayer
-reference (SPEC §3), checked against dense numpy references on batched arrays."""
+"""The NSB composition (eq. 2, core.outer.task_velocity), the adaptive obstacle gain (eq. 26) and the
+loop's integrated reference (sim.stages), checked against dense numpy forms (tests/oracle) on batched arrays."""
 
 import dataclasses
 import math
@@ -7,9 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from nsb_mujoco.nsb import OuterLayer, adaptive_chi, nsb_velocity, obstacle_gain
+from oracle.nsb import obstacle_gain
+from oracle.tasks import obstacle_task, radius_task, ring_task
+from rows import ReferenceStages as OuterLayer
+from rows import adaptive_chi, nsb_velocity
+
 from nsb_mujoco.scenario import ChiConfig, OuterConfig
-from nsb_mujoco.tasks import obstacle_task, radius_task, ring_task
 
 B = 3
 N = 5
@@ -439,22 +442,25 @@ def test_outer_layer_reference_mode(p):
 
 @dims
 def test_outer_layer_adaptive_gain_inputs(p):
-    """The adaptive χ is fed ‖q_d − q̂‖ and ‖q̂̇‖ per robot."""
+    """The adaptive χ is fed ‖q_d − q̂‖ and ‖q̂̇‖ per robot (at step 1, where q_d has moved off q̂)."""
     q0, obs = scene_with_obstacles(p)
     qt, qdt = target(p)
     h = 0.01
     cfg = make_cfg(chi=ChiConfig(mode="adaptive"))
     layer = OuterLayer(cfg, h)
     layer.reset(q0)
+    layer.step(q0, np.zeros_like(q0), qt, qdt, obs)  # q_d(0) = q̂(0) = q0
+    q_d1 = layer.q_d
     rng = np.random.default_rng(4)
     q_meas = q0 + rng.normal(size=q0.shape) * 0.2
     qdot_meas = rng.normal(size=q0.shape)
     ref = layer.step(q_meas, qdot_meas, qt, qdt, obs)
-    e_n = np.linalg.norm(q0 - q_meas, axis=-1)
+    np.testing.assert_array_equal(ref.q_d, q_d1)
+    e_n = np.linalg.norm(q_d1 - q_meas, axis=-1)
     v_n = np.linalg.norm(qdot_meas, axis=-1)
-    expect, _ = nsb_velocity(q0, qt, qdt, obs, cfg, e_n, v_n)
+    expect, _ = nsb_velocity(q_d1, qt, qdt, obs, cfg, e_n, v_n)
     np.testing.assert_allclose(ref.qdot_d, expect, atol=1e-12)
-    wrong, _ = nsb_velocity(q0, qt, qdt, obs, cfg, np.zeros_like(e_n), v_n)
+    wrong, _ = nsb_velocity(q_d1, qt, qdt, obs, cfg, np.zeros_like(e_n), v_n)
     assert not np.allclose(ref.qdot_d, wrong)  # the gain inputs matter here
 
 

@@ -4,9 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from nsb_mujoco.model import build_model
+from nsb_mujoco.sim.model import build_model
 from nsb_mujoco.scenario import load_scenario
-from nsb_mujoco.simulation import simulate
+from nsb_mujoco.sim import simulate
 
 
 @pytest.mark.parametrize("name", ["paper_case1_2d", "paper_case2_3d"])

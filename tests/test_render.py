@@ -10,9 +10,9 @@ import pytest
 
 from nsb_mujoco import cli, render
 from nsb_mujoco.errors import ScenarioError
-from nsb_mujoco.model import ROBOT_COLOURS
+from nsb_mujoco.sim.model import ROBOT_COLOURS
 from nsb_mujoco.scenario import load_scenario
-from nsb_mujoco.simulation import simulate
+from nsb_mujoco.sim import simulate
 
 W, H = 160, 120
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from nsb_mujoco.scenario import load_scenario
-from nsb_mujoco.simulation import ClosedLoop
+from nsb_mujoco.sim import ClosedLoop
 
 
 def roll(loop, steps, log):

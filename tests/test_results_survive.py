@@ -17,7 +17,7 @@ MODULE = '''
 import os
 import signal
 
-from nsb_mujoco.controllers import make_controller
+from nsb_mujoco.core.controllers import make_controller
 
 
 class _Once:

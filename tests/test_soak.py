@@ -8,7 +8,7 @@ import gc
 import numpy as np
 
 from nsb_mujoco.scenario import load_scenario
-from nsb_mujoco.simulation import ClosedLoop
+from nsb_mujoco.sim import ClosedLoop
 
 STEPS = 100_000
 SWITCHING = ("disturbance=["

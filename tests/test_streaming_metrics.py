@@ -1,11 +1,12 @@
-"""Metrics accumulated while running equal the metrics of the full log; decimated logs."""
+"""Metrics summed while running equal the oracle's metrics of the full log; decimated logs."""
 
 import numpy as np
 import pytest
+from oracle.metrics import compute_metrics
 
-from nsb_mujoco.metrics import METRIC_KEYS, compute_metrics
+from nsb_mujoco.core.metrics import METRIC_KEYS
 from nsb_mujoco.scenario import load_scenario
-from nsb_mujoco.simulation import default_log_every, simulate
+from nsb_mujoco.sim import default_log_every, simulate
 
 
 def from_log(traj, sc, b):

@@ -5,7 +5,7 @@ task's own velocity. Everything on batched arrays (B, n, p), p = 2 and 3."""
 import numpy as np
 import pytest
 
-from nsb_mujoco.tasks import (
+from oracle.tasks import (
     ObstacleJacobian,
     PaperRingJacobian,
     RingJacobian,

@@ -7,9 +7,11 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import nsb_mujoco
-from nsb_mujoco import ScenarioError, fused_env, policies
-from nsb_mujoco.env import EscortEnv
-from nsb_mujoco.vector_env import EscortVectorEnv
+from nsb_mujoco import ScenarioError
+from nsb_mujoco.envs import policies
+from nsb_mujoco.sim import stages
+from nsb_mujoco.envs.escort import EscortEnv
+from nsb_mujoco.envs.vector import EscortVectorEnv
 
 IDS = list(nsb_mujoco.ENV_IDS)
 SHORT = ["duration=0.05"]
@@ -45,8 +47,8 @@ def test_make_vec_vector_entry_point_gives_the_batched_env(env_id, monkeypatch):
     assert venv.spec.id == env_id and venv.max_episode_steps == 50
     obs, info = venv.reset(seed=0)
     calls = []
-    # the compiled step (force mode) or the closed loop's actuate (step by step) moves all rows at once
-    owner, name = (fused_env, "_env_step") if venv.core._compiled is not None else (venv.core.loop, "actuate")
+    # one compiled call of the loop's stages moves all rows at once
+    owner, name = stages, "advance"
     step = getattr(owner, name)
 
     def counted(*args):

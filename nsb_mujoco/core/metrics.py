@@ -134,9 +134,34 @@ def step_errors(q, qdot, q_d, qdot_d, target, ring, R, out):
 
 
 @jit
-def accumulate(sums, robot_sums, tau_last, step, ring, params, errors):
+def obstacle_distances(q, obstacles, lost, d, collide_at, depth):
+    """(min ‖q_i − q_o‖ over robots that count (lost[i] = 0) and obstacles, inf without; whether one is inside
+    the safety distance d; whether one is closer than collide_at[o] (m,)); depth (n,) ← Σ_o max(d − ‖q_i − q_o‖, 0)."""
+    n, p = q.shape
+    closest = np.inf
+    inside = False
+    collision = False
+    for i in range(n):
+        depth[i] = 0.0
+        if lost[i] != 0:
+            continue
+        for o in range(obstacles.shape[0]):
+            sq = 0.0
+            for a in range(p):
+                u = q[i, a] - obstacles[o, a]
+                sq += u * u
+            dist = np.sqrt(sq)
+            closest = min(closest, dist)
+            inside = inside or dist < d
+            collision = collision or dist < collide_at[o]
+            depth[i] += max(d - dist, 0.0)
+    return closest, inside, collision
+
+
+@jit
+def accumulate(sums, robot_sums, tau_last, step, ring, params, errors, scratch):
     """Fold a Step into a row's sums (sums a SUMS record, robot_sums (n,) ROBOT_SUMS, tau_last (n, p) the
-    previous step's command, updated); errors (StepErrors) receives the step's errors."""
+    previous step's command, updated); errors (StepErrors) receives the step's errors; scratch (n,)."""
     q, tau, obstacles, lost = step.q, step.tau, step.obstacles, step.lost
     n, p = q.shape
     m = obstacles.shape[0]
@@ -187,19 +212,9 @@ def accumulate(sums, robot_sums, tau_last, step, ring, params, errors):
         sums.win_steps += 1.0
         sums.peak_final = max(sums.peak_final, peak)
     if m:
-        violated = False
-        for i in range(n):
-            if lost[i] != 0:
-                continue
-            for o in range(m):
-                sq = 0.0
-                for a in range(p):
-                    u = q[i, a] - obstacles[o, a]
-                    sq += u * u
-                dist = np.sqrt(sq)
-                sums.clearance = min(sums.clearance, dist)
-                violated = violated or dist < params.d
-        if violated:
+        closest, inside, _ = obstacle_distances(q, obstacles, lost, params.d, obstacles[:, 0], scratch)
+        sums.clearance = min(sums.clearance, closest)
+        if inside:
             sums.violations += 1.0
 
 
@@ -243,9 +258,39 @@ def metric_values(sums, robot_sums, diverged, dt: float, has_obstacles: bool) ->
 @jit
 def _fold_log(sums, robot_sums, tau_last, t, q, qdot, q_d, qdot_d, tau, target, obstacles, lost, ring, params,
               errors):
+    scratch = np.empty(q.shape[1])
     for k in range(t.shape[0]):
         accumulate(sums[0], robot_sums[0], tau_last, Step(k, t[k], q[k], qdot[k], q_d[k], qdot_d[k], tau[k],
-                                                          target[k], obstacles[k], lost), ring, params[0], errors)
+                                                          target[k], obstacles[k], lost), ring, params[0], errors,
+                   scratch)
+
+
+@jit
+def _series(q, qdot, q_d, qdot_d, target, obstacles, ring, R, tracking, velocity, radius, spacing, clearance):
+    n = q.shape[1]
+    lost, depth = np.zeros(n), np.empty(n)
+    for k in range(q.shape[0]):
+        step_errors(q[k], qdot[k], q_d[k], qdot_d[k], target[k], ring, R,
+                    StepErrors(tracking[k], velocity[k], radius[k], spacing[k]))
+        clearance[k] = obstacle_distances(q[k], obstacles[k], lost, 0.0, obstacles[k, :, 0], depth)[0]
+
+
+def error_series(run: dict, *, R, l, order) -> dict:
+    """The per-step errors of a logged run (time-leading arrays q, qdot, q_d, qdot_d, target, obstacles): tracking,
+    velocity, radius (T, n) per robot, spacing (T, n) by ring position (past the ring's length 0), clearance (T,)
+    the closest robot-obstacle distance (inf without obstacles); the quantities the metrics sum."""
+    from .outer import Ring
+
+    q = np.ascontiguousarray(run["q"], dtype=float)
+    T, n, p = q.shape
+    out = {key: np.zeros((T, n)) for key in ("tracking", "velocity", "radius", "spacing")}
+    out["clearance"] = np.empty(T)
+    arrays = [np.ascontiguousarray(run[key], dtype=float) for key in ("qdot", "q_d", "qdot_d", "target")]
+    obstacles = np.ascontiguousarray(np.reshape(run["obstacles"], (T, -1, p)), dtype=float)
+    ring = Ring(np.asarray(order, dtype=np.int64), np.ones(len(order)), float(l))
+    _series(q, *arrays, obstacles, ring, float(R), out["tracking"], out["velocity"], out["radius"], out["spacing"],
+            out["clearance"])
+    return out
 
 
 def log_metrics(run: dict, *, R, d, l, order, ctrlrange, dt: float, duration: float, diverged: bool,

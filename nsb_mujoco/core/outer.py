@@ -53,6 +53,18 @@ OUTER = record_type({
 })
 
 
+def outer_params(cfg) -> np.ndarray:
+    """The OUTER record of an outer-layer configuration (a scenario's ``outer``: nsb_mujoco.scenario.OuterConfig)."""
+    from .records import records
+
+    chi = cfg.chi
+    return records(OUTER, R=cfg.R, d=cfg.d, ring_jacobian=RING_JACOBIANS.index(cfg.ring_jacobian),
+                   feedforward=FEEDFORWARDS.index(cfg.target_feedforward),
+                   evaluate_on=EVALUATE_ON.index(cfg.evaluate_on), chi_mode=CHI_MODES.index(chi.mode),
+                   chi_value=chi.value, chi_rho=chi.rho, chi_r=chi.r, chi_gamma=chi.gamma, chi_min=chi.min,
+                   chi_max=chi.max)
+
+
 class Scene(NamedTuple):
     """What the outer layer sees of the world at one step, for one batch row."""
 

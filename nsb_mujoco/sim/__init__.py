@@ -4,7 +4,8 @@
 """
 
 from .loop import ClosedLoop, Reference, Sensed, simulate
-from .trajectory import PER_RUN_KEYS, PLANT_KEYS, TRAJECTORY_DOC, Trajectory, check_size, default_log_every
+from .trajectory import (PER_RUN_KEYS, PLANT_KEYS, TRAJECTORY_DOC, Trajectory, check_size, default_log_every,
+                         trajectory_metrics)
 
 __all__ = ["ClosedLoop", "PER_RUN_KEYS", "PLANT_KEYS", "Reference", "Sensed", "TRAJECTORY_DOC", "Trajectory",
-           "check_size", "default_log_every", "simulate"]
+           "check_size", "default_log_every", "simulate", "trajectory_metrics"]

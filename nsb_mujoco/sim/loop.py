@@ -31,14 +31,14 @@ import numpy as np
 from ..core.controllers import CompiledController, ControlInput, make_scenario_controller
 from ..core.controllers.base import GIVEN_FORCES
 from ..core.metrics import metric_params, metric_values, start_sums
-from ..core.outer import CHI_MODES, EVALUATE_ON, FEEDFORWARDS, OUTER, RING_JACOBIANS, workspace
+from ..core.outer import outer_params, workspace
 from ..core.records import records
 from ..schedules.faults import FAULT_KINDS, FaultSchedule
 from . import stages
 from .model import build_model
 from .plant import Plant
 from .state import (COMMAND, ERROR, FAULT, LOG, LOOP, POSITION, REASONS, RING, UNSENT, VELOCITY, WARNING, Control,
-                    Record, Setup, State, allocate_state, empty_record)
+                    Record, Setup, allocate_state, empty_record, no_env)
 from .trajectory import PER_RUN_KEYS, PLANT_KEYS, Trajectory, check_size, window_steps, without_plant_keys
 from .window import Inputs
 
@@ -70,16 +70,6 @@ class Reference(NamedTuple):
     qdot_d: np.ndarray
     qddot_d: np.ndarray
     errors: TaskErrors
-
-
-def outer_record(cfg) -> np.ndarray:
-    """The OUTER record of a scenario's outer configuration."""
-    chi = cfg.chi
-    return records(OUTER, R=cfg.R, d=cfg.d, ring_jacobian=RING_JACOBIANS.index(cfg.ring_jacobian),
-                   feedforward=FEEDFORWARDS.index(cfg.target_feedforward),
-                   evaluate_on=EVALUATE_ON.index(cfg.evaluate_on), chi_mode=CHI_MODES.index(chi.mode),
-                   chi_value=chi.value, chi_rho=chi.rho, chi_r=chi.r, chi_gamma=chi.gamma, chi_min=chi.min,
-                   chi_max=chi.max)
 
 
 def first_step_after(start: float, h: float) -> int:
@@ -129,8 +119,10 @@ class ClosedLoop:
                                   else self._row_positions(initial_positions, "initial_positions"))
         self.inputs = Inputs(sc, self.sm, B, self.seeds)
         self.window_steps = window_steps(B, n, p)
+        self._all_rows = np.arange(B, dtype=np.int64)
         self.velocity_given = bool(velocity_given)
         self._record = bool(record)
+        self.env = no_env(n, p, m)  # an env (nsb_mujoco.envs) sets its own
         self.state = allocate_state(B, n, p, m)
         # scratch arrays of the compiled stages, one set per thread
         self.work = [(*workspace(n, p, m), np.empty(max(len(getattr(self.controller, "table", ())), 1)))
@@ -170,7 +162,7 @@ class ClosedLoop:
         return q0
 
     def _ring_and_fault_tables(self):
-        sc, n, p = self.scenario, self.n, self.p
+        sc, n = self.scenario, self.n
         outers = [sc.outer] + [pc.outer for pc in self.faults.pieces if pc.kind == "robot_lost"]
         rings = records(RING, len(outers))
         order, gain = np.zeros((len(outers), n), dtype=np.int64), np.zeros((len(outers), n))
@@ -192,12 +184,12 @@ class ClosedLoop:
         return (rings, order, gain), table, robots
 
     def _ring_changes(self) -> list:
-        """(time, ring order, l) of each robot_lost piece within the run: the ring from then on."""
+        """(control step, ring order, l) of each robot_lost piece within the run: the ring from that step on."""
         out = []
         for start, cfg in self.faults.rings():
             k = first_step_after(start, self.h)
             if k < self.steps:
-                out.append((k * self.h, np.asarray(cfg.ring_order).tolist(), cfg.l))
+                out.append((k, np.asarray(cfg.ring_order).tolist(), cfg.l))
         return out
 
     def _setup(self) -> tuple[Setup, Control]:
@@ -214,7 +206,7 @@ class ClosedLoop:
         else:
             gains, table = records(GIVEN_FORCES, dt=self.h), np.zeros(0)
             memory = np.zeros((self.B, self.n, 0, self.p))
-        return (Setup(loop, outer_record(sc.outer), np.asarray(sc.outer.radius_gain, dtype=float), order, gain, rings,
+        return (Setup(loop, outer_params(sc.outer), np.asarray(sc.outer.radius_gain, dtype=float), order, gain, rings,
                       self._fault_table, self._fault_robots), Control(gains, table, memory))
 
     # ------------------------------------------------------------ state
@@ -329,7 +321,7 @@ class ClosedLoop:
 
     def _arrays(self, thread: int = 0) -> tuple:
         return (*self.setup, *self.control, *self.state, *self.window, self.plant.rows, *self.record,
-                *self.work[thread])
+                *self.work[thread], *self.env)
 
     def _ensure_window(self, steps: int = 1) -> None:
         """A window that holds the current step and the next ``steps − 1``."""
@@ -340,13 +332,14 @@ class ClosedLoop:
         self.window = self.inputs.window(self.state.rows["clock"], max(self.window_steps, steps))
         self.cursor = 0
 
-    def run_stages(self, begin: int, count: int, rows=None) -> None:
+    def run_stages(self, begin: int, count: int, rows=None, info_at: int = -1) -> None:
         """``count`` stages from stage ``begin`` (stages.SENSE …) of the current step for ``rows`` (default
-        all), in one compiled call; the window's cursor moves past the steps completed."""
-        ids = np.arange(self.B, dtype=np.int64) if rows is None else rows
+        all), in one compiled call, then (``info_at`` ≥ 0) the env's stage into that row of its info block;
+        the window's cursor moves past the steps completed."""
+        ids = self._all_rows if rows is None else rows
         steps = (begin + count - 1) // stages.STAGES + 1
         self._ensure_window(steps)
-        stages.advance(ids, self.cursor, begin, count, *self._arrays())
+        stages.advance(ids, self.cursor, begin, count, info_at, *self._arrays())
         done = (begin + count) // stages.STAGES
         self.cursor += done
         self.k += done
@@ -384,10 +377,11 @@ class ClosedLoop:
         if self.compiled_law:
             self.run_stages(stages.COMMAND_STAGE, 1)
         else:
-            self._python_command()
+            self.python_command()
         return self.state.axes["tau"].copy()
 
-    def _python_command(self) -> None:
+    def python_command(self) -> None:
+        """Stage 4 for a controller in Python: its forces (zero for a lost robot) into the state."""
         tau = np.asarray(self.controller(self._input()), dtype=float)
         self.state.axes["tau"] = np.where(self.state.robots["lost"][..., None] != 0, 0.0, tau)
 
@@ -466,9 +460,9 @@ class ClosedLoop:
                 self._ensure_window(C)
                 rows = np.flatnonzero(self.state.rows["alive"]).astype(np.int64)
                 if pool is None or len(rows) < 2:
-                    stages.advance(rows, self.cursor, stages.SENSE, C * stages.STAGES, *self._arrays())
+                    stages.advance(rows, self.cursor, stages.SENSE, C * stages.STAGES, -1, *self._arrays())
                 else:
-                    jobs = [pool.submit(stages.advance, part, self.cursor, stages.SENSE, C * stages.STAGES,
+                    jobs = [pool.submit(stages.advance, part, self.cursor, stages.SENSE, C * stages.STAGES, -1,
                                         *self._arrays(t)) for t, part in enumerate(np.array_split(rows, threads))]
                     for job in jobs:
                         job.result()
@@ -487,7 +481,7 @@ class ClosedLoop:
             if not self.state.rows["alive"].any():
                 break
             self.run_stages(stages.SENSE, 3)
-            self._python_command()
+            self.python_command()
             self.run_stages(stages.COMMAND_STAGE, 4)
             if progress is not None and (k % 1000 == 0 or k == T - 1):
                 progress(k + 1, T)
@@ -546,6 +540,18 @@ def warning_reason(warning, p: int) -> str:
     if kind.name in ("mjWARN_CONTACTFULL", "mjWARN_CNSTRFULL"):
         effect = "MuJoCo ran out of arena memory"
     return f"MuJoCo warning {kind.name}: {text}{robot}; {effect}"
+
+
+def warm_up(controllers=("irpd_smc",)) -> None:
+    """Compile the loop for each built-in controller in this process (or load it from the disk cache) by a run
+    of two control steps. Call it before forking workers: they inherit the compiled code."""
+    from ..core.controllers import CONTROLLERS
+    from ..scenario import load_scenario
+
+    sc = load_scenario("paper_case1_2d")
+    for name in controllers:
+        if name in CONTROLLERS:
+            ClosedLoop(sc, name, duration=2 * sc.control_dt).run()
 
 
 def simulate(scenario, controller="irpd_smc", seeds=None, duration=None, progress=None, **kw) -> Trajectory:

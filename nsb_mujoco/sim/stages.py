@@ -28,10 +28,11 @@ import numpy as np
 
 from ..core.controllers.base import TrackingRow, control_law
 from ..core.jit import borrowed, jit
-from ..core.metrics import Step, StepErrors, accumulate
+from ..core.escort import observe, reward
+from ..core.metrics import Step, StepErrors, accumulate, obstacle_distances, step_errors
 from ..core.outer import Ring, Scene, TaskErrors, Workspace, task_velocity
 from .plant import GAINPRM_WIDTH, matrix, step_physics, warnings
-from .state import COMMAND, POSITION, UNSENT, VELOCITY, WARNING, Control, Record, Setup, State, Window
+from .state import COMMAND, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup, State, Window
 
 SENSE, OUTER, ADVANCE, COMMAND_STAGE, CHECK, ACTUATE, RECORD = range(7)
 STAGES = 7
@@ -144,6 +145,11 @@ def outer_layer(b, c, setup, state, window, work):
     task_velocity(at, Scene(target.position, target.velocity, obstacles), outer, ring_of(setup, row.ring),
                   setup.radius_gain, robots.tracking_norm, robots.speed,
                   TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), axes.qdot_nsb, work)
+    h = setup.loop[0].h
+    for i in range(n):
+        for a in range(p):
+            x = axes[i, a]
+            x.qddot_nsb = 0.0 if row.clock == 0 else (x.qdot_nsb - x.qdot_d) / h
 
 
 @jit
@@ -338,7 +344,7 @@ def safe_outputs(rows, c, *arrays):
 
 
 @jit
-def record(b, c, setup, state, window, rec):
+def record(b, c, setup, state, window, rec, work):
     """Stage 7: the step into the row's metric sums and, every log_every-th step, its log; the clock moves on."""
     loop = setup.loop[0]
     row = state.rows[b]
@@ -350,7 +356,8 @@ def record(b, c, setup, state, window, rec):
                    Step(k, k * loop.h, axes.q, axes.qdot, axes.q_d, axes.qdot_d, axes.tau, target, obstacles,
                         robots.lost),
                    ring_of(setup, row.ring), rec.metric[0],
-                   StepErrors(robots.tracking_error, robots.velocity_error, robots.radius_error, robots.spacing_error))
+                   StepErrors(robots.tracking_error, robots.velocity_error, robots.radius_error, robots.spacing_error),
+                   work.tmp)
         if k % loop.log_every == 0 and k // loop.log_every < rec.log.shape[1]:
             at = k // loop.log_every
             n, p = axes.shape
@@ -369,16 +376,71 @@ def record(b, c, setup, state, window, rec):
 
 
 @jit
-def advance(rows, c0, begin, count, *arrays):
+def env_outputs(b, c, j, setup, state, window, env):
+    """The env's stage after a step (or a reset): whether the episode ends (divergence, including a state
+    out of bounds at the new step, or a collision; truncation at max_episode_steps), the reward, the info
+    values into row j of the info block, and the observation of a running or restarted row."""
+    params, loop, outer = env.params[0], setup.loop[0], setup.outer[0]
+    row, axes, robots, episode = state.rows[b], state.axes[b], state.robots[b], env.episodes[b]
+    live = episode.live != 0
+    if row.alive and live:
+        state_divergence(b, setup, state)
+    target, obstacles = window.target[c, b], window.obstacles[c, b]
+    velocity = params.velocity_mode != 0  # the reference the NSB layer would command from here
+    q_ref = axes.q_d_next if velocity else axes.q_d
+    v_ref = axes.qdot_nsb if velocity else axes.qdot_d
+    a_ref = axes.qddot_nsb if velocity else axes.qddot_d
+    info_robots = env.info_robots[j, b]
+    errors = StepErrors(info_robots.tracking_error, info_robots.velocity_error, info_robots.radius_error,
+                        info_robots.spacing_error)
+    ring = ring_of(setup, row.ring)
+    step_errors(axes.q, axes.qdot, q_ref, v_ref, target.position, ring, outer.R, errors)
+    closest, _, collision = obstacle_distances(axes.q, obstacles, robots.lost, params.d, env.collide_at, env.depth)
+    ends = live and (row.diverged_step >= 0 or (collision and params.terminate_on_collision != 0))
+    cut = live and not ends and row.clock >= params.max_episode_steps
+    if ends:
+        episode.terminated = 1
+    if cut:
+        episode.truncated = 1
+    if episode.terminated or episode.truncated:
+        row.alive = 0
+    info = env.info[j, b]
+    reward(errors, ring.order, axes.tau, env.depth, params, ends, 1.0 if live else 0.0, info, info_robots,
+           env.spacing)
+    t = row.clock * loop.h
+    info.time, info.collision, info.obstacle_clearance = t, collision, closest
+    info.safety_violation, info.diverged = closest < params.d, row.diverged_step >= 0
+    n, p = axes.shape
+    for i in range(n):
+        for a in range(p):
+            x, out = axes[i, a], env.info_axes[j, b, i, a]
+            out.tau_cmd, out.tau_applied, out.disturbance, out.q, out.qdot = (x.tau, x.tau_applied, x.disturbance,
+                                                                               x.q, x.qdot)
+    for a in range(p):
+        env.info_target[j, b, a] = target.position[a]
+    for o in range(obstacles.shape[0]):
+        for a in range(p):
+            env.info_obstacles[j, b, o, a] = obstacles[o, a]
+    if live or episode.fresh:
+        observe(env.obs[b], t, axes.q_meas, axes.qdot_meas, target.position, target.velocity, obstacles, q_ref,
+                v_ref, a_ref, TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), env.low,
+                env.high)
+    episode.live = 0 if episode.terminated or episode.truncated else 1
+    episode.fresh = 0
+
+
+@jit
+def advance(rows, c0, begin, count, info_at, *arrays):
     """``count`` stages from stage ``begin`` at window entry c0 for each row of ``rows``; a row that stopped
-    (diverged, or finished) is skipped from its next step on. ``arrays`` are the fields of Setup, Control,
-    State, Window, the plant's rows, the fields of Record, of a core.outer.Workspace and the law's scratch,
-    flat (Python hands them over as separate
-    arguments, which costs less than tuples)."""
+    (diverged, or finished) is skipped from its next step on. With ``info_at`` ≥ 0 (an env), then
+    env_outputs at the step reached, into row info_at of the info block. ``arrays`` are the fields of Setup,
+    Control, State, Window, the plant's rows, the fields of Record, of a core.outer.Workspace, the law's
+    scratch and the fields of Env, flat (Python hands them over as separate arguments, which costs less than
+    tuples)."""
     arrays = borrowed(arrays)
     setup, control, state = Setup(*arrays[0:8]), Control(*arrays[8:11]), State(*arrays[11:15])
     window, plant, rec = Window(*arrays[15:20]), arrays[20], Record(*arrays[21:27])
-    work, scratch = Workspace(*arrays[27:42]), arrays[42]
+    work, scratch, env = Workspace(*arrays[27:42]), arrays[42], Env(*arrays[43:56])
     for r in range(rows.shape[0]):
         b = rows[r]
         c, stage = c0, begin
@@ -388,7 +450,7 @@ def advance(rows, c0, begin, count, *arrays):
                 break
             if stage == RECORD:
                 if row.alive or row.diverged_step == row.clock:
-                    record(b, c, setup, state, window, rec)
+                    record(b, c, setup, state, window, rec, work)
             elif row.alive:
                 if stage == SENSE:
                     sense(b, c, setup, state, window, plant)
@@ -408,4 +470,7 @@ def advance(rows, c0, begin, count, *arrays):
             if stage == STAGES:
                 stage = 0
                 c += 1
-
+    if info_at >= 0:
+        c = c0 + (begin + count) // STAGES
+        for r in range(rows.shape[0]):
+            env_outputs(rows[r], c, info_at, setup, state, window, env)

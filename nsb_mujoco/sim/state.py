@@ -29,6 +29,7 @@ AXIS = record_type({
     "qddot_d": "f8",  # reference acceleration (q̇_d(k) − q̇_d(k−1))/h, 0 at the start
     "q_d_next": "f8",  # q_d(k+1) = q_d(k) + h q̇_d(k)
     "qdot_nsb": "f8",  # the NSB layer's q̇_d (eq. 2) at this step
+    "qddot_nsb": "f8",  # its difference quotient against the last step's q̇_d (0 at the start)
     "qdot_given": "f8",  # a desired velocity given from outside (velocity mode)
     "e": "f8",  # q_d − q̂
     "edot": "f8",  # q̇_d − q̂̇
@@ -151,6 +152,34 @@ class Record(NamedTuple):
     log: np.ndarray  # (B, L, n, p) LOG
     target: np.ndarray  # (B, L, p)
     obstacles: np.ndarray  # (B, L, m, p)
+
+
+class Env(NamedTuple):
+    """What the Gymnasium env adds to the loop: its numbers, the episodes' flags, the observation and each
+    step's info values (a block of J steps, a fresh row per step, so that a step's info stays valid)."""
+
+    params: np.ndarray  # (1,) core.escort.ENV
+    collide_at: np.ndarray  # (m,) obstacle radius + robot radius, m
+    low: np.ndarray  # (D,) observation bounds
+    high: np.ndarray  # (D,)
+    obs: np.ndarray  # (B, D)
+    episodes: np.ndarray  # (B,) core.escort.EPISODE
+    info: np.ndarray  # (J, B) core.escort.INFO
+    info_robots: np.ndarray  # (J, B, n) core.escort.INFO_ROBOT
+    info_axes: np.ndarray  # (J, B, n, p) core.escort.INFO_AXIS
+    info_target: np.ndarray  # (J, B, p)
+    info_obstacles: np.ndarray  # (J, B, m, p)
+    depth: np.ndarray  # (n,) scratch
+    spacing: np.ndarray  # (n,) scratch
+
+
+def no_env(n: int, p: int, m: int) -> Env:
+    """The Env of a loop that is not an env (nothing to compute)."""
+    from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
+
+    return Env(records(ENV), np.zeros(m), np.zeros(0), np.zeros(0), np.zeros((0, 0)), records(EPISODE, 0),
+               records(INFO, (0, 0)), records(INFO_ROBOT, (0, 0, n)), records(INFO_AXIS, (0, 0, n, p)),
+               np.zeros((0, 0, p)), np.zeros((0, 0, m, p)), np.zeros(n), np.zeros(n))
 
 
 def allocate_state(batch: int, n: int, p: int, m: int) -> State:

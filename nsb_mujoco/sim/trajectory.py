@@ -65,7 +65,7 @@ class Trajectory:
             orders[i, :len(order)] = order
         return {"fault_t": np.array([t for t, _ in faults], dtype=float),
                 "fault_label": np.array([label for _, label in faults], dtype=str),
-                "ring_t": np.array([t for t, _, _ in rings], dtype=float),
+                "ring_t": np.array([k * self.meta["dt"] for k, _, _ in rings], dtype=float),
                 "ring_orders": orders, "ring_l": np.array([l for _, _, l in rings], dtype=float)}
 
     def row(self, b: int) -> dict:
@@ -141,3 +141,17 @@ def working_bytes(batch: int, n: int, p: int, obstacles: int = 0, decimation: in
 def default_log_every(steps: int, batch: int, n: int, p: int) -> int:
     """Every step while the log fits in LOG_BUDGET_BYTES, else the smallest decimation that does."""
     return max(1, -(-log_bytes(steps, batch, n, p) // LOG_BUDGET_BYTES))
+
+
+def trajectory_metrics(traj: Trajectory, scenario) -> list[dict]:
+    """The metrics of every batch row of a Trajectory: those summed while it ran, else (a Trajectory built by
+    hand) core.metrics.log_metrics of its log, which must hold every step."""
+    from ..core.metrics import log_metrics
+
+    if traj.metrics:
+        return traj.metrics
+    outer = scenario.outer
+    return [log_metrics(traj.row(b), R=outer.R, l=outer.l, d=outer.d, order=outer.ring_order,
+                        ctrlrange=scenario.ctrlrange, dt=traj.meta["dt"], duration=traj.meta["duration"],
+                        diverged=traj.diverged_step[b] >= 0, t_end=(traj.steps - 1) * traj.meta["dt"])
+            for b in range(len(traj.diverged_step))]

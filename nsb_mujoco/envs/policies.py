@@ -19,15 +19,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controllers import CONTROLLERS, ControlInput, make_scenario_controller
-from .errors import ScenarioError
+from ..core.controllers import CONTROLLERS, ControlInput, make_scenario_controller
+from ..errors import ScenarioError
 
 POLICIES = (*CONTROLLERS, "nsb")
 
 
 def _env_description(env) -> dict:
     """What a policy needs from the env's definition (not its state): scenario, spaces, units."""
-    from .env import EscortCore, EscortEnv
+    from .escort import EscortCore, EscortEnv
 
     base = getattr(env, "unwrapped", env)
     if isinstance(base, EscortEnv):
@@ -120,9 +120,7 @@ class ControllerPolicy(_Policy):
                 self.controller.reset_rows(np.flatnonzero(start))
             else:
                 reset_rows(self.controller, np.flatnonzero(start), B, n, p, dt)
-        # one time while the rows are in step, else one per row (as ClosedLoop.command passes it)
-        x = ControlInput(float(t[0]) if (t == t[0]).all() else t, get("q"), get("qdot"), get("q_d"), get("qdot_d"),
-                         get("qddot_d"))
+        x = ControlInput(t, get("q"), get("qdot"), get("q_d"), get("qdot_d"), get("qddot_d"))  # t (B,), as the loop
         return self._action(np.asarray(self.controller(x), dtype=np.float64), batched)
 
 

@@ -1,12 +1,8 @@
-"""The three NSB tasks of the outer layer (SPEC §3), on batched positions (B, n, p).
+"""Oracle: the three NSB tasks in plain numpy on batched positions (B, n, p), written for clarity.
 
-Each task gives its error ``f̃ = f_d − f`` and a Jacobian object that applies
-``J``, ``J⁺`` and the null-space projector ``N = I − J⁺J`` to stacked vectors
-``(B, n, p)`` without forming dense matrices. ``dense()`` builds the matrix
-``(B, rows, n·p)`` for tests and inspection only.
-
-Rows: task 1 has one row per (robot, obstacle) pair, active only inside the
-safety distance; task 2 one row per ring edge; task 3 one row per robot.
+Each task gives its error f̃ = f_d − f and a Jacobian object that applies J, J⁺ and N = I − J⁺J, and
+builds the dense matrix (B, rows, n·p) with ``dense()``. The package's row functions
+(nsb_mujoco.core.outer) are tested against these; these are tested against finite differences.
 """
 
 from __future__ import annotations

@@ -32,12 +32,13 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .env import FrameSource, EscortCore, episode_seed, render_modes
-from .errors import ScenarioError
+from ..errors import ScenarioError
+from .escort import EscortCore, episode_seed
+from .frames import FrameSource, render_modes
 
 
 class EscortVectorEnv(VectorEnv):
-    """``num_envs`` rows of :class:`~nsb_mujoco.env.EscortEnv` in one batch; the same keywords.
+    """``num_envs`` rows of :class:`~nsb_mujoco.envs.escort.EscortEnv` in one batch; the same keywords.
 
     Per-env autoreset with ``AutoresetMode.NEXT_STEP`` (``metadata["autoreset_mode"]``): the step
     after env ``i``'s episode ends resets env ``i`` alone and returns its first observation, reward
@@ -123,8 +124,9 @@ class EscortVectorEnv(VectorEnv):
             q0 = base + np.stack([rng.uniform(-scale, scale, base.shape[1:]) for rng in self._rngs])
         obs, info = core.reset(run_seeds, q0)
         self._autoreset[:] = False
+        q = core.scene()[0]
         for b, frames in enumerate(self.frames):
-            frames.start(core.s.q[b], core.dt)
+            frames.start(q[b], core.dt)
         return obs, _with_masks(info)
 
     def _next_episodes(self, ids):
@@ -144,21 +146,21 @@ class EscortVectorEnv(VectorEnv):
             ids = np.flatnonzero(self._autoreset)
             restart = (ids, *self._next_episodes(ids))
         obs, reward, terminated, truncated, info = core.step(actions, restart=restart)
-        for b, frames in enumerate(self.frames):
-            if self._autoreset[b]:
-                frames.start(core.s.q[b], core.dt)
-            else:
-                frames.record(core.s.q[b])
+        if self.render_mode is not None:
+            q = core.scene()[0]
+            for b, frames in enumerate(self.frames):
+                if self._autoreset[b]:
+                    frames.start(q[b], core.dt)
+                else:
+                    frames.record(q[b])
         self._autoreset = terminated | truncated
         return obs, reward, terminated, truncated, _with_masks(info)
 
     def render(self):
         if self.render_mode is None:
             return None
-        core = self.core
-        s = core.s
-        t, target, obstacles = core.per_row(s.t, 0), core.per_row(s.target, 1), core.per_row(s.obstacles, 2)
-        return tuple(frames.frame(s.q[b], target[b], obstacles[b], t[b]) for b, frames in enumerate(self.frames))
+        q, target, obstacles, t = self.core.scene()
+        return tuple(frames.frame(q[b], target[b], obstacles[b], float(t[b])) for b, frames in enumerate(self.frames))
 
     def close_extras(self, **kwargs):
         for frames in self.frames:

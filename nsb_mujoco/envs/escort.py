@@ -1,21 +1,17 @@
-"""Gymnasium environment: the escort task (SPEC §1) with either control layer replaceable by a policy.
+"""Gymnasium environment: the escort task with either control layer replaceable by a policy.
 
-``EscortEnv`` is one episode (``B = 1``) of :class:`~nsb_mujoco.simulation.ClosedLoop`;
-:class:`EscortCore` holds everything that is computed per step, for ``B`` rows at once,
-and is shared with the batched :class:`~nsb_mujoco.vector_env.EscortVectorEnv` and the
-PettingZoo wrapper. Nothing here re-implements the plant, the NSB layer, the controllers
-or the metrics: the closed loop's stepping API does the work, and the reward and the
-``info`` quantities come from :mod:`nsb_mujoco.metrics` and :mod:`nsb_mujoco.tasks`. In force mode
-with the rows on one clock, :mod:`nsb_mujoco.fused_env` does the whole step in one compiled call
-instead, with the same results.
+``EscortEnv`` is one episode (``B = 1``) of :class:`~nsb_mujoco.sim.loop.ClosedLoop`; :class:`EscortCore`
+is B episodes stepped together, shared with the batched :class:`~nsb_mujoco.envs.vector.EscortVectorEnv`
+and the PettingZoo wrapper. Nothing here re-implements the plant, the NSB layer, the controllers, the
+errors, the reward or the observation: an env step is one call of the loop's compiled stages
+(:mod:`nsb_mujoco.sim.stages`), ending in its env stage (the reward and observation of
+:mod:`nsb_mujoco.core.escort`), which writes each step's info values into a fresh row of a block.
 """
 
 from __future__ import annotations
 
 import copy
 import math
-import os
-import sys
 from collections import OrderedDict
 from pathlib import Path
 
@@ -23,13 +19,15 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces, utils
 
-from . import fused_env
-from .controllers import make_controller
-from .errors import ScenarioError
-from .metrics import obstacle_distances, radius_errors, spacing_errors
-from .scenario import Scenario, load_scenario, validate_with_overrides
-from .simulation import ClosedLoop
-from .tasks import obstacle_error
+from ..core.controllers import make_controller
+from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
+from ..core.records import records
+from ..errors import ScenarioError
+from ..scenario import Scenario, load_scenario, validate_with_overrides
+from ..sim import stages
+from ..sim.loop import ClosedLoop
+from ..sim.state import Env
+from .frames import FrameSource, positive_int, render_modes
 
 ACTION_MODES = ("force", "velocity")
 
@@ -46,16 +44,12 @@ REWARD_DEFAULTS = {
 # info entries that hold one value per robot (first axis n), for the PettingZoo wrapper
 PER_ROBOT_INFO = ("tracking_error", "velocity_error", "radius_error", "spacing_error", "q", "qdot",
                   "tau_cmd", "tau_applied", "disturbance", "reward_robots")
+INFO_BLOCK = 256  # steps whose info values share one block of arrays (a step's info holds views of its row)
+BOOL_INFO = ("collision", "safety_violation", "diverged")
 
 
 def _fail(message: str):
     raise ScenarioError(message)
-
-
-def _positive_int(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        _fail(f"{name}: expected a positive integer, got {value!r}")
-    return int(value)
 
 
 def _number(name: str, value, *, positive=False) -> float:
@@ -79,7 +73,7 @@ def load_env_scenario(scenario, overrides=(), frame_skip=None) -> Scenario:
             _fail(f"overrides: expected 'key=value' strings, got {text!r}")
     overrides = list(overrides)
     if frame_skip is not None:
-        overrides.append(f"control_decimation={_positive_int('frame_skip', frame_skip)}")
+        overrides.append(f"control_decimation={positive_int('frame_skip', frame_skip)}")
     if isinstance(scenario, Scenario):
         return validate_with_overrides(copy.deepcopy(scenario.raw), scenario.source, overrides)
     if not isinstance(scenario, (str, Path)):
@@ -93,7 +87,7 @@ def episode_seed(rng: np.random.Generator, seed) -> int:
 
 
 class _PolicyForces:
-    """The closed loop's controller in force mode: the policy's forces come from outside."""
+    """The closed loop's controller in force mode: the policy's forces are written into the loop."""
 
     name = "policy"
 
@@ -110,8 +104,8 @@ class _PolicyForces:
 class EscortCore:
     """B episodes of one scenario stepped together: observation, reward, termination, info.
 
-    Per env step, one batched call of each stage of :class:`ClosedLoop`. Arrays have a
-    leading batch axis; ``EscortEnv`` is ``B = 1``.
+    Per env step, one call of the loop's compiled stages for every row (two where a Python inner
+    controller or a row restart sits in between). Arrays have a leading batch axis; ``EscortEnv`` is B = 1.
     """
 
     def __init__(self, num_rows: int, scenario="paper_case1_2d", *, frame_skip=None, reset_noise_scale=0.0,
@@ -134,58 +128,26 @@ class EscortCore:
         self.normalize_action = bool(normalize_action)
         self.terminate_on_collision = bool(terminate_on_collision)
         self.scenario = sc = load_env_scenario(scenario, overrides, frame_skip)
-        self.B = _positive_int("num_envs", num_rows)
-        if action_mode == "force":
+        self.B = positive_int("num_envs", num_rows)
+        velocity = action_mode == "velocity"
+        if not velocity:
             make_controller(inner_controller)  # unused in force mode (the policy is the inner layer): checked only
-            controller = _PolicyForces()
-        else:
-            controller = inner_controller  # with the scenario's controller options
-        self.loop = ClosedLoop(sc, controller, seeds=[sc.seed] * self.B)
+        self.loop = ClosedLoop(sc, inner_controller if velocity else _PolicyForces(), seeds=[sc.seed] * self.B,
+                               velocity_given=velocity, record=False)
         self.n, self.p, self.m = sc.n, sc.dim, len(sc.obstacles)
         self.dt = sc.control_dt
         self.max_episode_steps = self.loop.steps
         self.inner_controller = self.loop.controller_name
+        self._row = None
         self._build_spaces()
-        self._collide_at = (np.array([o.radius for o in sc.obstacles]) + sc.robot_radius)
-        self._spacing_owner = np.asarray(sc.outer.ring_order)
-        ctrl = self.loop.sm.model.actuator_ctrlrange.reshape(self.n, self.p, 2)
-        self._force_max = np.maximum(np.abs(ctrl[..., 0]), np.abs(ctrl[..., 1]))  # (n, p)
-        self._ctrl_lo, self._ctrl_hi = ctrl[..., 0], ctrl[..., 1]
-        self._s = self._ref = None
-        self._pending = None  # the compiled step whose buffers hold s and ref, until they are asked for
-        self._compiled = fused_env.CompiledEnvStep(self) if fused_env.unsupported(self) is None else None
-
-    # the last sense and reference (simulation.Sensed, nsb.Reference); after a compiled step made when asked
-    @property
-    def s(self):
-        if self._pending is not None:
-            self._s, self._ref = self._pending.materialize()
-            self._pending = None
-        return self._s
-
-    @s.setter
-    def s(self, value):
-        self.s  # noqa: B018  (keeps ref of a pending compiled step)
-        self._s = value
-
-    @property
-    def ref(self):
-        self.s  # noqa: B018
-        return self._ref
-
-    @ref.setter
-    def ref(self, value):
-        self.s  # noqa: B018
-        self._ref = value
+        self._allocate()
 
     # ------------------------------------------------------------ spaces
 
     def _build_spaces(self) -> None:
         sc, n, p, m = self.scenario, self.n, self.p, self.m
-        if self.action_mode == "force":
-            lo, hi = self.loop.sm.model.actuator_ctrlrange.T.astype(np.float64)
-        else:
-            lo, hi = np.full(n * p, -self.velocity_limit), np.full(n * p, self.velocity_limit)
+        lo, hi = sc.ctrlrange if self.action_mode == "force" else (-self.velocity_limit, self.velocity_limit)
+        lo, hi = np.full(n * p, float(lo)), np.full(n * p, float(hi))
         # physical action = offset + scale · a (a in [-1, 1] when normalised, else the physical value)
         if self.normalize_action:
             self.action_scale, self.action_offset = (hi - lo) / 2.0, (hi + lo) / 2.0
@@ -196,7 +158,7 @@ class EscortCore:
         self._act_lo, self._act_hi = lo.reshape(n, p), hi.reshape(n, p)
 
         # finite bounds, far beyond the divergence bounds (values only reach them in a
-        # diverging last step, and are clipped there); SPEC §2–3 quantities
+        # diverging last step, and are clipped there)
         pos = 10.0 * sc.position_bound
         vel = 10.0 * sc.velocity_bound
         acc = 2.0 * vel / self.dt
@@ -229,36 +191,67 @@ class EscortCore:
         self._obs_low, self._obs_high = np.concatenate(low), np.concatenate(high)
         self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float64)
 
+    def _allocate(self) -> None:
+        """The loop's Env arrays: the env's numbers, the episodes' flags, the observation and the info block."""
+        sc, B, n = self.scenario, self.B, self.n
+        params = records(ENV, **self.weights, terminate_on_collision=int(self.terminate_on_collision),
+                         max_episode_steps=self.max_episode_steps, velocity_mode=int(self.action_mode == "velocity"),
+                         force_max=float(np.abs(sc.ctrlrange).max()), lower=sc.ctrlrange[0], upper=sc.ctrlrange[1],
+                         d=sc.outer.d)
+        collide_at = np.array([o.radius for o in sc.obstacles], dtype=float) + sc.robot_radius
+        self.episodes = records(EPISODE, B)
+        self.obs = np.zeros((B, len(self._obs_low)))
+        self.loop.env = Env(params, collide_at, self._obs_low, self._obs_high, self.obs, self.episodes,
+                            *self._info_block(), np.zeros(n), np.zeros(n))
+        self._block_views()
+
+    def _info_block(self) -> tuple:
+        B, n, p, m = self.B, self.n, self.p, self.m
+        return (records(INFO, (INFO_BLOCK, B)), records(INFO_ROBOT, (INFO_BLOCK, B, n)),
+                records(INFO_AXIS, (INFO_BLOCK, B, n, p)), np.zeros((INFO_BLOCK, B, p)), np.zeros((INFO_BLOCK, B, m, p)))
+
+    def _block_views(self) -> None:
+        """The views of each info entry over the steps of the current block: a step's info is one index per
+        entry, and stays valid while it is held (a used-up block is replaced by new arrays)."""
+        env = self.loop.env
+        if self._row is not None:
+            info, robots, axes, target, obstacles = self._info_block()
+            env = self.loop.env = env._replace(info=info, info_robots=robots, info_axes=axes, info_target=target,
+                                               info_obstacles=obstacles)
+        views = [(key, env.info[key]) for key in INFO.names if key != "reward"]
+        views += [(key, env.info_robots[key]) for key in INFO_ROBOT.names]
+        views += [(key, env.info_axes[key]) for key in INFO_AXIS.names]
+        self._views = views + [("target", env.info_target), ("obstacles", env.info_obstacles)]
+        self._reward = env.info["reward"]
+        self._row = 0
+
     def split_observation(self, obs) -> dict:
         """The named parts of observation(s) (..., D), each shaped (..., *shape)."""
         return split_observation(obs, self.observation_structure, self.observation_shapes)
 
     # ------------------------------------------------------------ stepping
 
+    def _next_row(self) -> int:
+        if self._row == INFO_BLOCK:
+            self._block_views()
+        j = self._row
+        self._row += 1
+        return j
+
     def reset(self, seeds, initial_positions=None):
         """Start all rows at t = 0 with the closed loop's seeds (B,); initial positions (B, n, p) or None."""
-        if self._compiled is not None:
-            self._compiled.sync()
-        self._pending = None
-        self.loop.reset(seeds=list(seeds), initial_positions=initial_positions)
-        self.terminated = np.zeros(self.B, dtype=bool)
-        self.truncated = np.zeros(self.B, dtype=bool)
-        self._sense()
-        self.obs = self._observation()
-        zeros = np.zeros((self.B, self.n, self.p))
-        return self.obs.copy(), self._info(self._errors(), zeros, zeros.copy(), zeros.copy())
-
-    def _sense(self) -> None:
         loop = self.loop
-        self.s = s = loop.sense()
-        if self.action_mode == "force":
-            self.ref = loop.reference(s)
-        else:
-            # what the NSB layer would command from here, without advancing the reference
-            # (the policy's velocity replaces it in step(), through OuterLayer.follow)
-            probe = copy.copy(loop.outer)
-            probe.__dict__.update({k: v.copy() for k, v in vars(loop.outer).items() if isinstance(v, np.ndarray)})
-            self.ref = probe.step(s.q_meas, s.qdot_meas, s.target, s.target_vel, s.obstacles)
+        loop.reset(seeds=list(seeds), initial_positions=initial_positions)
+        self.episodes["terminated"] = self.episodes["truncated"] = self.episodes["live"] = 0
+        self.episodes["fresh"] = 1
+        j = self._next_row()
+        loop.run_stages(stages.SENSE, self._sensing, info_at=j)
+        return self.obs.copy(), self._info(j)
+
+    @property
+    def _sensing(self) -> int:
+        """Stages from the sense to the observation: sense, NSB layer (and, in force mode, the reference)."""
+        return 2 if self.action_mode == "velocity" else 3
 
     def physical_action(self, action) -> np.ndarray:
         """Actions (B, n·p) in the action space's units → forces (N) or velocities (m/s), (B, n, p)."""
@@ -269,154 +262,69 @@ class EscortCore:
                   f"got shape {a.shape}")
         return (self.action_offset + self.action_scale * a.reshape(self.B, -1)).reshape(self.B, self.n, self.p)
 
-    def step_row(self, action):
-        """``step`` of a single row (B = 1): obs, reward, terminated, truncated as Python values, info of the row."""
-        loop = self.loop
-        if self._compiled is not None and loop._restarted is None and loop._in_step:
-            return self._compiled.step_row(action)
-        obs, reward, terminated, truncated, info = self.step(action)
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), _row(info, 0)
-
     def step(self, action, restart=None):
         """One control period for every row; a row that has finished is frozen (reward 0, same flags).
 
-        ``restart = (ids, seeds, initial_positions or None)``: rows ``ids`` (finished ones) start a
-        new episode instead (``ClosedLoop.reset_rows``): they return their first observation,
-        reward 0, both flags false, and the info of a reset. From then on the rows' clocks may
-        differ (``Sensed.t`` (B,), per-row target and obstacles), which everything here accepts.
+        ``restart = (ids, seeds, initial_positions or None)``: rows ``ids`` (finished ones) start a new
+        episode instead (``ClosedLoop.reset_rows``): they return their first observation, reward 0, both
+        flags false and the info of a reset; from then on the rows' clocks differ.
         """
+        j = self._advance(self.physical_action(action), restart)
+        episodes = self.episodes
+        return (self.obs.copy(), self._reward[j], episodes["terminated"] != 0, episodes["truncated"] != 0,
+                self._info(j))
+
+    def step_row(self, action):
+        """``step`` of a single row (B = 1): obs, reward, terminated, truncated as Python values, info of the row."""
+        j = self._advance(self.physical_action(action), None)
+        info = {}
+        for key, view in self._views:
+            value = view[j, 0]
+            info[key] = value if value.ndim else (bool(value) if key in BOOL_INFO else float(value))
+        info["diverged_reason"] = self.loop.reason(0)
+        episode = self.episodes[0]
+        return (self.obs[0].copy(), float(self._reward[j, 0]), bool(episode["terminated"]),
+                bool(episode["truncated"]), info)
+
+    def _advance(self, u, restart) -> int:
+        """The step's stages from the policy's action (physical units) to the next observation; returns the
+        row of the info block written."""
         loop = self.loop
-        if self._compiled is not None:
-            if restart is None and loop._restarted is None and loop._in_step:
-                return self._compiled.step(action)  # the rows on one clock, force mode: one compiled call
-            self._compiled.sync()
-        s, ref = self.s, self.ref
-        u = self.physical_action(action)
         if self.action_mode == "force":
-            tau = u
+            loop.state.axes["tau"] = u
+            first = stages.COMMAND_STAGE
         else:
-            ref = loop.outer.follow(np.clip(u, self._act_lo, self._act_hi), ref.errors)
-            tau = loop.command(s, ref)
-        live = ~(self.terminated | self.truncated)
-        tau = loop.check(s, tau)
-        tau_applied, disturbance = loop.actuate(s, tau)
-        shown = live  # the rows whose observation is new
-        if restart is not None:  # between the physics and sense(), so that their random streams start afresh
-            ids, seeds, q0 = restart
-            loop.reset_rows(ids, seeds, q0)
-            fresh = np.zeros(self.B, dtype=bool)
-            fresh[ids] = True
-            live, shown = live & ~fresh, live | fresh
-            self.terminated[fresh] = self.truncated[fresh] = False
-            tau = np.where(fresh[:, None, None], 0.0, tau)
-            tau_applied[fresh] = disturbance[fresh] = 0.0
-        self._sense()
-        loop.check(self.s, np.zeros_like(tau))  # a state out of bounds ends the episode at this step
+            loop.give_velocity(np.clip(u, self._act_lo, self._act_hi))
+            first = stages.ADVANCE
+            if not loop.compiled_law:  # an inner controller in Python: its forces between two calls
+                loop.run_stages(stages.ADVANCE, 1)
+                loop.python_command()
+                first = stages.COMMAND_STAGE
+        j = self._next_row()
+        if restart is None:
+            loop.run_stages(first, stages.STAGES - first + self._sensing, info_at=j)
+            return j
+        ids, seeds, q0 = restart
+        loop.run_stages(first, stages.STAGES - first)
+        loop.reset_rows(ids, seeds, q0)
+        episodes = self.episodes
+        episodes["terminated"][ids] = episodes["truncated"][ids] = episodes["live"][ids] = 0
+        episodes["fresh"][ids] = 1
+        loop.run_stages(stages.SENSE, self._sensing, info_at=j)
+        return j
 
-        e = self._errors()
-        terminated = live & ((loop.diverged_step >= 0) | (e["collision"] & self.terminate_on_collision))
-        truncated = live & ~terminated & (loop.row_k >= self.max_episode_steps)
-        self.terminated |= terminated
-        self.truncated |= truncated
-        if not live.all() or terminated.any() or truncated.any():
-            loop.alive &= ~(self.terminated | self.truncated)  # a finished row is no longer stepped
-
-        # the reward's cost terms per robot (B, n), weighted, at the true state
-        w = self.weights
-        spacing = np.empty_like(e["spacing_error"])
-        spacing[:, self._spacing_owner] = e["spacing_error"]
-        scaled = tau / self._force_max
-        costs = np.stack([
-            w["radius_cost_weight"] * e["radius_error"],
-            w["spacing_cost_weight"] * spacing,
-            w["tracking_cost_weight"] * e["tracking_error"],
-            w["ctrl_cost_weight"] / self.p * (scaled * scaled).sum(axis=-1),
-            w["obstacle_cost_weight"] * (obstacle_error(e["distances"], self.scenario.outer.d).sum(axis=-1)
-                                         if self.m else np.zeros((self.B, self.n))),
-        ])  # (5, B, n)
-        termination = w["termination_cost"] * terminated
-        reward_robots = (-costs.sum(axis=0) - termination[:, None]) * live[:, None]
-        terms = -costs.mean(axis=2) * live  # (5, B)
-        info = self._info(e, tau, tau_applied, disturbance)
-        info["reward_robots"] = reward_robots
-        for key, value in zip(REWARD_TERMS, terms):
-            info[key] = value
-        info["reward_termination"] = -termination
-        obs = self._observation()
-        self.obs = obs if shown.all() else np.where(shown[:, None], obs, self.obs)  # a finished row keeps its last
-        return self.obs.copy(), reward_robots.mean(axis=1), self.terminated.copy(), self.truncated.copy(), info
-
-    # ------------------------------------------------------------ observation, reward, info
-
-    def _observation(self) -> np.ndarray:
-        s, ref, B, rows = self.s, self.ref, self.B, self.per_row
-        err = ref.errors
-        parts = [
-            rows(s.t, 0).reshape(B, 1),
-            s.q_meas.reshape(B, -1), s.qdot_meas.reshape(B, -1),
-            rows(s.target, 1), rows(s.target_vel, 1), rows(s.obstacles, 2).reshape(B, -1),
-            ref.q_d.reshape(B, -1), ref.qdot_d.reshape(B, -1), ref.qddot_d.reshape(B, -1),
-            err.radius.reshape(B, -1), err.ring.reshape(B, -1), err.obstacle.reshape(err.obstacle.shape[0], -1),
-        ]
-        if len(parts[-1]) != B:
-            parts[-1] = np.broadcast_to(parts[-1], (B, parts[-1].shape[1]))
-        obs = np.concatenate(parts, axis=1)
-        if not np.isfinite(obs).all():  # only in a diverging step
-            obs = np.nan_to_num(obs, nan=0.0)
-        return np.clip(obs, self._obs_low, self._obs_high, out=obs)
-
-    def per_row(self, x, ndim: int) -> np.ndarray:
-        """A quantity of the scene (time, target, obstacles) per row, (B, ...): the loop gives one
-        value of ``ndim`` dimensions while the rows' clocks agree, one per row after a row restart."""
-        x = np.asarray(x)
-        if x.ndim > ndim:
-            return x
-        return x[None] if self.B == 1 else np.broadcast_to(x, (self.B,) + x.shape)  # a view either way
-
-    def _errors(self) -> dict:
-        """Errors of the true state against the task (SPEC §6, per step), (B, ...)."""
-        s, ref, sc = self.s, self.ref, self.scenario
-        q = s.q
-        dist = obstacle_distances(q, s.obstacles)  # (B, n, m)
-        e = q - ref.q_d
-        edot = s.qdot - ref.qdot_d
-        return {
-            "tracking_error": np.sqrt((e * e).sum(axis=-1)),  # sums in axis order, as the compiled step does
-            "velocity_error": np.sqrt((edot * edot).sum(axis=-1)),
-            "radius_error": radius_errors(q, self.per_row(s.target, 1), sc.outer.R),
-            "spacing_error": spacing_errors(q, sc.outer.ring_order, sc.outer.l),
-            "distances": dist,
-            "collision": (dist < self._collide_at).any(axis=(1, 2)),
-        }
-
-    def _info(self, e, tau, tau_applied, disturbance) -> dict:
-        """SPEC §6 quantities at the new state (true positions) and of the step's forces, (B, ...)."""
-        s, sc, B = self.s, self.scenario, self.B
-        dist = e.pop("distances")
-        clearance = dist.min(axis=(1, 2)) if self.m else np.full(B, np.inf)
-        info = {
-            "time": np.array(self.per_row(s.t, 0), dtype=float),
-            **e,
-            "tau_cmd": np.array(tau, dtype=float),
-            "tau_applied": tau_applied,
-            "disturbance": disturbance,
-            "saturation_fraction": ((tau < self._ctrl_lo) | (tau > self._ctrl_hi)).mean(axis=(1, 2)),
-            "obstacle_clearance": clearance,
-            "safety_violation": clearance < sc.outer.d,
-            "diverged": self.loop.diverged_step >= 0,
-            "diverged_reason": np.array(self.loop.diverged_reason, dtype=object),
-            "q": s.q, "qdot": s.qdot,
-            "target": np.array(self.per_row(s.target, 1), dtype=float),
-            "obstacles": np.array(self.per_row(s.obstacles, 2), dtype=float),
-            "reward_robots": np.zeros((B, self.n)),
-        }
-        for key in REWARD_TERMS:
-            info[key] = np.zeros(B)
+    def _info(self, j: int) -> dict:
+        """Step j's info: each entry (B, ...) a view of its row of the block."""
+        info = {key: (view[j] != 0 if key in BOOL_INFO else view[j]) for key, view in self._views}
+        info["diverged_reason"] = np.array(self.loop.diverged_reason, dtype=object)
         return info
 
-
-REWARD_TERMS = ("reward_radius", "reward_spacing", "reward_tracking", "reward_ctrl", "reward_obstacle",
-                "reward_termination")  # the order of the cost terms in EscortCore.step
+    def scene(self):
+        """(true positions (B, n, p), target (B, p), obstacles (B, m, p), time (B,)) at the current step."""
+        loop = self.loop
+        c = loop.cursor
+        return (loop.state.axes["q"], loop.window.target["position"][c], loop.window.obstacles[c],
+                loop.state.rows["clock"] * loop.h)
 
 
 def split_observation(obs, structure, shapes) -> dict:
@@ -426,157 +334,13 @@ def split_observation(obs, structure, shapes) -> dict:
     return {name: obs[..., sl].reshape(lead + tuple(shapes[name])) for name, sl in structure.items()}
 
 
-# ---------------------------------------------------------------- rendering
-
-def display_available() -> bool:
-    """Whether a window can be opened (an X11 or Wayland display on Linux; always on macOS and Windows)."""
-    if sys.platform.startswith("linux") or "bsd" in sys.platform:
-        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    return True
-
-
-def render_modes() -> list:
-    return ["rgb_array", "human"] if display_available() else ["rgb_array"]
-
-
-class FrameSource:
-    """Frames of the scenario for an env: :class:`nsb_mujoco.render.Renderer` (made at the first
-    frame), a trail of recent true positions, and a matplotlib window for ``human`` mode.
-
-    Camera: ``camera_name`` is the renderer's camera (``"auto"``, ``"top"``, ``"follow"``,
-    ``"free"`` or a camera of the model, ``"iso"``); ``camera_id`` a model camera by index
-    (−1: the free camera); ``default_camera_config`` sets attributes of the free camera
-    (``distance``, ``azimuth``, ``elevation``, ``lookat``), which it implies when no camera is named.
-    """
-
-    def __init__(self, scenario, model, render_mode, width, height, camera_name, camera_id,
-                 default_camera_config, trail_seconds: float = 3.0):
-        if render_mode is not None and render_mode not in ("rgb_array", "human"):
-            _fail(f"render_mode: expected None, 'rgb_array' or 'human', got {render_mode!r}")
-        if render_mode == "human" and not display_available():
-            _fail("render_mode='human': no display found (DISPLAY and WAYLAND_DISPLAY are unset); "
-                  "use render_mode='rgb_array'")
-        self.width = _positive_int("width", width)
-        self.height = _positive_int("height", height)
-        cameras = [model.camera(i).name for i in range(model.ncam)]
-        if camera_name is not None and camera_id is not None:
-            _fail("camera_name and camera_id: give at most one of them")
-        if camera_id is not None:
-            if isinstance(camera_id, bool) or not isinstance(camera_id, (int, np.integer)) \
-                    or not -1 <= camera_id < len(cameras):
-                _fail(f"camera_id: expected -1 (free camera) or a camera index below {len(cameras)}, got {camera_id!r}")
-            camera_name = "free" if camera_id == -1 else cameras[camera_id]
-        modes = ("auto", "top", "follow", "free")
-        if camera_name is not None and (not isinstance(camera_name, str) or camera_name not in modes + tuple(cameras)):
-            _fail(f"camera_name: expected one of {', '.join(modes + tuple(cameras))}, got {camera_name!r}")
-        config = {} if default_camera_config is None else default_camera_config
-        if not isinstance(config, dict):
-            _fail(f"default_camera_config: expected a mapping of camera attributes, got {config!r}")
-        if config:
-            if camera_name not in (None, "free"):
-                _fail(f"default_camera_config: applies to the free camera, but camera_name is {camera_name!r} "
-                      "(the renderer aims its other cameras itself)")
-            camera_name = "free"
-            allowed = ("distance", "azimuth", "elevation", "lookat")
-            for key in config:
-                if key not in allowed:
-                    _fail(f"default_camera_config: unknown key {key!r} (keys: {', '.join(allowed)})")
-        self.scenario = scenario
-        self.render_mode = render_mode
-        self.camera = camera_name or "auto"
-        self.default_camera_config = dict(config)
-        self.trail_seconds = float(trail_seconds)
-        self.caption = scenario.name
-        self._renderer = None
-        self._window = None
-        self._trail = None
-        self._last_shown = -np.inf
-
-    def start(self, q, dt: float) -> None:
-        """A new episode: clear the trail; q (n, p) true positions."""
-        if self.render_mode is None:
-            return
-        K = max(2, int(round(self.trail_seconds / dt)))
-        self._trail = np.empty((K,) + np.shape(q))
-        self._count = 0
-        self._last_shown = -np.inf
-        self.record(q)
-
-    def record(self, q) -> None:
-        """Append the true positions (n, p) of a new step to the trail (a ring buffer)."""
-        if self._trail is None:
-            return
-        self._trail[self._count % len(self._trail)] = q
-        self._count += 1
-
-    def trail(self):
-        """The last trail_seconds of positions, oldest first: (K, n, p)."""
-        if self._trail is None:
-            return None
-        K, c = len(self._trail), self._count
-        return self._trail[:c].copy() if c <= K else np.roll(self._trail, -(c % K), axis=0)
-
-    def renderer(self):
-        if self._renderer is None:
-            from .render import Renderer
-
-            self._renderer = Renderer(self.scenario, width=self.width, height=self.height, camera=self.camera,
-                                      trail_seconds=self.trail_seconds)
-            camera = self._renderer.camera
-            for key, value in self.default_camera_config.items():
-                if key == "lookat":
-                    camera.lookat[:] = value
-                else:
-                    setattr(camera, key, float(value))
-        return self._renderer
-
-    def frame(self, q, target, obstacles, t: float) -> np.ndarray:
-        """The (height, width, 3) uint8 frame of true positions q (n, p), target (p,), obstacles (m, p)."""
-        trail = self.trail()
-        return self.renderer().frame(np.asarray(q), np.asarray(target), np.asarray(obstacles), float(t),
-                                     caption=self.caption, trail=np.zeros((0,) + np.shape(q)) if trail is None
-                                     else trail)
-
-    def show(self, q, target, obstacles, t: float, force: bool = False) -> None:
-        """``human`` mode: draw the frame in a matplotlib window, at most 30 frames per simulated second."""
-        if not force and t - self._last_shown < 1.0 / 30.0:
-            return
-        self._last_shown = t
-        import matplotlib.pyplot as plt
-
-        image = self.frame(q, target, obstacles, t)
-        if self._window is None:
-            if not plt.get_backend().lower().startswith(("qt", "tk", "gtk", "wx", "macosx")):
-                raise ScenarioError(f"render_mode='human': matplotlib's backend {plt.get_backend()!r} cannot open "
-                                    "a window (set MPLBACKEND=TkAgg or QtAgg, or use render_mode='rgb_array')")
-            fig, ax = plt.subplots(figsize=(self.width / 100, self.height / 100), dpi=100)
-            ax.set_axis_off()
-            fig.subplots_adjust(0, 0, 1, 1)
-            self._window = (fig, ax.imshow(image))
-            plt.show(block=False)
-        else:
-            self._window[1].set_data(image)
-        self._window[0].canvas.draw_idle()
-        plt.pause(1e-3)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        if self._window is not None:
-            import matplotlib.pyplot as plt
-
-            plt.close(self._window[0])
-            self._window = None
-
-
 # ---------------------------------------------------------------- the env
 
 class EscortEnv(gym.Env, utils.EzPickle):
     r"""
     ## Description
     The escort (entrapment) task of Gao, Song, Zheng, Li, *Robust coordinated tracking control
-    of multiple robots system under bounded inputs* (SPEC §1): `n` point robots in 2D or 3D
+    of multiple robots system under bounded inputs*: `n` point robots in 2D or 3D
     (`p` axes) must surround a moving target at distance `R`, spread evenly on a ring (spacing
     `l`), and keep clear of obstacles, while bounded actuator forces act against unknown
     disturbances and measurement noise. Each robot is a MuJoCo body with `p` slide joints and one
@@ -631,7 +395,7 @@ class EscortEnv(gym.Env, utils.EzPickle):
     | `q_d` | (n, p) | m | reference position at this step (the inner layer tracks it) |
     | `qdot_d` | (n, p) | m/s | force mode: the NSB reference velocity at this step; velocity mode: the velocity the NSB layer would command from here |
     | `qddot_d` | (n, p) | m/s² | its acceleration `(q̇_d(k) − q̇_d(k−1))/dt`, 0 at the start |
-    | `radius_error` | (n,) | m² | NSB task 3 error `R²/2 − ‖q_i − q_t‖²/2` (at `q_d`, SPEC §3) |
+    | `radius_error` | (n,) | m² | NSB task 3 error `R²/2 − ‖q_i − q_t‖²/2` (at `q_d`, docs/math.md) |
     | `ring_error` | (n,) | m² | NSB task 2 error `l²/2 − ‖q_{k_j} − q_{k_{j−1}}‖²/2` per ring edge |
     | `obstacle_error` | (n, m) | m | NSB task 1 error `max(d − ‖q_i − q_o‖, 0)` |
 
@@ -688,7 +452,7 @@ class EscortEnv(gym.Env, utils.EzPickle):
     (some robot inside `d`), `collision`, `diverged`, `diverged_reason`, `q`, `qdot`, `target`,
     `obstacles`; of the step's forces: `tau_cmd` (commanded), `tau_applied` (after MuJoCo's
     clipping), `disturbance` (τ^d at the step), `saturation_fraction`; and the reward terms
-    (zero at reset). These are the per-step quantities of SPEC §6's metrics.
+    (zero at reset). These are the per-step quantities of the benchmark's metrics (docs/metrics.md).
 
     ## Arguments
     ```python
@@ -753,6 +517,7 @@ class EscortEnv(gym.Env, utils.EzPickle):
         self.action_scale, self.action_offset = core.action_scale, core.action_offset
         self.max_episode_steps = core.max_episode_steps
         self.metadata = {"render_modes": render_modes(), "render_fps": int(round(1.0 / core.dt))}
+        self._started = False
 
     @property
     def dt(self) -> float:
@@ -779,7 +544,8 @@ class EscortEnv(gym.Env, utils.EzPickle):
             base = core.scenario.initial_positions if q0 is None else q0
             q0 = base + self.np_random.uniform(-core.reset_noise_scale, core.reset_noise_scale, base.shape)
         obs, info = core.reset([run_seed], None if q0 is None else q0[None])
-        self.frames.start(core.s.q[0], core.dt)
+        self._started = True
+        self.frames.start(core.scene()[0][0], core.dt)
         if self.render_mode == "human":
             self.render()
         return obs[0], _row(info, 0)
@@ -787,7 +553,7 @@ class EscortEnv(gym.Env, utils.EzPickle):
     def step(self, action):
         out = self.core.step_row(action)
         if self.render_mode is not None:
-            self.frames.record(self.core.s.q[0])
+            self.frames.record(self.core.scene()[0][0])
             if self.render_mode == "human":
                 self.render()
         return out
@@ -796,13 +562,13 @@ class EscortEnv(gym.Env, utils.EzPickle):
         if self.render_mode is None:
             gym.logger.warn("EscortEnv.render() without a render_mode: make the env with render_mode='rgb_array'")
             return None
-        s = self.core.s
-        if s is None:
+        if not self._started:
             _fail("render(): call reset() first")
+        q, target, obstacles, t = self.core.scene()
         if self.render_mode == "human":
-            self.frames.show(s.q[0], s.target, s.obstacles, s.t)
+            self.frames.show(q[0], target[0], obstacles[0], float(t[0]))
             return None
-        return self.frames.frame(s.q[0], s.target, s.obstacles, s.t)
+        return self.frames.frame(q[0], target[0], obstacles[0], float(t[0]))
 
     def close(self):
         self.frames.close()

@@ -1,6 +1,6 @@
 """PettingZoo ParallelEnv of the escort task: each robot is an agent (optional extra ``pettingzoo``).
 
-``EscortParallelEnv(**kwargs)`` takes :class:`~nsb_mujoco.env.EscortEnv`'s keywords. Agents
+``EscortParallelEnv(**kwargs)`` takes :class:`~nsb_mujoco.envs.escort.EscortEnv`'s keywords. Agents
 ``robot_0 … robot_{n−1}``; robot i's action is its own ``p`` entries of the env's action
 (forces or desired velocities, in the same units). Its observation (``observation_structure``
 names the slices) holds, in order: ``time``; its own measured ``q``, ``qdot`` and reference
@@ -23,8 +23,8 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from .env import PER_ROBOT_INFO, EscortEnv
-from .errors import ScenarioError
+from ..errors import ScenarioError
+from .escort import PER_ROBOT_INFO, EscortEnv
 
 
 class EscortParallelEnv(ParallelEnv):

@@ -18,8 +18,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .metrics import obstacle_distances  # noqa: E402
-from .tasks import ring_edges  # noqa: E402
+from ..core.metrics import error_series  # noqa: E402
+from .plan import figure_tag  # noqa: E402
 
 CONTROLLER_COLOURS = {"irpd_smc": "#d62728", "rpd_smc": "#ff7f0e", "pd_smc": "#1f77b4",
                       "apd_smc": "#2ca02c", "asmc": "#9467bd"}
@@ -51,26 +51,27 @@ def _rings(run):
     return rings
 
 
-def _errors(run):
-    """Tracking errors, distances to the target, adjacent distances (T, n) and l (T,); after a robot is
-    lost, its entries are NaN and the adjacent distances follow the ring of the others."""
-    e = np.linalg.norm(run["q_d"] - run["q"], axis=-1)
-    edot = np.linalg.norm(run["qdot_d"] - run["qdot"], axis=-1)
-    radius = np.linalg.norm(run["q"] - run["target"][:, None], axis=-1)
+def series(run) -> dict:
+    """The per-step errors of a logged run (core.metrics.error_series: tracking, velocity, radius, spacing (T, n),
+    clearance (T,)), over the ring in effect at each time; after a robot is lost its entries are NaN."""
     rings = _rings(run)
     if len(rings) == 1:
-        adjacent = np.linalg.norm(ring_edges(run["q"], rings[0][1]), axis=-1)
-        return e, edot, radius, adjacent, np.full(len(run["t"]), rings[0][2])
+        return error_series(run, R=float(run["R"]), l=rings[0][2], order=rings[0][1])
     t = run["t"]
-    adjacent, l_t = np.full(e.shape, np.nan), np.empty(len(t))
+    out = None
     for (since, order, l), (until, _, _) in zip(rings, rings[1:] + [(np.inf, None, None)]):
         now = (t >= since) & (t < until)
-        adjacent[now, :len(order)] = np.linalg.norm(ring_edges(run["q"][now], order), axis=-1)
-        l_t[now] = l
-        gone = np.setdiff1d(np.arange(e.shape[1]), order)
-        for x in (e, edot, radius):
-            x[np.ix_(now, gone)] = np.nan
-    return e, edot, radius, adjacent, l_t
+        part = error_series({key: run[key][now] for key in ("q", "qdot", "q_d", "qdot_d", "target", "obstacles")},
+                            R=float(run["R"]), l=l, order=order)
+        if out is None:
+            out = {key: np.full((len(t),) + value.shape[1:], np.nan) for key, value in part.items()}
+        gone = np.setdiff1d(np.arange(run["q"].shape[1]), order)
+        for key, value in part.items():
+            out[key][now] = value
+            if value.ndim == 2 and key != "spacing":
+                out[key][np.ix_(now, gone)] = np.nan
+        out["spacing"][np.ix_(now, np.arange(len(order), run["q"].shape[1]))] = np.nan
+    return out
 
 
 def _mark_faults(ax, run):
@@ -116,23 +117,21 @@ def _trajectory_axes(fig, spec, run, title):
 def run_figure(run: dict, scenario: str, controller: str, path: Path) -> Path:
     """Six panels for one scenario and controller (first seed)."""
     t = run["t"]
-    e, edot, radius, adjacent, l_t = _errors(run)
-    n = e.shape[1]
+    errors = series(run)
+    n = errors["tracking"].shape[1]
     fig = plt.figure(figsize=(13, 7.5))
     grid = fig.add_gridspec(2, 3)
     _trajectory_axes(fig, grid[0, 0], run, "trajectories")
     panels = [
-        (grid[0, 1], adjacent, l_t, "adjacent distance (m)", "ring edge", "l"),
-        (grid[0, 2], radius, float(run["R"]), "distance to target (m)", "robot", "R"),
-        (grid[1, 0], e, None, "position tracking error ‖e‖ (m)", "robot", None),
-        (grid[1, 1], edot, None, "velocity tracking error ‖ė‖ (m/s)", "robot", None),
+        (grid[0, 1], errors["spacing"], "spacing error |edge − l| (m)", "ring edge"),
+        (grid[0, 2], errors["radius"], "radius error |‖q_i − q_t‖ − R| (m)", "robot"),
+        (grid[1, 0], errors["tracking"], "position tracking error ‖e‖ (m)", "robot"),
+        (grid[1, 1], errors["velocity"], "velocity tracking error ‖ė‖ (m/s)", "robot"),
     ]
-    for spec, values, ref, ylabel, what, ref_label in panels:
+    for spec, values, ylabel, what in panels:
         ax = fig.add_subplot(spec)
         for i in range(n):
             ax.plot(t, values[:, i], color=ROBOT_CMAP(i % 10), lw=0.9, label=f"{what} {i}")
-        if ref is not None:
-            ax.plot(t, np.broadcast_to(ref, t.shape), color="k", ls="--", lw=1, label=ref_label)
         _mark_faults(ax, run)
         ax.set_xlabel("t (s)")
         ax.set_ylabel(ylabel)
@@ -157,13 +156,11 @@ def comparison_figure(runs: dict, scenario: str, path: Path) -> Path:
     names = list(runs)
     for name, run in runs.items():
         t = run["t"]
-        e, _, radius, adjacent, l_t = _errors(run)
+        errors = series(run)
         colour = controller_colour(name, names)
-        axes[0, 0].semilogy(t, np.maximum(np.nanmax(e, axis=1), 1e-6), color=colour, lw=1, label=name)
-        axes[0, 1].semilogy(t, np.maximum(np.nanmax(np.abs(radius - float(run["R"])), axis=1), 1e-6),
-                            color=colour, lw=1)
-        axes[1, 0].semilogy(t, np.maximum(np.nanmax(np.abs(adjacent - l_t[:, None]), axis=1), 1e-6),
-                            color=colour, lw=1)
+        axes[0, 0].semilogy(t, np.maximum(np.nanmax(errors["tracking"], axis=1), 1e-6), color=colour, lw=1, label=name)
+        axes[0, 1].semilogy(t, np.maximum(np.nanmax(errors["radius"], axis=1), 1e-6), color=colour, lw=1)
+        axes[1, 0].semilogy(t, np.maximum(np.nanmax(errors["spacing"], axis=1), 1e-6), color=colour, lw=1)
         axes[1, 1].plot(t, np.abs(run["tau_cmd"]).max(axis=(1, 2)), color=colour, lw=1)
     labels = [("max ‖e_i‖ (m)", "position tracking error"), ("max |‖q_i − q_t‖ − R| (m)", "radius error"),
               ("max |edge − l| (m)", "spacing error"), ("max |τ| (N)", "largest commanded force")]
@@ -202,8 +199,8 @@ def obstacle_figure(runs: dict, scenario: str, path: Path) -> Path:
     names = list(runs)
     d = None
     for name, run in runs.items():
-        dist = obstacle_distances(run["q"], run["obstacles"]).min(axis=2)  # (T, n)
-        ax.plot(run["t"], dist.min(axis=1), color=controller_colour(name, names), lw=1, label=f"{name} (closest robot)")
+        ax.plot(run["t"], series(run)["clearance"], color=controller_colour(name, names), lw=1,
+                label=f"{name} (closest robot)")
         d = float(run["d"])
     ax.axhline(d, color="k", ls="--", lw=1, label="d")
     ax.set_xlabel("t (s)")
@@ -244,8 +241,6 @@ def sweep_figure(rows, key: str, path: Path) -> Path:
 
 def bench_figures(out: Path, units, rows, grid_keys) -> list[Path]:
     """All figures of a bench, from the first seed's saved trajectory of each unit."""
-    from .bench import figure_tag
-
     fig_dir = out / "figures"
     paths = []
     by_scenario: dict = {}

@@ -1,0 +1,273 @@
+"""Running the benchmark: units on local worker processes or a Ray cluster, rows written as they finish.
+
+Each unit's seeds run as one batch (and the units that differ only in swept robot masses and damping,
+``PLANT_KEYS``, as one batch too: ``plant_groups``); a unit never raises, a failure becomes its rows with
+status ``error``. Under the output directory: ``results.csv``, ``summary.json``, ``report.md``,
+``figures/`` and ``trajectories/`` (the first seed's run of each unit, decimated, for the figures).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from ..errors import ScenarioError
+from ..files import atomic_write
+from ..scenario import load_scenario
+from ..sim import PER_RUN_KEYS, PLANT_KEYS, check_size, simulate, trajectory_metrics
+from ..sim.loop import warm_up
+from .plan import RunUnit, figure_tag
+from .report import summarize, write_report
+from .results import _row_key, prepare_output, write_results
+
+MAX_FIGURE_SAMPLES = 20000
+
+
+@dataclass
+class BenchResult:
+    rows: list
+    summary: list
+    grid_keys: list
+    failed: int
+    out_dir: Path
+    figures: list = field(default_factory=list)
+
+
+def run_unit(unit: RunUnit, keep_trajectory: bool = True, step_progress=None) -> tuple[list[dict], dict | None]:
+    """Run a unit (all its seeds as one batch): its rows, and the first seed's decimated log for figures.
+
+    Never raises: a failure becomes rows with status error. Runs in a worker process or
+    on a Ray node, so it returns everything instead of writing files.
+    """
+    return run_units([unit], keep_trajectory, step_progress)[0]
+
+
+def run_units(units, keep_trajectory: bool = True, step_progress=None) -> list[tuple[list[dict], dict | None]]:
+    """Run units that differ only in swept PLANT_KEYS (robot masses, damping) as one batch: every seed of
+    every unit a row, each on its unit's plant (``ClosedLoop``'s plants); run_unit's results, per unit.
+    A batch too large to run at once runs unit by unit. Never raises."""
+    try:
+        scenarios = [load_scenario(u.scenario, u.overrides) for u in units]
+        seeds = [s for u in units for s in u.seeds]
+        plants = [sc for u, sc in zip(units, scenarios) for _ in u.seeds]
+        if len(units) > 1:
+            try:
+                check_size(scenarios[0], len(seeds), units[0].duration)
+            except ScenarioError:
+                return [r for u in units for r in run_units([u], keep_trajectory, step_progress)]
+        traj = simulate(scenarios[0], units[0].controller, seeds=seeds, duration=units[0].duration,
+                        progress=step_progress, plants=plants if len(units) > 1 else None)
+        metrics = trajectory_metrics(traj, scenarios[0])
+    except Exception as err:  # recorded in the results, the others go on
+        message = f"{type(err).__name__}: {err}".splitlines()[0]
+        tb = traceback.extract_tb(err.__traceback__)
+        if tb:
+            message += f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})"
+        return [(_error_rows(u, message), None) for u in units]
+    out, first = [], 0
+    per_row_wall = traj.wall_time_s / len(seeds)
+    for u, sc in zip(units, scenarios):
+        rows = []
+        for b, (row, m) in enumerate(zip(_base_rows(u), metrics[first:first + len(u.seeds)]), start=first):
+            step = int(traj.diverged_step[b])
+            steps = traj.steps if step < 0 else step + 1
+            status, message = ("ok", "") if step < 0 else (
+                "diverged", f"at step {step} (t = {step * traj.meta['dt']:.3f} s): {traj.diverged_reason[b]}")
+            rows.append({**row, "status": status, "message": message, **m, "steps": steps,
+                         "wall_time_s": per_row_wall, "steps_per_s": steps / per_row_wall, "version": __version__})
+        out.append((rows, _figure_trajectory(traj, sc, first) if keep_trajectory else None))
+        first += len(u.seeds)
+    return out
+
+
+def plant_groups(units) -> list[list[RunUnit]]:
+    """The units, those that differ only in swept PLANT_KEYS grouped (one batch each), in their order."""
+    groups = {}
+    for u in units:
+        key = (u.scenario, u.controller, u.duration, tuple(kv for kv in u.grid if kv[0] not in PLANT_KEYS),
+               tuple(o for o in u.overrides if o.split("=", 1)[0].strip() not in PLANT_KEYS))
+        groups.setdefault(key, []).append(u)
+    return list(groups.values())
+
+
+def _figure_trajectory(traj, sc, b: int = 0) -> dict:
+    """Batch row b's run (a unit's first seed), decimated to at most MAX_FIGURE_SAMPLES steps."""
+    row = traj.row(b)
+    every = max(1, math.ceil(len(row["t"]) / MAX_FIGURE_SAMPLES))
+    arrays = {k: v[::every] for k, v in row.items() if k in ("t", "target", "obstacles", *PER_RUN_KEYS)}
+    arrays.update(ring_order=sc.outer.ring_order, R=sc.outer.R, l=sc.outer.l, d=sc.outer.d,
+                  ctrlrange=sc.ctrlrange, dim=sc.dim)
+    arrays.update(traj.fault_arrays())
+    return arrays
+
+
+EXECUTORS = ("local", "ray")
+
+
+def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
+              progress=None, step_progress=None, executor: str = "local", address: str | None = None,
+              video: bool = False) -> BenchResult:
+    """Run the planned units; ``progress(done, total, unit)`` after each finished unit, and
+    ``step_progress(done, total)`` over the control steps when a single unit runs.
+
+    ``executor``: ``local`` (``workers`` processes, default one per core) or ``ray`` (the
+    cluster at ``address``, or a local Ray instance). ``video``: one tiled video per
+    scenario variant (a tile per controller) into ``videos/``.
+    """
+    out = Path(out_dir)
+    grid_keys = [k for k, _ in units[0].grid] if units else []
+    kept = prepare_output(out, grid_keys, resume)
+    done_keys = {_row_key(r, grid_keys) for r in kept}
+    todo = []
+    for u in units:
+        missing = tuple(s for s in u.seeds
+                        if (*u.key, s) not in done_keys)
+        if missing:
+            todo.append(replace(u, seeds=missing))
+    rows = list(kept)
+    write_results(out / "results.csv", rows, grid_keys)
+    count = [0]
+
+    def finished(unit, result):
+        unit_rows, arrays = result
+        if arrays is not None:
+            atomic_write(out / "trajectories" / f"{unit.slug}.npz", lambda f: np.savez(f, **arrays))
+        rows.extend(unit_rows)
+        write_results(out / "results.csv", _ordered(rows, units, grid_keys), grid_keys)
+        count[0] += 1
+        if progress:
+            progress(count[0], len(todo), unit)
+
+    # biggest units first, so that the workers are not left waiting on one long run at the end
+    order = sorted(todo, key=lambda u: -_unit_cost(u))
+    workers = workers or min(len(todo), os.cpu_count() or 1)
+    if executor == "ray":
+        _run_on_ray(order, address, finished, figures or video)
+    elif workers <= 1 or len(todo) <= 1:
+        for group in plant_groups(todo):
+            for u, result in zip(group, run_units(group, figures or video, step_progress if len(todo) == 1 else None)):
+                finished(u, result)
+    else:
+        warm_up({u.controller for u in todo})  # compiled (or loaded) once here, inherited by the forked workers
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(run_units, group, figures or video): group for group in plant_groups(order)}
+            try:
+                for fut in as_completed(futures):
+                    for u, result in zip(futures[fut], _pool_result(futures[fut], fut)):
+                        finished(u, result)
+            except KeyboardInterrupt:  # the finished rows are written; the queued units do not start
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+    rows = _ordered(rows, units, grid_keys)
+    write_results(out / "results.csv", rows, grid_keys)
+    summary = summarize(rows, grid_keys)
+    atomic_write(out / "summary.json", lambda f: f.write(json.dumps(summary, indent=2).encode() + b"\n"))
+    figure_paths = []
+    if figures:
+        from .figures import bench_figures
+
+        figure_paths = bench_figures(out, units, rows, grid_keys)
+    if video:
+        figure_paths += bench_videos(out, units)
+    write_report(out / "report.md", summary, grid_keys, figure_paths, units)
+    failed = sum(r["status"] != "ok" for r in rows)
+    return BenchResult(rows, summary, grid_keys, failed, out, figure_paths)
+
+
+def bench_videos(out: Path, units, width: int = 480, height: int = 360) -> list[Path]:
+    """One mp4 per scenario variant, a tile per controller in lockstep, from the saved first-seed logs."""
+    from ..render import render_video
+
+    groups: dict = {}
+    for u in units:
+        f = out / "trajectories" / f"{u.slug}.npz"
+        if f.exists():
+            groups.setdefault(figure_tag(u.name, u.grid), []).append((u, f))
+    paths = []
+    for tag, members in groups.items():
+        scenario = load_scenario(members[0][0].scenario, members[0][0].overrides)
+        runs = [(u.controller, scenario, dict(np.load(f))) for u, f in members]
+        duration = float(runs[0][2]["t"][-1])
+        speed = max(1.0, duration / 30.0)  # at most 30 s of video
+        paths.append(render_video(runs, out / "videos" / f"{tag}.mp4", fps=30, speed=speed,
+                                  width=width, height=height))
+    return paths
+
+
+def connect_ray(address: str | None):
+    """Import Ray and connect to the cluster at ``address`` (None: start a local instance)."""
+    try:
+        import ray
+    except ImportError:
+        raise ScenarioError("--executor ray: Ray is not installed (pip install 'nsb-mujoco[ray]')") from None
+    if not ray.is_initialized():
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        except (ConnectionError, ValueError, RuntimeError) as err:
+            raise ScenarioError(f"--address {address}: cannot connect to a Ray cluster ({err})") from None
+    return ray
+
+
+def _run_on_ray(order, address, finished, figures: bool) -> None:
+    """Each batch (plant_groups) a Ray task; rows are written as the tasks complete. A task whose
+    worker dies becomes error rows (the others go on)."""
+    ray = connect_ray(address)
+    task = ray.remote(run_units)
+    pending = {task.remote(group, figures): group for group in plant_groups(order)}
+    while pending:
+        ready, _ = ray.wait(list(pending), num_returns=1)
+        group = pending.pop(ready[0])
+        try:
+            results = ray.get(ready[0])
+        except Exception as err:  # the task's worker died or Ray failed it
+            message = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
+            results = [(_error_rows(u, message), None) for u in group]
+        for unit, result in zip(group, results):
+            finished(unit, result)
+
+
+def _base_rows(unit: RunUnit) -> list[dict]:
+    """The identifying columns of a unit's rows, one per seed."""
+    return [{"scenario": unit.name, "controller": unit.controller, "seed": s, **dict(unit.grid)} for s in unit.seeds]
+
+
+def _error_rows(unit: RunUnit, message: str) -> list[dict]:
+    return [{**row, "status": "error", "message": message, "version": __version__} for row in _base_rows(unit)]
+
+
+def _pool_result(units, fut):
+    """A worker's results for its units; if a worker process died (killed, out of memory, a crash in native
+    code), error rows for each unit that had not finished, so that the bench goes on and --resume reruns them."""
+    try:
+        return fut.result()
+    except BrokenProcessPool:
+        return [(_error_rows(u, "BrokenProcessPool: a worker process died (killed, out of memory or crashed) "
+                                "before this unit finished; run the bench again with --resume to rerun it"), None)
+                for u in units]
+
+
+def _unit_cost(unit: RunUnit) -> float:
+    try:
+        sc = load_scenario(unit.scenario, unit.overrides)
+        duration = unit.duration or sc.duration
+        return duration / sc.control_dt * sc.n * len(unit.seeds)
+    except ScenarioError:
+        return 0.0
+
+
+def _ordered(rows, units, grid_keys) -> list[dict]:
+    """Rows in plan order (scenario, grid point, controller, seed), whatever order they finished in."""
+    rank = {}
+    for i, u in enumerate(units):
+        for j, s in enumerate(u.seeds):
+            rank[(*u.key, s)] = (i, j)
+    return sorted(rows, key=lambda r: rank.get(_row_key(r, grid_keys), (len(units), 0)))

@@ -1,0 +1,131 @@
+"""The benchmark's plan: scenarios × grid points × controllers, validated before any run starts.
+
+One unit is one scenario variant with one controller; its seeds run as one batch.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from dataclasses import dataclass
+
+from ..core.controllers import CONTROLLERS, make_scenario_controller
+from ..errors import ScenarioError
+from ..scenario import load_scenario, parse_override
+from ..sim import check_size
+
+DEFAULT_SCENARIOS = ("paper_case1_2d", "paper_case2_3d")
+
+
+@dataclass(frozen=True)
+class RunUnit:
+    """One scenario variant with one controller; its seeds run as one batch."""
+
+    scenario: str  # shipped name or path, as given
+    name: str  # the scenario's name
+    overrides: tuple  # --set strings, then the grid point's
+    grid: tuple  # ((key, value), ...) of this grid point
+    controller: str
+    seeds: tuple
+    duration: float | None = None
+
+    @property
+    def key(self) -> tuple:
+        return (self.name, self.controller, *[v for _, v in self.grid])
+
+    @property
+    def slug(self) -> str:
+        return figure_tag(self.name, self.grid) + "__" + self.controller.replace(":", "-").replace(".", "-")
+
+
+def parse_grid(texts) -> list[tuple[str, list]]:
+    """``key=v1,v2,...`` → (key, [values]); values parsed as YAML, one list item per comma."""
+    grid = []
+    for text in texts:
+        if "=" not in text:
+            raise ScenarioError(f"--grid {text!r}: expected key=v1,v2,..., e.g. robots.mass=1,2")
+        key, _, values = text.partition("=")
+        items = [v for v in _split_top_level(values)]
+        if not key.strip() or not items or any(not v.strip() for v in items):
+            raise ScenarioError(f"--grid {text!r}: expected key=v1,v2,... with non-empty values")
+        parsed = [parse_override(f"{key.strip()}={v}", "--grid")[1] for v in items]
+        if key.strip() in {k for k, _ in grid}:
+            raise ScenarioError(f"--grid {text!r}: key {key.strip()!r} is swept twice")
+        grid.append((key.strip(), parsed))
+    return grid
+
+
+def _split_top_level(text: str) -> list[str]:
+    """Split on commas outside brackets, so that ``[1,2],[3,4]`` gives two values."""
+    out, depth, cur = [], 0, ""
+    for ch in text:
+        if ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        if ch == "," and depth == 0:
+            out.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    out.append(cur)
+    return out
+
+
+def resolve_controllers(spec: str | None) -> list[str]:
+    if spec is None or spec == "all":
+        return list(CONTROLLERS)
+    names = [c.strip() for c in spec.split(",") if c.strip()]
+    if not names:
+        raise ScenarioError("--controllers: expected a comma-separated list of controllers, or all")
+    for name in names:
+        if ":" not in name and name not in CONTROLLERS:
+            raise ScenarioError(f"--controllers: unknown controller {name!r} "
+                                f"(valid: {', '.join(CONTROLLERS)}, or module:Class)")
+    return names
+
+
+def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, overrides=(), grid=()) -> list[RunUnit]:
+    """All the work of a bench, every scenario variant and controller validated first."""
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise ScenarioError(f"--seeds: expected a positive number of seeds, got {seeds}")
+    if duration is not None and not 0 < duration < math.inf:
+        raise ScenarioError(f"--duration: expected a positive number of seconds, got {duration}")
+    names = resolve_controllers(controllers)
+    grid = parse_grid(grid) if grid and isinstance(grid[0], str) else list(grid)
+    units = []
+    for scenario in scenarios or DEFAULT_SCENARIOS:
+        for point in itertools.product(*[[(k, v) for v in values] for k, values in grid]):
+            extra = tuple(overrides) + tuple(f"{k}={json.dumps(v)}" for k, v in point)
+            sc = load_scenario(scenario, extra)
+            point = tuple((k, grid_text(v)) for k, v in point)
+            check_size(sc, seeds, duration)  # seeds run as one batch: refuse one too large before any run
+            for name in names:
+                _check_controller(sc, name)
+                units.append(RunUnit(scenario, sc.name, extra, point, name,
+                                     tuple(sc.seed + i for i in range(seeds)), duration))
+    labels = {}
+    for u in units:
+        other = labels.setdefault(u.key, u.scenario)
+        if other != u.scenario:
+            raise ScenarioError(f"{u.scenario}: has the same name {u.name!r} as {other}: give one a different name")
+    return units
+
+
+def _check_controller(scenario, name: str) -> None:
+    make_scenario_controller(name, scenario.controller, scenario.source)
+
+
+def grid_text(value) -> str:
+    """A swept value as it stands in results.csv and file names: YAML/JSON flow style."""
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(value)
+    return str(value)
+
+
+def figure_tag(name: str, grid) -> str:
+    """The prefix of a scenario variant's figure files: name, then __key=value per swept key."""
+    return name + "".join(f"__{k.split('.')[-1]}={v}" for k, v in grid)

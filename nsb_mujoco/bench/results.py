@@ -1,0 +1,83 @@
+"""The benchmark's results files: results.csv (one row per run, rewritten after every unit) and its reading."""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+from ..core.metrics import METRIC_KEYS
+from ..errors import ScenarioError
+from ..files import atomic_write, ensure_writable_dir
+from .plan import grid_text
+
+BASE_COLUMNS = ("scenario", "controller", "seed")
+TAIL_COLUMNS = ("status", "message", *METRIC_KEYS, "steps", "wall_time_s", "steps_per_s", "version")
+
+def columns(grid_keys) -> list[str]:
+    return [*BASE_COLUMNS, *grid_keys, *TAIL_COLUMNS]
+
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def write_results(path: Path, rows, grid_keys) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=columns(grid_keys), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: _cell(row.get(k)) for k in writer.fieldnames})
+    atomic_write(path, lambda f: f.write(buf.getvalue().encode()))
+
+
+def read_results(path: Path, grid_keys) -> list[dict]:
+    """Rows of an earlier bench's results.csv; a file that is not one raises ScenarioError."""
+    try:
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            header = reader.fieldnames or []
+            rows = list(reader)
+    except (OSError, UnicodeDecodeError, csv.Error) as err:
+        raise ScenarioError(f"{path}: cannot read the earlier results ({err}); move it away or use another --out")
+    if header != columns(grid_keys):
+        raise ScenarioError(f"{path}: not the results of this bench (its columns differ: other scenario keys "
+                            "swept, or not an nsb-mujoco results file); move it away or use another --out")
+    return [_typed(row) for row in rows]
+
+
+def _typed(row: dict) -> dict:
+    out = {}
+    for key, value in row.items():
+        if key in ("scenario", "controller", "status", "message", "version") or value is None:
+            out[key] = value
+        elif value == "":
+            out[key] = None
+        elif value in ("True", "False"):
+            out[key] = value == "True"
+        else:
+            try:
+                number = float(value)
+                out[key] = int(number) if key in ("seed", "steps") else number
+            except ValueError:
+                out[key] = value
+    return out
+
+
+def _row_key(row: dict, grid_keys) -> tuple:
+    return (row["scenario"], row["controller"], *[grid_text(row.get(k)) for k in grid_keys], int(row["seed"]))
+
+
+
+def prepare_output(out_dir, grid_keys, resume: bool) -> list[dict]:
+    """Check the output directory is writable; return the finished rows to keep when resuming."""
+    out = ensure_writable_dir(out_dir)
+    results = out / "results.csv"
+    if not results.exists():
+        return []
+    earlier = read_results(results, grid_keys)  # a foreign or corrupt file is reported, never overwritten
+    return [r for r in earlier if r["status"] in ("ok", "diverged")] if resume else []

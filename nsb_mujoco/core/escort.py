@@ -1,0 +1,136 @@
+"""The escort task as a reinforcement-learning environment sees it: reward terms and the observation.
+
+Row functions on one batch row, from the loop's state at the step an action led to (true state for
+the reward, measured state and reference for the observation); nothing here knows Gymnasium.
+
+Reward, per robot i, averaged over robots (docs/env.md):
+
+    r_i = −(w_radius·|‖q_i − q_t‖ − R| + w_spacing·|edge ending at i − l| + w_tracking·‖q_d,i − q_i‖
+            + w_ctrl·mean_a (τ_ia/τ_max)² + w_obstacle·Σ_o max(d − ‖q_i − q_o‖, 0)) − termination_cost·terminated
+"""
+
+from __future__ import annotations
+
+
+from .jit import jit
+from .records import record_type
+
+# the env's numbers
+ENV = record_type({
+    "radius_cost_weight": "f8",
+    "spacing_cost_weight": "f8",
+    "tracking_cost_weight": "f8",
+    "ctrl_cost_weight": "f8",
+    "obstacle_cost_weight": "f8",
+    "termination_cost": "f8",
+    "terminate_on_collision": "i8",
+    "max_episode_steps": "i8",
+    "velocity_mode": "i8",  # 1: the observation's reference is what the NSB layer would command from here
+    "force_max": "f8",  # the larger |ctrlrange| bound, N
+    "lower": "f8",  # ctrlrange, N
+    "upper": "f8",
+    "d": "f8",  # safety distance, m
+})
+
+# per batch row: the episode's flags
+EPISODE = record_type({"terminated": "i8", "truncated": "i8", "live": "i8", "fresh": "i8"})
+
+# a step's info values of one row; per robot; per robot and axis
+INFO = record_type({key: "f8" for key in (
+    "time", "collision", "saturation_fraction", "obstacle_clearance", "safety_violation", "diverged", "reward",
+    "reward_radius", "reward_spacing", "reward_tracking", "reward_ctrl", "reward_obstacle", "reward_termination")})
+INFO_ROBOT = record_type({key: "f8" for key in (
+    "tracking_error", "velocity_error", "radius_error", "spacing_error", "reward_robots")})
+INFO_AXIS = record_type({key: "f8" for key in ("tau_cmd", "tau_applied", "disturbance", "q", "qdot")})
+
+REWARD_TERMS = ("reward_radius", "reward_spacing", "reward_tracking", "reward_ctrl", "reward_obstacle",
+                "reward_termination")
+
+
+@jit
+def reward(errors, order, tau, depth, env, terminated, live, info, robots, spacing_by_robot):
+    """The reward's terms into info (weighted, averaged over robots, zero unless live) and robots.reward_robots
+    (n,); errors a core.metrics.StepErrors (spacing by ring position), depth (n,) from
+    core.metrics.obstacle_distances(),
+    spacing_by_robot (n,) scratch."""
+    n, p = tau.shape
+    termination = env.termination_cost if terminated else 0.0
+    for i in range(n):
+        spacing_by_robot[i] = 0.0
+    for j in range(order.shape[0]):  # the ring edge ending at robot k_j
+        spacing_by_robot[order[j]] = errors.spacing[j]
+    radius_term, spacing_term, tracking_term, ctrl_term, obstacle_term = 0.0, 0.0, 0.0, 0.0, 0.0
+    total = 0.0
+    saturated = 0.0
+    for i in range(n):
+        effort = 0.0
+        for a in range(p):
+            x = tau[i, a] / env.force_max
+            effort += x * x
+            if tau[i, a] < env.lower or tau[i, a] > env.upper:
+                saturated += 1.0
+        costs0 = env.radius_cost_weight * errors.radius[i]
+        costs1 = env.spacing_cost_weight * spacing_by_robot[i]
+        costs2 = env.tracking_cost_weight * errors.tracking[i]
+        costs3 = env.ctrl_cost_weight / p * effort
+        costs4 = env.obstacle_cost_weight * depth[i]
+        robot = (-(costs0 + costs1 + costs2 + costs3 + costs4) - termination) * live
+        robots[i].reward_robots = robot
+        radius_term += costs0
+        spacing_term += costs1
+        tracking_term += costs2
+        ctrl_term += costs3
+        obstacle_term += costs4
+        total += robot
+    info.reward_radius = -(radius_term / n) * live
+    info.reward_spacing = -(spacing_term / n) * live
+    info.reward_tracking = -(tracking_term / n) * live
+    info.reward_ctrl = -(ctrl_term / n) * live
+    info.reward_obstacle = -(obstacle_term / n) * live
+    info.reward_termination = -termination
+    info.reward = total / n
+    info.saturation_fraction = saturated / (n * p)
+
+
+@jit
+def put(obs, at, x, low, high):
+    """obs[at] ← x kept in [low[at], high[at]] (NaN as 0, ±inf at the bounds); returns at + 1."""
+    if x != x:
+        x = 0.0
+    obs[at] = min(max(x, low[at]), high[at])
+    return at + 1
+
+
+@jit
+def put_vector(obs, at, values, low, high):
+    for i in range(values.shape[0]):
+        at = put(obs, at, values[i], low, high)
+    return at
+
+
+@jit
+def put_matrix(obs, at, values, low, high):
+    for i in range(values.shape[0]):
+        for a in range(values.shape[1]):
+            at = put(obs, at, values[i, a], low, high)
+    return at
+
+
+@jit
+def observe(obs, t, q_meas, qdot_meas, target, target_velocity, obstacles, q_d, qdot_d, qddot_d, task_errors, low,
+            high):
+    """The flat observation (docs/env.md): time, q̂, q̂̇, target, its velocity, obstacles, q_d, q̇_d, q̈_d, then the
+    NSB task errors f̃_3 (n,), f̃_2 (n,), f̃_1 (n, m); each value kept in [low, high] (non-finite made finite).
+    task_errors a core.outer.TaskErrors."""
+    at = put(obs, 0, t, low, high)
+    at = put_matrix(obs, at, q_meas, low, high)
+    at = put_matrix(obs, at, qdot_meas, low, high)
+    at = put_vector(obs, at, target, low, high)
+    at = put_vector(obs, at, target_velocity, low, high)
+    at = put_matrix(obs, at, obstacles, low, high)
+    at = put_matrix(obs, at, q_d, low, high)
+    at = put_matrix(obs, at, qdot_d, low, high)
+    at = put_matrix(obs, at, qddot_d, low, high)
+    at = put_vector(obs, at, task_errors.radius, low, high)
+    at = put_vector(obs, at, task_errors.ring, low, high)
+    put_matrix(obs, at, task_errors.obstacle, low, high)

@@ -1,0 +1,92 @@
+"""Oracle: the benchmark's metrics of one run from its full log (time-leading arrays), in plain numpy."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .tasks import obstacle_offsets, ring_edges
+
+METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
+               "spacing_error_final", "torque_peak", "torque_final", "saturation_fraction",
+               "control_variation", "obstacle_clearance_min", "safety_violation_time",
+               "settling_time", "diverged")
+
+SETTLING_THRESHOLD = 0.05
+
+
+def final_window_length(duration: float) -> float:
+    return min(10.0, 0.1 * duration)
+
+
+def radius_errors(q: np.ndarray, target: np.ndarray, R: float) -> np.ndarray:
+    """|‖q_i − q_t‖ − R|: (T, n) from q (T, n, p), target (T, p)."""
+    return np.abs(np.linalg.norm(q - target[:, None], axis=-1) - R)
+
+
+def spacing_errors(q: np.ndarray, order, l: float) -> np.ndarray:
+    """|‖q_{k_j} − q_{k_{j−1}}‖ − l| per ring edge: (T, n)."""
+    return np.abs(np.linalg.norm(ring_edges(q, np.asarray(order)), axis=-1) - l)
+
+
+def obstacle_distances(q: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
+    """‖q_i − q_o‖: (T, n, m) from q (T, n, p), obstacles (T, m, p)."""
+    return np.linalg.norm(obstacle_offsets(q, obstacles), axis=-1)
+
+
+def settling_time(t: np.ndarray, error: np.ndarray, threshold: float = SETTLING_THRESHOLD):
+    """First time after which error (T,) stays below threshold; None if it never does."""
+    above = np.flatnonzero(~(error < threshold))
+    if len(above) == 0:
+        return float(t[0])
+    if above[-1] == len(t) - 1:
+        return None
+    return float(t[above[-1] + 1])
+
+
+def _final_mask(t: np.ndarray, duration: float, dt: float, t_end: float | None) -> np.ndarray:
+    t_end = t[-1] if t_end is None else t_end
+    return t >= t_end - final_window_length(duration) + 0.5 * dt
+
+
+def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange, dt: float,
+                    duration: float, diverged: bool, t_end: float | None = None) -> dict:
+    """SPEC §6 metrics of one run from its full log (every control step).
+
+    ``run`` holds t, q, qdot, q_d, qdot_d, tau_cmd, target, obstacles (time-leading). The
+    final window ends at ``t_end`` (default: the last logged step; the planned end for a
+    run that diverged, whose final-window metrics are then None if it stopped before it).
+    """
+    t, q, tau = run["t"], run["q"], run["tau_cmd"]
+    e = np.linalg.norm(run["q_d"] - q, axis=-1)  # (T, n), true position
+    edot = np.linalg.norm(run["qdot_d"] - run["qdot"], axis=-1)
+    final = _final_mask(t, duration, dt, t_end)
+    radius = radius_errors(q, run["target"], R)
+    spacing = spacing_errors(q, order, l)
+    lo, hi = ctrlrange
+    abs_tau = np.abs(tau)
+    window = final.any()
+
+    def final_mean(x):
+        return float(x[final].mean(axis=0).max()) if window else None
+
+    out = {
+        "tracking_rms": float(np.sqrt(np.mean(e ** 2))),
+        "tracking_final": final_mean(e),
+        "velocity_error_final": final_mean(edot),
+        "radius_error_final": final_mean(radius),
+        "spacing_error_final": final_mean(spacing),
+        "torque_peak": float(abs_tau.max()),
+        "torque_final": float(abs_tau[final].max()) if window else None,
+        "saturation_fraction": float(np.mean((tau < lo) | (tau > hi))),
+        "control_variation": float(np.mean(np.abs(np.diff(tau, axis=0)))) if len(t) > 1 else 0.0,
+        "obstacle_clearance_min": None,
+        "safety_violation_time": 0.0,
+        "settling_time": settling_time(t, np.maximum(radius.max(axis=1), spacing.max(axis=1))),
+        "diverged": bool(diverged),
+    }
+    obstacles = run["obstacles"]
+    if obstacles.shape[1]:
+        dist = obstacle_distances(q, obstacles)
+        out["obstacle_clearance_min"] = float(dist.min())
+        out["safety_violation_time"] = float(np.count_nonzero((dist < d).any(axis=(1, 2))) * dt)
+    return out

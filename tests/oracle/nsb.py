@@ -1,0 +1,111 @@
+"""Oracle: the NSB composition (eq. 2) with dense Jacobians and numpy's pseudoinverse, the adaptive gain
+(eq. 26) and the integrated reference q_d, in plain numpy on batched arrays."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .tasks import obstacle_task, radius_task, ring_task
+
+
+class TaskErrors(NamedTuple):
+    obstacle: np.ndarray  # (B, n, m)
+    ring: np.ndarray  # (B, n) by ring position
+    radius: np.ndarray  # (B, n)
+
+
+def adaptive_chi(err1, e_norm, qdot_norm, chi):
+    """χ = χ* + ϱ (eq. 26) with χ_min where undefined, kept in [χ_min, χ_max]; shapes broadcast."""
+    r, gamma = chi.r, chi.gamma
+    a = err1 * err1
+    b = 2.0 * err1 * (qdot_norm - 2.0 * r * e_norm)
+    c = gamma * gamma * e_norm * e_norm + 2.0 * r * e_norm * qdot_norm - qdot_norm * qdot_norm
+    disc = b * b + 4.0 * a * c
+    ok = (a > 1e-12) & (disc >= 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        chi_star = (b + np.sqrt(np.where(ok, disc, 0.0))) / np.where(ok, 2.0 * a, 1.0)
+    return np.clip(np.where(ok, chi_star + chi.rho, chi.min), chi.min, chi.max)
+
+
+def obstacle_gain(err1, e_norm, qdot_norm, chi):
+    """χ for every (robot, obstacle): constant or adaptive, (B, n, m)."""
+    if chi.mode == "constant":
+        return np.full_like(err1, chi.value)
+    return adaptive_chi(err1, e_norm[..., None], qdot_norm[..., None], chi)
+
+
+def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
+    """q̇_d = q̇_1 + N_1 [q̇_2 + N_2 q̇_3] with dense J_k, J_k⁺ = pinv(J_k), N_k = I − J_k⁺ J_k, for robots in
+    ``cfg.ring_order`` (the others: zero velocity and errors). q_target, qdot_target (p,) or (B, p)."""
+    B, n, p = q.shape
+    members = np.sort(np.asarray(cfg.ring_order))
+    local_order = np.searchsorted(members, cfg.ring_order)
+    qm = q[:, members]
+    nm = len(members)
+    qt = np.broadcast_to(q_target, (B, p))
+    vt = np.broadcast_to(qdot_target, (B, p))
+    I = np.eye(nm * p)
+    err3, _, J3o = radius_task(qm, qt, cfg.R)
+    err2, _, J2o = ring_task(qm, local_order, cfg.l, cfg.ring_jacobian)
+    obstacles = np.zeros((0, p)) if q_obs is None else np.asarray(q_obs)
+    m = obstacles.shape[-2]
+    out = np.zeros((B, n, p))
+    errors = TaskErrors(np.zeros((B, n, m)), np.zeros((B, n)), np.zeros((B, n)))
+    radius_gain = np.asarray(cfg.radius_gain)[members]
+    for b in range(B):
+        J3 = J3o.dense()[b]
+        P3 = np.linalg.pinv(J3)
+        qd3 = P3 @ (radius_gain * err3[b])
+        tile = np.tile(vt[b], nm)
+        if cfg.target_feedforward == "radial":
+            qd3 = qd3 + P3 @ J3 @ tile
+        elif cfg.target_feedforward == "translation":
+            qd3 = qd3 + tile
+        J2 = J2o.dense()[b]
+        P2 = np.linalg.pinv(J2, rcond=1e-10)
+        v = P2 @ (np.asarray(cfg.ring_gain) * err2[b]) + (I - P2 @ J2) @ qd3
+        if m:
+            obs_b = obstacles if obstacles.ndim == 2 else obstacles[b]
+            err1, _, _, J1o = obstacle_task(qm[b:b + 1], obs_b, cfg.d)
+            if J1o.any_active:
+                chi = obstacle_gain(err1, e_norm[b:b + 1, members], qdot_norm[b:b + 1, members], cfg.chi)
+                J1 = J1o.dense()[0]
+                P1 = np.linalg.pinv(J1, rcond=1e-12)
+                v = P1 @ (chi * err1)[0].reshape(-1) + (I - P1 @ J1) @ v
+            errors.obstacle[b, members] = err1[0]
+        out[b, members] = v.reshape(nm, p)
+        errors.ring[b, :nm] = err2[b]
+        errors.radius[b, members] = err3[b]
+    return out, errors
+
+
+class Reference(NamedTuple):
+    q_d: np.ndarray
+    qdot_d: np.ndarray
+    qddot_d: np.ndarray
+    errors: TaskErrors
+
+
+class OuterLayer:
+    """The integrated reference: q_d(0) = q̂(0), q_d(k+1) = q_d(k) + h q̇_d(k), q̈_d(k) = (q̇_d(k) − q̇_d(k−1))/h,
+    q̈_d(0) = 0; the tasks at q_d (``reference``) or at q̂ (``measured``)."""
+
+    def __init__(self, cfg, h: float):
+        self.cfg, self.h = cfg, float(h)
+        self.q_d = self.qdot_prev = None
+
+    def reset(self, q0) -> None:
+        self.q_d = np.array(q0, dtype=float, copy=True)
+        self.qdot_prev = None
+
+    def step(self, q_meas, qdot_meas, q_target, qdot_target, q_obs) -> Reference:
+        e_norm = np.linalg.norm(self.q_d - q_meas, axis=-1)
+        qdot_norm = np.linalg.norm(qdot_meas, axis=-1)
+        at = self.q_d if self.cfg.evaluate_on == "reference" else q_meas
+        qdot_d, errors = nsb_velocity(at, q_target, qdot_target, q_obs, self.cfg, e_norm, qdot_norm)
+        qddot_d = np.zeros_like(qdot_d) if self.qdot_prev is None else (qdot_d - self.qdot_prev) / self.h
+        q_d = self.q_d
+        self.qdot_prev, self.q_d = qdot_d, q_d + self.h * qdot_d
+        return Reference(q_d, qdot_d, qddot_d, errors)
