@@ -165,8 +165,9 @@ def test_a_batch_row_gives_the_metrics_of_a_single_run(tmp_path):
 
 def test_a_mass_and_damping_sweep_runs_as_one_batch_with_the_numbers_of_single_runs(tmp_path, monkeypatch):
     """Grid points that differ only in robot masses and damping are the rows of one batch (each row on
-    its own plant, Batch.expand), and each row scores as the single run of its point."""
+    its own plant: its own MjModel), and each row scores as the single run of its point."""
     from nsb_mujoco import bench
+    from nsb_mujoco.bench import execute
     from nsb_mujoco.run import run_scenario
 
     units = plan(["paper_case1_2d"], "irpd_smc", seeds=2, duration=0.3,
@@ -174,8 +175,8 @@ def test_a_mass_and_damping_sweep_runs_as_one_batch_with_the_numbers_of_single_r
     groups = bench.plant_groups(units)
     assert len(units) == 8 and sorted(len(g) for g in groups) == [4, 4]  # one batch per outer.R
     calls = []
-    simulate = bench.simulate
-    monkeypatch.setattr(bench, "simulate", lambda *a, **kw: (calls.append(len(kw["seeds"])), simulate(*a, **kw))[1])
+    simulate = execute.simulate
+    monkeypatch.setattr(execute, "simulate", lambda *a, **kw: (calls.append(len(kw["seeds"])), simulate(*a, **kw))[1])
     run_bench(units, tmp_path, figures=False, workers=1)
     assert calls == [8, 8]  # 4 grid points × 2 seeds per batch
     rows = read_csv(tmp_path / "results.csv")

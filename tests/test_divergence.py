@@ -83,7 +83,7 @@ def test_a_nan_command_never_reaches_mujoco_even_past_check():
     loop.actuate(s, tau)
     assert loop.diverged_step.tolist() == [0, -1] and not loop.alive[0]
     assert loop.diverged_reason[0] == "command of robot 3 non-finite (not sent to MuJoCo)"
-    assert np.isfinite(loop._ctrl).all()
+    assert np.isfinite(np.stack([d.ctrl for d in loop.plant.datas])).all()
     assert loop.mujoco_warnings()[:, BADCTRL].tolist() == [0, 0]
 
 
@@ -150,33 +150,26 @@ def test_state_beyond_the_bounds_names_the_robot():
     assert res.metrics["diverged_reason"] == f"velocity of robot {robot} beyond 0.5"
 
 
-class _FailingBatch:
-    """The loop's mujoco.batch.Batch, except that simulation 1 raises a MuJoCo error in its 6th step call
-    (as an arena or stack overflow does): the others step, it keeps its state, as Batch documents."""
-
-    def __init__(self, batch):
-        self._batch, self.calls = batch, 0
-
-    def __getattr__(self, name):
-        return getattr(self._batch, name)
-
-    def step(self, ids=None):
-        self.calls += 1
-        if self.calls != 6:
-            return self._batch.step(ids)
-        self._batch.step(np.array([0, 2], dtype=np.int32))
-        raise mujoco.batch.SimulationError(np.array([1]), "mj_stackAlloc: out of memory")
-
-    def error(self, sim):
-        return "mj_stackAlloc: out of memory, stack overflow at mj_collision\n  max = 15728640" if sim == 1 else ""
-
-
-def test_a_mujoco_error_in_one_simulation_marks_that_run_only():
-    sc = load_scenario("paper_case2_3d")
+def test_a_mujoco_error_in_one_simulation_marks_that_run_only(monkeypatch):
+    """With contacts on, MuJoCo may raise an error mid-run (out of arena memory): the physics then goes through
+    the bindings, which turn it into an exception. Simulation 1 raises in its 6th step: that run is marked
+    diverged with MuJoCo's message, keeps its state, and the others finish as they would alone."""
+    sc = load_scenario("paper_case2_3d", ["physics.contacts=true"])
     loop = ClosedLoop(sc, "irpd_smc", seeds=[0, 1, 2], duration=0.02)
-    loop.batch = _FailingBatch(loop.batch)
-    traj = loop.run(compiled=False)  # the step-by-step path: the compiled one covers no model that can fail so
+    failing, calls, real = loop.plant.datas[1], [0], mujoco.mj_step
+
+    def mj_step(m, d):
+        if d is failing:
+            calls[0] += 1
+            if calls[0] == 6:
+                raise mujoco.FatalError("mj_stackAlloc: out of memory, stack overflow at mj_collision\n  max = 15728640")
+        real(m, d)
+
+    monkeypatch.setattr(mujoco, "mj_step", mj_step)
+    traj = loop.run()
+    assert not traj.meta["compiled"]  # contacts: the physics through the bindings
     assert traj.diverged_step.tolist() == [-1, 5, -1]
     assert traj.diverged_reason[1] == "MuJoCo error: mj_stackAlloc: out of memory, stack overflow at mj_collision"
+    monkeypatch.setattr(mujoco, "mj_step", real)
     alone = ClosedLoop(sc, "irpd_smc", seeds=[2], duration=0.02).run()
     np.testing.assert_array_equal(traj.q[2], alone.q[0])

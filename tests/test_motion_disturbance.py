@@ -6,6 +6,7 @@ import pytest
 from nsb_mujoco.schedules.disturbance import Disturbance, DisturbancePiece, GaussianStream, MeasurementNoise
 from nsb_mujoco.schedules.motion import Motion
 from nsb_mujoco.scenario import load_scenario
+from nsb_mujoco.sim import ClosedLoop
 
 
 def test_periodic_motion_and_its_velocity():
@@ -63,11 +64,18 @@ def test_gaussian_stream_is_seeded_per_row():
 
 
 def test_measurement_noise_uses_separate_standard_deviations():
-    noise = MeasurementNoise(0.2, 0.0, 1, 2000, 3, [3])
-    q = np.zeros((1, 2000, 3))
-    q_meas, qdot_meas = noise.measure(q, q)
-    assert abs(q_meas.std() - 0.2) < 0.01
-    assert not qdot_meas.any()
+    noise = MeasurementNoise(0.2, 0.0, 1, 200, 3, [3])
+    position, velocity = noise.draws(20)
+    assert position.shape == (20, 1, 200, 3) and abs(position.std() - 1.0) < 0.02 and velocity is None
+    # the loop's sense stage measures q + 0.2 · N(0, 1) and the exact velocity (Case 2's noise)
+    loop = ClosedLoop(load_scenario("paper_case2_3d"), "pd_smc", seeds=[3], duration=1.0)
+    offsets = []
+    for _ in range(200):
+        s = loop.sense()
+        assert np.array_equal(s.qdot_meas, s.qdot)
+        offsets.append(s.q_meas - s.q)
+        loop.actuate(s, loop.check(s, loop.command(s, loop.reference(s))))
+    assert abs(np.std(offsets) - 0.2) < 0.01 and abs(np.mean(offsets)) < 0.01
     gaussian = [DisturbancePiece("gaussian", robots=None, mean=np.array([1.0, 0, 0]), std=np.array([0.5, 0.5, 0.5]))]
     f = Disturbance(gaussian, 1, 4000, 3, [0]).force(1.0)
     assert abs(f[..., 0].mean() - 1.0) < 0.05 and abs(f.std(axis=1)[0, 1] - 0.5) < 0.05

@@ -26,7 +26,8 @@ def test_a_restarted_row_runs_as_if_alone(name, controller):
     roll(both, 40, log)
     both.reset_rows([1], [7])
     roll(both, 60, log)
-    assert np.ndim(both.sense().t) == 1  # the rows' clocks differ now
+    t = both.sense().t
+    assert t.shape == (2,) and t[0] != t[1]  # the rows' clocks differ now
 
     alone0 = ClosedLoop(sc, controller, seeds=[3])
     alone0.reset()
@@ -50,6 +51,6 @@ def test_rows_back_in_step_share_one_clock_again():
     roll(loop, 5, [])
     loop.reset_rows([0, 1], [5, 6])  # every row restarts: one clock again, at t = 0
     s = loop.sense()
-    assert s.t == 0.0 and np.ndim(s.t) == 0
+    assert s.t.tolist() == [0.0, 0.0]  # the time is always one per row (B,)
     loop.actuate(s, loop.check(s, loop.command(s, loop.reference(s))))
-    assert loop.sense().t == sc.control_dt
+    assert loop.sense().t.tolist() == [sc.control_dt] * 2

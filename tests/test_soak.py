@@ -32,10 +32,11 @@ def test_a_long_noisy_run_keeps_memory_flat_and_warnings_zero():
     assert loop.steps == STEPS
     samples = {}
 
-    def progress(done, total):
-        if done in (1001, 25001, 50001, 75001, 99001):
-            gc.collect()
-            samples[done] = (_rss_bytes(), len(gc.get_objects()))
+    def progress(done, total):  # a sample at the first report past each of these steps
+        for at in (1001, 25001, 50001, 75001, 99001):
+            if done >= at and at not in samples:
+                gc.collect()
+                samples[at] = (_rss_bytes(), len(gc.get_objects()))
 
     traj = loop.run(progress)
     assert traj.diverged_step.tolist() == [-1], traj.diverged_reason

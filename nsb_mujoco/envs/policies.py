@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.controllers import CONTROLLERS, ControlInput, make_scenario_controller
+from ..core.controllers.base import step_time
 from ..errors import ScenarioError
 
 POLICIES = (*CONTROLLERS, "nsb")
@@ -120,7 +121,7 @@ class ControllerPolicy(_Policy):
                 self.controller.reset_rows(np.flatnonzero(start))
             else:
                 reset_rows(self.controller, np.flatnonzero(start), B, n, p, dt)
-        x = ControlInput(t, get("q"), get("qdot"), get("q_d"), get("qdot_d"), get("qddot_d"))  # t (B,), as the loop
+        x = ControlInput(step_time(t), get("q"), get("qdot"), get("q_d"), get("qdot_d"), get("qddot_d"))
         return self._action(np.asarray(self.controller(x), dtype=np.float64), batched)
 
 

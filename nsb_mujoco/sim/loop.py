@@ -29,7 +29,7 @@ import mujoco
 import numpy as np
 
 from ..core.controllers import CompiledController, ControlInput, make_scenario_controller
-from ..core.controllers.base import GIVEN_FORCES
+from ..core.controllers.base import GIVEN_FORCES, step_time
 from ..core.metrics import metric_params, metric_values, start_sums
 from ..core.outer import outer_params, workspace
 from ..core.records import records
@@ -346,7 +346,7 @@ class ClosedLoop:
 
     def _input(self, s=None) -> ControlInput:
         axes = self.state.axes
-        return ControlInput(self.state.rows["clock"] * self.h, axes["q_meas"].copy(), axes["qdot_meas"].copy(),
+        return ControlInput(step_time(self.state.rows["clock"] * self.h), axes["q_meas"].copy(), axes["qdot_meas"].copy(),
                             axes["q_d"].copy(), axes["qdot_d"].copy(), axes["qddot_d"].copy())
 
     def sense(self) -> Sensed:

@@ -45,7 +45,8 @@ SWITCH_FUNCTIONS = ("tanh", "sign")
 
 class ControlInput(NamedTuple):
     """What a controller sees at a control step, each (B, n, p): the measured (possibly noisy) state and
-    the NSB reference."""
+    the NSB reference; ``t`` the time (s), a float while the rows share one clock (a run's rows always do),
+    one per row (B,) after rows restarted on their own (a vector env's autoreset)."""
 
     t: float
     q: np.ndarray  # measured positions (B, n, p)
@@ -63,6 +64,12 @@ class ControlInput(NamedTuple):
     def edot(self) -> np.ndarray:
         """ė = q̇_d − q̂̇."""
         return self.qdot_d - self.qdot
+
+
+def step_time(t: np.ndarray):
+    """ControlInput.t from the rows' times (B,): a float while they agree, else the array."""
+    t = np.asarray(t, dtype=float)
+    return float(t[0]) if (t == t[0]).all() else t
 
 
 class TrackingRow(NamedTuple):
