@@ -1,0 +1,155 @@
+"""The package's shape: no import cycle, the math (core/) free of MuJoCo and Gymnasium, every subpackage
+installed by discovery, and compiled code that a second process loads instead of compiling."""
+
+import ast
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGE = ROOT / "nsb_mujoco"
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports_of(path: Path) -> set[str]:
+    """The modules a file imports (anywhere in it, lazily or not), absolute names."""
+    name = module_name(path)
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")
+                anchor = anchor[:len(anchor) - node.level + 1]
+                base = ".".join(anchor + ([node.module] if node.module else []))
+            out.add(base)
+            out.update(f"{base}.{alias.name}" for alias in node.names)  # from package import submodule
+    return out
+
+
+def package_graph() -> dict[str, set[str]]:
+    """Module → the package's modules it imports (a module's own parent packages, which every import of it
+    runs first anyway, left out)."""
+    modules = {module_name(p): p for p in PACKAGE.rglob("*.py")}
+
+    def parent(name, other):
+        return name.startswith(other + ".")
+    return {name: {m for m in imports_of(path) if m in modules and m != name and not parent(name, m)}
+            for name, path in modules.items()}
+
+
+def test_no_import_cycle_in_the_package():
+    graph = package_graph()
+    state, stack = {}, []
+
+    def visit(node):
+        state[node] = "open"
+        stack.append(node)
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == "open":
+                cycle = stack[stack.index(nxt):] + [nxt]
+                pytest.fail("import cycle: " + " → ".join(cycle))
+            if nxt not in state:
+                visit(nxt)
+        stack.pop()
+        state[node] = "done"
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node)
+
+
+def test_core_imports_neither_mujoco_nor_gymnasium_nor_the_layers_above():
+    banned = ("mujoco", "gymnasium", "pettingzoo", "matplotlib", "nsb_mujoco.sim", "nsb_mujoco.envs",
+              "nsb_mujoco.bench", "nsb_mujoco.render", "nsb_mujoco.cli")
+    for path in (PACKAGE / "core").rglob("*.py"):
+        for name in imports_of(path):
+            assert not any(name == b or name.startswith(b + ".") for b in banned), f"{path.relative_to(ROOT)}: {name}"
+
+
+def test_only_the_simulation_and_the_renderer_touch_mujoco():
+    allowed = ("nsb_mujoco.sim", "nsb_mujoco.render", "nsb_mujoco.cli")  # cli: mutes MuJoCo's printed warnings
+    for path in PACKAGE.rglob("*.py"):
+        name = module_name(path)
+        if any(name == a or name.startswith(a + ".") for a in allowed):
+            continue
+        assert not any(m == "mujoco" or m.startswith("mujoco.") for m in imports_of(path)), name
+
+
+def test_every_subpackage_imports_from_a_non_editable_install(tmp_path):
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(ROOT)],
+                   check=True, capture_output=True, cwd=tmp_path)
+    code = textwrap.dedent(f"""
+        import importlib, pkgutil
+        import nsb_mujoco
+        assert nsb_mujoco.__file__.startswith({str(target)!r}), nsb_mujoco.__file__
+        names = [m.name for m in pkgutil.walk_packages(nsb_mujoco.__path__, "nsb_mujoco.")]
+        for name in names:
+            if name != "nsb_mujoco.envs.pettingzoo":
+                importlib.import_module(name)
+        from nsb_mujoco.scenario import load_scenario, shipped_scenarios
+        from nsb_mujoco.sim.model import build_model
+        assert "paper_case1_2d" in shipped_scenarios()
+        build_model(load_scenario("paper_case2_3d"))  # the MJCF assets are installed too
+        print(len(names))
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
+                         env={**os.environ, "PYTHONPATH": str(target)})
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout.split()[-1]) >= 30
+
+
+COUNT_COMPILES = textwrap.dedent("""
+    import sys
+    from numba.core import event
+    compiled = []
+
+    class Count(event.Listener):
+        def on_start(self, e):
+            compiled.append(e.data["dispatcher"].py_func.__qualname__)
+
+        def on_end(self, e):
+            pass
+
+    event.register("numba:compile", Count())
+    from nsb_mujoco.scenario import load_scenario
+    from nsb_mujoco.sim import simulate
+    simulate(load_scenario("paper_case1_2d", ["duration=0.01"]), "irpd_smc")
+    print(len(compiled), *compiled)
+""")
+
+
+def test_a_second_process_compiles_nothing(tmp_path):
+    """The compiled functions live at module level with numba's disk cache: a process that runs what an
+    earlier one ran loads it (an environment's own NUMBA_CACHE_DIR is neither used nor written)."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "users_own_numba_cache")}
+    for _ in range(2):
+        out = subprocess.run([sys.executable, "-c", COUNT_COMPILES], capture_output=True, text=True, env=env,
+                             cwd=tmp_path)
+        assert out.returncode == 0, out.stderr
+    assert out.stdout.split()[0] == "0", out.stdout
+    assert not (tmp_path / "users_own_numba_cache").exists()
+
+
+def test_the_cache_directory_is_keyed_to_the_compiled_sources(tmp_path):
+    from nsb_mujoco.core import jit
+
+    for folder in jit.COMPILED_SOURCES:
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "a.py").write_text("x = 1\n")
+    before = jit.source_digest(tmp_path)
+    (tmp_path / "sim" / "a.py").write_text("x = 2\n")  # a row function changed in another file
+    assert jit.source_digest(tmp_path) != before
+    assert jit.source_digest() in jit.CACHE_DIR
