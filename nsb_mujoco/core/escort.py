@@ -25,7 +25,11 @@ ENV = record_type({
     "termination_cost": "f8",
     "terminate_on_collision": "i8",
     "max_episode_steps": "i8",
-    "velocity_mode": "i8",  # 1: the observation's reference is what the NSB layer would command from here
+    "velocity_mode": "i8",  # 1: the action is the desired velocity; the observation's reference is what the NSB
+    #                          layer would command from here
+    "action_scale": "f8",  # physical action = offset + scale · a (N, or m/s)
+    "action_offset": "f8",
+    "velocity_limit": "f8",  # desired velocities are kept in ±velocity_limit, m/s
     "force_max": "f8",  # the larger |ctrlrange| bound, N
     "lower": "f8",  # ctrlrange, N
     "upper": "f8",
@@ -38,7 +42,8 @@ EPISODE = record_type({"terminated": "i8", "truncated": "i8", "live": "i8", "fre
 # a step's info values of one row; per robot; per robot and axis
 INFO = record_type({key: "f8" for key in (
     "time", "collision", "saturation_fraction", "obstacle_clearance", "safety_violation", "diverged", "reward",
-    "reward_radius", "reward_spacing", "reward_tracking", "reward_ctrl", "reward_obstacle", "reward_termination")})
+    "reward_radius", "reward_spacing", "reward_tracking", "reward_ctrl", "reward_obstacle", "reward_termination",
+    "terminated", "truncated")})
 INFO_ROBOT = record_type({key: "f8" for key in (
     "tracking_error", "velocity_error", "radius_error", "spacing_error", "reward_robots")})
 INFO_AXIS = record_type({key: "f8" for key in ("tau_cmd", "tau_applied", "disturbance", "q", "qdot")})

@@ -103,15 +103,66 @@ def borrow(a):
     return carray(pointer(a.ctypes.data), a.shape, a.dtype)
 
 
-def borrowed(arrays):
-    """The tuple of borrow(a) for each array of a tuple (compiled code only)."""
-    return tuple(arrays)  # plain Python: the arrays themselves
+# ---------------------------------------------------------------- bundles: many arrays as one argument
+
+_BUNDLES = {}  # numba record type of a bundle → its spec
 
 
-@overload(borrowed)
-def _borrowed(arrays):
-    source = ("def impl(arrays):\n    return (" + "".join(f"borrow(arrays[{i}]), " for i in range(len(arrays)))
-              + ")\n")
-    namespace = {"borrow": borrow}
-    exec(source, namespace)  # noqa: S102 (a fixed template: one borrow per tuple element)
+def bundle_type(spec) -> "np.dtype":
+    """The record type of a bundle of arrays ``spec`` [(name, dtype, ndim), ...]: each array's address and
+    shape as integer fields. Handing compiled code one such record instead of the arrays costs one
+    argument's dispatch instead of one per array, and the arrays it unpacks are borrowed."""
+    import numpy as np
+
+    fields = []
+    for name, _, ndim in spec:
+        fields.append((name, "i8"))
+        fields += [(f"{name}_shape{d}", "i8") for d in range(ndim)]
+    kind = np.dtype(fields, align=True)
+    if not DISABLED:
+        _BUNDLES[numba.from_dtype(kind)] = [(name, np.zeros(0, dtype), ndim) for name, dtype, ndim in spec]
+    return kind
+
+
+def bundle(kind, spec, arrays):
+    """The bundle record (1,) of ``arrays`` (in spec order; each C-contiguous, of its spec's dtype and ndim),
+    or, under NUMBA_DISABLE_JIT, [the tuple of arrays]. The caller keeps the arrays alive, unchanged in
+    place, while compiled code uses the bundle."""
+    import numpy as np
+
+    arrays = tuple(arrays)
+    if len(arrays) != len(spec):
+        raise ValueError(f"bundle: expected {len(spec)} arrays, got {len(arrays)}")
+    if DISABLED:
+        return [arrays]  # bundle[0] is then the arrays, as unbundle(bundle[0]) gives them in compiled code
+    for (name, dtype, ndim), a in zip(spec, arrays):
+        if a.ndim != ndim or a.dtype != np.dtype(dtype) or not a.flags.c_contiguous:
+            raise ValueError(f"bundle: {name}: expected a C-contiguous {ndim}-d array of {np.dtype(dtype)}, got "
+                             f"{a.ndim}-d {a.dtype} (contiguous: {a.flags.c_contiguous})")
+    out = np.zeros(1, dtype=kind)
+    for (name, _, _), a in zip(spec, arrays):
+        out[name] = a.ctypes.data
+        for d, size in enumerate(a.shape):
+            out[f"{name}_shape{d}"] = size
+    return out
+
+
+def unbundle(record):
+    """The arrays of a bundle record, borrowed (compiled code; in plain Python the bundle is the arrays)."""
+    return record
+
+
+@overload(unbundle)
+def _unbundle(record):
+    spec = _BUNDLES.get(record)
+    if spec is None:
+        return None
+    namespace = {"carray": carray, "pointer": pointer}
+    items = []
+    for name, template, ndim in spec:
+        namespace[f"_{name}"] = template
+        shape = "(" + "".join(f"record.{name}_shape{d}, " for d in range(ndim)) + ")"
+        items.append(f"carray(pointer(record.{name}), {shape}, _{name}.dtype)")
+    source = "def impl(record):\n    return (" + ", ".join(items) + ",)\n"
+    exec(source, namespace)  # noqa: S102 (a fixed template: one view per array of the bundle's spec)
     return namespace["impl"]

@@ -20,7 +20,7 @@ import numpy as np
 from gymnasium import spaces, utils
 
 from ..core.controllers import make_controller
-from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
+from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT, REWARD_TERMS
 from ..core.records import records
 from ..errors import ScenarioError
 from ..scenario import Scenario, load_scenario, validate_with_overrides
@@ -140,6 +140,7 @@ class EscortCore:
         self.inner_controller = self.loop.controller_name
         self._row = None
         self._build_spaces()
+        self._action_size = self.B * self.n * self.p
         self._allocate()
 
     # ------------------------------------------------------------ spaces
@@ -196,13 +197,16 @@ class EscortCore:
         sc, B, n = self.scenario, self.B, self.n
         params = records(ENV, **self.weights, terminate_on_collision=int(self.terminate_on_collision),
                          max_episode_steps=self.max_episode_steps, velocity_mode=int(self.action_mode == "velocity"),
+                         action_scale=self.action_scale[0], action_offset=self.action_offset[0],
+                         velocity_limit=self.velocity_limit,
                          force_max=float(np.abs(sc.ctrlrange).max()), lower=sc.ctrlrange[0], upper=sc.ctrlrange[1],
                          d=sc.outer.d)
         collide_at = np.array([o.radius for o in sc.obstacles], dtype=float) + sc.robot_radius
         self.episodes = records(EPISODE, B)
         self.obs = np.zeros((B, len(self._obs_low)))
-        self.loop.env = Env(params, collide_at, self._obs_low, self._obs_high, self.obs, self.episodes,
-                            *self._info_block(), np.zeros(n), np.zeros(n))
+        self._env = Env(params, collide_at, self._obs_low, self._obs_high, self.obs, self.episodes,
+                        *self._info_block(), np.zeros(n), np.zeros(n))
+        self.loop.attach_env(self._env)
         self._block_views()
 
     def _info_block(self) -> tuple:
@@ -213,16 +217,20 @@ class EscortCore:
     def _block_views(self) -> None:
         """The views of each info entry over the steps of the current block: a step's info is one index per
         entry, and stays valid while it is held (a used-up block is replaced by new arrays)."""
-        env = self.loop.env
+        env = self._env
         if self._row is not None:
             info, robots, axes, target, obstacles = self._info_block()
-            env = self.loop.env = env._replace(info=info, info_robots=robots, info_axes=axes, info_target=target,
-                                               info_obstacles=obstacles)
-        views = [(key, env.info[key]) for key in INFO.names if key != "reward"]
+            env = self._env = env._replace(info=info, info_robots=robots, info_axes=axes, info_target=target,
+                                           info_obstacles=obstacles)
+            self.loop.attach_env(env)
+        views = [(key, env.info[key]) for key in INFO.names if key not in ("reward", "terminated", "truncated")]
+        self._rows = env.info  # each step's scalars in one record: step_row reads them at once
         views += [(key, env.info_robots[key]) for key in INFO_ROBOT.names]
         views += [(key, env.info_axes[key]) for key in INFO_AXIS.names]
         self._views = views + [("target", env.info_target), ("obstacles", env.info_obstacles)]
         self._reward = env.info["reward"]
+        self._scalar_keys = list(INFO.names)
+        self._array_views = [(key, view) for key, view in self._views if view.ndim > 2]
         self._row = 0
 
     def split_observation(self, obs) -> dict:
@@ -269,43 +277,47 @@ class EscortCore:
         episode instead (``ClosedLoop.reset_rows``): they return their first observation, reward 0, both
         flags false and the info of a reset; from then on the rows' clocks differ.
         """
-        j = self._advance(self.physical_action(action), restart)
+        j = self._advance(self._flat_action(action), restart)
         episodes = self.episodes
         return (self.obs.copy(), self._reward[j], episodes["terminated"] != 0, episodes["truncated"] != 0,
                 self._info(j))
 
     def step_row(self, action):
         """``step`` of a single row (B = 1): obs, reward, terminated, truncated as Python values, info of the row."""
-        j = self._advance(self.physical_action(action), None)
-        info = {}
-        for key, view in self._views:
-            value = view[j, 0]
-            info[key] = value if value.ndim else (bool(value) if key in BOOL_INFO else float(value))
-        info["diverged_reason"] = self.loop.reason(0)
-        episode = self.episodes[0]
-        return (self.obs[0].copy(), float(self._reward[j, 0]), bool(episode["terminated"]),
-                bool(episode["truncated"]), info)
+        j = self._advance(self._flat_action(action), None)
+        (time, collision, saturation, clearance, safety, diverged, reward, *terms, terminated,
+         truncated) = self._rows[j, 0].tolist()
+        info = {"time": time, "collision": collision != 0.0, "saturation_fraction": saturation,
+                "obstacle_clearance": clearance, "safety_violation": safety != 0.0, "diverged": diverged != 0.0}
+        info.update(zip(REWARD_TERMS, terms))
+        for key, view in self._array_views:
+            info[key] = view[j, 0]
+        info["diverged_reason"] = self.loop.reason(0) if diverged else ""
+        return self.obs[0].copy(), reward, terminated != 0.0, truncated != 0.0, info
 
-    def _advance(self, u, restart) -> int:
-        """The step's stages from the policy's action (physical units) to the next observation; returns the
-        row of the info block written."""
+    def _flat_action(self, action) -> np.ndarray:
+        """The action as the compiled step takes it: float64 (B·n·p,), C-contiguous (a view where it can be)."""
+        if type(action) is not np.ndarray or action.dtype != np.float64 or not action.flags.c_contiguous:
+            action = np.ascontiguousarray(action, dtype=np.float64)
+        if action.size != self._action_size:
+            self.physical_action(action)  # raises the one-line error
+        return action.reshape(-1)
+
+    def _advance(self, action, restart) -> int:
+        """The step's stages from the policy's action to the next observation (the compiled step maps the action
+        to physical units); returns the row of the info block written."""
         loop = self.loop
-        if self.action_mode == "force":
-            loop.state.axes["tau"] = u
-            first = stages.COMMAND_STAGE
-        else:
-            loop.give_velocity(np.clip(u, self._act_lo, self._act_hi))
-            first = stages.ADVANCE
-            if not loop.compiled_law:  # an inner controller in Python: its forces between two calls
-                loop.run_stages(stages.ADVANCE, 1)
-                loop.python_command()
-                first = stages.COMMAND_STAGE
+        first = stages.COMMAND_STAGE if self.action_mode == "force" else stages.ADVANCE
+        if first == stages.ADVANCE and not loop.compiled_law:  # an inner controller in Python: its forces between
+            loop.run_stages(stages.ADVANCE, 1, action=action)   # two calls
+            loop.python_command()
+            first, action = stages.COMMAND_STAGE, None
         j = self._next_row()
         if restart is None:
-            loop.run_stages(first, stages.STAGES - first + self._sensing, info_at=j)
+            loop.run_stages(first, stages.STAGES - first + self._sensing, info_at=j, action=action)
             return j
         ids, seeds, q0 = restart
-        loop.run_stages(first, stages.STAGES - first)
+        loop.run_stages(first, stages.STAGES - first, action=action)
         loop.reset_rows(ids, seeds, q0)
         episodes = self.episodes
         episodes["terminated"][ids] = episodes["truncated"][ids] = episodes["live"][ids] = 0

@@ -147,12 +147,12 @@ class Disturbance:
         stream gives one draw per time and row, active or not, so that a run's numbers do not depend on
         the windows of its pieces; with ``peek`` the draws are not taken (``advance(T)`` takes them)."""
         times = np.asarray(times, dtype=float)
-        times = times[:, None] if times.ndim == 1 else times  # (T, B) or (T, 1)
+        times = times[:, None] if times.ndim == 1 else times  # (T, B) or (T, 1): evaluated once per distinct clock
         T = len(times)
         normal = None
         if self._gauss is not None:
             normal = self._gauss.peek(T) if peek else self._gauss.draw_many(T)
-        out = np.zeros((T, self.batch, self.n, self.p))
+        out = np.zeros((T, times.shape[1], self.n, self.p))
         for piece, mask in zip(self.pieces, self._masks):
             active = piece.active(times)
             if not active.any():
@@ -162,8 +162,12 @@ class Disturbance:
                 force = force[:, :, None, :]
             if piece.kind == "gaussian":
                 force = force + piece.std * normal
-            out += np.where(active[:, :, None, None], mask * force, 0.0)
-        return out
+                if out.shape[1] != force.shape[1]:
+                    out = np.broadcast_to(out, force.shape).copy()
+            out = out + np.where(active[:, :, None, None], mask * force, 0.0)
+        if out.shape[1] != self.batch:
+            out = np.broadcast_to(out, (T, self.batch, self.n, self.p))
+        return np.ascontiguousarray(out)
 
     def force(self, t) -> np.ndarray:
         """τ^d (B, n, p) at one time t (a scalar, or one per row (B,)); takes one gaussian draw."""

@@ -32,6 +32,7 @@ from ..core.controllers import CompiledController, ControlInput, make_scenario_c
 from ..core.controllers.base import GIVEN_FORCES, step_time
 from ..core.metrics import metric_params, metric_values, start_sums
 from ..core.outer import outer_params, workspace
+from ..core.jit import bundle
 from ..core.records import records
 from ..schedules.faults import FAULT_KINDS, FaultSchedule
 from . import stages
@@ -90,8 +91,8 @@ class ClosedLoop:
     ``run()`` steps them to the end and returns the Trajectory. Step by step (one stage per call),
     per control step: ``s = sense()``, ``ref = reference(s)``, ``tau = command(s, ref)`` (or a
     policy's forces), ``tau = check(s, tau)``, then ``actuate(s, tau)``; ``reset()`` starts over.
-    ``velocity_given=True``: the reference follows velocities written with ``give_velocity`` instead
-    of the NSB layer's (the env's velocity mode).
+    ``velocity_given=True``: the reference follows velocities given from outside (an env's action,
+    ``run_stages(..., action=)``) instead of the NSB layer's (the env's velocity mode).
     """
 
     def __init__(self, scenario, controller="irpd_smc", seeds=None, controller_options=None,
@@ -120,6 +121,7 @@ class ClosedLoop:
         self.inputs = Inputs(sc, self.sm, B, self.seeds)
         self.window_steps = window_steps(B, n, p)
         self._all_rows = np.arange(B, dtype=np.int64)
+        self._no_action = np.zeros(0)
         self.velocity_given = bool(velocity_given)
         self._record = bool(record)
         self.env = no_env(n, p, m)  # an env (nsb_mujoco.envs) sets its own
@@ -281,6 +283,7 @@ class ClosedLoop:
         self.metric = metric_params(sc.outer.R, sc.outer.d, sc.ctrlrange, self.h, self.duration, self.steps)
         self.record = self._allocate_record() if self._record else empty_record(n, p, self.m, self.metric)
         self.window, self.cursor, self.k = None, 0, 0
+        self._bind()
 
     def _allocate_record(self) -> Record:
         B, n, p, m = self.B, self.n, self.p, self.m
@@ -319,9 +322,21 @@ class ClosedLoop:
 
     # ------------------------------------------------------------ stages
 
-    def _arrays(self, thread: int = 0) -> tuple:
-        return (*self.setup, *self.control, *self.state, *self.window, self.plant.rows, *self.record,
-                *self.work[thread], *self.env)
+    def _bind(self) -> None:
+        """The bundles of the loop's arrays (one per thread: each its own workspace), made again whenever one of
+        the arrays is replaced (a reset, a new window of inputs, a run's log, the env's info block)."""
+        if self.window is None:
+            self._bundles = None
+            return
+        control = self.control
+        self._bundles = [bundle(stages.LOOP_BUNDLE, stages.LOOP_SPEC,
+                                (*self.setup, control.table, control.memory, *self.state, *self.window, self.plant.rows,
+                                 *self.record, *work, *self.env)) for work in self.work]
+
+    def attach_env(self, env) -> None:
+        """The env's arrays (state.Env) for the env stage (nsb_mujoco.envs)."""
+        self.env = env
+        self._bind()
 
     def _ensure_window(self, steps: int = 1) -> None:
         """A window that holds the current step and the next ``steps − 1``."""
@@ -331,15 +346,17 @@ class ClosedLoop:
             self.inputs.take(self.cursor)
         self.window = self.inputs.window(self.state.rows["clock"], max(self.window_steps, steps))
         self.cursor = 0
+        self._bind()
 
-    def run_stages(self, begin: int, count: int, rows=None, info_at: int = -1) -> None:
+    def run_stages(self, begin: int, count: int, rows=None, info_at: int = -1, action=None) -> None:
         """``count`` stages from stage ``begin`` (stages.SENSE …) of the current step for ``rows`` (default
-        all), in one compiled call, then (``info_at`` ≥ 0) the env's stage into that row of its info block;
-        the window's cursor moves past the steps completed."""
+        all), in one compiled call, after an env's ``action`` (B·n·p,) and then (``info_at`` ≥ 0) the env's
+        stage into that row of its info block; the window's cursor moves past the steps completed."""
         ids = self._all_rows if rows is None else rows
-        steps = (begin + count - 1) // stages.STAGES + 1
-        self._ensure_window(steps)
-        stages.advance(ids, self.cursor, begin, count, info_at, *self._arrays())
+        if self.window is None or self.cursor + (begin + count - 1) // stages.STAGES >= len(self.window.target):
+            self._ensure_window((begin + count - 1) // stages.STAGES + 1)
+        stages.advance(ids, self.cursor, begin, count, info_at, self.control.gains, self._bundles[0],
+                       self._no_action if action is None else action)
         done = (begin + count) // stages.STAGES
         self.cursor += done
         self.k += done
@@ -367,10 +384,6 @@ class ClosedLoop:
         return Reference(axes["q_d"].copy(), axes["qdot_d"].copy(), axes["qddot_d"].copy(),
                          TaskErrors(self.state.obstacle_errors.copy(), robots["ring_task"].copy(),
                                     robots["radius_task"].copy()))
-
-    def give_velocity(self, qdot) -> None:
-        """The desired velocities (B, n, p) the reference follows at this step (``velocity_given``)."""
-        self.state.axes["qdot_given"] = qdot
 
     def command(self, s: Sensed = None, ref: Reference = None) -> np.ndarray:
         """Stage 4: the inner controller's commanded forces (B, n, p) (advances its state); zero for a lost robot."""
@@ -408,13 +421,12 @@ class ClosedLoop:
     def _actuate_safely(self) -> None:
         """Stage 6 with the physics through the bindings (a model that may raise a MuJoCo error)."""
         self._ensure_window(1)
-        ids = np.arange(self.B, dtype=np.int64)
-        arrays = self._arrays()
+        ids, gains, bundle_ = self._all_rows, self.control.gains, self._bundles[0]
         for j in range(self.scenario.control_decimation):
-            stages.safe_substep(ids, self.cursor, j, *arrays)
+            stages.safe_substep(ids, self.cursor, j, gains, bundle_)
             live = np.flatnonzero(self.state.rows["alive"])
             self._fail(self.plant.step_safely(live), "MuJoCo error")
-        stages.safe_outputs(ids, self.cursor, *arrays)
+        stages.safe_outputs(ids, self.cursor, gains, bundle_)
 
     # ------------------------------------------------------------ a whole run
 
@@ -459,11 +471,14 @@ class ClosedLoop:
                 C = min(self.window_steps, T - self.k)
                 self._ensure_window(C)
                 rows = np.flatnonzero(self.state.rows["alive"]).astype(np.int64)
+                gains = self.control.gains
                 if pool is None or len(rows) < 2:
-                    stages.advance(rows, self.cursor, stages.SENSE, C * stages.STAGES, -1, *self._arrays())
+                    stages.advance(rows, self.cursor, stages.SENSE, C * stages.STAGES, -1, gains, self._bundles[0],
+                                   self._no_action)
                 else:
-                    jobs = [pool.submit(stages.advance, part, self.cursor, stages.SENSE, C * stages.STAGES, -1,
-                                        *self._arrays(t)) for t, part in enumerate(np.array_split(rows, threads))]
+                    jobs = [pool.submit(stages.advance, part, self.cursor, stages.SENSE, C * stages.STAGES, -1, gains,
+                                        self._bundles[t], self._no_action)
+                            for t, part in enumerate(np.array_split(rows, threads))]
                     for job in jobs:
                         job.result()
                 self.cursor += C

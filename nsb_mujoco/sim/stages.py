@@ -27,12 +27,16 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.controllers.base import TrackingRow, control_law
-from ..core.jit import borrowed, jit
+from ..core.jit import bundle_type, jit, unbundle
 from ..core.escort import observe, reward
 from ..core.metrics import Step, StepErrors, accumulate, obstacle_distances, step_errors
 from ..core.outer import Ring, Scene, TaskErrors, Workspace, task_velocity
 from .plant import GAINPRM_WIDTH, matrix, step_physics, warnings
-from .state import COMMAND, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup, State, Window
+from .state import (COMMAND, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup, State, Window,
+                    loop_spec)
+
+LOOP_SPEC = loop_spec()
+LOOP_BUNDLE = bundle_type(LOOP_SPEC)  # the loop's arrays as one argument (see advance)
 
 SENSE, OUTER, ADVANCE, COMMAND_STAGE, CHECK, ACTUATE, RECORD = range(7)
 STAGES = 7
@@ -320,10 +324,18 @@ def actuate(b, c, setup, state, window, plant):
 
 
 @jit
-def safe_substep(rows, c, j, *arrays):
+def unpack(gains, bundle):
+    """The loop's tuples from the controller's gains (1,) and the loop's bundle (LOOP_SPEC): Setup, Control,
+    State, Window, the plant's rows, Record, Workspace, the law's scratch, Env."""
+    arrays = unbundle(bundle[0])
+    return (Setup(*arrays[0:8]), Control(gains, arrays[8], arrays[9]), State(*arrays[10:14]), Window(*arrays[14:19]),
+            arrays[19], Record(*arrays[20:26]), Workspace(*arrays[26:41]), arrays[41], Env(*arrays[42:55]))
+
+
+@jit
+def safe_substep(rows, c, j, gains, bundle):
     """Stage 6 up to physics step j of the rows (Python then steps the physics: Plant.step_safely)."""
-    arrays = borrowed(arrays)
-    setup, state, window, plant = Setup(*arrays[0:8]), State(*arrays[11:15]), Window(*arrays[15:20]), arrays[20]
+    setup, _, state, window, plant, _, _, _, _ = unpack(gains, bundle)
     for r in range(rows.shape[0]):
         b = rows[r]
         if j == 0 and not actuate_start(b, c, state, window):
@@ -333,10 +345,9 @@ def safe_substep(rows, c, j, *arrays):
 
 
 @jit
-def safe_outputs(rows, c, *arrays):
+def safe_outputs(rows, c, gains, bundle):
     """Stage 6's end for the rows the physics stepped (see safe_substep)."""
-    arrays = borrowed(arrays)
-    setup, state, window, plant = Setup(*arrays[0:8]), State(*arrays[11:15]), Window(*arrays[15:20]), arrays[20]
+    setup, _, state, window, plant, _, _, _, _ = unpack(gains, bundle)
     for r in range(rows.shape[0]):
         b = rows[r]
         if state.rows[b].alive:
@@ -407,6 +418,7 @@ def env_outputs(b, c, j, setup, state, window, env):
     info = env.info[j, b]
     reward(errors, ring.order, axes.tau, env.depth, params, ends, 1.0 if live else 0.0, info, info_robots,
            env.spacing)
+    info.terminated, info.truncated = episode.terminated, episode.truncated
     t = row.clock * loop.h
     info.time, info.collision, info.obstacle_clearance = t, collision, closest
     info.safety_violation, info.diverged = closest < params.d, row.diverged_step >= 0
@@ -430,17 +442,33 @@ def env_outputs(b, c, j, setup, state, window, env):
 
 
 @jit
-def advance(rows, c0, begin, count, info_at, *arrays):
+def take_action(b, action, state, env):
+    """An env's action for row b (env.params: the mapping to physical units) into the state: the commanded forces
+    (force mode), or the desired velocities, kept in ±velocity_limit (velocity mode)."""
+    params = env.params[0]
+    axes = state.axes[b]
+    n, p = axes.shape
+    at = b * n * p
+    for i in range(n):
+        for a in range(p):
+            u = params.action_offset + params.action_scale * action[at + i * p + a]
+            if params.velocity_mode:
+                axes[i, a].qdot_given = min(max(u, -params.velocity_limit), params.velocity_limit)
+            else:
+                axes[i, a].tau = u
+
+
+@jit
+def advance(rows, c0, begin, count, info_at, gains, bundle, action):
     """``count`` stages from stage ``begin`` at window entry c0 for each row of ``rows``; a row that stopped
     (diverged, or finished) is skipped from its next step on. With ``info_at`` ≥ 0 (an env), then
-    env_outputs at the step reached, into row info_at of the info block. ``arrays`` are the fields of Setup,
-    Control, State, Window, the plant's rows, the fields of Record, of a core.outer.Workspace, the law's
-    scratch and the fields of Env, flat (Python hands them over as separate arguments, which costs less than
-    tuples)."""
-    arrays = borrowed(arrays)
-    setup, control, state = Setup(*arrays[0:8]), Control(*arrays[8:11]), State(*arrays[11:15])
-    window, plant, rec = Window(*arrays[15:20]), arrays[20], Record(*arrays[21:27])
-    work, scratch, env = Workspace(*arrays[27:42]), arrays[42], Env(*arrays[43:56])
+    env_outputs at the step reached, into row info_at of the info block. ``gains`` is the controller's gains
+    record (1,), ``bundle`` the rest of the loop's arrays (LOOP_BUNDLE: one argument instead of 55). A non-empty
+    ``action`` (B·n·p,) is an env's action for each row first (take_action)."""
+    setup, control, state, window, plant, rec, work, scratch, env = unpack(gains, bundle)
+    if action.shape[0]:
+        for r in range(rows.shape[0]):
+            take_action(rows[r], action, state, env)
     for r in range(rows.shape[0]):
         b = rows[r]
         c, stage = c0, begin

@@ -182,6 +182,35 @@ def no_env(n: int, p: int, m: int) -> Env:
                np.zeros((0, 0, p)), np.zeros((0, 0, m, p)), np.zeros(n), np.zeros(n))
 
 
+def loop_spec():
+    """The arrays of the loop's bundle (core.jit.bundle_type), in order: Setup, Control (but its gains, whose
+    type is the controller's), State, Window, the plant's rows, Record, core.outer.Workspace, the law's scratch,
+    Env: (name, dtype, ndim) each."""
+    from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
+    from ..core.metrics import METRIC_PARAMS, ROBOT_SUMS, SUMS
+    from ..core.outer import OUTER
+    from .plant import ROW as PLANT_ROW
+
+    f8, i8 = np.dtype("f8"), np.dtype("i8")
+    return [
+        ("loop", LOOP, 1), ("outer", OUTER, 1), ("radius_gain", f8, 1), ("ring_order", i8, 2), ("ring_gain", f8, 2),
+        ("rings", RING, 1), ("faults", FAULT, 1), ("fault_robots", f8, 2),
+        ("table", f8, 1), ("memory", f8, 4),
+        ("axes", AXIS, 3), ("robots", ROBOT, 2), ("rows", ROW, 1), ("obstacle_errors", f8, 3),
+        ("target", TARGET, 3), ("obstacles", f8, 4), ("mocap", f8, 5), ("disturbance", f8, 5), ("noise", NOISE, 4),
+        ("plant", PLANT_ROW, 1),
+        ("metric", METRIC_PARAMS, 1), ("sums", SUMS, 1), ("robot_sums", ROBOT_SUMS, 2), ("log", LOG, 4),
+        ("log_target", f8, 3), ("log_obstacles", f8, 4),
+        ("task3", f8, 2), ("edges", f8, 2), ("gram", f8, 2), ("gram_copy", f8, 2), ("eig", f8, 2), ("rhs", f8, 1),
+        ("rhs_copy", f8, 1), ("tmp", f8, 1), ("member", f8, 1), ("obstacle_rows", f8, 2), ("normal", f8, 2),
+        ("normal_eig", f8, 2), ("obstacle_rhs", f8, 1), ("obstacle_tmp", f8, 1), ("active", i8, 1),
+        ("scratch", f8, 1),
+        ("env", ENV, 1), ("collide_at", f8, 1), ("low", f8, 1), ("high", f8, 1), ("obs", f8, 2), ("episodes", EPISODE, 1),
+        ("info", INFO, 2), ("info_robots", INFO_ROBOT, 3), ("info_axes", INFO_AXIS, 4), ("info_target", f8, 3),
+        ("info_obstacles", f8, 4), ("depth", f8, 1), ("spacing", f8, 1),
+    ]
+
+
 def allocate_state(batch: int, n: int, p: int, m: int) -> State:
     return State(records(AXIS, (batch, n, p), gain=1.0), records(ROBOT, (batch, n)),
                  records(ROW, batch, diverged_step=-1), np.zeros((batch, n, m)))

@@ -56,10 +56,13 @@ class Inputs:
     def window(self, clocks: np.ndarray, steps: int) -> Window:
         """The inputs of the next ``steps`` control steps of each row, whose clocks (B,) count its steps so far."""
         B, n, p, dec = self.B, self.n, self.p, self.dec
-        times = (np.asarray(clocks)[None, :] + np.arange(steps)[:, None]) * self.h  # (W, B)
+        clocks = np.asarray(clocks)
+        # (W, B), or (W, 1) while the rows share one clock: each input evaluated once, then given to every row
+        times = ((clocks[:1] if (clocks == clocks[0]).all() else clocks)[None, :] + np.arange(steps)[:, None]) * self.h
         position, velocity, obstacles = self.scene(times)
         target = records(TARGET, (steps, B, p))
         target["position"], target["velocity"] = position, velocity
+        obstacles = np.broadcast_to(obstacles, (steps, B) + obstacles.shape[2:])
         mocap = np.empty((steps, dec, B) + self.mocap_base.shape)
         mocap[...] = self.mocap_base
         for j in range(dec):
@@ -71,7 +74,7 @@ class Inputs:
             mocap[:, j, :, self.target_mocap, :p] = at_j
             for k, idx in self.moving:
                 mocap[:, j, :, idx, :p] = obstacles_j[..., k, :]
-        physics_times = (times[:, None, :] + np.arange(dec)[None, :, None] * self.dt).reshape(steps * dec, B)
+        physics_times = (times[:, None, :] + np.arange(dec)[None, :, None] * self.dt).reshape(steps * dec, -1)
         disturbance = self.disturbance.forces(physics_times, peek=True).reshape(steps, dec, B, n, p)
         noise = records(NOISE, (steps, B, n, p))
         position_draws, velocity_draws = self.noise.draws(steps, peek=True)
