@@ -18,7 +18,7 @@ from .sim import PER_RUN_KEYS, Trajectory, simulate, trajectory_metrics
 class RunResult:
     scenario: object
     trajectory: Trajectory
-    metrics: dict  # the metric keys (docs/metrics.md) plus the run's description
+    metrics: dict  # the metrics (core.metrics.METRIC_KEYS) plus the run's description
 
     def save(self, out_dir) -> tuple[Path, Path]:
         out = Path(out_dir)

@@ -41,7 +41,7 @@ class ChiConfig:
     value: float = 1.0  # used in constant mode
     rho: float = 0.1  # ϱ
     r: float = 4.0  # sliding constant in eq. (26)
-    gamma: float = 4.0  # γ (SPEC: γ = r unless set)
+    gamma: float = 4.0  # γ in eq. 26 (the paper leaves it undefined: γ = r unless set)
     min: float = 1.0
     max: float = 50.0
 
@@ -377,7 +377,7 @@ FEEDFORWARD_MODES = ("none", "radial", "translation")
 
 
 def _feedforward(ck: _Checker, value) -> str:
-    """false/none (the paper), true/radial (SPEC's J_3⁺J_3(1 ⊗ q̇_t)) or translation (1 ⊗ q̇_t)."""
+    """false/none (the paper), true/radial (J_3⁺J_3(1 ⊗ q̇_t)) or translation (1 ⊗ q̇_t)."""
     if isinstance(value, bool):
         return "radial" if value else "none"
     return ck.choice("outer.target_feedforward", value, FEEDFORWARD_MODES)

@@ -1,4 +1,4 @@
-# Case 2 (SPEC §5) with the obstacle placed where robot 2 passes at about t = 80 s in the paper
+# Case 2 with the obstacle placed where robot 2 passes at about t = 80 s in the paper
 # case (about 8 m from any robot there), so that task 1 fires and avoidance is measured.
 name: obstacle_path_3d
 description: "Case 2 with the obstacle moved onto robot 2's path (near t = 80 s): avoidance is exercised"

@@ -1,4 +1,4 @@
-# Paper Case 1 (SPEC §5): five robots in the plane surround a target moving at 0.1 m/s.
+# Paper Case 1: five robots in the plane surround a target moving at 0.1 m/s.
 name: paper_case1_2d
 description: "Gao et al. Case 1: 2D, 5 robots, sine then constant 2 N disturbance, no obstacle, no noise"
 dim: 2

@@ -1,4 +1,4 @@
-# Paper Case 2 (SPEC §5): six robots in space surround a target on a helix-like path, with
+# Paper Case 2: six robots in space surround a target on a helix-like path, with
 # position measurement noise. With these exact numbers the obstacle may never come within d
 # of a robot; see obstacle_path_3d for a variant where avoidance is exercised.
 name: paper_case2_3d

@@ -153,3 +153,40 @@ def test_the_cache_directory_is_keyed_to_the_compiled_sources(tmp_path):
     (tmp_path / "sim" / "a.py").write_text("x = 2\n")  # a row function changed in another file
     assert jit.source_digest(tmp_path) != before
     assert jit.source_digest() in jit.CACHE_DIR
+
+
+def test_no_record_field_is_shadowed_in_plain_python():
+    """Under NUMBA_DISABLE_JIT a record is an np.record, whose own attributes (size, data, shape, ...) would hide
+    a field of the same name: no record type of the package may use one."""
+    import numpy as np
+
+    from nsb_mujoco.core import escort, metrics, outer
+    from nsb_mujoco.core.controllers import CONTROLLERS, controller_class
+    from nsb_mujoco.sim import plant, state
+
+    kinds = {f"{m.__name__}.{n}": getattr(m, n) for m in (state, plant, outer, metrics, escort) for n in dir(m)
+             if isinstance(getattr(m, n), np.dtype) and getattr(m, n).names}
+    kinds.update({name: controller_class(name).record for name in CONTROLLERS})
+    taken = set(dir(np.record))
+    assert len(kinds) > 15
+    for name, kind in kinds.items():
+        assert not taken & set(kind.names), f"{name}: {sorted(taken & set(kind.names))}"
+
+
+def test_plain_python_runs_the_same_numbers(tmp_path):
+    """NUMBA_DISABLE_JIT=1 runs the same functions as Python (for pdb): the same log as compiled."""
+    code = textwrap.dedent("""
+        import sys
+        import numpy as np
+        from nsb_mujoco.scenario import load_scenario
+        from nsb_mujoco.sim import simulate
+        traj = simulate(load_scenario("paper_case2_3d", ["duration=0.004"]), "irpd_smc", log_every=1)
+        np.save(sys.argv[1], np.stack([traj.q_d[0], traj.tau_cmd[0], traj.tau_applied[0]]))
+    """)
+    for name, flag in (("jit", "0"), ("python", "1")):
+        out = subprocess.run([sys.executable, "-c", code, str(tmp_path / name)], capture_output=True, text=True,
+                             env={**os.environ, "NUMBA_DISABLE_JIT": flag}, cwd=tmp_path)
+        assert out.returncode == 0, out.stderr
+    import numpy as np
+
+    np.testing.assert_allclose(np.load(tmp_path / "python.npy"), np.load(tmp_path / "jit.npy"), rtol=1e-12, atol=1e-12)

@@ -56,7 +56,7 @@ def test_same_seed_same_metrics_different_seed_different_noise():
     np.testing.assert_array_equal(a.tau_cmd, b.tau_cmd)
     assert not np.allclose(a.q_meas, c.q_meas)
     noise = a.q_meas - a.q
-    assert 0.15 < noise.std() < 0.25  # SPEC §5: std 0.2 per axis
+    assert 0.15 < noise.std() < 0.25  # Case 2: std 0.2 per axis
 
 
 def test_a_batch_row_equals_the_single_run():

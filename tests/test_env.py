@@ -237,7 +237,7 @@ def test_reward_is_the_documented_weighted_sum():
     assert reward == pytest.approx(terms, rel=1e-12) and reward == pytest.approx(info["reward_robots"].mean())
     assert info["safety_violation"] and not info["collision"] and not terminated
     assert info["obstacle_clearance"] == pytest.approx(d.min())
-    # the info quantities are the SPEC §6 ones on the true state
+    # the info quantities are the metrics' per-step ones on the true state
     centre = np.linalg.norm(info["q"] - info["target"], axis=-1)
     np.testing.assert_allclose(info["radius_error"], np.abs(centre - sc.outer.R))
     q_d = env.unwrapped.split_observation(obs)["q_d"]

@@ -202,7 +202,7 @@ def test_composition_with_inactive_obstacle_is_task1_free(p):
 @dims
 @pytest.mark.parametrize("with_obstacles", [False, True])
 def test_target_feedforward_term(p, with_obstacles):
-    """SPEC's option: on − off = N_1 N_2 J_3⁺ J_3 (1 ⊗ q̇_t) (task 2 and task 1 project it too)."""
+    """The radial option: on − off = N_1 N_2 J_3⁺ J_3 (1 ⊗ q̇_t) (task 2 and task 1 project it too)."""
     if with_obstacles:
         q, obs = scene_with_obstacles(p)
     else:

@@ -1,4 +1,4 @@
-"""The paper's Case 1 claims (SPEC §7) on the full 80 s run, and Case 2 / obstacle claims on shortened runs."""
+"""The paper's Case 1 claims (the paper's qualitative results) on the full 80 s run, and Case 2 / obstacle claims on shortened runs."""
 
 import json
 
@@ -60,7 +60,7 @@ def test_target_feedforward_reduces_or_removes_the_radial_lag():
 
     without, radial, translation = lag("none"), lag("radial"), lag("translation")
     assert without > 0.05  # the paper's outer layer lags behind the 0.1 m/s target
-    # SPEC's J_3⁺J_3(1 ⊗ q̇_t) is partly undone by the ring task's projection: it only reduces the lag
+    # the radial J_3⁺J_3(1 ⊗ q̇_t) is partly undone by the ring task's projection: it only reduces the lag
     assert radial < 0.7 * without
     # the whole target velocity lies in the null space of J_2 and removes it
     assert translation < 0.1 * without
@@ -79,7 +79,7 @@ def test_obstacle_on_the_path_is_avoided_and_the_formation_recovers():
 
 
 def test_case2_reaches_the_ring_on_the_sphere_despite_noise():
-    """SPEC §7 says the octahedral ring: the ring's six edges reach l = √2 R on the sphere of
+    """The octahedral ring: the ring's six edges reach l = √2 R on the sphere of
     radius R. (The ring alone does not make an octahedron: the robots may gather on one side.)"""
     sc = load_scenario("paper_case2_3d", ["duration=40"])
     r = run_scenario(sc, "irpd_smc")

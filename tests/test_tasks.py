@@ -1,4 +1,4 @@
-"""The three NSB tasks (SPEC §3): Jacobians against finite differences of the task
+"""The three NSB tasks (the oracle's numpy forms): Jacobians against finite differences of the task
 functions, pseudoinverse identities, null-space projectors and the sign of each
 task's own velocity. Everything on batched arrays (B, n, p), p = 2 and 3."""
 

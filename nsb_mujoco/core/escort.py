@@ -3,7 +3,7 @@
 Row functions on one batch row, from the loop's state at the step an action led to (true state for
 the reward, measured state and reference for the observation); nothing here knows Gymnasium.
 
-Reward, per robot i, averaged over robots (docs/env.md):
+Reward, per robot i, averaged over robots (``help(nsb_mujoco.envs.EscortEnv)``):
 
     r_i = −(w_radius·|‖q_i − q_t‖ − R| + w_spacing·|edge ending at i − l| + w_tracking·‖q_d,i − q_i‖
             + w_ctrl·mean_a (τ_ia/τ_max)² + w_obstacle·Σ_o max(d − ‖q_i − q_o‖, 0)) − termination_cost·terminated
@@ -124,7 +124,7 @@ def put_matrix(obs, at, values, low, high):
 @jit
 def observe(obs, t, q_meas, qdot_meas, target, target_velocity, obstacles, q_d, qdot_d, qddot_d, task_errors, low,
             high):
-    """The flat observation (docs/env.md): time, q̂, q̂̇, target, its velocity, obstacles, q_d, q̇_d, q̈_d, then the
+    """The flat observation (EscortEnv's docstring): time, q̂, q̂̇, target, its velocity, obstacles, q_d, q̇_d, q̈_d, then the
     NSB task errors f̃_3 (n,), f̃_2 (n,), f̃_1 (n, m); each value kept in [low, high] (non-finite made finite).
     task_errors a core.outer.TaskErrors."""
     at = put(obs, 0, t, low, high)

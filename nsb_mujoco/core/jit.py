@@ -80,7 +80,7 @@ def jit(fn=None, **options):
         numba.config.CACHE_DIR = saved
 
 
-# ---------------------------------------------------------------- borrowed arrays
+# ---------------------------------------------------------------- compiled-code helpers
 
 from numba import carray, types  # noqa: E402
 from numba.core import cgutils  # noqa: E402
@@ -93,14 +93,6 @@ def pointer(typingctx, address):
     def codegen(context, builder, signature, args):
         return builder.inttoptr(args[0], cgutils.voidptr_t)
     return types.voidptr(types.int64), codegen
-
-
-@jit
-def borrow(a):
-    """A view of the C-contiguous array ``a`` that compiled code does not reference-count (numba counts
-    every array it passes or slices with atomic operations, which costs more than the arithmetic of a row
-    function). Only for arrays the caller keeps alive for the whole call: the arguments of an entry point."""
-    return carray(pointer(a.ctypes.data), a.shape, a.dtype)
 
 
 # ---------------------------------------------------------------- bundles: many arrays as one argument

@@ -1,4 +1,4 @@
-"""The benchmark's metrics (docs/metrics.md): per-step errors, their sums, and the values of a run.
+"""The benchmark's metrics: per-step errors, their sums, and the values of a run.
 
 One batch row at a time, every control step: :func:`step_errors` gives the errors of the true state
 against the task (also the env's ``info`` and reward terms), :func:`accumulate` folds the step into

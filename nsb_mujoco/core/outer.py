@@ -32,7 +32,7 @@ GRAM_RCOND = 1e-10  # eigenvalues of a singular ring Gram matrix below this shar
 OBSTACLE_RCOND = 1e-12
 
 RING_JACOBIANS = ("gradient", "paper")  # the true gradient of f_2 | the paper's printed form
-FEEDFORWARDS = ("none", "radial", "translation")  # target velocity feedforward (docs/math.md)
+FEEDFORWARDS = ("none", "radial", "translation")  # target velocity feedforward in task 3 (radius_task)
 EVALUATE_ON = ("reference", "measured")  # where the tasks are evaluated: q_d or the measured q̂
 CHI_MODES = ("constant", "adaptive")
 

@@ -407,7 +407,7 @@ class EscortEnv(gym.Env, utils.EzPickle):
     | `q_d` | (n, p) | m | reference position at this step (the inner layer tracks it) |
     | `qdot_d` | (n, p) | m/s | force mode: the NSB reference velocity at this step; velocity mode: the velocity the NSB layer would command from here |
     | `qddot_d` | (n, p) | m/s² | its acceleration `(q̇_d(k) − q̇_d(k−1))/dt`, 0 at the start |
-    | `radius_error` | (n,) | m² | NSB task 3 error `R²/2 − ‖q_i − q_t‖²/2` (at `q_d`, docs/math.md) |
+    | `radius_error` | (n,) | m² | NSB task 3 error `R²/2 − ‖q_i − q_t‖²/2` (at `q_d`) |
     | `ring_error` | (n,) | m² | NSB task 2 error `l²/2 − ‖q_{k_j} − q_{k_{j−1}}‖²/2` per ring edge |
     | `obstacle_error` | (n, m) | m | NSB task 1 error `max(d − ‖q_i − q_o‖, 0)` |
 
@@ -464,7 +464,7 @@ class EscortEnv(gym.Env, utils.EzPickle):
     (some robot inside `d`), `collision`, `diverged`, `diverged_reason`, `q`, `qdot`, `target`,
     `obstacles`; of the step's forces: `tau_cmd` (commanded), `tau_applied` (after MuJoCo's
     clipping), `disturbance` (τ^d at the step), `saturation_fraction`; and the reward terms
-    (zero at reset). These are the per-step quantities of the benchmark's metrics (docs/metrics.md).
+    (zero at reset). These are the per-step quantities the benchmark's metrics sum (`nsb_mujoco.core.metrics`).
 
     ## Arguments
     ```python

@@ -10,7 +10,7 @@ A disturbance piece acts on all robots or on listed ones, inside the time window
 * ``gaussian``: ``mean + std · N(0, 1)``, drawn per step, robot and axis from the
   run's seed.
 
-The pieces add up. The plant is ``M q̈ + τ^d = τ`` (SPEC §2), so the simulator
+The pieces add up. The plant is ``M q̈ + τ^d = τ``, so the simulator
 applies ``qfrc_applied = −τ^d``.
 
 Random numbers come from :class:`GaussianStream`: one generator per batch row,

@@ -26,11 +26,11 @@ from numba import carray, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from ..core.jit import jit
+from ..core.jit import DISABLED, jit
 from ..core.records import record_type, records
 
 # addresses of one row's model, data and fields
-ROW = record_type({name: "i8" for name in ("model", "data", "qpos", "qvel", "ctrl", "qfrc_applied", "mocap_pos",
+ROW = record_type({name: "i8" for name in ("mj_model", "mj_data", "qpos", "qvel", "ctrl", "qfrc_applied", "mocap_pos",
                                            "actuator_force", "warning", "actuator_gainprm")})
 GAINPRM_WIDTH = mujoco.mjNGAIN  # actuator_gainprm columns
 
@@ -68,28 +68,30 @@ def _call(typingctx, function, model, data):
     return types.void(types.int64, types.int64, types.int64), codegen
 
 
-@jit
-def vector(address, size):
-    """The float64 array of ``size`` at ``address``."""
-    return carray(_pointer(address), size, np.float64)
+if DISABLED:  # plain Python (NUMBA_DISABLE_JIT=1): the same views and calls through ctypes
+    def matrix(address, rows, cols):
+        return np.ctypeslib.as_array(ctypes.cast(int(address), ctypes.POINTER(ctypes.c_double)), (rows, cols))
 
+    def warnings(row, count):
+        return np.ctypeslib.as_array(ctypes.cast(int(row.warning), ctypes.POINTER(ctypes.c_int32)), (count, 2))
 
-@jit
-def matrix(address, rows, cols):
-    """The (rows, cols) float64 array at ``address``."""
-    return carray(_pointer(address), (rows, cols), np.float64)
+    def step_physics(row, function):
+        ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(int(function))(int(row.mj_model), int(row.mj_data))
+else:
+    @jit
+    def matrix(address, rows, cols):
+        """The (rows, cols) float64 array at ``address``."""
+        return carray(_pointer(address), (rows, cols), np.float64)
 
+    @jit
+    def warnings(row, count):
+        """The (count, 2) int32 warning counters (mjWarningStat: lastinfo, number) of a ROW."""
+        return carray(_pointer(row.warning), (count, 2), np.int32)
 
-@jit
-def warnings(row, count):
-    """The (count, 2) int32 warning counters (mjWarningStat: lastinfo, number) of a ROW."""
-    return carray(_pointer(row.warning), (count, 2), np.int32)
-
-
-@jit
-def step_physics(row, function):
-    """One call of ``function`` (mj_step's address) on a ROW's model and data."""
-    _call(function, row.model, row.data)
+    @jit
+    def step_physics(row, function):
+        """One call of ``function`` (mj_step's address) on a ROW's model and data."""
+        _call(function, row.mj_model, row.mj_data)
 
 
 class Plant:

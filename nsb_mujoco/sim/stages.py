@@ -46,8 +46,8 @@ STAGE_NAMES = ("sense", "outer_layer", "advance_reference", "command", "check", 
 @jit
 def ring_of(setup, k):
     """Ring k of the setup's ring table (0: the scenario's; later ones: robots lost)."""
-    size = setup.rings[k].size
-    return Ring(setup.ring_order[k, :size], setup.ring_gain[k, :size], setup.rings[k].spacing)
+    count = setup.rings[k].robots
+    return Ring(setup.ring_order[k, :count], setup.ring_gain[k, :count], setup.rings[k].spacing)
 
 
 @jit

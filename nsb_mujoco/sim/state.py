@@ -96,7 +96,7 @@ FAULT = record_type({
     "ring": "i8",  # robot_lost: the ring from then on
 })
 
-RING = record_type({"size": "i8", "spacing": "f8"})
+RING = record_type({"robots": "i8", "spacing": "f8"})  # robots in the ring, its spacing l
 
 TARGET = record_type({"position": "f8", "velocity": "f8"})
 NOISE = record_type({"position": "f8", "velocity": "f8"})

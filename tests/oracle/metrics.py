@@ -50,7 +50,7 @@ def _final_mask(t: np.ndarray, duration: float, dt: float, t_end: float | None) 
 
 def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange, dt: float,
                     duration: float, diverged: bool, t_end: float | None = None) -> dict:
-    """SPEC §6 metrics of one run from its full log (every control step).
+    """The metrics of one run from its full log (every control step).
 
     ``run`` holds t, q, qdot, q_d, qdot_d, tau_cmd, target, obstacles (time-leading). The
     final window ends at ``t_end`` (default: the last logged step; the planned end for a

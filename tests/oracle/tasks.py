@@ -29,7 +29,7 @@ def obstacle_offsets(q: np.ndarray, q_obs: np.ndarray) -> np.ndarray:
 
 
 def obstacle_error(dist: np.ndarray, d: float) -> np.ndarray:
-    """f̃_{i,1} = max{d − ‖q_i − q_o‖, 0} (SPEC §3 Decision on eq. 3)."""
+    """f̃_{i,1} = max{d − ‖q_i − q_o‖, 0} (the paper's eq. 3 writes d − max{‖q − q_o‖, d}, never positive)."""
     return np.maximum(d - dist, 0.0)
 
 
