@@ -16,7 +16,6 @@ script, not a test.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import time
 
@@ -24,8 +23,7 @@ import gymnasium as gym
 import numpy as np
 
 import nsb_mujoco  # noqa: F401 (registers the ids)
-from nsb_mujoco import policies
-from nsb_mujoco.vector_env import EscortVectorEnv
+from nsb_mujoco.envs import EscortVectorEnv, policies
 
 
 def median_rate(make_run, steps: int, repeats: int) -> float:
@@ -97,13 +95,9 @@ def main(argv=None) -> None:
     vec_steps = max(1, steps // 10)
 
     wrapped = gym.make("nsb_mujoco/Escort2D-v0")
-    os.environ["NSB_MUJOCO_FUSED"] = "0"  # an env made now takes the step-by-step path
-    stepwise = gym.make("nsb_mujoco/Escort2D-v0").unwrapped
-    del os.environ["NSB_MUJOCO_FUSED"]
     rows = [
         ("gym.make Escort2D-v0, fixed action", env_rate(wrapped, steps, repeats)),
         ("unwrapped, fixed action", env_rate(wrapped.unwrapped, steps, repeats)),
-        ("unwrapped, fixed action, step by step (NSB_MUJOCO_FUSED=0)", env_rate(stepwise, steps // 10, repeats)),
         ("unwrapped + irpd_smc policy", env_rate(wrapped.unwrapped, steps, repeats,
                                                  policies.make("irpd_smc", wrapped.unwrapped))),
         (f"EscortVectorEnv num_envs={N} (all rows)", vector_rate(N, vec_steps, repeats)),

@@ -21,10 +21,10 @@ import mujoco.batch
 import numpy as np
 from _report import cpu_model, write_section
 
-from nsb_mujoco.controllers import CONTROLLERS
-from nsb_mujoco.model import build_model
+from nsb_mujoco.core.controllers import CONTROLLERS
 from nsb_mujoco.scenario import load_scenario
-from nsb_mujoco.simulation import ClosedLoop
+from nsb_mujoco.sim import ClosedLoop
+from nsb_mujoco.sim.model import build_model
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -184,11 +184,12 @@ def main() -> None:
             rate = closed_loop(sc, name, S, 1, R)
             single[(label, name)] = rate
             rows.append((f"closed loop, {label}, {name}, B = 1", f"{rate:,.0f} control steps/s",
-                         f"{rate * sc.control_dt:.1f}× real time"))
+                         f"{rate * sc.control_dt:.1f}× real time" + (f", {rate / raw1:.2f}× raw mj_step"
+                                                                      if label == "Case 1" else "")))
     stepwise = closed_loop(case1, "irpd_smc", S, 1, R, compiled=False)
     ours = single[("Case 1", "irpd_smc")]
-    rows.append(("closed loop, Case 1, irpd_smc, B = 1, step by step (`run(compiled=False)`)",
-                 f"{stepwise:,.0f} control steps/s", f"the compiled loop is {ours / stepwise:.1f}× this"))
+    rows.append(("closed loop, Case 1, irpd_smc, B = 1, one stage per call (`run(compiled=False)`)",
+                 f"{stepwise:,.0f} control steps/s", f"the chunked run is {ours / stepwise:.1f}× this"))
     plain = median_rate(lambda: plain_numpy_case1(S // 4), S // 4, R)
     rows.append(("plain numpy closed loop, Case 1, IRPD-SMC (dense pinv, loops over robots)",
                  f"{plain:,.0f} control steps/s", f"nsb-mujoco is {ours / plain:.1f}× this"))
@@ -207,7 +208,7 @@ def main() -> None:
         if rate is not None:
             label = {"single": "single (gym.make, Gymnasium's wrappers)"}.get(mode, mode)
             rows.append((f"env.step(), force mode, Case 1, {label}" + ("" if num == 1 else f", {num} envs"),
-                         f"{rate:,.0f} env-steps/s", ""))
+                         f"{rate:,.0f} env-steps/s", f"{rate / raw1:.2f}× raw mj_step" if num == 1 else ""))
     mpe = mpe2_formation(S // 2, R)
     if mpe is not None:
         rows.append(("MPE2 simple_formation, 5 agents (peers extra)", f"{mpe:,.0f} steps/s", ""))
