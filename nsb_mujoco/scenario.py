@@ -255,34 +255,37 @@ def _motion(ck: _Checker, path: str, raw, p: int) -> Motion:
     return Motion(start, get("velocity"), get("amplitude"), get("omega"), get("phase"))
 
 
-def _disturbance(ck: _Checker, raw, n: int, p: int) -> tuple[DisturbancePiece, ...]:
+def _pieces(ck: _Checker, raw, section: str, what: str, keys, required, kinds):
+    """(path, item, kind) of each piece of a list section (disturbance, faults), each a mapping of ``keys``."""
     if raw is None:
-        return ()
+        return
     if not isinstance(raw, list):
-        ck.fail("disturbance", f"expected a list of pieces, got {_describe(raw)}")
-    pieces = []
+        ck.fail(section, f"expected a list of {what}, got {_describe(raw)}")
     for k, item in enumerate(raw):
-        path = f"disturbance[{k}]"
-        item = ck.mapping(path, item, _PIECE_KEYS, {"kind"})
-        kind = ck.choice(_join(path, "kind"), item["kind"], DISTURBANCE_KINDS)
+        path = f"{section}[{k}]"
+        item = ck.mapping(path, item, keys, required)
+        yield path, item, ck.choice(_join(path, "kind"), item["kind"], kinds)
+
+
+def _window(ck: _Checker, path: str, item) -> tuple[float, float]:
+    """A piece's (start, until): start < t ≤ until, −∞ and +∞ where not given."""
+    start = ck.number(_join(path, "start"), item["start"]) if "start" in item else -np.inf
+    until = ck.number(_join(path, "until"), item["until"]) if "until" in item else np.inf
+    if until <= start:
+        ck.fail(_join(path, "until"), f"must be after start ({start}), got {until}")
+    return start, until
+
+
+def _disturbance(ck: _Checker, raw, n: int, p: int) -> tuple[DisturbancePiece, ...]:
+    pieces = []
+    for path, item, kind in _pieces(ck, raw, "disturbance", "pieces", _PIECE_KEYS, {"kind"}, DISTURBANCE_KINDS):
         for key in set(item) & (_PIECE_KEYS - {"kind", "robots", "start", "until"}):
             if key not in _PIECE_PARAMS[kind]:
                 ck.fail(_join(path, key), f"not a parameter of a {kind} piece "
                         f"(parameters: {', '.join(sorted(_PIECE_PARAMS[kind]))})")
         robots = item.get("robots", "all")
-        if robots == "all":
-            robots = None
-        else:
-            if not isinstance(robots, list) or not robots:
-                ck.fail(_join(path, "robots"), f"expected 'all' or a list of robot indices, got {_describe(robots)}")
-            idx = [ck.number(f"{path}.robots[{i}]", r, integer=True) for i, r in enumerate(robots)]
-            if any(i < 0 or i >= n for i in idx):
-                ck.fail(_join(path, "robots"), f"robot indices must lie in 0..{n - 1}, got {idx}")
-            robots = np.array(sorted(set(idx)))
-        start = ck.number(_join(path, "start"), item["start"]) if "start" in item else -np.inf
-        until = ck.number(_join(path, "until"), item["until"]) if "until" in item else np.inf
-        if until <= start:
-            ck.fail(_join(path, "until"), f"must be after start ({start}), got {until}")
+        robots = None if robots == "all" else _robot_indices(ck, _join(path, "robots"), robots, n, allow_all=True)
+        start, until = _window(ck, path, item)
         params = {key: ck.axis_vector(_join(path, key), item[key], p)
                   for key in _PIECE_PARAMS[kind] - {"at"} if key in item}
         if kind == "gaussian" and "std" in params and np.any(params["std"] < 0):
@@ -307,23 +310,14 @@ def _robot_indices(ck: _Checker, path: str, value, n: int, allow_all: bool) -> n
 
 
 def _faults(ck: _Checker, raw, n: int, p: int, outer: OuterConfig, l_auto: bool) -> tuple[FaultPiece, ...]:
-    if raw is None:
-        return ()
-    if not isinstance(raw, list):
-        ck.fail("faults", f"expected a list of fault pieces, got {_describe(raw)}")
     pieces = []
-    for k, item in enumerate(raw):
-        path = f"faults[{k}]"
-        item = ck.mapping(path, item, {"kind", "robots", "start", "until", "scale", "value"}, {"kind", "robots"})
-        kind = ck.choice(_join(path, "kind"), item["kind"], FAULT_KINDS)
+    keys = {"kind", "robots", "start", "until", "scale", "value"}
+    for path, item, kind in _pieces(ck, raw, "faults", "fault pieces", keys, {"kind", "robots"}, FAULT_KINDS):
         for key in sorted(set(item) - {"kind", "robots", "start"} - _FAULT_PARAMS[kind]):
             ck.fail(_join(path, key), f"not a key of a {kind} fault (keys: "
                     + ", ".join(["kind", "robots", "start", *sorted(_FAULT_PARAMS[kind])]) + ")")
         robots = _robot_indices(ck, _join(path, "robots"), item["robots"], n, allow_all=kind != "robot_lost")
-        start = ck.number(_join(path, "start"), item["start"]) if "start" in item else -np.inf
-        until = ck.number(_join(path, "until"), item["until"]) if "until" in item else np.inf
-        if until <= start:
-            ck.fail(_join(path, "until"), f"must be after start ({start}), got {until}")
+        start, until = _window(ck, path, item)
         params = {}
         if kind == "actuator_failure":
             scale = ck.axis_vector(_join(path, "scale"), item.get("scale", 0.0), p)

@@ -348,7 +348,28 @@ def split_observation(obs, structure, shapes) -> dict:
 
 # ---------------------------------------------------------------- the env
 
-class EscortEnv(gym.Env, utils.EzPickle):
+class CoreFaces:
+    """What an env shows of its EscortCore: the scenario, the observation's layout, the action's units."""
+
+    def adopt(self, core: EscortCore) -> None:
+        self.core = core
+        self.scenario = core.scenario
+        self.observation_structure = core.observation_structure
+        self.observation_shapes = core.observation_shapes
+        self.action_scale, self.action_offset = core.action_scale, core.action_offset
+        self.max_episode_steps = core.max_episode_steps
+
+    @property
+    def dt(self) -> float:
+        """Duration of one env step (the control period), s."""
+        return self.core.dt
+
+    def split_observation(self, obs) -> dict:
+        """The named parts of observation(s) (..., D), each shaped (..., *shape)."""
+        return self.core.split_observation(obs)
+
+
+class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     r"""
     ## Description
     The escort (entrapment) task of Gao, Song, Zheng, Li, *Robust coordinated tracking control
@@ -520,24 +541,12 @@ class EscortEnv(gym.Env, utils.EzPickle):
         self.frames = FrameSource(core.scenario, core.loop.sm.model, render_mode, width, height, camera_name,
                                   camera_id, default_camera_config)
         self.render_mode = render_mode
-        self.scenario = core.scenario
         self.action_mode = core.action_mode
         self.action_space = core.action_space
         self.observation_space = core.observation_space
-        self.observation_structure = core.observation_structure
-        self.observation_shapes = core.observation_shapes
-        self.action_scale, self.action_offset = core.action_scale, core.action_offset
-        self.max_episode_steps = core.max_episode_steps
+        self.adopt(core)
         self.metadata = {"render_modes": render_modes(), "render_fps": int(round(1.0 / core.dt))}
         self._started = False
-
-    @property
-    def dt(self) -> float:
-        """Duration of one env step (the control period), s."""
-        return self.core.dt
-
-    def split_observation(self, obs) -> dict:
-        return self.core.split_observation(obs)
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)

@@ -33,11 +33,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..errors import ScenarioError
-from .escort import EscortCore, episode_seed
+from .escort import CoreFaces, EscortCore, episode_seed
 from .frames import FrameSource, render_modes
 
 
-class EscortVectorEnv(VectorEnv):
+class EscortVectorEnv(CoreFaces, VectorEnv):
     """``num_envs`` rows of :class:`~nsb_mujoco.envs.escort.EscortEnv` in one batch; the same keywords.
 
     Per-env autoreset with ``AutoresetMode.NEXT_STEP`` (``metadata["autoreset_mode"]``): the step
@@ -72,26 +72,15 @@ class EscortVectorEnv(VectorEnv):
                                    camera_id, default_camera_config) for _ in range(core.B)]
         self.num_envs = core.B
         self.render_mode = render_mode
-        self.scenario = core.scenario
         self.single_observation_space = core.observation_space
         self.single_action_space = core.action_space
         self.observation_space = batch_space(core.observation_space, self.num_envs)
         self.action_space = batch_space(core.action_space, self.num_envs)
-        self.observation_structure = core.observation_structure
-        self.observation_shapes = core.observation_shapes
-        self.action_scale, self.action_offset = core.action_scale, core.action_offset
-        self.max_episode_steps = core.max_episode_steps
+        self.adopt(core)
         self.metadata = {**self.metadata, "render_modes": [m for m in render_modes() if m == "rgb_array"],
                          "render_fps": int(round(1.0 / core.dt))}
         self._rngs = None
         self._autoreset = np.zeros(self.num_envs, dtype=bool)  # envs that start a new episode at the next step
-
-    @property
-    def dt(self) -> float:
-        return self.core.dt
-
-    def split_observation(self, obs) -> dict:
-        return self.core.split_observation(obs)
 
     def reset(self, *, seed=None, options=None):
         core, B = self.core, self.num_envs

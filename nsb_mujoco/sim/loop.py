@@ -445,9 +445,9 @@ class ClosedLoop:
         if why_not is None:
             self._run_chunks(progress)
         elif not self.compiled_law and not self.plant.safe and compiled is not False:
-            self._run_python_controller(progress)
+            self._run_steps(self._python_controller_step, progress)
         else:
-            self._run_stage_by_stage(progress)
+            self._run_steps(self._one_stage_per_call, progress)
         wall = time.perf_counter() - start
         return self._trajectory(wall, compiled=why_not is None)
 
@@ -490,28 +490,27 @@ class ClosedLoop:
                 pool.shutdown()
         self._stop_where_the_rows_stopped()
 
-    def _run_python_controller(self, progress) -> None:
-        T = self.steps
-        for k in range(T):
-            if not self.state.rows["alive"].any():
-                break
-            self.run_stages(stages.SENSE, 3)
-            self.python_command()
-            self.run_stages(stages.COMMAND_STAGE, 4)
-            if progress is not None and (k % 1000 == 0 or k == T - 1):
-                progress(k + 1, T)
-        self._stop_where_the_rows_stopped()
+    def _python_controller_step(self) -> None:
+        """One control step around a controller in Python: stages 1-3, its command, stages 4-7."""
+        self.run_stages(stages.SENSE, 3)
+        self.python_command()
+        self.run_stages(stages.COMMAND_STAGE, 4)
 
-    def _run_stage_by_stage(self, progress) -> None:
+    def _one_stage_per_call(self) -> None:
+        """One control step through the stepping API."""
+        self.sense()
+        self.reference()
+        self.command()
+        self.check()
+        self.actuate()
+
+    def _run_steps(self, step, progress) -> None:
+        """run()'s loop of ``step()`` calls, one control step each, while a row runs."""
         T = self.steps
         for k in range(T):
             if not self.state.rows["alive"].any():
                 break
-            self.sense()
-            self.reference()
-            self.command()
-            self.check()
-            self.actuate()
+            step()
             if progress is not None and (k % 1000 == 0 or k == T - 1):
                 progress(k + 1, T)
         self._stop_where_the_rows_stopped()

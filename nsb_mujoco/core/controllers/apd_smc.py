@@ -5,41 +5,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..jit import jit
-from .base import CompiledController, sliding_surface, switch
+from .base import AdaptiveController, AdaptiveGains, switch
 
 
 @dataclass(frozen=True)
-class APDSMCGains:
+class APDSMCGains(AdaptiveGains):
     k_p: float = 5.0
     k_d: float = 6.0
-    k: float = 1.0
-    r: float = 4.0
-    mu: float = 2.0
-    rho0: float = 0.1  # ρ̂(0)
-    switch: str = "tanh"
 
 
 @jit
-def apd_smc_law(gains, table, rho, x, tau, scratch):
-    """The law for one batch row with ρ̂(k) (rho (n, 1, p)), then ρ̂(k+1) = ρ̂(k) + dt μ |s|."""
-    n, p = x.e.shape
-    use_sign = gains.switch == 1
-    for i in range(n):
-        for a in range(p):
-            ea, ed = x.e[i, a], x.edot[i, a]
-            s = sliding_surface(ea, ed, gains.r)
-            tau[i, a] = gains.k_p * ea + gains.k_d * ed + (gains.k + rho[i, 0, a]) * switch(s, use_sign)
-            rho[i, 0, a] += gains.dt * gains.mu * abs(s)
+def apd_smc_axis(gains, rho, i, a, e, edot, s):
+    """τ of one robot and axis with the adapted gain ρ̂ (rho (n, 1, p))."""
+    return gains.k_p * e + gains.k_d * edot + (gains.k + rho[i, 0, a]) * switch(s, gains.switch == 1)
 
 
-class APDSMC(CompiledController):
+class APDSMC(AdaptiveController):
     name = "apd_smc"
     Gains = APDSMCGains
-    law = apd_smc_law
-
-    def memory_slots(self, p: int) -> int:
-        return 1  # ρ̂ per axis
-
-    @property
-    def memory_start(self) -> float:
-        return self.gains.rho0
+    axis = apd_smc_axis

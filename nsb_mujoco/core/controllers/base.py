@@ -30,6 +30,7 @@ compiles only the law it uses; ``__call__`` calls it for every batch row (:func:
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 from typing import NamedTuple, Protocol, runtime_checkable
 
 import numba
@@ -93,6 +94,23 @@ class Controller(Protocol):
 
 # ---------------------------------------------------------------- shared pieces of the laws
 
+@dataclass(frozen=True)
+class SlidingGains:
+    """The options every built-in law has (each controller's Gains adds its own)."""
+
+    k: float = 1.0  # the robust (switching) gain
+    r: float = 4.0  # the sliding constant of s = ė + r e
+    switch: str = "tanh"  # sgn(s) or tanh(s)
+
+
+@dataclass(frozen=True)
+class AdaptiveGains(SlidingGains):
+    """The options of an adaptive switching gain ρ̂: ρ̂̇ = μ |s| per axis, ρ̂(0) = ρ̂_0."""
+
+    mu: float = 2.0
+    rho0: float = 0.1  # ρ̂(0)
+
+
 @jit
 def sliding_surface(e, edot, r):
     """s = ė + r e (eq. 6)."""
@@ -105,34 +123,80 @@ def switch(s, use_sign):
     return np.sign(s) if use_sign else np.tanh(s)
 
 
+@jit
+def adapt_gain(gains, rho, i, a, s):
+    """ρ̂ ← ρ̂ + dt μ |s| for robot i, axis a (explicit Euler of ρ̂̇ = μ |s|); rho (n, 1, p)."""
+    rho[i, 0, a] += gains.dt * gains.mu * abs(s)
+
+
 # ---------------------------------------------------------------- the laws' dispatch
 
-_LAWS = {}  # numba record type (and, for plain Python, the field names) → the law's row function
+def by_record_type(stub):
+    """Make ``stub`` (its first argument a gains record) resolve, in compiled code, to the implementation
+    registered for that record's type with ``stub.register(dtype, fn)``, so that a caller compiled for one
+    controller holds that controller's code only; in plain Python the stub looks the implementation up."""
+    registry = {}
+
+    def register(dtype: np.dtype, fn) -> None:
+        key = numba.from_dtype(dtype)
+        other = registry.get(key)
+        if other is not None and other is not fn:
+            raise ValueError(f"{stub.__name__}: record {dtype} already has an implementation: give it a field of its own")
+        registry[key] = registry[dtype.names] = fn
+
+    @overload(stub)
+    def _resolve(gains, *args):
+        fn = registry.get(gains)
+        if fn is None:
+            return None
+
+        def impl(gains, *args):
+            return fn(gains, *args)
+        return impl
+
+    stub.register, stub.registry = register, registry
+    return stub
+
+
+@by_record_type
+def control_law(gains, table, memory, x, tau, scratch):
+    """The registered law of ``gains``' record type on one batch row (see the module docstring)."""
+    control_law.registry[gains.dtype.names](gains, table, memory, x, tau, scratch)
 
 
 def register_law(dtype: np.dtype, law) -> None:
     """Make ``law`` the row function of gains records of ``dtype`` (one law per record type)."""
-    key = numba.from_dtype(dtype)
-    other = _LAWS.get(key)
-    if other is not None and other is not law:
-        raise ValueError(f"gains record {dtype} is already the record of another law: give it a field of its own")
-    _LAWS[key] = _LAWS[dtype.names] = law
+    control_law.register(dtype, law)
 
 
-def control_law(gains, table, memory, x, tau, scratch):
-    """The registered law of ``gains``' record type on one batch row (see the module docstring)."""
-    _LAWS[gains.dtype.names](gains, table, memory, x, tau, scratch)  # plain Python (NUMBA_DISABLE_JIT)
+@by_record_type
+def axis_command(gains, memory, i, a, e, edot, s):
+    """τ of robot i, axis a of a per-axis law from its e, ė and s = ė + r e; memory (n, k, p) its state."""
+    return axis_command.registry[gains.dtype.names](gains, memory, i, a, e, edot, s)
 
 
-@overload(control_law)
-def _control_law(gains, table, memory, x, tau, scratch):
-    law = _LAWS.get(gains)
-    if law is None:
-        return None
+@by_record_type
+def axis_update(gains, memory, i, a, s):
+    """A per-axis law's state after its command: ρ̂(k+1) for an adaptive gain (adapt_gain), else nothing."""
+    axis_update.registry[gains.dtype.names](gains, memory, i, a, s)
 
-    def impl(gains, table, memory, x, tau, scratch):
-        law(gains, table, memory, x, tau, scratch)
-    return impl
+
+@jit
+def keep_state(gains, memory, i, a, s):
+    """A per-axis law without state."""
+
+
+@jit
+def per_axis_law(gains, table, memory, x, tau, scratch):
+    """The law of a controller whose command is per robot and axis: axis_command with the state at step k, then
+    axis_update (both resolved for the record type)."""
+    n, p = x.e.shape
+    for i in range(n):
+        for a in range(p):
+            e, edot = x.e[i, a], x.edot[i, a]
+            s = sliding_surface(e, edot, gains.r)
+            tau[i, a] = axis_command(gains, memory, i, a, e, edot, s)
+            axis_update(gains, memory, i, a, s)
 
 
 # the forces come from outside (a controller in Python, a policy): the loop's law that writes nothing
@@ -181,8 +245,10 @@ def configure(gains_cls, overrides: dict, controller: str, paths: dict | None = 
     for key, value in overrides.items():
         path = paths.get(key, f"controller.{key}")
         if key not in fields:
-            raise ScenarioError(f"{path}: not an option of {controller} "
-                                f"(options: {', '.join(fields)})")
+            inherited = {f.name for base in gains_cls.__mro__[1:] if dataclasses.is_dataclass(base)
+                         for f in dataclasses.fields(base)}
+            listed = [name for name in fields if name not in inherited] + [name for name in fields if name in inherited]
+            raise ScenarioError(f"{path}: not an option of {controller} (options: {', '.join(listed)})")
         default = fields[key].default
         if isinstance(default, str):
             if value not in SWITCH_FUNCTIONS:
@@ -243,19 +309,29 @@ class GainsController:
 
 
 class CompiledController(GainsController):
-    """A controller with a compiled law (see the module docstring). Subclasses set ``name``, ``Gains``,
-    ``law`` (the row function, registered for ``record_type(Gains)``) and ``memory_slots(p, table)``
-    and ``memory_start`` (the per-robot state's size and initial value).
+    """A controller with a compiled law (see the module docstring). Subclasses set ``name``, ``Gains``, and
+    either ``law`` (the row function, registered for the record type of Gains) or ``axis`` (τ of one robot and
+    axis, ``axis(gains, memory, i, a, e, ė, s)``, run by per_axis_law); ``memory_slots(p)`` and ``memory_start``
+    give the per-robot state's size and initial value.
 
     After ``reset``: ``params`` (1,) the gains record (with dt), ``table`` the option vectors,
     ``memory`` (B, n, k, p) the state, which the closed loop advances in place.
     """
 
     law = None
+    axis = None
+    update = keep_state
     memory_start = 0.0
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
+        if cls.Gains is None:  # a base of several controllers
+            return
+        if cls.axis is not None:
+            cls.record = gains_record_type(cls.Gains)
+            axis_command.register(cls.record, cls.axis)
+            axis_update.register(cls.record, cls.update)
+            cls.law = per_axis_law
         if cls.law is not None:
             cls.record = gains_record_type(cls.Gains)
             register_law(cls.record, cls.law)
@@ -296,3 +372,16 @@ class CompiledController(GainsController):
         apply_law(self.params, self.table, self.memory, *parts, tau)
         return tau
 
+
+
+class AdaptiveController(CompiledController):
+    """A per-axis law with an adaptive switching gain ρ̂ (AdaptiveGains): memory (B, n, 1, p), ρ̂(0) = ρ̂_0."""
+
+    update = adapt_gain
+
+    def memory_slots(self, p: int) -> int:
+        return 1
+
+    @property
+    def memory_start(self) -> float:
+        return self.gains.rho0

@@ -5,31 +5,23 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..jit import jit
-from .base import CompiledController, sliding_surface, switch
+from .base import CompiledController, SlidingGains, switch
 
 
 @dataclass(frozen=True)
-class PDSMCGains:
+class PDSMCGains(SlidingGains):
     k_p: float = 5.0
     k_d: float = 6.0
     k: float = 10.0
-    r: float = 4.0
-    switch: str = "tanh"
 
 
 @jit
-def pd_smc_law(gains, table, memory, x, tau, scratch):
-    """The law for one batch row; no state."""
-    n, p = x.e.shape
-    use_sign = gains.switch == 1
-    for i in range(n):
-        for a in range(p):
-            ea, ed = x.e[i, a], x.edot[i, a]
-            s = sliding_surface(ea, ed, gains.r)
-            tau[i, a] = gains.k_p * ea + gains.k_d * ed + gains.k * switch(s, use_sign)
+def pd_smc_axis(gains, memory, i, a, e, edot, s):
+    """τ of one robot and axis; no state."""
+    return gains.k_p * e + gains.k_d * edot + gains.k * switch(s, gains.switch == 1)
 
 
 class PDSMC(CompiledController):
     name = "pd_smc"
     Gains = PDSMCGains
-    law = pd_smc_law
+    axis = pd_smc_axis

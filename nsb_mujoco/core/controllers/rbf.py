@@ -1,15 +1,29 @@
-"""The adaptive RBF network of IRPD-SMC and RPD-SMC (eqs. 8–12), one per robot, as row pieces of a law.
+"""The adaptive RBF network of IRPD-SMC and RPD-SMC (eqs. 8–12), one per robot, and their shared law.
 
 Input X = [e, ė, q_d, q̇_d, q̈_d] ∈ R^{5p}; centre j is the constant vector c_j·1; Φ_j = exp(−‖X − c_j‖²/σ²);
 output Ŵᵀ Φ with Ŵ ∈ R^{v×p} (a robot's rows of the controller's memory), Ŵ(0) = 0; update Ŵ̇ = μ Φ sᵀ by
-explicit Euler, after the command used Ŵ(k).
+explicit Euler, after the command used Ŵ(k). The law τ = Ŵᵀ Φ(X) + PD(e, ė) + k sw(s) is ``network_law``;
+each controller gives its PD terms (``NetworkController.pd``: IRPD-SMC's arctan-bounded ones, RPD-SMC's
+linear ones).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..jit import jit
+from .base import CompiledController, SlidingGains, by_record_type, sliding_surface, switch
+
+
+@dataclass(frozen=True)
+class NetworkGains(SlidingGains):
+    """The network's options: learning rate μ, width σ, centres c_j."""
+
+    mu: float = 2.0
+    sigma: float = 25.0
+    centres: tuple = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)
 
 
 @jit
@@ -43,3 +57,38 @@ def rbf_update(weights, phi, s, a, rate):
     """Ŵ_ja ← Ŵ_ja + rate Φ_j s for axis a (eq. 12 by explicit Euler, rate = dt μ)."""
     for j in range(phi.shape[0]):
         weights[j, a] += rate * phi[j] * s
+
+
+@by_record_type
+def pd_terms(gains, e, edot):
+    """The PD terms of a network controller (its ``pd``) for one axis's e and ė."""
+    return pd_terms.registry[gains.dtype.names](gains, e, edot)
+
+
+@jit
+def network_law(gains, centres, weights, x, tau, phi):
+    """τ = Ŵᵀ Φ(X) + PD(e, ė) + k sw(s) for one batch row, then the weight update; weights (n, v, p)."""
+    n, p = x.e.shape
+    use_sign = gains.switch == 1
+    for i in range(n):
+        rbf_features(x, i, centres, gains.sigma, phi)
+        for a in range(p):
+            ea, ed = x.e[i, a], x.edot[i, a]
+            s = sliding_surface(ea, ed, gains.r)
+            tau[i, a] = rbf_output(weights[i], phi, a) + pd_terms(gains, ea, ed) + gains.k * switch(s, use_sign)
+        for a in range(p):
+            rbf_update(weights[i], phi, sliding_surface(x.e[i, a], x.edot[i, a], gains.r), a, gains.dt * gains.mu)
+
+
+class NetworkController(CompiledController):
+    """A controller of network_law: subclasses set ``Gains`` (NetworkGains and their own) and ``pd``."""
+
+    law = network_law
+    pd = None
+
+    def __init_subclass__(cls, **kw):
+        super().__init_subclass__(**kw)
+        pd_terms.register(cls.record, cls.pd)
+
+    def memory_slots(self, p: int) -> int:
+        return len(self.gains.centres)  # Ŵ (v, p) per robot, Ŵ(0) = 0
