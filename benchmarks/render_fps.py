@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 from _report import cpu_model, write_section  # noqa: E402
 
 from nsb_mujoco.scenario import load_scenario  # noqa: E402
-from nsb_mujoco.simulation import simulate  # noqa: E402
+from nsb_mujoco.sim import simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 WIDTH, HEIGHT = 640, 480

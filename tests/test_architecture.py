@@ -3,6 +3,7 @@ installed by discovery, and compiled code that a second process loads instead of
 
 import ast
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -88,8 +89,13 @@ def test_only_the_simulation_and_the_renderer_touch_mujoco():
 
 
 def test_every_subpackage_imports_from_a_non_editable_install(tmp_path):
-    target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(ROOT)],
+    source, target = tmp_path / "source", tmp_path / "site"
+    source.mkdir()
+    for name in ("pyproject.toml", "setup.py", "README.md"):
+        shutil.copy(ROOT / name, source / name)
+    for name in ("nsb_mujoco", "assets", "scenarios"):  # a copy: the build writes build/ where it runs
+        shutil.copytree(ROOT / name, source / name, ignore=shutil.ignore_patterns("__pycache__"))
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(source)],
                    check=True, capture_output=True, cwd=tmp_path)
     code = textwrap.dedent(f"""
         import importlib, pkgutil

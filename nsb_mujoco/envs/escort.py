@@ -394,7 +394,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     80 s), `nsb_mujoco/Escort3D-v0` (paper Case 2, `paper_case2_3d`: 6 robots, obstacle, position
     noise, 200 s) and `nsb_mujoco/Escort-v0`, which takes `scenario=` (a shipped name or a YAML
     path). One env step is one control period, `dt = timestep · frame_skip` (1 ms by default).
-    Their `vector_entry_point` is the batched `nsb_mujoco.vector_env.EscortVectorEnv`
+    Their `vector_entry_point` is the batched `nsb_mujoco.envs.EscortVectorEnv`
     (`gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")`: all envs in one
     closed loop, per-env autoreset `NEXT_STEP`, the episodes of `vectorization_mode="sync"`).
 

@@ -56,7 +56,7 @@ class EscortVectorEnv(CoreFaces, VectorEnv):
         self.core = core = EscortCore(num_envs, scenario, **kwargs)
         if not hasattr(core.loop.controller, "reset_rows"):
             raise ScenarioError(f"inner_controller: {core.inner_controller!r} has no reset_rows(ids), which the "
-                                "vector env's per-env autoreset needs (see nsb_mujoco.controllers.base)")
+                                "vector env's per-env autoreset needs (see nsb_mujoco.core.controllers.base)")
         if getattr(getattr(core.loop, "faults", None), "has_lost", False):
             raise ScenarioError(f"{core.scenario.source}: robot_lost faults change the ring of every batch row at "
                                 "once, so the vector env's rows cannot autoreset one by one; use "
