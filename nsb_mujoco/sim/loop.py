@@ -33,7 +33,7 @@ from ..core.controllers.base import GIVEN_FORCES, step_time
 from ..core.metrics import metric_params, metric_values, start_sums
 from ..core.outer import outer_params, workspace
 from ..core.jit import bundle
-from ..core.records import records
+from ..core.records import as_records, records
 from ..schedules.faults import FAULT_KINDS, FaultSchedule
 from . import stages
 from .model import build_model
@@ -288,9 +288,9 @@ class ClosedLoop:
     def _allocate_record(self) -> Record:
         B, n, p, m = self.B, self.n, self.p, self.m
         L = -(-self.steps // self.log_every)
-        log = records(LOG, (B, L, n, p))
-        for key in LOG.names:
-            log[key] = np.nan
+        log = np.empty((B, L, n, p), dtype=LOG)
+        log.view(np.float64).fill(np.nan)  # every field a float64: one fill (NaN: not reached)
+        log = as_records(log)
         sums, robot_sums = start_sums(B, n)
         return Record(self.metric, sums, robot_sums, log, np.full((B, L, p), np.nan), np.full((B, L, m, p), np.nan))
 
