@@ -11,6 +11,9 @@ Reward, per robot i, averaged over robots (``help(nsb_mujoco.envs.EscortEnv)``):
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import numpy as np
 
 from .jit import jit
 from .records import record_type
@@ -74,18 +77,18 @@ def reward(errors, order, tau, depth, env, terminated, live, info, robots, spaci
             effort += x * x
             if tau[i, a] < env.lower or tau[i, a] > env.upper:
                 saturated += 1.0
-        costs0 = env.radius_cost_weight * errors.radius[i]
-        costs1 = env.spacing_cost_weight * spacing_by_robot[i]
-        costs2 = env.tracking_cost_weight * errors.tracking[i]
-        costs3 = env.ctrl_cost_weight / p * effort
-        costs4 = env.obstacle_cost_weight * depth[i]
-        robot = (-(costs0 + costs1 + costs2 + costs3 + costs4) - termination) * live
+        radius_cost = env.radius_cost_weight * errors.radius[i]
+        spacing_cost = env.spacing_cost_weight * spacing_by_robot[i]
+        tracking_cost = env.tracking_cost_weight * errors.tracking[i]
+        ctrl_cost = env.ctrl_cost_weight / p * effort
+        obstacle_cost = env.obstacle_cost_weight * depth[i]
+        robot = (-(radius_cost + spacing_cost + tracking_cost + ctrl_cost + obstacle_cost) - termination) * live
         robots[i].reward_robots = robot
-        radius_term += costs0
-        spacing_term += costs1
-        tracking_term += costs2
-        ctrl_term += costs3
-        obstacle_term += costs4
+        radius_term += radius_cost
+        spacing_term += spacing_cost
+        tracking_term += tracking_cost
+        ctrl_term += ctrl_cost
+        obstacle_term += obstacle_cost
         total += robot
     info.reward_radius = -(radius_term / n) * live
     info.reward_spacing = -(spacing_term / n) * live
@@ -121,21 +124,34 @@ def put_matrix(obs, at, values, low, high):
     return at
 
 
+class Seen(NamedTuple):
+    """What one row's observation is made of (before the NSB task errors)."""
+
+    t: float
+    q_meas: np.ndarray  # (n, p) measured positions
+    qdot_meas: np.ndarray  # (n, p) measured velocities
+    target: np.ndarray  # (p,)
+    target_velocity: np.ndarray  # (p,)
+    obstacles: np.ndarray  # (m, p)
+    q_ref: np.ndarray  # (n, p) the reference: q_d, q̇_d, q̈_d (velocity mode: what the NSB layer would command)
+    qdot_ref: np.ndarray
+    qddot_ref: np.ndarray
+
+
 @jit
-def observe(obs, t, q_meas, qdot_meas, target, target_velocity, obstacles, q_d, qdot_d, qddot_d, task_errors, low,
-            high):
-    """The flat observation (EscortEnv's docstring): time, q̂, q̂̇, target, its velocity, obstacles, q_d, q̇_d, q̈_d, then the
-    NSB task errors f̃_3 (n,), f̃_2 (n,), f̃_1 (n, m); each value kept in [low, high] (non-finite made finite).
-    task_errors a core.outer.TaskErrors."""
-    at = put(obs, 0, t, low, high)
-    at = put_matrix(obs, at, q_meas, low, high)
-    at = put_matrix(obs, at, qdot_meas, low, high)
-    at = put_vector(obs, at, target, low, high)
-    at = put_vector(obs, at, target_velocity, low, high)
-    at = put_matrix(obs, at, obstacles, low, high)
-    at = put_matrix(obs, at, q_d, low, high)
-    at = put_matrix(obs, at, qdot_d, low, high)
-    at = put_matrix(obs, at, qddot_d, low, high)
+def observe(obs, seen, task_errors, low, high):
+    """The flat observation (EscortEnv's docstring) of a Seen: time, q̂, q̂̇, target, its velocity, obstacles, q_d,
+    q̇_d, q̈_d, then the NSB task errors f̃_3 (n,), f̃_2 (n,), f̃_1 (n, m) (a core.outer.TaskErrors); each value
+    kept in [low, high] (non-finite made finite)."""
+    at = put(obs, 0, seen.t, low, high)
+    at = put_matrix(obs, at, seen.q_meas, low, high)
+    at = put_matrix(obs, at, seen.qdot_meas, low, high)
+    at = put_vector(obs, at, seen.target, low, high)
+    at = put_vector(obs, at, seen.target_velocity, low, high)
+    at = put_matrix(obs, at, seen.obstacles, low, high)
+    at = put_matrix(obs, at, seen.q_ref, low, high)
+    at = put_matrix(obs, at, seen.qdot_ref, low, high)
+    at = put_matrix(obs, at, seen.qddot_ref, low, high)
     at = put_vector(obs, at, task_errors.radius, low, high)
     at = put_vector(obs, at, task_errors.ring, low, high)
     put_matrix(obs, at, task_errors.obstacle, low, high)

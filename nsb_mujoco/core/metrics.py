@@ -88,6 +88,17 @@ class Step(NamedTuple):
     lost: np.ndarray  # (n,) nonzero for a robot removed from the formation
 
 
+class Motion(NamedTuple):
+    """A logged run's motion, time-leading (T, ...): true state, reference, target and obstacles."""
+
+    q: np.ndarray  # (T, n, p)
+    qdot: np.ndarray
+    q_d: np.ndarray
+    qdot_d: np.ndarray
+    target: np.ndarray  # (T, p)
+    obstacles: np.ndarray  # (T, m, p)
+
+
 def final_window_length(duration: float) -> float:
     return min(10.0, 0.1 * duration)
 
@@ -256,23 +267,33 @@ def metric_values(sums, robot_sums, diverged, dt: float, has_obstacles: bool) ->
 
 
 @jit
-def _fold_log(sums, robot_sums, tau_last, t, q, qdot, q_d, qdot_d, tau, target, obstacles, lost, ring, params,
-              errors):
-    scratch = np.empty(q.shape[1])
+def _fold_log(sums, robot_sums, tau_last, t, tau, motion, lost, ring, params, errors):
+    """Every logged step of a run (Motion; t (T,), tau (T, n, p)) into its sums."""
+    scratch = np.empty(motion.q.shape[1])
     for k in range(t.shape[0]):
-        accumulate(sums[0], robot_sums[0], tau_last, Step(k, t[k], q[k], qdot[k], q_d[k], qdot_d[k], tau[k],
-                                                          target[k], obstacles[k], lost), ring, params[0], errors,
-                   scratch)
+        accumulate(sums[0], robot_sums[0], tau_last,
+                   Step(k, t[k], motion.q[k], motion.qdot[k], motion.q_d[k], motion.qdot_d[k], tau[k],
+                        motion.target[k], motion.obstacles[k], lost), ring, params[0], errors, scratch)
 
 
 @jit
-def _series(q, qdot, q_d, qdot_d, target, obstacles, ring, R, tracking, velocity, radius, spacing, clearance):
-    n = q.shape[1]
+def _series(motion, ring, R, series, clearance):
+    """The per-step errors of a run (Motion) into series (StepErrors of (T, n) arrays) and clearance (T,)."""
+    n = motion.q.shape[1]
     lost, depth = np.zeros(n), np.empty(n)
-    for k in range(q.shape[0]):
-        step_errors(q[k], qdot[k], q_d[k], qdot_d[k], target[k], ring, R,
-                    StepErrors(tracking[k], velocity[k], radius[k], spacing[k]))
-        clearance[k] = obstacle_distances(q[k], obstacles[k], lost, 0.0, obstacles[k, :, 0], depth)[0]
+    for k in range(motion.q.shape[0]):
+        step_errors(motion.q[k], motion.qdot[k], motion.q_d[k], motion.qdot_d[k], motion.target[k], ring, R,
+                    StepErrors(series.tracking[k], series.velocity[k], series.radius[k], series.spacing[k]))
+        obstacles = motion.obstacles[k]
+        clearance[k] = obstacle_distances(motion.q[k], obstacles, lost, 0.0, obstacles[:, 0], depth)[0]
+
+
+def _motion(run: dict) -> Motion:
+    """The Motion of a logged run's dict (float64, C-contiguous; obstacles (T, m, p) also where m = 0)."""
+    q = np.ascontiguousarray(run["q"], dtype=float)
+    T, _, p = q.shape
+    return Motion(q, *(np.ascontiguousarray(run[key], dtype=float) for key in ("qdot", "q_d", "qdot_d", "target")),
+                  np.ascontiguousarray(np.reshape(run["obstacles"], (T, -1, p)), dtype=float))
 
 
 def error_series(run: dict, *, R, l, order) -> dict:
@@ -281,16 +302,14 @@ def error_series(run: dict, *, R, l, order) -> dict:
     the closest robot-obstacle distance (inf without obstacles); the quantities the metrics sum."""
     from .outer import Ring
 
-    q = np.ascontiguousarray(run["q"], dtype=float)
-    T, n, p = q.shape
-    out = {key: np.zeros((T, n)) for key in ("tracking", "velocity", "radius", "spacing")}
-    out["clearance"] = np.empty(T)
-    arrays = [np.ascontiguousarray(run[key], dtype=float) for key in ("qdot", "q_d", "qdot_d", "target")]
-    obstacles = np.ascontiguousarray(np.reshape(run["obstacles"], (T, -1, p)), dtype=float)
+    motion = _motion(run)
+    T, n, _ = motion.q.shape
+    series = StepErrors(*(np.zeros((T, n)) for _ in StepErrors._fields))
+    clearance = np.empty(T)
     ring = Ring(np.asarray(order, dtype=np.int64), np.ones(len(order)), float(l))
-    _series(q, *arrays, obstacles, ring, float(R), out["tracking"], out["velocity"], out["radius"], out["spacing"],
-            out["clearance"])
-    return out
+    _series(motion, ring, float(R), series, clearance)
+    return {"tracking": series.tracking, "velocity": series.velocity, "radius": series.radius,
+            "spacing": series.spacing, "clearance": clearance}
 
 
 def log_metrics(run: dict, *, R, d, l, order, ctrlrange, dt: float, duration: float, diverged: bool,
@@ -301,16 +320,14 @@ def log_metrics(run: dict, *, R, d, l, order, ctrlrange, dt: float, duration: fl
     from .outer import Ring
 
     t = np.ascontiguousarray(run["t"], dtype=float)
-    T = len(t)
-    n, p = np.shape(run["q"])[1:]
+    motion = _motion(run)
+    n, p = motion.q.shape[1:]
     end = t[-1] if t_end is None else t_end
     steps = int(round(end / dt)) + 1
     params = metric_params(R, d, ctrlrange, dt, duration, steps)
     sums, robot_sums = start_sums(1, n)
-    arrays = [np.ascontiguousarray(run[key], dtype=float) for key in ("q", "qdot", "q_d", "qdot_d", "tau_cmd")]
-    target = np.ascontiguousarray(run["target"], dtype=float)
-    obstacles = np.ascontiguousarray(np.reshape(run["obstacles"], (T, -1, p)), dtype=float)
+    tau = np.ascontiguousarray(run["tau_cmd"], dtype=float)
     errors = StepErrors(np.empty(n), np.empty(n), np.empty(n), np.empty(n))
     ring = Ring(np.asarray(order, dtype=np.int64), np.ones(len(order)), float(l))
-    _fold_log(sums, robot_sums, np.zeros((n, p)), t, *arrays, target, obstacles, np.zeros(n), ring, params, errors)
-    return metric_values(sums, robot_sums, [diverged], dt, obstacles.shape[1] > 0)[0]
+    _fold_log(sums, robot_sums, np.zeros((n, p)), t, tau, motion, np.zeros(n), ring, params, errors)
+    return metric_values(sums, robot_sums, [diverged], dt, motion.obstacles.shape[1] > 0)[0]

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..core.controllers.base import TrackingRow, control_law
 from ..core.jit import bundle_type, jit, unbundle
-from ..core.escort import observe, reward
+from ..core.escort import Seen, observe, reward
 from ..core.metrics import Step, StepErrors, accumulate, obstacle_distances, step_errors
 from ..core.outer import Ring, Scene, TaskErrors, Workspace, task_velocity
 from .plant import GAINPRM_WIDTH, matrix, step_physics, warnings
@@ -434,9 +434,9 @@ def env_outputs(b, c, j, setup, state, window, env):
         for a in range(p):
             env.info_obstacles[j, b, o, a] = obstacles[o, a]
     if live or episode.fresh:
-        observe(env.obs[b], t, axes.q_meas, axes.qdot_meas, target.position, target.velocity, obstacles, q_ref,
-                v_ref, a_ref, TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), env.low,
-                env.high)
+        observe(env.obs[b], Seen(t, axes.q_meas, axes.qdot_meas, target.position, target.velocity, obstacles, q_ref,
+                                 v_ref, a_ref),
+                TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), env.low, env.high)
     episode.live = 0 if episode.terminated or episode.truncated else 1
     episode.fresh = 0
 
