@@ -90,7 +90,7 @@ class Scenario:
     disturbance: tuple[DisturbancePiece, ...] = ()
     position_noise_std: float = 0.0
     velocity_noise_std: float = 0.0
-    position_bound: float = 1e3
+    divergence_distance: float = 1e3  # m from the target
     velocity_bound: float = 1e3
     faults: tuple[FaultPiece, ...] = ()
     raw: dict = field(default_factory=dict, repr=False)  # the validated mapping, overrides applied
@@ -435,8 +435,12 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
                 f"{timestep * decimation:g} s (limit {MAX_CONTROL_STEPS:.0e}): shorten it, or raise timestep "
                 "or control_decimation")
     seed = ck.number("seed", raw.get("seed", 0), nonnegative=True, integer=True, limit=None)
-    divergence = ck.mapping("divergence", raw.get("divergence"), {"position", "velocity"})
-    position_bound = ck.number("divergence.position", divergence.get("position", 1e3), positive=True)
+    divergence_raw = raw.get("divergence")
+    if isinstance(divergence_raw, dict) and "position" in divergence_raw:
+        ck.fail("divergence.position", "replaced by divergence.distance (m from the target: the bound moves with "
+                "the target instead of boxing the origin)")
+    divergence = ck.mapping("divergence", divergence_raw, {"distance", "velocity"})
+    divergence_distance = ck.number("divergence.distance", divergence.get("distance", 1e3), positive=True)
     velocity_bound = ck.number("divergence.velocity", divergence.get("velocity", 1e3), positive=True)
 
     robots = ck.mapping("robots", raw["robots"], _ROBOT_KEYS, {"initial_positions"})
@@ -447,10 +451,6 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         ck.fail("robots.initial_positions", f"expected 3 to {MAX_ROBOTS} robots, got {len(q0_raw)}")
     q0 = np.stack([ck.vector(f"robots.initial_positions[{i}]", v, p) for i, v in enumerate(q0_raw)])
     n = len(q0)
-    if np.abs(q0).max() > position_bound:
-        i, a = np.argwhere(np.abs(q0) > position_bound)[0]
-        ck.fail(f"robots.initial_positions[{i}][{a}]", f"{q0[i, a]:g} m lies beyond divergence.position "
-                f"(±{position_bound:g} m): the run would diverge at its first step")
     gaps = np.linalg.norm(q0[:, None] - q0[None], axis=-1) + np.eye(n)
     if np.any(gaps < 1e-9):
         i, j = np.argwhere(gaps < 1e-9)[0]
@@ -461,6 +461,11 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         ck.fail("robots.ctrlrange", f"expected [lower, upper] with lower < upper, got {ctrlrange.tolist()}")
 
     target = _motion(ck, "target.motion", ck.mapping("target", raw["target"], {"motion"}, {"motion"})["motion"], p)
+    start_distance = np.linalg.norm(q0 - target.position(0.0), axis=1)
+    if start_distance.max() > divergence_distance:
+        i = int(np.argmax(start_distance))
+        ck.fail(f"robots.initial_positions[{i}]", f"starts {start_distance[i]:g} m from the target, beyond "
+                f"divergence.distance ({divergence_distance:g} m): the run would diverge at its first step")
 
     obstacles_raw = raw.get("obstacles")
     obstacles_raw = [] if obstacles_raw is None else obstacles_raw
@@ -507,7 +512,7 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
                        isinstance(raw["outer"], dict) and raw["outer"].get("l", "auto") == "auto"),
         position_noise_std=ck.number("noise.position_std", noise.get("position_std", 0.0), nonnegative=True),
         velocity_noise_std=ck.number("noise.velocity_std", noise.get("velocity_std", 0.0), nonnegative=True),
-        position_bound=position_bound,
+        divergence_distance=divergence_distance,
         velocity_bound=velocity_bound,
         raw=raw,
     )

@@ -144,6 +144,8 @@ CASES = [
     B("unknown_key_physics", put("physics", {"friction": 1}), key="physics.friction", expect=("unknown key",)),
     B("unknown_key_divergence", put("divergence", {"torque": 1}), key="divergence.torque",
       expect=("unknown key",)),
+    B("divergence_position_replaced", put("divergence", {"position": 1000}), key="divergence.position",
+      expect=("replaced by divergence.distance", "from the target")),
     B("unknown_key_waypoint", put("obstacles.0.motion", {"waypoints": [{"t": 0, "pos": [1, 2, 3], "v": 1}]}),
       base="3d", key="obstacles[0].motion.waypoints[0].v", expect=("unknown key",)),
     B("unknown_key_target_motion", put("target.motion.speed", 1), key="target.motion.speed",

@@ -10,6 +10,7 @@ import pytest
 
 from nsb_mujoco import cli
 from nsb_mujoco.core.controllers import make_controller
+from nsb_mujoco.errors import ScenarioError
 from nsb_mujoco.run import run_scenario
 from nsb_mujoco.scenario import load_scenario
 from nsb_mujoco.sim import ClosedLoop
@@ -173,3 +174,30 @@ def test_a_mujoco_error_in_one_simulation_marks_that_run_only(monkeypatch):
     monkeypatch.setattr(mujoco, "mj_step", real)
     alone = ClosedLoop(sc, "irpd_smc", seeds=[2], duration=0.02).run()
     np.testing.assert_array_equal(traj.q[2], alone.q[0])
+
+
+def test_a_formation_far_from_the_origin_is_not_diverged():
+    """The bound is a distance from the target: a run 10 km from the origin, robots around the target, runs on;
+    the same robot 1001 m from the target is refused at load time."""
+    shift = 10_000.0
+    q0 = [[5 + shift, 10], [-5 + shift, 5], [-5 + shift, -5], [5 + shift, -10], [5 + shift, 0]]
+    far = [f"target.motion.start=[{3 + shift}, 0]", f"robots.initial_positions={q0}", "duration=1"]
+    sc = load_scenario("paper_case1_2d", far)
+    traj = ClosedLoop(sc, "pd_smc").run()
+    assert traj.diverged_step[0] == -1
+    assert np.all(np.abs(traj.q[0, -1, :, 0] - shift) < 20)  # it really ran out there
+    with pytest.raises(ScenarioError, match=r"robots.initial_positions\[0\]: starts 1001 m from the target"):
+        load_scenario("paper_case1_2d", [f"target.motion.start=[{3 + shift}, 0]",
+                                         f"robots.initial_positions={[[3 + shift, 1001]] + q0[1:]}"])
+
+
+def test_a_robot_beyond_the_distance_from_the_target_diverges_with_the_reason():
+    sc = load_scenario("paper_case1_2d", ["divergence.distance=10.5", "duration=2",
+                                          "disturbance=[{kind: constant, value: [0, -100], robots: [0]}]"])
+    loop = ClosedLoop(sc, "pd_smc")
+    traj = loop.run()
+    k = traj.diverged_step[0]
+    assert k > 0
+    d = np.linalg.norm(traj.q[0, :, 0] - traj.target, axis=-1)
+    assert d[k] > 10.5 and np.all(d[:k] <= 10.5)  # stopped at the first step beyond
+    assert loop.reason(0) == "distance from the target of robot 0 beyond 10.5"

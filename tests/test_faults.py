@@ -136,12 +136,28 @@ def test_robots_lost_twice_and_in_3d():
     assert sc6.faults[0].outer.l == pytest.approx(math.sqrt(8 / 3) * 5)  # auto: the tetrahedron's edge
 
 
-def test_a_lost_robot_leaving_the_bounds_is_no_divergence():
-    traj, _, _ = run("paper_case1_2d", ["{kind: robot_lost, robots: [0], start: 0.05}"], duration=0.5,
-                     extra=["divergence.position=10.2",
+def distance_from_target(traj):
+    return np.linalg.norm(traj.q[0] - traj.target[:, None], axis=-1)  # (T, n)
+
+
+@pytest.mark.parametrize("piece", ["{kind: robot_lost, robots: [0], start: 0.05}",
+                                   "{kind: actuator_failure, robots: [0], start: 0.05}"])
+def test_a_lost_or_dead_robot_leaving_the_bounds_is_no_divergence(piece):
+    # robot 0 starts 10.2 m from the target; pushed away with 100 N its actuators cannot answer
+    traj, _, _ = run("paper_case1_2d", [piece], duration=0.5,
+                     extra=["divergence.distance=10.5",
                             "disturbance=[{kind: constant, value: [0, -100], robots: [0], start: 0.05}]"])
     assert traj.diverged_step[0] == -1
-    assert traj.q[0, -1, 0, 1] > 10.2  # robot 0 drifted out, the run did not care
+    assert distance_from_target(traj)[-1, 0] > 10.5  # robot 0 drifted out, the run did not care
+
+
+def test_a_robot_with_one_axis_failed_still_counts_for_divergence():
+    traj, loop, _ = run("paper_case1_2d", ["{kind: actuator_failure, robots: [0], start: 0.05, scale: [1, 0]}"],
+                        duration=0.5, extra=["divergence.distance=10.5",
+                                             "disturbance=[{kind: constant, value: [0, -100], robots: [0], "
+                                             "start: 0.05}]"])
+    assert traj.diverged_step[0] > 0
+    assert loop.reason(0) == "distance from the target of robot 0 beyond 10.5"
 
 
 def test_faults_in_a_batch_act_in_every_row_and_the_cli_reports_them(tmp_path, capsys):

@@ -49,7 +49,7 @@ FEATURES = {
                     {"kind": "step", "value": 1, "at": 0.2, "robots": [0, 2]},
                     {"kind": "gaussian", "mean": 0, "std": 0.3, "start": 0.1}],
     "noise": {"position_std": 0.01, "velocity_std": 0.02},
-    "divergence": {"position": 1000, "velocity": 1000},
+    "divergence": {"distance": 1000, "velocity": 1000},
     "physics": {"gravity": False, "contacts": True},
     "faults": [{"kind": "actuator_failure", "robots": [0], "start": 0.002, "scale": [0.5, 0]},
                {"kind": "actuator_bias", "robots": "all", "start": 0.004, "until": 0.008, "value": 2},
@@ -73,7 +73,7 @@ BASES = _bases()
 KEY_NAMES = sorted(_TOP_KEYS | {"initial_positions", "mass", "damping", "radius", "ctrlrange", "motion", "start",
                                 "velocity", "amplitude", "omega", "phase", "waypoints", "t", "pos", "R", "d", "l",
                                 "ring_order", "gains", "ring", "chi", "mode", "value", "kind", "robots", "until",
-                                "at", "mean", "std", "scale", "position_std", "velocity_std", "position",
+                                "at", "mean", "std", "scale", "position_std", "velocity_std", "position", "distance",
                                 "gravity", "contacts", "k_a", "k_p", "switch", "irpd_smc", "sigma", "centres"})
 WORDS = ["auto", "all", "sine", "constant", "step", "gaussian", "actuator_failure", "actuator_bias",
          "sensor_dropout", "robot_lost", "tanh", "sign", "paper", "gradient", "measured", "reference",
@@ -243,8 +243,9 @@ FOUND = [  # (--set texts applied to FEATURES, fragment of the message)
     pytest.param(["robots.initial_positions.0.1=1.7976931348623157e308"],
                  "robots.initial_positions[0][1]: expected a number of magnitude at most 1e+10", id="huge_position"),
     # refused by design, with that fix: a robot that starts outside the bounds would diverge at once
-    pytest.param(["robots.initial_positions.0.0=5000"], "robots.initial_positions[0][0]: 5000 m lies beyond "
-                 "divergence.position (±1000 m)", id="position_beyond_bound"),
+    # (5000, 10) against the target's start (3 + 0.5 sin 0.3, 0.5 sin 0.3): √(4996.852² + 9.852²) = 4996.86 m
+    pytest.param(["robots.initial_positions.0.0=5000"], "robots.initial_positions[0]: starts 4996.86 m from the "
+                 "target, beyond divergence.distance (1000 m)", id="position_beyond_bound"),
     # found by the fuzzer: MuJoCo refused to compile a 1e-33 kg body (ValueError from MjSpec.compile)
     pytest.param(["robots.mass=[1, 1.3e-33, 2, 1, 1]"], "robots.mass[1]: expected at least 1e-15 kg", id="tiny_mass"),
     # found by the fuzzer: an 80-digit integer gain reached np.isfinite (TypeError); centres had the same bug

@@ -160,7 +160,7 @@ class EscortCore:
 
         # finite bounds, far beyond the divergence bounds (values only reach them in a
         # diverging last step, and are clipped there)
-        pos = 10.0 * sc.position_bound
+        pos = 10.0 * sc.divergence_distance + sc.target.reach(sc.duration)
         vel = 10.0 * sc.velocity_bound
         acc = 2.0 * vel / self.dt
         err_lo = -2.0 * p * pos * pos
@@ -434,8 +434,9 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
 
     `q, qdot, q_d, qdot_d, qddot_d` are exactly the inputs of the classical inner controllers
     (`ControlInput`). The bounds are finite and far beyond the scenario's divergence bounds
-    (10× `divergence.position` for positions); only a diverging last step can reach them, and
-    its values are clipped (non-finite ones set to 0).
+    (positions: the target's farthest coordinate over the scenario's duration plus 10×
+    `divergence.distance`); only a diverging last step can reach them, and its values are
+    clipped (non-finite ones set to 0).
 
     ## Rewards
     Per step, from the true (noise-free) state reached by the action, averaged over robots:

@@ -13,7 +13,8 @@ Kinds (``docs/scenarios.md`` has every key, unit and default):
 * ``robot_lost``: from ``start`` on the listed robots leave the formation: the ring closes
   over the remaining robots (``l`` recomputed when ``auto``), the lost robots' actuators
   go dead, their commands and desired velocities are zero, and the metrics and the
-  divergence bounds consider only the remaining robots.
+  divergence bounds consider only the remaining robots (an actuator failure of every axis
+  of a robot, gain 0, also takes it out of the divergence bounds).
 
 A piece acts while ``start < t ≤ until`` (the disturbance's convention), evaluated at each
 control step. This module holds the schedule only (no MuJoCo).

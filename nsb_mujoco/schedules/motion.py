@@ -45,6 +45,12 @@ class Motion:
             return bool(np.any(self.waypoint_positions != self.waypoint_positions[0]))
         return bool(np.any(self.velocity != 0) or np.any((self.amplitude != 0) & (self.omega != 0)))
 
+    def reach(self, duration: float) -> float:
+        """An upper bound on any coordinate's |position| over 0 ≤ t ≤ duration."""
+        if self.waypoint_times is not None:
+            return float(np.abs(self.waypoint_positions).max())
+        return float((np.abs(self.start) + np.abs(self.velocity) * duration + np.abs(self.amplitude)).max())
+
     def position(self, t) -> np.ndarray:
         """Positions at times t: (p,) at a scalar time, (*t.shape, p) at an array of times."""
         t = np.asarray(t, dtype=float)

@@ -197,7 +197,7 @@ class ClosedLoop:
     def _setup(self) -> tuple[Setup, Control]:
         sc = self.scenario
         loop = records(LOOP, h=self.h, timestep=sc.timestep, decimation=sc.control_decimation,
-                       position_bound=sc.position_bound, velocity_bound=sc.velocity_bound,
+                       divergence_distance=sc.divergence_distance, velocity_bound=sc.velocity_bound,
                        position_noise=sc.position_noise_std, velocity_noise=sc.velocity_noise_std,
                        given_velocity=int(self.velocity_given), record=int(self._record), log_every=self.log_every,
                        faults=len(self.faults.pieces), gain_faults=int(self.faults.has_gain),
@@ -247,7 +247,7 @@ class ClosedLoop:
             return self.errors.get(b, "MuJoCo error")
         if code == UNSENT:
             return f"command of robot {robot} non-finite (not sent to MuJoCo)"
-        bound = {POSITION: self.scenario.position_bound, VELOCITY: self.scenario.velocity_bound}.get(code, np.inf)
+        bound = {POSITION: self.scenario.divergence_distance, VELOCITY: self.scenario.velocity_bound}.get(code, np.inf)
         what = "non-finite" if row["nonfinite"] or code == COMMAND else f"beyond {bound:g}"
         return f"{REASONS[code]} of robot {robot} {what}"
 

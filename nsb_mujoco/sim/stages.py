@@ -89,6 +89,10 @@ def fault_state(b, t, setup, state, plant):
             for a in range(p):
                 axes[i, a].gain = 0.0
                 axes[i, a].bias = 0.0
+        failed = True
+        for a in range(p):
+            failed = failed and axes[i, a].gain == 0.0
+        robots[i].disabled = 1.0 if failed else 0.0
     if setup.loop[0].gain_faults:
         gainprm = matrix(plant[b].actuator_gainprm, n * p, GAINPRM_WIDTH)
         for i in range(n):
@@ -214,15 +218,37 @@ def bad_robot(values, skip, bound):
 
 
 @jit
-def state_divergence(b, setup, state):
-    """Mark row b diverged if its true state is non-finite or beyond the bounds (lost robots aside)."""
+def far_robot(q, target, skip, distance):
+    """(first robot with a non-finite position or farther than distance from the target, whether its
+    position is non-finite), or (−1, 0); robots with skip[i] ≠ 0 are not looked at."""
+    n, p = q.shape
+    for i in range(n):
+        if skip[i] != 0.0:
+            continue
+        sq = 0.0
+        for a in range(p):
+            u = q[i, a] - target[a]
+            sq += u * u
+        if not np.sqrt(sq) <= distance:
+            nonfinite = 0
+            for a in range(p):
+                if not np.isfinite(q[i, a]):
+                    nonfinite = 1
+            return i, nonfinite
+    return -1, 0
+
+
+@jit
+def state_divergence(b, c, setup, state, window):
+    """Mark row b diverged if its true state is non-finite, a robot farther than the divergence distance from
+    the target (window entry c) or faster than the velocity bound (disabled robots aside)."""
     loop = setup.loop[0]
     axes, robots, row = state.axes[b], state.robots[b], state.rows[b]
-    robot, nonfinite = bad_robot(axes.q, robots.lost, loop.position_bound)
+    robot, nonfinite = far_robot(axes.q, window.target[c, b].position, robots.disabled, loop.divergence_distance)
     if robot >= 0:
         diverge(row, POSITION, robot, nonfinite)
         return True
-    robot, nonfinite = bad_robot(axes.qdot, robots.lost, loop.velocity_bound)
+    robot, nonfinite = bad_robot(axes.qdot, robots.disabled, loop.velocity_bound)
     if robot >= 0:
         diverge(row, VELOCITY, robot, nonfinite)
         return True
@@ -230,14 +256,14 @@ def state_divergence(b, setup, state):
 
 
 @jit
-def check(b, setup, state):
+def check(b, c, setup, state, window):
     """Stage 5: a non-finite command or a state beyond the bounds stops the row at this step, its τ zeroed."""
     axes, robots, row = state.axes[b], state.robots[b], state.rows[b]
     robot, nonfinite = bad_robot(axes.tau, robots.lost, np.inf)
     if robot >= 0:
         diverge(row, COMMAND, robot, nonfinite)
     else:
-        state_divergence(b, setup, state)
+        state_divergence(b, c, setup, state, window)
     if row.alive == 0:
         n, p = axes.shape
         for i in range(n):
@@ -395,7 +421,7 @@ def env_outputs(b, c, j, setup, state, window, env):
     row, axes, robots, episode = state.rows[b], state.axes[b], state.robots[b], env.episodes[b]
     live = episode.live != 0
     if row.alive and live:
-        state_divergence(b, setup, state)
+        state_divergence(b, c, setup, state, window)
     target, obstacles = window.target[c, b], window.obstacles[c, b]
     velocity = params.velocity_mode != 0  # the reference the NSB layer would command from here
     q_ref = axes.q_d_next if velocity else axes.q_d
@@ -489,7 +515,7 @@ def advance(rows, c0, begin, count, info_at, gains, bundle, action):
                 elif stage == COMMAND_STAGE:
                     command(b, control, state, scratch)
                 elif stage == CHECK:
-                    check(b, setup, state)
+                    check(b, c, setup, state, window)
                 else:
                     actuate(b, c, setup, state, window, plant)
             elif stage == ACTUATE and row.diverged_step == row.clock:

@@ -52,6 +52,7 @@ ROBOT = record_type({
     "speed": "f8",  # ‖q̂̇‖
     "frozen": "f8",  # 1: measurement held (sensor dropout)
     "lost": "f8",  # 1: removed from the formation (robot_lost)
+    "disabled": "f8",  # 1: lost, or every actuator failed (gain 0): outside the divergence bounds
     "reward": "f8",  # the env's per-robot reward
 })
 
@@ -64,7 +65,7 @@ ROW = record_type({
     "nonfinite": "i8",  # 1: the bad value was non-finite, 0: beyond its bound
     "ring": "i8",  # the ring in effect (0: the scenario's; robots lost: a later one)
 })
-REASONS = ("", "command", "position", "velocity", "warning", "unsent", "error")
+REASONS = ("", "command", "distance from the target", "velocity", "warning", "unsent", "error")
 COMMAND, POSITION, VELOCITY, WARNING, UNSENT, ERROR = range(1, 7)
 
 # the loop's settings
@@ -72,7 +73,7 @@ LOOP = record_type({
     "h": "f8",  # control period, s
     "timestep": "f8",  # physics step, s
     "decimation": "i8",  # physics steps per control step
-    "position_bound": "f8",  # divergence bounds
+    "divergence_distance": "f8",  # divergence bounds: distance from the target, m; speed, m/s
     "velocity_bound": "f8",
     "position_noise": "f8",  # standard deviations of the measurement noise
     "velocity_noise": "f8",
