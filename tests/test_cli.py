@@ -72,7 +72,7 @@ def test_divergence_is_reported_with_exit_status_1(tmp_path, capsys):
                    "--set", "divergence.velocity=5", "--out", str(tmp_path)])
     assert rc == 1
     out = capsys.readouterr().out
-    assert "DIVERGED" in out and "velocity of robot" in out
+    assert "DIVERGED" in out and "speed of robot" in out
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["diverged"] is True and metrics["steps"] < 2000
 

@@ -52,7 +52,7 @@ def _solo(sc, seed, duration):
 
 @pytest.mark.parametrize("value, reason", [(np.nan, "command of robot 2 non-finite"),
                                            (np.inf, "command of robot 2 non-finite"),
-                                           (5e8, "velocity of robot 2 beyond 1000")])
+                                           (5e8, "speed of robot 2 beyond 1000")])
 def test_only_the_bad_row_stops_and_the_others_finish_as_alone(value, reason):
     sc = load_scenario("paper_case2_3d", ["robots.ctrlrange=[-1e9, 1e9]"])  # noise: the rows differ
     loop = ClosedLoop(sc, Sabotaged(row=1, at=37, value=value), seeds=[0, 1, 2], duration=0.08)
@@ -148,7 +148,7 @@ def test_state_beyond_the_bounds_names_the_robot():
     qdot = res.trajectory.row(0)["qdot"]
     assert len(qdot) == k + 1 and np.abs(qdot[:-1]).max() <= 0.5  # inside the bound until that step
     robot = int(np.argwhere(np.abs(qdot[-1]) > 0.5)[0][0])
-    assert res.metrics["diverged_reason"] == f"velocity of robot {robot} beyond 0.5"
+    assert res.metrics["diverged_reason"] == f"speed of robot {robot} beyond 0.5"
 
 
 def test_a_mujoco_error_in_one_simulation_marks_that_run_only(monkeypatch):

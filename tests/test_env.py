@@ -280,7 +280,7 @@ def test_divergence_terminates_with_the_reason():
         if terminated:
             break
     assert terminated and not truncated and info["diverged"]
-    assert "velocity of robot" in info["diverged_reason"]
+    assert "speed of robot" in info["diverged_reason"]
     # 100 N on a 1 kg robot reaches 0.5 m/s after ~5 ms
     assert 3 <= k <= 8 and reward < -100
 

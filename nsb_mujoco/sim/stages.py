@@ -200,40 +200,23 @@ def diverge(row, reason, robot, nonfinite):
 
 
 @jit
-def bad_robot(values, skip, bound):
-    """(first robot with a value non-finite or beyond ±bound, whether one of its values is non-finite), or (−1, 0);
-    robots with skip[i] ≠ 0 are not looked at."""
+def bad_robot(values, centre, relative, skip, bound):
+    """(first robot whose values are non-finite or, as a vector, longer than bound — measured from centre (p,)
+    if relative, else from 0 — and whether one of its values is non-finite), or (−1, 0); robots with
+    skip[i] ≠ 0 are not looked at."""
     n, p = values.shape
-    for i in range(n):
-        if skip[i] != 0.0:
-            continue
-        for a in range(p):
-            if not np.isfinite(values[i, a]) or not abs(values[i, a]) <= bound:
-                nonfinite = 0
-                for a2 in range(p):
-                    if not np.isfinite(values[i, a2]):
-                        nonfinite = 1
-                return i, nonfinite
-    return -1, 0
-
-
-@jit
-def far_robot(q, target, skip, distance):
-    """(first robot with a non-finite position or farther than distance from the target, whether its
-    position is non-finite), or (−1, 0); robots with skip[i] ≠ 0 are not looked at."""
-    n, p = q.shape
     for i in range(n):
         if skip[i] != 0.0:
             continue
         sq = 0.0
         for a in range(p):
-            u = q[i, a] - target[a]
+            u = values[i, a] - centre[a] if relative else values[i, a]
             sq += u * u
-        if not np.sqrt(sq) <= distance:
-            nonfinite = 0
-            for a in range(p):
-                if not np.isfinite(q[i, a]):
-                    nonfinite = 1
+        nonfinite = 0
+        for a in range(p):
+            if not np.isfinite(values[i, a]):
+                nonfinite = 1
+        if nonfinite or np.sqrt(sq) > bound:
             return i, nonfinite
     return -1, 0
 
@@ -244,11 +227,12 @@ def state_divergence(b, c, setup, state, window):
     the target (window entry c) or faster than the velocity bound (disabled robots aside)."""
     loop = setup.loop[0]
     axes, robots, row = state.axes[b], state.robots[b], state.rows[b]
-    robot, nonfinite = far_robot(axes.q, window.target[c, b].position, robots.disabled, loop.divergence_distance)
+    target = window.target[c, b].position
+    robot, nonfinite = bad_robot(axes.q, target, True, robots.disabled, loop.divergence_distance)
     if robot >= 0:
         diverge(row, POSITION, robot, nonfinite)
         return True
-    robot, nonfinite = bad_robot(axes.qdot, robots.disabled, loop.velocity_bound)
+    robot, nonfinite = bad_robot(axes.qdot, target, False, robots.disabled, loop.velocity_bound)
     if robot >= 0:
         diverge(row, VELOCITY, robot, nonfinite)
         return True
@@ -259,7 +243,7 @@ def state_divergence(b, c, setup, state, window):
 def check(b, c, setup, state, window):
     """Stage 5: a non-finite command or a state beyond the bounds stops the row at this step, its τ zeroed."""
     axes, robots, row = state.axes[b], state.robots[b], state.rows[b]
-    robot, nonfinite = bad_robot(axes.tau, robots.lost, np.inf)
+    robot, nonfinite = bad_robot(axes.tau, axes.tau[0], False, robots.lost, np.inf)
     if robot >= 0:
         diverge(row, COMMAND, robot, nonfinite)
     else:
@@ -322,7 +306,7 @@ def actuate_start(b, c, state, window):
     axes, row = state.axes[b], state.rows[b]
     n, p = axes.shape
     if row.alive:
-        robot, nonfinite = bad_robot(axes.tau, state.robots[b].lost, np.inf)
+        robot, nonfinite = bad_robot(axes.tau, axes.tau[0], False, state.robots[b].lost, np.inf)
         if robot >= 0:
             diverge(row, UNSENT, robot, nonfinite)
     if row.alive:

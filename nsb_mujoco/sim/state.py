@@ -65,7 +65,7 @@ ROW = record_type({
     "nonfinite": "i8",  # 1: the bad value was non-finite, 0: beyond its bound
     "ring": "i8",  # the ring in effect (0: the scenario's; robots lost: a later one)
 })
-REASONS = ("", "command", "distance from the target", "velocity", "warning", "unsent", "error")
+REASONS = ("", "command", "distance from the target", "speed", "warning", "unsent", "error")
 COMMAND, POSITION, VELOCITY, WARNING, UNSENT, ERROR = range(1, 7)
 
 # the loop's settings
