@@ -116,7 +116,8 @@ def _fmt(value) -> str:
 
 
 def _summary(metrics: dict, out_paths) -> str:
-    lines = [f"{metrics['scenario']} · {metrics['controller']} · seed {metrics['seed']} · "
+    verdict = "success" if metrics["success"] else f"FAILED: {metrics['failure']}"
+    lines = [verdict, f"{metrics['scenario']} · {metrics['controller']} · seed {metrics['seed']} · "
              f"{metrics['duration']:g} s · {metrics['steps']} steps in {metrics['wall_time_s']:.1f} s "
              f"({metrics['steps_per_s']:.0f} steps/s)"]
     if "diverged_reason" in metrics:

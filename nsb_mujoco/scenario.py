@@ -61,6 +61,16 @@ class OuterConfig:
 
 
 @dataclass(frozen=True)
+class SuccessTolerances:
+    """When a run has done its task (section ``success:``): final-window means within these, m."""
+
+    tracking: float  # default 0.02 R
+    radius: float  # default 0.05 R
+    spacing: float  # default 0.05 l
+    clearance_margin: float  # closest obstacle approach may fall this far below d; default 0.25 d
+
+
+@dataclass(frozen=True)
 class Obstacle:
     motion: Motion
     radius: float
@@ -86,6 +96,7 @@ class Scenario:
     target: Motion
     obstacles: tuple[Obstacle, ...]
     outer: OuterConfig
+    success: SuccessTolerances
     controller: dict = field(default_factory=dict)  # gain overrides, checked by the controller
     disturbance: tuple[DisturbancePiece, ...] = ()
     position_noise_std: float = 0.0
@@ -211,7 +222,7 @@ def _join(path: str, key) -> str:
 
 _TOP_KEYS = {"name", "description", "dim", "duration", "timestep", "control_decimation", "seed",
              "robots", "target", "obstacles", "outer", "controller", "disturbance", "noise",
-             "divergence", "physics", "faults"}
+             "divergence", "physics", "faults", "success"}
 _ROBOT_KEYS = {"initial_positions", "mass", "damping", "radius", "ctrlrange"}
 _MOTION_KEYS = {"start", "velocity", "amplitude", "omega", "phase", "waypoints"}
 _OUTER_KEYS = {"R", "d", "l", "ring_order", "ring_jacobian", "gains", "chi", "evaluate_on",
@@ -506,6 +517,7 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         target=target,
         obstacles=tuple(obstacles),
         outer=outer,
+        success=_success(ck, raw.get("success"), outer),
         controller=dict(controller),
         disturbance=_disturbance(ck, raw.get("disturbance"), n, p),
         faults=_faults(ck, raw.get("faults"), n, p, outer,
@@ -516,6 +528,14 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         velocity_bound=velocity_bound,
         raw=raw,
     )
+
+
+def _success(ck: _Checker, raw, outer: OuterConfig) -> SuccessTolerances:
+    section = ck.mapping("success", raw, {"tracking", "radius", "spacing", "clearance_margin"})
+    defaults = {"tracking": 0.02 * outer.R, "radius": 0.05 * outer.R, "spacing": 0.05 * outer.l,
+                "clearance_margin": 0.25 * outer.d}
+    return SuccessTolerances(**{key: ck.number(f"success.{key}", section.get(key, default), nonnegative=True)
+                                for key, default in defaults.items()})
 
 
 # ---------------------------------------------------------------- overrides and loading

@@ -1,7 +1,7 @@
 """Regression: every metric of the default bench (paper_case1_2d and paper_case2_3d, every built-in
 controller, the scenarios' seed) against tests/data/default_bench_metrics.json, a file recorded from a
 real run (its ``recorded_at`` names the commit). Re-record it only on purpose, in a commit of its own,
-when a change is meant to move these numbers."""
+when a change is meant to move these numbers: ``python tests/record_golden.py``."""
 
 import json
 import math
@@ -16,7 +16,7 @@ RELATIVE, ABSOLUTE = 1e-9, 1e-12
 
 
 def _close(value, expected) -> bool:
-    if expected is None or isinstance(expected, bool):
+    if expected is None or isinstance(expected, (bool, str)):
         return value == expected
     return value is not None and math.isclose(value, expected, rel_tol=RELATIVE, abs_tol=ABSOLUTE)
 

@@ -12,7 +12,8 @@ from nsb_mujoco.sim import default_log_every, simulate
 def from_log(traj, sc, b):
     return compute_metrics(traj.row(b), R=sc.outer.R, l=sc.outer.l, d=sc.outer.d, order=sc.outer.ring_order,
                            ctrlrange=sc.ctrlrange, dt=traj.meta["dt"], duration=traj.meta["duration"],
-                           diverged=traj.diverged_step[b] >= 0, t_end=(traj.steps - 1) * traj.meta["dt"])
+                           diverged=traj.diverged_step[b] >= 0, tolerances=sc.success,
+                           t_end=(traj.steps - 1) * traj.meta["dt"])
 
 
 def assert_same(a, b):

@@ -13,10 +13,11 @@ from ..files import atomic_write
 from .plan import figure_tag, grid_text
 
 # the direction in which a metric is better, for "best" marks and "worst" values
-HIGHER_IS_BETTER = {"obstacle_clearance_min"}
+HIGHER_IS_BETTER = {"obstacle_clearance_min", "robot_separation_min"}
 REPORT_COLUMNS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
-                  "spacing_error_final", "torque_peak", "torque_final", "saturation_fraction",
-                  "control_variation", "obstacle_clearance_min", "safety_violation_time", "settling_time")
+                  "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
+                  "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
+                  "settling_time")
 
 def summarize(rows, grid_keys) -> list[dict]:
     """Per scenario × grid point × controller: mean, std and worst of every metric over seeds."""
@@ -30,6 +31,9 @@ def summarize(rows, grid_keys) -> list[dict]:
                  "grid": {k: group[0].get(k) for k in grid_keys},
                  "runs": len(group),
                  "failed": sum(r["status"] != "ok" for r in group),
+                 "successes": sum(r.get("success") is True for r in group),
+                 "success_rate": sum(r.get("success") is True for r in group) / len(group),
+                 "failures": sorted({r["failure"] for r in group if r.get("failure")}),
                  "metrics": {}}
         for metric in METRIC_KEYS:
             values = [r.get(metric) for r in group if r["status"] != "error"]
@@ -61,8 +65,8 @@ def comparison_tables(summary, grid_keys) -> list[tuple[str, list[str], list[lis
         for e in entries:
             cells = [e["metrics"][m]["mean"] for m in REPORT_COLUMNS]
             status = "ok" if not e["failed"] else f"{e['failed']}/{e['runs']} failed"
-            rows.append([e["controller"], *cells, status])
-        out.append((title, ["controller", *REPORT_COLUMNS, "status"], rows))
+            rows.append([e["controller"], f"{e['successes']}/{e['runs']}", *cells, status])
+        out.append((title, ["controller", "success", *REPORT_COLUMNS, "status"], rows))
     return out
 
 

@@ -6,13 +6,13 @@ import csv
 import io
 from pathlib import Path
 
-from ..core.metrics import METRIC_KEYS
+from ..core.metrics import METRIC_KEYS, VERDICT_KEYS
 from ..errors import ScenarioError
 from ..files import atomic_write, ensure_writable_dir
 from .plan import grid_text
 
 BASE_COLUMNS = ("scenario", "controller", "seed")
-TAIL_COLUMNS = ("status", "message", *METRIC_KEYS, "steps", "wall_time_s", "steps_per_s", "version")
+TAIL_COLUMNS = ("status", "message", *VERDICT_KEYS, *METRIC_KEYS, "steps", "wall_time_s", "steps_per_s", "version")
 
 def columns(grid_keys) -> list[str]:
     return [*BASE_COLUMNS, *grid_keys, *TAIL_COLUMNS]
@@ -53,7 +53,7 @@ def read_results(path: Path, grid_keys) -> list[dict]:
 def _typed(row: dict) -> dict:
     out = {}
     for key, value in row.items():
-        if key in ("scenario", "controller", "status", "message", "version") or value is None:
+        if key in ("scenario", "controller", "status", "message", "failure", "version") or value is None:
             out[key] = value
         elif value == "":
             out[key] = None

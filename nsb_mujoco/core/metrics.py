@@ -6,9 +6,15 @@ the row's sums (:data:`SUMS`, per robot :data:`ROBOT_SUMS`, the last command), s
 be decimated; :func:`metric_values` turns the sums of a batch into each row's metrics.
 :func:`log_metrics` runs the same functions over a logged run.
 
-"Final window": the last 10 s, or the last 10 % of a run shorter than 100 s. Norms are Euclidean per
+"Final window": the last 10 s, or the last 20 % of a run shorter than 50 s. Norms are Euclidean per
 robot; "max" is over robots. A metric that does not apply (no obstacle, never settled) is ``None``.
 A robot removed from the formation (a ``robot_lost`` fault) no longer counts in any metric.
+
+The verdict (:data:`VERDICT_KEYS`): ``success`` is whether the task was done — the final-window means
+of the tracking, radius and spacing errors within the scenario's tolerances (``success:``), and the
+closest obstacle approach no nearer than ``d − clearance_margin``; ``failure`` names the first
+criterion missed with its value, tolerance and robot (``None`` on success). ``settling_time`` uses the
+same tolerances on 1 s moving means.
 """
 
 from __future__ import annotations
@@ -21,11 +27,12 @@ from .jit import jit
 from .records import record_type, records
 
 METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
-               "spacing_error_final", "torque_peak", "torque_final", "saturation_fraction",
-               "control_variation", "obstacle_clearance_min", "safety_violation_time",
+               "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
+               "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
                "settling_time", "diverged")
+VERDICT_KEYS = ("success", "failure")
 
-SETTLING_THRESHOLD = 0.05  # m: radius and spacing errors below this count as settled
+SETTLING_WINDOW = 1.0  # s: settling_time judges 1 s moving means of the errors
 
 # what the sums need to know of the task and the run
 METRIC_PARAMS = record_type({
@@ -34,7 +41,11 @@ METRIC_PARAMS = record_type({
     "lower": "f8",  # the actuators' ctrlrange, N
     "upper": "f8",
     "window_start": "f8",  # first time (s) in the final window
-    "settling_threshold": "f8",
+    "tracking_tolerance": "f8",  # the success tolerances (m), which settling_time applies to moving means
+    "radius_tolerance": "f8",
+    "spacing_tolerance": "f8",
+    "minimum_clearance": "f8",  # d − the clearance margin: closer to an obstacle fails the task
+    "settling_steps": "i8",  # control steps in a moving mean (SETTLING_WINDOW)
 })
 
 # a row's sums over its steps (counts as floats)
@@ -45,13 +56,15 @@ SUMS = record_type({
     "sum_e2": "f8",  # Σ ‖e_i‖²
     "win_steps": "f8",  # steps in the final window
     "peak": "f8",  # max |τ_cmd|
+    "applied_peak": "f8",  # max |τ applied| (clipped by MuJoCo)
     "peak_final": "f8",  # max |τ_cmd| in the final window
     "saturated": "f8",  # actuator-steps with the command outside ctrlrange
     "variation": "f8",  # Σ |Δτ| over actuator-steps with a previous step
     "diff_steps": "f8",  # those actuator-steps
     "clearance": "f8",  # min ‖q_i − q_o‖
+    "separation": "f8",  # min ‖q_i − q_j‖ over pairs of robots
     "violations": "f8",  # steps with some robot inside d of an obstacle
-    "last_unsettled": "f8",  # last step whose worst radius or spacing error was not below the threshold (−1: none)
+    "last_unsettled": "f8",  # last step at which a moving mean was beyond its tolerance (−1: none)
 })
 
 # a row's per-robot sums over the final window
@@ -61,7 +74,12 @@ ROBOT_SUMS = record_type({
     "radius": "f8",  # Σ |‖q_i − q_t‖ − R|
     "spacing": "f8",  # Σ |‖q_{k_j} − q_{k_{j−1}}‖ − l| of the ring edge ending at robot i
     "count": "f8",  # window steps in which the robot counted
+    "recent_tracking": "f8",  # Σ over the last settling_steps steps (the moving means' sums)
+    "recent_radius": "f8",
+    "recent_spacing": "f8",
 })
+
+RECENT = 3  # errors kept per robot and step for the moving means: tracking, radius, spacing
 
 
 class StepErrors(NamedTuple):
@@ -83,6 +101,7 @@ class Step(NamedTuple):
     q_d: np.ndarray
     qdot_d: np.ndarray
     tau: np.ndarray  # commanded force
+    tau_applied: np.ndarray  # the force MuJoCo applied (NaN: none)
     target: np.ndarray  # (p,)
     obstacles: np.ndarray  # (m, p)
     lost: np.ndarray  # (n,) nonzero for a robot removed from the formation
@@ -100,20 +119,27 @@ class Motion(NamedTuple):
 
 
 def final_window_length(duration: float) -> float:
-    return min(10.0, 0.1 * duration)
+    """The final window: the last 10 s, or the last 20 % of a run shorter than 50 s."""
+    return 10.0 if duration >= 50.0 else 0.2 * duration
 
 
-def metric_params(R, d, ctrlrange, dt: float, duration: float, steps: int) -> np.ndarray:
+def settling_steps(dt: float) -> int:
+    return max(1, int(round(SETTLING_WINDOW / dt)))
+
+
+def metric_params(R, d, ctrlrange, dt: float, duration: float, steps: int, tolerances) -> np.ndarray:
     """The METRIC_PARAMS record of a run of ``steps`` control steps of dt (its final window ends at the
-    planned last step)."""
+    planned last step); tolerances as the scenario's ``success`` (tracking, radius, spacing, m)."""
     return records(METRIC_PARAMS, R=R, d=d, lower=ctrlrange[0], upper=ctrlrange[1],
                    window_start=(steps - 1) * dt - final_window_length(duration) + 0.5 * dt,
-                   settling_threshold=SETTLING_THRESHOLD)
+                   tracking_tolerance=tolerances.tracking, radius_tolerance=tolerances.radius,
+                   spacing_tolerance=tolerances.spacing, minimum_clearance=d - tolerances.clearance_margin,
+                   settling_steps=settling_steps(dt))
 
 
 def start_sums(batch: int, n: int):
     """Zeroed sums of a batch: SUMS (B,), ROBOT_SUMS (B, n)."""
-    sums = records(SUMS, batch, clearance=np.inf, last_unsettled=-1.0)
+    sums = records(SUMS, batch, clearance=np.inf, separation=np.inf, last_unsettled=-1.0)
     return sums, records(ROBOT_SUMS, (batch, n))
 
 
@@ -170,9 +196,61 @@ def obstacle_distances(q, obstacles, lost, d, collide_at, depth):
 
 
 @jit
-def accumulate(sums, robot_sums, tau_last, step, ring, params, errors, scratch):
+def settle_step(robot_sums, recent, k, errors, spacing_by_robot, lost, params):
+    """Step k's tracking, radius and spacing errors (spacing_by_robot (n,): of the ring edge ending at each
+    robot, 0 off the ring) into the moving sums of the last settling_steps steps (recent (L, n, RECENT) holds
+    them); whether every counted robot's moving means (over min(k + 1, L) steps) are within the tolerances."""
+    n = lost.shape[0]
+    L = recent.shape[0]
+    slot = k % L
+    steps = min(k + 1, L)
+    for i in range(n):
+        recent_spacing = spacing_by_robot[i]
+        r = robot_sums[i]
+        if k >= L:
+            r.recent_tracking -= recent[slot, i, 0]
+            r.recent_radius -= recent[slot, i, 1]
+            r.recent_spacing -= recent[slot, i, 2]
+        recent[slot, i, 0], recent[slot, i, 1], recent[slot, i, 2] = (errors.tracking[i], errors.radius[i],
+                                                                     recent_spacing)
+        r.recent_tracking += errors.tracking[i]
+        r.recent_radius += errors.radius[i]
+        r.recent_spacing += recent_spacing
+    settled = True
+    for i in range(n):
+        if lost[i] != 0:
+            continue
+        r = robot_sums[i]
+        settled = (settled and r.recent_tracking / steps <= params.tracking_tolerance
+                   and r.recent_radius / steps <= params.radius_tolerance
+                   and r.recent_spacing / steps <= params.spacing_tolerance)
+    return settled
+
+
+@jit
+def closest_pair(q, lost):
+    """min ‖q_i − q_j‖ over pairs of robots that count (inf with fewer than two)."""
+    n, p = q.shape
+    closest = np.inf
+    for i in range(n):
+        if lost[i] != 0:
+            continue
+        for j in range(i + 1, n):
+            if lost[j] != 0:
+                continue
+            sq = 0.0
+            for a in range(p):
+                u = q[i, a] - q[j, a]
+                sq += u * u
+            closest = min(closest, np.sqrt(sq))
+    return closest
+
+
+@jit
+def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, scratch):
     """Fold a Step into a row's sums (sums a SUMS record, robot_sums (n,) ROBOT_SUMS, tau_last (n, p) the
-    previous step's command, updated); errors (StepErrors) receives the step's errors; scratch (n,)."""
+    previous step's command, updated; recent (L, n, RECENT) the errors of the moving means); errors
+    (StepErrors) receives the step's errors; scratch (n,)."""
     q, tau, obstacles, lost = step.q, step.tau, step.obstacles, step.lost
     n, p = q.shape
     m = obstacles.shape[0]
@@ -185,36 +263,40 @@ def accumulate(sums, robot_sums, tau_last, step, ring, params, errors, scratch):
     sums.steps += 1.0
     sums.robot_steps += counting
     sums.actuator_steps += counting * p
-    worst = 0.0  # max over robots of the radius and spacing errors, for settling
     for i in range(n):
         if lost[i] != 0:
             continue
         sums.sum_e2 += errors.tracking[i] * errors.tracking[i]
-        worst = max(worst, errors.radius[i])
         if window:
             robot_sums[i].tracking += errors.tracking[i]
             robot_sums[i].velocity += errors.velocity[i]
             robot_sums[i].radius += errors.radius[i]
             robot_sums[i].count += 1.0
     order = ring.order
+    for i in range(n):
+        scratch[i] = 0.0
     for j in range(order.shape[0]):
-        worst = max(worst, errors.spacing[j])
+        scratch[order[j]] = errors.spacing[j]
         if window:
             robot_sums[order[j]].spacing += errors.spacing[j]
-    if not worst < params.settling_threshold:
+    if not settle_step(robot_sums, recent, step.k, errors, scratch, lost, params):
         sums.last_unsettled = step.k
-    peak, saturated, change = 0.0, 0.0, 0.0
+    peak, applied_peak, saturated, change = 0.0, 0.0, 0.0, 0.0
     for i in range(n):
         for a in range(p):
             x = tau[i, a]
             if lost[i] == 0:
                 peak = max(peak, abs(x))
+                applied = step.tau_applied[i, a]
+                if applied == applied:
+                    applied_peak = max(applied_peak, abs(applied))
                 if x < params.lower or x > params.upper:
                     saturated += 1.0
                 if step.k > 0:
                     change += abs(x - tau_last[i, a])
             tau_last[i, a] = x
     sums.peak = max(sums.peak, peak)
+    sums.applied_peak = max(sums.applied_peak, applied_peak)
     sums.saturated += saturated
     if step.k > 0:
         sums.variation += change
@@ -222,6 +304,7 @@ def accumulate(sums, robot_sums, tau_last, step, ring, params, errors, scratch):
     if window:
         sums.win_steps += 1.0
         sums.peak_final = max(sums.peak_final, peak)
+    sums.separation = min(sums.separation, closest_pair(q, lost))
     if m:
         closest, inside, _ = obstacle_distances(q, obstacles, lost, params.d, obstacles[:, 0], scratch)
         sums.clearance = min(sums.clearance, closest)
@@ -229,50 +312,79 @@ def accumulate(sums, robot_sums, tau_last, step, ring, params, errors, scratch):
             sums.violations += 1.0
 
 
-def metric_values(sums, robot_sums, diverged, dt: float, has_obstacles: bool) -> list[dict]:
-    """Each row's metrics from its sums (SUMS (B,), ROBOT_SUMS (B, n)), ``diverged`` (B,) bool."""
+def metric_values(sums, robot_sums, diverged, params, dt: float, has_obstacles: bool) -> list[dict]:
+    """Each row's metrics and verdict from its sums (SUMS (B,), ROBOT_SUMS (B, n)), ``diverged`` (B,) bool,
+    the run's METRIC_PARAMS (1,)."""
     out = []
     for b in range(len(sums)):
         s, r = sums[b], robot_sums[b]
         T, W = int(s["steps"]), int(s["win_steps"])
         if T == 0:  # stopped before its first step: nothing to measure
-            out.append({**dict.fromkeys(METRIC_KEYS), "diverged": bool(diverged[b])})
+            out.append({**dict.fromkeys(METRIC_KEYS), "diverged": bool(diverged[b]),
+                        **verdict(None, {}, params[0], bool(diverged[b]))})
             continue
         count = r["count"]
-        counted = count > 0
-        if W:
-            def mean(key):
-                return float((r[key][counted] / count[counted]).max())
-        else:
-            def mean(key):
-                return None
+        counted = np.flatnonzero(count > 0)
+        worst = {}  # final-window mean: (max over robots, the robot)
+        for key in ("tracking", "velocity", "radius", "spacing"):
+            if W and len(counted):
+                means = r[key][counted] / count[counted]
+                at = int(np.argmax(np.where(np.isnan(means), np.inf, means)))
+                worst[key] = (float(means[at]), int(counted[at]))
         last = int(s["last_unsettled"])
         settle = 0.0 if last < 0 else (None if last == T - 1 else (last + 1) * dt)
-        out.append({
+        metrics = {
             "tracking_rms": float(np.sqrt(s["sum_e2"] / s["robot_steps"])),
-            "tracking_final": mean("tracking"),
-            "velocity_error_final": mean("velocity"),
-            "radius_error_final": mean("radius"),
-            "spacing_error_final": mean("spacing"),
+            "tracking_final": worst["tracking"][0] if worst else None,
+            "velocity_error_final": worst["velocity"][0] if worst else None,
+            "radius_error_final": worst["radius"][0] if worst else None,
+            "spacing_error_final": worst["spacing"][0] if worst else None,
             "torque_peak": float(s["peak"]),
+            "torque_applied_peak": float(s["applied_peak"]),
             "torque_final": float(s["peak_final"]) if W else None,
             "saturation_fraction": float(s["saturated"] / s["actuator_steps"]),
             "control_variation": float(s["variation"] / s["diff_steps"]) if T > 1 else 0.0,
             "obstacle_clearance_min": float(s["clearance"]) if has_obstacles else None,
             "safety_violation_time": float(s["violations"] * dt),
+            "robot_separation_min": float(s["separation"]) if np.isfinite(s["separation"]) else None,
             "settling_time": settle,
             "diverged": bool(diverged[b]),
-        })
+        }
+        out.append({**metrics, **verdict(metrics, worst, params[0], bool(diverged[b]))})
     return out
 
 
+def verdict(metrics, worst, params, diverged: bool) -> dict:
+    """``success`` and ``failure`` (the first criterion missed, its value, tolerance and robot; None on success)
+    of a run's metrics; worst: each final-window mean's (value, robot)."""
+    def failed(reason):
+        return {"success": False, "failure": reason}
+
+    if diverged:
+        return failed("the run diverged")
+    if not worst:
+        return failed("no step in the final window")
+    for key, name, tolerance, where in (
+            ("tracking", "tracking error", params["tracking_tolerance"], "robot"),
+            ("radius", "radius error", params["radius_tolerance"], "robot"),
+            ("spacing", "spacing error", params["spacing_tolerance"], "ring edge ending at robot")):
+        value, robot = worst[key]
+        if not value <= tolerance:
+            return failed(f"{name} {value:.3g} m > {tolerance:.3g} m ({where} {robot})")
+    clearance = metrics["obstacle_clearance_min"]
+    if clearance is not None and not clearance >= params["minimum_clearance"]:
+        return failed(f"obstacle clearance {clearance:.3g} m < {params['minimum_clearance']:.3g} m "
+                      "(d − clearance margin)")
+    return {"success": True, "failure": None}
+
+
 @jit
-def _fold_log(sums, robot_sums, tau_last, t, tau, motion, lost, ring, params, errors):
-    """Every logged step of a run (Motion; t (T,), tau (T, n, p)) into its sums."""
+def _fold_log(sums, robot_sums, tau_last, recent, t, tau, tau_applied, motion, lost, ring, params, errors):
+    """Every logged step of a run (Motion; t (T,), tau and tau_applied (T, n, p)) into its sums."""
     scratch = np.empty(motion.q.shape[1])
     for k in range(t.shape[0]):
-        accumulate(sums[0], robot_sums[0], tau_last,
-                   Step(k, t[k], motion.q[k], motion.qdot[k], motion.q_d[k], motion.qdot_d[k], tau[k],
+        accumulate(sums[0], robot_sums[0], tau_last, recent,
+                   Step(k, t[k], motion.q[k], motion.qdot[k], motion.q_d[k], motion.qdot_d[k], tau[k], tau_applied[k],
                         motion.target[k], motion.obstacles[k], lost), ring, params[0], errors, scratch)
 
 
@@ -312,11 +424,12 @@ def error_series(run: dict, *, R, l, order) -> dict:
             "spacing": series.spacing, "clearance": clearance}
 
 
-def log_metrics(run: dict, *, R, d, l, order, ctrlrange, dt: float, duration: float, diverged: bool,
+def log_metrics(run: dict, *, R, d, l, order, ctrlrange, dt: float, duration: float, diverged: bool, tolerances,
                 t_end: float | None = None) -> dict:
     """The metrics of one run from its full log (every control step): ``run`` holds t, q, qdot, q_d,
-    qdot_d, tau_cmd, target, obstacles (time-leading). The final window ends at ``t_end`` (default: the
-    last logged step; a diverged run's planned end, whose final-window metrics are then None)."""
+    qdot_d, tau_cmd, tau_applied, target, obstacles (time-leading). The final window ends at ``t_end``
+    (default: the last logged step; a diverged run's planned end, whose final-window metrics are then
+    None). tolerances: the success tolerances (tracking, radius, spacing, clearance_margin; m)."""
     from .outer import Ring
 
     t = np.ascontiguousarray(run["t"], dtype=float)
@@ -324,10 +437,13 @@ def log_metrics(run: dict, *, R, d, l, order, ctrlrange, dt: float, duration: fl
     n, p = motion.q.shape[1:]
     end = t[-1] if t_end is None else t_end
     steps = int(round(end / dt)) + 1
-    params = metric_params(R, d, ctrlrange, dt, duration, steps)
+    params = metric_params(R, d, ctrlrange, dt, duration, steps, tolerances)
     sums, robot_sums = start_sums(1, n)
     tau = np.ascontiguousarray(run["tau_cmd"], dtype=float)
+    tau_applied = np.ascontiguousarray(run["tau_applied"], dtype=float)
+    recent = np.zeros((settling_steps(dt), n, RECENT))
     errors = StepErrors(np.empty(n), np.empty(n), np.empty(n), np.empty(n))
     ring = Ring(np.asarray(order, dtype=np.int64), np.ones(len(order)), float(l))
-    _fold_log(sums, robot_sums, np.zeros((n, p)), t, tau, motion, np.zeros(n), ring, params, errors)
-    return metric_values(sums, robot_sums, [diverged], dt, motion.obstacles.shape[1] > 0)[0]
+    _fold_log(sums, robot_sums, np.zeros((n, p)), recent, t, tau, tau_applied, motion, np.zeros(n), ring, params,
+              errors)
+    return metric_values(sums, robot_sums, [diverged], params, dt, motion.obstacles.shape[1] > 0)[0]

@@ -30,7 +30,7 @@ import numpy as np
 
 from ..core.controllers import CompiledController, ControlInput, make_scenario_controller
 from ..core.controllers.base import GIVEN_FORCES, step_time
-from ..core.metrics import metric_params, metric_values, start_sums
+from ..core.metrics import RECENT, metric_params, metric_values, settling_steps, start_sums
 from ..core.outer import outer_params, workspace
 from ..core.jit import bundle
 from ..core.records import as_records, records
@@ -280,7 +280,8 @@ class ClosedLoop:
         self._fail(failed, "MuJoCo error at reset")
         self.setup, self.control = self._setup()
         sc = self.scenario
-        self.metric = metric_params(sc.outer.R, sc.outer.d, sc.ctrlrange, self.h, self.duration, self.steps)
+        self.metric = metric_params(sc.outer.R, sc.outer.d, sc.ctrlrange, self.h, self.duration, self.steps,
+                                    sc.success)
         self.record = self._allocate_record() if self._record else empty_record(n, p, self.m, self.metric)
         self.window, self.cursor, self.k = None, 0, 0
         self._bind()
@@ -292,7 +293,9 @@ class ClosedLoop:
         log.view(np.float64).fill(np.nan)  # every field a float64: one fill (NaN: not reached)
         log = as_records(log)
         sums, robot_sums = start_sums(B, n)
-        return Record(self.metric, sums, robot_sums, log, np.full((B, L, p), np.nan), np.full((B, L, m, p), np.nan))
+        recent = np.zeros((B, settling_steps(self.h), n, RECENT))
+        return Record(self.metric, sums, robot_sums, recent, log, np.full((B, L, p), np.nan),
+                      np.full((B, L, m, p), np.nan))
 
     def reset_rows(self, ids, seeds, initial_positions=None) -> None:
         """Restart batch rows ids at t = 0 (a per-env reset) while the others go on: their physics, random
@@ -531,7 +534,8 @@ class ClosedLoop:
         sc = self.scenario
         return Trajectory(arrays=arrays, diverged_step=diverged, diverged_reason=self.diverged_reason,
                           wall_time_s=wall, steps=self.steps,
-                          metrics=metric_values(rec.sums, rec.robot_sums, diverged >= 0, self.h, self.m > 0),
+                          metrics=metric_values(rec.sums, rec.robot_sums, diverged >= 0, rec.metric, self.h,
+                                                self.m > 0),
                           log_every=K,
                           meta={"scenario": sc.name, "controller": self.controller_name, "seeds": list(self.seeds),
                                 "dt": self.h, "duration": self.duration, "faults": self.faults.events(),

@@ -339,7 +339,7 @@ def unpack(gains, bundle):
     State, Window, the plant's rows, Record, Workspace, the law's scratch, Env."""
     arrays = unbundle(bundle[0])
     return (Setup(*arrays[0:8]), Control(gains, arrays[8], arrays[9]), State(*arrays[10:14]), Window(*arrays[14:19]),
-            arrays[19], Record(*arrays[20:26]), Workspace(*arrays[26:41]), arrays[41], Env(*arrays[42:55]))
+            arrays[19], Record(*arrays[20:27]), Workspace(*arrays[27:42]), arrays[42], Env(*arrays[43:56]))
 
 
 @jit
@@ -373,9 +373,9 @@ def record(b, c, setup, state, window, rec, work):
         axes, robots = state.axes[b], state.robots[b]
         k = row.clock
         target, obstacles = window.target[c, b].position, window.obstacles[c, b]
-        accumulate(rec.sums[b], rec.robot_sums[b], axes.tau_last,
-                   Step(k, k * loop.h, axes.q, axes.qdot, axes.q_d, axes.qdot_d, axes.tau, target, obstacles,
-                        robots.lost),
+        accumulate(rec.sums[b], rec.robot_sums[b], axes.tau_last, rec.recent[b],
+                   Step(k, k * loop.h, axes.q, axes.qdot, axes.q_d, axes.qdot_d, axes.tau, axes.tau_applied, target,
+                        obstacles, robots.lost),
                    ring_of(setup, row.ring), rec.metric[0],
                    StepErrors(robots.tracking_error, robots.velocity_error, robots.radius_error, robots.spacing_error),
                    work.tmp)
@@ -473,7 +473,7 @@ def advance(rows, c0, begin, count, info_at, gains, bundle, action):
     """``count`` stages from stage ``begin`` at window entry c0 for each row of ``rows``; a row that stopped
     (diverged, or finished) is skipped from its next step on. With ``info_at`` ≥ 0 (an env), then
     env_outputs at the step reached, into row info_at of the info block. ``gains`` is the controller's gains
-    record (1,), ``bundle`` the rest of the loop's arrays (LOOP_BUNDLE: one argument instead of 55). A non-empty
+    record (1,), ``bundle`` the rest of the loop's arrays (LOOP_BUNDLE: one argument instead of 56). A non-empty
     ``action`` (B·n·p,) is an env's action for each row first (take_action)."""
     setup, control, state, window, plant, rec, work, scratch, env = unpack(gains, bundle)
     if action.shape[0]:

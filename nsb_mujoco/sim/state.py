@@ -150,6 +150,7 @@ class Record(NamedTuple):
     metric: np.ndarray  # (1,) core.metrics.METRIC_PARAMS
     sums: np.ndarray  # (B,) SUMS
     robot_sums: np.ndarray  # (B, n) ROBOT_SUMS
+    recent: np.ndarray  # (B, S, n, RECENT) the last S steps' errors, for the moving means of settling_time
     log: np.ndarray  # (B, L, n, p) LOG
     target: np.ndarray  # (B, L, p)
     obstacles: np.ndarray  # (B, L, m, p)
@@ -200,7 +201,8 @@ def loop_spec():
         ("axes", AXIS, 3), ("robots", ROBOT, 2), ("rows", ROW, 1), ("obstacle_errors", f8, 3),
         ("target", TARGET, 3), ("obstacles", f8, 4), ("mocap", f8, 5), ("disturbance", f8, 5), ("noise", NOISE, 4),
         ("plant", PLANT_ROW, 1),
-        ("metric", METRIC_PARAMS, 1), ("sums", SUMS, 1), ("robot_sums", ROBOT_SUMS, 2), ("log", LOG, 4),
+        ("metric", METRIC_PARAMS, 1), ("sums", SUMS, 1), ("robot_sums", ROBOT_SUMS, 2), ("recent", f8, 4),
+        ("log", LOG, 4),
         ("log_target", f8, 3), ("log_obstacles", f8, 4),
         ("task3", f8, 2), ("edges", f8, 2), ("gram", f8, 2), ("gram_copy", f8, 2), ("eig", f8, 2), ("rhs", f8, 1),
         ("rhs_copy", f8, 1), ("tmp", f8, 1), ("member", f8, 1), ("obstacle_rows", f8, 2), ("normal", f8, 2),
@@ -219,7 +221,8 @@ def allocate_state(batch: int, n: int, p: int, m: int) -> State:
 
 def empty_record(n: int, p: int, m: int, metric) -> Record:
     """A Record that keeps nothing (the env's loop)."""
-    from ..core.metrics import start_sums
+    from ..core.metrics import RECENT, start_sums
 
     sums, robot_sums = start_sums(0, n)
-    return Record(metric, sums, robot_sums, records(LOG, (0, 0, n, p)), np.zeros((0, 0, p)), np.zeros((0, 0, m, p)))
+    return Record(metric, sums, robot_sums, np.zeros((0, 1, n, RECENT)), records(LOG, (0, 0, n, p)),
+                  np.zeros((0, 0, p)), np.zeros((0, 0, m, p)))

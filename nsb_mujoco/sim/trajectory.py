@@ -153,5 +153,6 @@ def trajectory_metrics(traj: Trajectory, scenario) -> list[dict]:
     outer = scenario.outer
     return [log_metrics(traj.row(b), R=outer.R, l=outer.l, d=outer.d, order=outer.ring_order,
                         ctrlrange=scenario.ctrlrange, dt=traj.meta["dt"], duration=traj.meta["duration"],
-                        diverged=traj.diverged_step[b] >= 0, t_end=(traj.steps - 1) * traj.meta["dt"])
+                        diverged=traj.diverged_step[b] >= 0, tolerances=scenario.success,
+                        t_end=(traj.steps - 1) * traj.meta["dt"])
             for b in range(len(traj.diverged_step))]

@@ -7,15 +7,21 @@ import numpy as np
 from .tasks import obstacle_offsets, ring_edges
 
 METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
-               "spacing_error_final", "torque_peak", "torque_final", "saturation_fraction",
-               "control_variation", "obstacle_clearance_min", "safety_violation_time",
-               "settling_time", "diverged")
-
-SETTLING_THRESHOLD = 0.05
+               "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
+               "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
+               "settling_time", "diverged", "success")
 
 
 def final_window_length(duration: float) -> float:
-    return min(10.0, 0.1 * duration)
+    return 10.0 if duration >= 50.0 else 0.2 * duration
+
+
+def moving_mean(x: np.ndarray, steps: int) -> np.ndarray:
+    """Mean over the last min(k + 1, steps) rows at each row k of x (T, ...)."""
+    out = np.empty_like(x)
+    for k in range(len(x)):
+        out[k] = x[max(0, k - steps + 1):k + 1].mean(axis=0)
+    return out
 
 
 def radius_errors(q: np.ndarray, target: np.ndarray, R: float) -> np.ndarray:
@@ -33,9 +39,9 @@ def obstacle_distances(q: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
     return np.linalg.norm(obstacle_offsets(q, obstacles), axis=-1)
 
 
-def settling_time(t: np.ndarray, error: np.ndarray, threshold: float = SETTLING_THRESHOLD):
-    """First time after which error (T,) stays below threshold; None if it never does."""
-    above = np.flatnonzero(~(error < threshold))
+def settling_time(t: np.ndarray, beyond: np.ndarray):
+    """First time after which beyond (T,) bool stays false; None if it is true at the end."""
+    above = np.flatnonzero(beyond)
     if len(above) == 0:
         return float(t[0])
     if above[-1] == len(t) - 1:
@@ -49,12 +55,13 @@ def _final_mask(t: np.ndarray, duration: float, dt: float, t_end: float | None) 
 
 
 def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange, dt: float,
-                    duration: float, diverged: bool, t_end: float | None = None) -> dict:
+                    duration: float, diverged: bool, tolerances, t_end: float | None = None) -> dict:
     """The metrics of one run from its full log (every control step).
 
-    ``run`` holds t, q, qdot, q_d, qdot_d, tau_cmd, target, obstacles (time-leading). The
-    final window ends at ``t_end`` (default: the last logged step; the planned end for a
+    ``run`` holds t, q, qdot, q_d, qdot_d, tau_cmd, tau_applied, target, obstacles (time-leading).
+    The final window ends at ``t_end`` (default: the last logged step; the planned end for a
     run that diverged, whose final-window metrics are then None if it stopped before it).
+    tolerances: tracking, radius, spacing, clearance_margin (m).
     """
     t, q, tau = run["t"], run["q"], run["tau_cmd"]
     e = np.linalg.norm(run["q_d"] - q, axis=-1)  # (T, n), true position
@@ -76,17 +83,30 @@ def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange
         "radius_error_final": final_mean(radius),
         "spacing_error_final": final_mean(spacing),
         "torque_peak": float(abs_tau.max()),
+        "torque_applied_peak": float(np.nanmax(np.abs(run["tau_applied"]))),
         "torque_final": float(abs_tau[final].max()) if window else None,
         "saturation_fraction": float(np.mean((tau < lo) | (tau > hi))),
         "control_variation": float(np.mean(np.abs(np.diff(tau, axis=0)))) if len(t) > 1 else 0.0,
         "obstacle_clearance_min": None,
         "safety_violation_time": 0.0,
-        "settling_time": settling_time(t, np.maximum(radius.max(axis=1), spacing.max(axis=1))),
+        "robot_separation_min": float(min(np.linalg.norm(q[:, i] - q[:, j], axis=-1).min()
+                                          for i in range(q.shape[1]) for j in range(i + 1, q.shape[1]))),
         "diverged": bool(diverged),
     }
+    spacing_by_robot = np.zeros_like(spacing)
+    spacing_by_robot[:, np.asarray(order)] = spacing
+    steps = max(1, int(round(1.0 / dt)))
+    beyond = ((moving_mean(e, steps) > tolerances.tracking) | (moving_mean(radius, steps) > tolerances.radius)
+              | (moving_mean(spacing_by_robot, steps) > tolerances.spacing)).any(axis=1)
+    out["settling_time"] = settling_time(t, beyond)
     obstacles = run["obstacles"]
     if obstacles.shape[1]:
         dist = obstacle_distances(q, obstacles)
         out["obstacle_clearance_min"] = float(dist.min())
         out["safety_violation_time"] = float(np.count_nonzero((dist < d).any(axis=(1, 2))) * dt)
+    out["success"] = bool(window and not diverged and out["tracking_final"] <= tolerances.tracking
+                          and out["radius_error_final"] <= tolerances.radius
+                          and out["spacing_error_final"] <= tolerances.spacing
+                          and (out["obstacle_clearance_min"] is None
+                               or out["obstacle_clearance_min"] >= d - tolerances.clearance_margin))
     return out

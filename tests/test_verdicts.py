@@ -1,0 +1,81 @@
+"""Task success apart from run health: a formation that ends metres off its reference is a failure with
+a reason, never "ok and fine"; the paper's Case 1 succeeds for every controller; the CLI says so first."""
+
+import csv
+import json
+import re
+
+import pytest
+
+from nsb_mujoco import cli
+from nsb_mujoco.bench.results import TAIL_COLUMNS
+from nsb_mujoco.core.controllers import CONTROLLERS
+from nsb_mujoco.scenario import load_scenario
+from nsb_mujoco.sim import simulate
+
+FAILURE = re.compile(r"^tracking error (\d+(\.\d+)?) m > 0\.1 m \(robot \d\)$")
+
+
+def metrics_of(name, controller, overrides=()):
+    return simulate(load_scenario(name, list(overrides)), controller, log_every=1000).metrics[0]
+
+
+@pytest.mark.parametrize("scenario", ["saturated_near_bound_2d", "saturated_case1_2d"])
+def test_wound_up_controllers_fail_the_task_with_a_reason_while_apd_smc_succeeds(scenario):
+    wound_up = metrics_of(scenario, "irpd_smc")
+    assert not wound_up["diverged"]  # the simulation is healthy ...
+    assert wound_up["success"] is False  # ... the task is not done
+    found = FAILURE.match(wound_up["failure"])
+    assert found, wound_up["failure"]
+    assert float(found.group(1)) > 10.0  # tens to hundreds of metres off
+    converged = metrics_of(scenario, "apd_smc")
+    assert converged["success"] is True and converged["failure"] is None
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_case_1_succeeds_for_every_controller(controller):
+    m = metrics_of("paper_case1_2d", controller)
+    assert m["success"] is True, m["failure"]
+    if controller == "irpd_smc":
+        assert m["settling_time"] is not None and 0 < m["settling_time"] < 80
+
+
+def test_a_diverged_run_fails_the_task():
+    m = metrics_of("paper_case1_2d", "irpd_smc", ["controller.k_a=1e6", "divergence.velocity=5", "duration=3"])
+    assert m["diverged"] and m["success"] is False and m["failure"] == "the run diverged"
+
+
+def test_success_tolerances_come_from_the_scenario():
+    sc = load_scenario("paper_case1_2d")
+    assert (sc.success.tracking, sc.success.radius, sc.success.clearance_margin) == (0.1, 0.25, 0.5)
+    assert sc.success.spacing == pytest.approx(0.05 * sc.outer.l)
+    loose = metrics_of("saturated_case1_2d", "irpd_smc", ["success.tracking=100"])
+    assert loose["failure"].startswith("radius error")  # 19 m is within 100 m: the next criterion fails
+    strict = metrics_of("paper_case1_2d", "pd_smc", ["success.tracking=0.01"])
+    assert strict["success"] is False and strict["failure"].startswith("tracking error 0.0635 m > 0.01 m")
+
+
+def test_run_prints_the_verdict_first_and_a_failed_task_is_no_failed_run(tmp_path, capsys):
+    out = tmp_path / "r"
+    rc = cli.main(["run", "saturated_case1_2d", "--controller", "irpd_smc", "--out", str(out)])
+    assert rc == 0  # healthy: the exit status is about the simulation
+    first = capsys.readouterr().out.splitlines()[0]
+    assert FAILURE.match(first.removeprefix("FAILED: ")) and first.startswith("FAILED: ")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["success"] is False and metrics["failure"] == first.removeprefix("FAILED: ")
+    assert cli.main(["run", "paper_case1_2d", "--controller", "apd_smc"]) == 0
+    assert capsys.readouterr().out.splitlines()[0] == "success"
+
+
+def test_results_csv_carries_the_verdict_after_status_and_message(tmp_path):
+    out = tmp_path / "b"
+    assert cli.main(["bench", "saturated_case1_2d", "--controllers", "irpd_smc,apd_smc", "--no-figures",
+                     "--quiet", "--out", str(out)]) == 0
+    assert TAIL_COLUMNS[:4] == ("status", "message", "success", "failure")
+    with open(out / "results.csv", newline="") as f:
+        rows = {r["controller"]: r for r in csv.DictReader(f)}
+    assert rows["irpd_smc"]["status"] == "ok" and rows["irpd_smc"]["success"] == "False"
+    assert FAILURE.match(rows["irpd_smc"]["failure"])
+    assert rows["apd_smc"]["success"] == "True" and rows["apd_smc"]["failure"] == ""
+    summary = {e["controller"]: e for e in json.loads((out / "summary.json").read_text())}
+    assert (summary["irpd_smc"]["successes"], summary["apd_smc"]["successes"]) == (0, 1)
