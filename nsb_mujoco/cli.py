@@ -165,7 +165,7 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from .bench import comparison_tables, format_value, plan, run_bench
+    from .bench import comparison_tables, format_value, header, plan, run_bench
 
     if args.workers < 0:
         raise ScenarioError(f"--workers: expected a non-negative number of processes, got {args.workers}")
@@ -206,9 +206,9 @@ def _cmd_bench(args) -> int:
         short = ("tracking_final", "velocity_error_final", "radius_error_final", "spacing_error_final",
                  "torque_peak", "torque_final", "saturation_fraction", "control_variation",
                  "obstacle_clearance_min")
-        for title, cols, rows in comparison_tables(result.summary, result.grid_keys):
-            keep = [0] + [cols.index(c) for c in short] + [len(cols) - 1]
-            table = [[cols[j] for j in keep]] + [[format_value(r[j]) for j in keep] for r in rows]
+        for title, cols, rows, _ in comparison_tables(result.summary, result.grid_keys):
+            keep = [0, 1] + [cols.index(c) for c in short] + [len(cols) - 1]
+            table = [[header(cols[j]) for j in keep]] + [[format_value(r[j]) for j in keep] for r in rows]
             widths = [max(len(str(row[j])) for row in table) for j in range(len(keep))]
             print(f"\n{title}")
             for i, row in enumerate(table):

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..core.metrics import METRIC_KEYS
+from ..core.metrics import METRIC_GLOSSARY, METRIC_KEYS, METRIC_UNITS
 from ..files import atomic_write
 from .plan import figure_tag, grid_text
 
@@ -18,6 +18,36 @@ REPORT_COLUMNS = ("tracking_rms", "tracking_final", "velocity_error_final", "rad
                   "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
                   "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
                   "settling_time")
+BOLD_MARGIN_ONE_SEED = 0.01  # with one seed, a best value must beat the second by this share of it
+
+# two-sided 95 % quantiles of Student's t, by degrees of freedom 1..30
+T_975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
+         2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
+         2.045, 2.042)
+
+
+def student_t_975(df: int) -> float:
+    """The 97.5 % quantile of Student's t with df degrees of freedom (a table to 30; beyond, the
+    Cornish–Fisher expansion around the normal quantile, within 1e-4 there)."""
+    if df <= len(T_975):
+        return T_975[df - 1]
+    z = 1.959963984540054
+    return (z + (z ** 3 + z) / (4 * df) + (5 * z ** 5 + 16 * z ** 3 + 3 * z) / (96 * df ** 2)
+            + (3 * z ** 7 + 19 * z ** 5 + 17 * z ** 3 - 15 * z) / (384 * df ** 3))
+
+
+def spread(values) -> dict:
+    """mean, std (sample, n − 1), the 95 % Student-t confidence interval of the mean (std and interval
+    null with one value) and n of finite values."""
+    nums = np.asarray(values, dtype=float)
+    n = len(nums)
+    mean = float(nums.mean())
+    if n < 2:
+        return {"mean": mean, "std": None, "ci95": None, "n": n}
+    std = float(nums.std(ddof=1))
+    half = student_t_975(n - 1) * std / math.sqrt(n)
+    return {"mean": mean, "std": std, "ci95": [mean - half, mean + half], "n": n}
+
 
 def summarize(rows, grid_keys) -> list[dict]:
     """Per scenario × grid point × controller: mean, std and worst of every metric over seeds."""
@@ -43,17 +73,17 @@ def summarize(rows, grid_keys) -> list[dict]:
             nums = np.array([v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))],
                             dtype=float)
             if len(nums) == 0:
-                entry["metrics"][metric] = {"mean": None, "std": None, "worst": None, "n": 0}
+                entry["metrics"][metric] = {"mean": None, "std": None, "ci95": None, "worst": None, "n": 0}
                 continue
             worst = nums.min() if metric in HIGHER_IS_BETTER else nums.max()
-            entry["metrics"][metric] = {"mean": float(nums.mean()), "std": float(nums.std()),
-                                        "worst": float(worst), "n": int(len(nums))}
+            entry["metrics"][metric] = {**spread(nums), "worst": float(worst)}
         out.append(entry)
     return out
 
 
-def comparison_tables(summary, grid_keys) -> list[tuple[str, list[str], list[list]]]:
-    """(title, columns, rows) per scenario × grid point: controllers as rows, metric means as cells."""
+def comparison_tables(summary, grid_keys) -> list[tuple[str, list[str], list[list], dict]]:
+    """(title, columns, rows, best) per scenario × grid point: controllers as rows, the success count and
+    metric means as cells; best: column → the row whose mean is clearly best (best_rows)."""
     tables: dict = {}
     for entry in summary:
         grid = ", ".join(f"{k}={entry['grid'][k]}" for k in grid_keys)
@@ -66,7 +96,8 @@ def comparison_tables(summary, grid_keys) -> list[tuple[str, list[str], list[lis
             cells = [e["metrics"][m]["mean"] for m in REPORT_COLUMNS]
             status = "ok" if not e["failed"] else f"{e['failed']}/{e['runs']} failed"
             rows.append([e["controller"], f"{e['successes']}/{e['runs']}", *cells, status])
-        out.append((title, ["controller", "success", *REPORT_COLUMNS, "status"], rows))
+        best = {m: i for m in REPORT_COLUMNS if (i := best_row(entries, m)) is not None}
+        out.append((title, ["controller", "success", *REPORT_COLUMNS, "status"], rows, best))
     return out
 
 
@@ -79,18 +110,28 @@ def _table_tags(summary, grid_keys) -> list[str]:
     return tags
 
 
-def best_per_column(rows, columns_) -> dict:
-    """Index of the best row per metric column (lower is better except HIGHER_IS_BETTER)."""
-    best = {}
-    for j, col in enumerate(columns_):
-        if col not in REPORT_COLUMNS:
-            continue
-        vals = [(r[j], i) for i, r in enumerate(rows) if isinstance(r[j], (int, float)) and r[j] is not None]
-        if len(vals) < 2:
-            continue
-        pick = max(vals) if col in HIGHER_IS_BETTER else min(vals)
-        best[col] = pick[1]
-    return best
+def best_row(entries, metric: str):
+    """The entry whose mean of metric is best (lowest; highest in HIGHER_IS_BETTER), if it is clearly so:
+    with ≥ 2 seeds, ahead of the second by more than the larger std of the two; with one seed, by more
+    than BOLD_MARGIN_ONE_SEED of the second's magnitude. None for a tie or fewer than two values."""
+    cells = [(e["metrics"][metric], i) for i, e in enumerate(entries) if e["metrics"][metric]["mean"] is not None]
+    if len(cells) < 2:
+        return None
+    sign = -1.0 if metric in HIGHER_IS_BETTER else 1.0
+    cells.sort(key=lambda c: sign * c[0]["mean"])
+    (best, at), (second, _) = cells[0], cells[1]
+    gap = abs(best["mean"] - second["mean"])
+    if best["n"] >= 2 and second["n"] >= 2:
+        clear = gap > max(best["std"], second["std"])
+    else:
+        clear = gap > BOLD_MARGIN_ONE_SEED * abs(second["mean"])
+    return at if clear else None
+
+
+def header(column: str) -> str:
+    """A table column's title with its unit (none for dimensionless shares and flags)."""
+    unit = METRIC_UNITS.get(column, "")
+    return f"{column} [{unit}]" if unit and unit != "1" else column
 
 
 def format_value(value) -> str:
@@ -101,16 +142,23 @@ def format_value(value) -> str:
     return str(value)
 
 
+def _cell(text: str) -> str:
+    """Text for a Markdown table cell (its | escaped)."""
+    return text.replace("|", "\\|")
+
+
 def write_report(path: Path, summary, grid_keys, figures, units) -> None:
     lines = ["# nsb-mujoco benchmark report", "",
-             f"nsb-mujoco {__version__}. Each cell is the mean over seeds; the best value of each column is "
-             "**bold** (lowest, except `obstacle_clearance_min`: highest). Worst cases and standard deviations "
-             "are in `summary.json`, every run in `results.csv`.", ""]
+             f"nsb-mujoco {__version__}. Each cell is the mean over seeds; `success` counts the runs that did "
+             "the task (docs/metrics.md: the verdict). A value is **bold** when it is clearly the best of its "
+             "column (lowest; highest for `obstacle_clearance_min` and `robot_separation_min`): ahead of the "
+             "second by more than the larger standard deviation of the two over seeds, or with one seed by more "
+             f"than {BOLD_MARGIN_ONE_SEED:.0%} of the second; ties are not bold. Standard deviations, 95 % "
+             "confidence intervals and worst cases are in `summary.json`, every run in `results.csv`.", ""]
     seeds = sorted({len(u.seeds) for u in units})
     lines += [f"Seeds per cell: {', '.join(map(str, seeds))}.", ""]
-    for (title, cols, rows), tag in zip(comparison_tables(summary, grid_keys), _table_tags(summary, grid_keys)):
-        best = best_per_column(rows, cols)
-        lines += [f"## {title}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for (title, cols, rows, best), tag in zip(comparison_tables(summary, grid_keys), _table_tags(summary, grid_keys)):
+        lines += [f"## {title}", "", "| " + " | ".join(map(header, cols)) + " |", "|" + "---|" * len(cols)]
         for i, row in enumerate(rows):
             cells = []
             for col, value in zip(cols, row):
@@ -125,6 +173,9 @@ def write_report(path: Path, summary, grid_keys, figures, units) -> None:
         if videos:
             lines += ["", "Video: " + ", ".join(f"[{Path(f).name}](videos/{Path(f).name})" for f in videos)]
         lines.append("")
+    lines += ["## Columns", "", "| column | unit | meaning |", "|---|---|---|",
+              "| success | runs | runs that did the task, of those run (final-window means within the scenario's "
+              "`success` tolerances, no divergence) |"]
+    lines += [f"| {m} | {METRIC_UNITS[m]} | {_cell(METRIC_GLOSSARY[m])} |" for m in REPORT_COLUMNS]
+    lines += ["| status | | `ok`, or how many runs failed (an error) or diverged |", ""]
     atomic_write(path, lambda f: f.write("\n".join(lines).encode()))
-
-

@@ -32,6 +32,31 @@ METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius
                "settling_time", "diverged")
 VERDICT_KEYS = ("success", "failure")
 
+# each metric's unit and one-line definition (docs/metrics.md says the same at length)
+METRIC_UNITS = {
+    "tracking_rms": "m", "tracking_final": "m", "velocity_error_final": "m/s", "radius_error_final": "m",
+    "spacing_error_final": "m", "torque_peak": "N", "torque_applied_peak": "N", "torque_final": "N",
+    "saturation_fraction": "1", "control_variation": "N", "obstacle_clearance_min": "m",
+    "safety_violation_time": "s", "robot_separation_min": "m", "settling_time": "s", "diverged": "",
+}
+METRIC_GLOSSARY = {
+    "tracking_rms": "RMS over robots and steps of the position tracking error ‖q_d,i − q_i‖",
+    "tracking_final": "worst robot's mean ‖q_d,i − q_i‖ over the final window",
+    "velocity_error_final": "worst robot's mean ‖q̇_d,i − q̇_i‖ over the final window",
+    "radius_error_final": "worst robot's mean |‖q_i − q_t‖ − R| over the final window",
+    "spacing_error_final": "worst ring edge's mean |‖q_{k_j} − q_{k_{j−1}}‖ − l| over the final window",
+    "torque_peak": "largest commanded |τ| (may exceed the actuators' ctrlrange)",
+    "torque_applied_peak": "largest |τ| MuJoCo applied (clipped to ctrlrange)",
+    "torque_final": "largest commanded |τ| in the final window",
+    "saturation_fraction": "share of actuator-steps whose command fell outside ctrlrange",
+    "control_variation": "mean |Δτ| per actuator and step (chattering)",
+    "obstacle_clearance_min": "closest approach of a robot's centre to an obstacle's centre",
+    "safety_violation_time": "time with some robot within d of an obstacle",
+    "robot_separation_min": "closest approach of two robots' centres",
+    "settling_time": "when the 1 s moving means of every robot's errors enter the success tolerances for good",
+    "diverged": "the simulation stopped early (non-finite, beyond the divergence bounds, MuJoCo warning)",
+}
+
 SETTLING_WINDOW = 1.0  # s: settling_time judges 1 s moving means of the errors
 
 # what the sums need to know of the task and the run
