@@ -55,6 +55,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--address", help="with --executor ray: the cluster address (default: a local Ray instance)")
     bench.add_argument("--out", default="results", help="output directory (default results/)")
     bench.add_argument("--resume", action="store_true", help="keep finished rows of --out and run the rest")
+    bench.add_argument("--overwrite", action="store_true",
+                       help="replace the bench in --out (removes the files its bench.json lists, only those)")
     bench.add_argument("--no-figures", action="store_true", help="skip the figures")
     bench.add_argument("--video", action="store_true",
                        help="also render one tiled video per scenario (a tile per controller) into videos/")
@@ -173,7 +175,9 @@ def _cmd_bench(args) -> int:
     _mute_mujoco_warnings()
     from .bench import prepare_output
 
-    prepare_output(args.out, [k for k, _ in units[0].grid], args.resume)  # fail before any run starts
+    if args.resume and args.overwrite:
+        raise ScenarioError("--resume and --overwrite: choose one (finish the bench in --out, or replace it)")
+    prepare_output(args.out, [k for k, _ in units[0].grid], args.resume, args.overwrite)  # fail before any run
     if args.executor == "ray":
         from .bench import connect_ray
 
@@ -196,7 +200,7 @@ def _cmd_bench(args) -> int:
             bar.refresh()
 
     try:
-        result = run_bench(units, args.out, workers=args.workers, resume=args.resume,
+        result = run_bench(units, args.out, workers=args.workers, resume=args.resume, overwrite=args.overwrite,
                            figures=not args.no_figures, progress=progress, step_progress=progress,
                            executor=args.executor, address=args.address, video=args.video)
     finally:

@@ -88,10 +88,37 @@ def test_resume_skips_finished_rows(tmp_path):
 
 def test_foreign_results_file_is_reported_not_overwritten(tmp_path, capsys):
     (tmp_path / "results.csv").write_text("a,b\n1,2\n")
-    rc = cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc", "--out", str(tmp_path), *SHORT])
-    assert rc == 2
+    args = ["bench", "paper_case1_2d", "--controllers", "pd_smc", "--out", str(tmp_path), *SHORT]
+    assert cli.main(args) == 2
+    assert "holds another bench's files (results.csv)" in capsys.readouterr().err
+    assert cli.main(args + ["--resume"]) == 2
     assert "not the results of this bench" in capsys.readouterr().err
+    assert cli.main(args + ["--overwrite"]) == 2  # no bench.json lists it: not ours to remove
+    assert "a results.csv that no bench.json lists" in capsys.readouterr().err
     assert (tmp_path / "results.csv").read_text() == "a,b\n1,2\n"
+
+
+def test_a_second_bench_into_a_used_out_is_refused_and_overwrite_removes_only_its_files(tmp_path, capsys):
+    out = tmp_path / "out"
+    args = ["bench", "paper_case1_2d", "--controllers", "pd_smc", "--out", str(out), *SHORT]
+    assert cli.main(args) == 0
+    manifest = json.loads((out / "bench.json").read_text())
+    assert {"bench.json", "results.csv", "summary.json", "report.md"} <= set(manifest["files"])
+    assert any(f.startswith("figures/") for f in manifest["files"])
+    assert all((out / f).exists() for f in manifest["files"])
+    (out / "notes.txt").write_text("mine")
+    (out / "figures" / "mine.png").write_bytes(b"not the bench's")
+    before = (out / "results.csv").read_text()
+    assert cli.main(["bench", "paper_case1_2d", "--controllers", "asmc", "--out", str(out), *SHORT]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "holds another bench's files" in err and "--overwrite" in err
+    assert (out / "results.csv").read_text() == before  # nothing touched
+    assert cli.main(["bench", "paper_case1_2d", "--controllers", "asmc", "--out", str(out), "--no-figures",
+                     "--overwrite", *SHORT]) == 0
+    assert [r["controller"] for r in read_csv(out / "results.csv")] == ["asmc"]
+    assert not (out / "figures" / "paper_case1_2d__pd_smc.png").exists()  # the old bench's figure: removed
+    assert (out / "notes.txt").read_text() == "mine" and (out / "figures" / "mine.png").exists()  # not ours
+    assert cli.main(args + ["--resume", "--overwrite"]) == 2
 
 
 USER_MODULE = '''

@@ -35,8 +35,10 @@ CASES = {
                 "duration 1e+07 s is 1e+10 control steps of 0.001 s (limit 1e+09)"),
     "bad_usage": (["run"], 2, "the following arguments are required: scenario"),
     "bad_option": (["bench", "--workers", "-1"], 2, "--workers: expected a non-negative number of processes"),
-    "corrupt_results": (["bench", "paper_case1_2d", "--quiet", "--out", "{tmp}/corrupt"], 2,
+    "corrupt_results": (["bench", "paper_case1_2d", "--quiet", "--resume", "--out", "{tmp}/corrupt"], 2,
                         "cannot read the earlier results"),
+    "used_out": (["bench", "paper_case1_2d", "--quiet", "--out", "{tmp}/corrupt"], 2,
+                 "holds another bench's files (results.csv): --resume to finish that bench, --overwrite"),
 }
 
 

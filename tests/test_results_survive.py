@@ -129,9 +129,13 @@ def test_ctrl_c_keeps_the_finished_rows_and_resume_continues(breaker, capsys, wo
 ])
 def test_a_corrupt_results_file_is_reported_and_left_alone(tmp_path, capsys, content):
     (tmp_path / "results.csv").write_bytes(content)
-    rc = cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc", "--out", str(tmp_path), *SHORT])
-    err = capsys.readouterr().err
-    assert rc == 2 and len(err.splitlines()) == 1 and "Traceback" not in err
-    assert f"{tmp_path / 'results.csv'}: " in err and "move it away or use another --out" in err
+    args = ["bench", "paper_case1_2d", "--controllers", "pd_smc", "--out", str(tmp_path), *SHORT]
+    for extra, says in (([], "holds another bench's files (results.csv)"),
+                        (["--resume"], f"{tmp_path / 'results.csv'}: "),
+                        (["--overwrite"], "a results.csv that no bench.json lists")):
+        rc = cli.main(args + extra)
+        err = capsys.readouterr().err
+        assert rc == 2 and len(err.splitlines()) == 1 and "Traceback" not in err
+        assert says in err and "another --out" in err, extra
     assert (tmp_path / "results.csv").read_bytes() == content  # never overwritten
     assert not (tmp_path / "summary.json").exists()  # and nothing ran

@@ -25,6 +25,7 @@ from ..files import atomic_write
 from ..scenario import load_scenario
 from ..sim import PER_RUN_KEYS, PLANT_KEYS, check_size, simulate, trajectory_metrics
 from ..sim.loop import warm_up
+from .output import Manifest
 from .plan import RunUnit, figure_tag
 from .report import summarize, write_report
 from .results import _row_key, prepare_output, write_results
@@ -115,17 +116,20 @@ EXECUTORS = ("local", "ray")
 
 def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
               progress=None, step_progress=None, executor: str = "local", address: str | None = None,
-              video: bool = False) -> BenchResult:
+              video: bool = False, overwrite: bool = False) -> BenchResult:
     """Run the planned units; ``progress(done, total, unit)`` after each finished unit, and
     ``step_progress(done, total)`` over the control steps when a single unit runs.
 
     ``executor``: ``local`` (``workers`` processes, default one per core) or ``ray`` (the
     cluster at ``address``, or a local Ray instance). ``video``: one tiled video per
-    scenario variant (a tile per controller) into ``videos/``.
+    scenario variant (a tile per controller) into ``videos/``. An ``out_dir`` holding another bench's files
+    is refused unless ``resume`` (finish it) or ``overwrite`` (remove the files its bench.json lists).
     """
     out = Path(out_dir)
     grid_keys = [k for k, _ in units[0].grid] if units else []
-    kept = prepare_output(out, grid_keys, resume)
+    kept, earlier_files = prepare_output(out, grid_keys, resume, overwrite)
+    manifest = Manifest(out, {"units": [u.slug for u in units], "seeds": sorted({len(u.seeds) for u in units}),
+                              "figures": figures, "video": video}, earlier_files)
     done_keys = {_row_key(r, grid_keys) for r in kept}
     todo = []
     for u in units:
@@ -135,12 +139,14 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
             todo.append(replace(u, seeds=missing))
     rows = list(kept)
     write_results(out / "results.csv", rows, grid_keys)
+    manifest.add(out / "results.csv")
     count = [0]
 
     def finished(unit, result):
         unit_rows, arrays = result
         if arrays is not None:
             atomic_write(out / "trajectories" / f"{unit.slug}.npz", lambda f: np.savez(f, **arrays))
+            manifest.add(out / "trajectories" / f"{unit.slug}.npz")
         rows.extend(unit_rows)
         write_results(out / "results.csv", _ordered(rows, units, grid_keys), grid_keys)
         count[0] += 1
@@ -179,6 +185,7 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     if video:
         figure_paths += bench_videos(out, units)
     write_report(out / "report.md", summary, grid_keys, figure_paths, units)
+    manifest.add(out / "summary.json", out / "report.md", *figure_paths)
     failed = sum(r["status"] != "ok" for r in rows)
     return BenchResult(rows, summary, grid_keys, failed, out, figure_paths)
 

@@ -9,6 +9,7 @@ from pathlib import Path
 from ..core.metrics import METRIC_KEYS, VERDICT_KEYS
 from ..errors import ScenarioError
 from ..files import atomic_write, ensure_writable_dir
+from .output import claim
 from .plan import grid_text
 
 BASE_COLUMNS = ("scenario", "controller", "seed")
@@ -73,11 +74,13 @@ def _row_key(row: dict, grid_keys) -> tuple:
 
 
 
-def prepare_output(out_dir, grid_keys, resume: bool) -> list[dict]:
-    """Check the output directory is writable; return the finished rows to keep when resuming."""
+def prepare_output(out_dir, grid_keys, resume: bool, overwrite: bool = False) -> tuple[list[dict], list[str]]:
+    """Check the output directory is writable and this bench's (output.claim: another bench's files are
+    refused unless resume or overwrite); return the finished rows to keep and the files kept (resuming)."""
     out = ensure_writable_dir(out_dir)
     results = out / "results.csv"
-    if not results.exists():
-        return []
-    earlier = read_results(results, grid_keys)  # a foreign or corrupt file is reported, never overwritten
-    return [r for r in earlier if r["status"] in ("ok", "diverged")] if resume else []
+    if resume and results.exists():  # a foreign or corrupt file is reported, never overwritten
+        earlier = [r for r in read_results(results, grid_keys) if r["status"] in ("ok", "diverged")]
+    else:
+        earlier = []
+    return earlier, claim(out, resume, overwrite)
