@@ -58,6 +58,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--overwrite", action="store_true",
                        help="replace the bench in --out (removes the files its bench.json lists, only those)")
     bench.add_argument("--no-figures", action="store_true", help="skip the figures")
+    bench.add_argument("--save-trajectories", action="store_true",
+                       help="keep each unit's full first-seed log in trajectories/ (default: what figures and "
+                            "video need)")
     bench.add_argument("--video", action="store_true",
                        help="also render one tiled video per scenario (a tile per controller) into videos/")
     bench.add_argument("--quiet", action="store_true", help="no progress bar and no table")
@@ -201,6 +204,7 @@ def _cmd_bench(args) -> int:
 
     try:
         result = run_bench(units, args.out, workers=args.workers, resume=args.resume, overwrite=args.overwrite,
+                           save_trajectories=args.save_trajectories,
                            figures=not args.no_figures, progress=progress, step_progress=progress,
                            executor=args.executor, address=args.address, video=args.video)
     finally:

@@ -21,7 +21,7 @@ def main() -> None:
                             check=True).stdout.strip()
     rows = []
     for unit in plan():
-        rows += run_units([unit], keep_trajectory=False)[0][0]
+        rows += run_units([unit], keep_trajectory=False)[0].rows
     path = Path(__file__).parent / "data" / "default_bench_metrics.json"
     path.write_text(json.dumps({"recorded_at": commit, "metrics": [{k: r[k] for k in KEYS} for r in rows]},
                                indent=1) + "\n")

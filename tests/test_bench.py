@@ -2,6 +2,7 @@
 
 import csv
 import json
+import re
 import textwrap
 
 import numpy as np
@@ -174,7 +175,13 @@ def test_grid_sweeps_the_cartesian_product(tmp_path):
     # a heavier robot responds more slowly: larger tracking error with the same gains
     err = {r["robots.mass"]: float(r["tracking_rms"]) for r in rows if r["disturbance.1.value"] == "[1, 1]"}
     assert err["2"] > err["1"]
-    assert (tmp_path / "figures" / "sweep__robots.mass.png").stat().st_size > 10_000
+    assert (tmp_path / "figures" / "sweep__paper_case1_2d__robots.mass.png").stat().st_size > 10_000
+    names = [p.name for p in (tmp_path / "figures").iterdir()] + [p.name for p in (tmp_path / "trajectories").iterdir()]
+    assert "paper_case1_2d__mass-2__value-3-3__pd_smc.png" in names
+    assert all(re.fullmatch(r"[a-z0-9_.-]+", name) for name in names), names  # no spaces, brackets, =
+    report = (tmp_path / "report.md").read_text()
+    assert "figures/paper_case1_2d__mass-2__value-3-3__comparison.png" in report
+    assert "figures/sweep__paper_case1_2d__robots.mass.png" in report
     assert res.failed == 0
 
 

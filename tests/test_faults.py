@@ -10,6 +10,7 @@ import pytest
 
 from nsb_mujoco import cli
 from nsb_mujoco.errors import ScenarioError
+from nsb_mujoco.bench.figure_data import figure_data
 from nsb_mujoco.bench.figures import run_figure, series
 from nsb_mujoco.run import run_scenario
 from nsb_mujoco.scenario import load_scenario
@@ -120,7 +121,7 @@ def test_a_robot_lost_mid_run_leaves_a_ring_of_the_others(tmp_path):
     assert np.isnan(e[-1, 1]) and not np.isnan(e[-1, [0, 2, 3, 4]]).any()
     assert np.isnan(spacing[-1, 4]) and np.all(spacing[-1, :4] < 0.02)  # the ring of 4, against l4
     assert spacing[0].max() > 1.0  # the start: far from the ring of 5
-    path = run_figure(arrays, "paper_case1_2d", "irpd_smc", tmp_path / "fig.png")
+    path = run_figure(figure_data(res.trajectory, res.scenario), "paper_case1_2d", "irpd_smc", tmp_path / "fig.png")
     assert path.stat().st_size > 20_000
 
 

@@ -25,7 +25,7 @@ def _close(value, expected) -> bool:
 def default_bench_rows():
     rows = []
     for unit in plan():
-        rows += run_units([unit], keep_trajectory=False)[0][0]
+        rows += run_units([unit], keep_trajectory=False)[0].rows
     return {(r["scenario"], r["controller"], r["seed"]): r for r in rows}
 
 

@@ -2,8 +2,10 @@
 
 Each unit's seeds run as one batch (and the units that differ only in swept robot masses and damping,
 ``PLANT_KEYS``, as one batch too: ``plant_groups``); a unit never raises, a failure becomes its rows with
-status ``error``. Under the output directory: ``results.csv``, ``summary.json``, ``report.md``,
-``figures/`` and ``trajectories/`` (the first seed's run of each unit, decimated, for the figures).
+status ``error``. Under the output directory: ``bench.json``, ``results.csv``, ``summary.json``,
+``report.md``, ``figures/`` and ``trajectories/`` (the first seed's figure data of each unit:
+:mod:`.figure_data`; its full log too with ``save_trajectories``). A unit's own figure is drawn by the
+worker that ran it; the figures that compare controllers, once all have run.
 """
 
 from __future__ import annotations
@@ -23,15 +25,13 @@ from .. import __version__
 from ..errors import ScenarioError
 from ..files import atomic_write
 from ..scenario import load_scenario
-from ..sim import PER_RUN_KEYS, PLANT_KEYS, check_size, simulate, trajectory_metrics
+from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
 from ..sim.loop import warm_up
+from .figure_data import figure_data
 from .output import Manifest
 from .plan import RunUnit, figure_tag
 from .report import summarize, write_report
 from .results import _row_key, prepare_output, write_results
-
-MAX_FIGURE_SAMPLES = 20000
-
 
 @dataclass
 class BenchResult:
@@ -43,19 +43,31 @@ class BenchResult:
     figures: list = field(default_factory=list)
 
 
-def run_unit(unit: RunUnit, keep_trajectory: bool = True, step_progress=None) -> tuple[list[dict], dict | None]:
-    """Run a unit (all its seeds as one batch): its rows, and the first seed's decimated log for figures.
+@dataclass
+class UnitResult:
+    """What running a unit gives back: its rows, the first seed's figure data (None if not kept) and the
+    unit's figure, if the worker drew it."""
+
+    rows: list
+    data: dict | None = None
+    figure: Path | None = None
+
+
+def run_unit(unit: RunUnit, keep_trajectory: bool = True, step_progress=None, **kw) -> UnitResult:
+    """Run a unit (all its seeds as one batch): its rows, and the first seed's figure data.
 
     Never raises: a failure becomes rows with status error. Runs in a worker process or
-    on a Ray node, so it returns everything instead of writing files.
+    on a Ray node, so it returns everything but the unit's figure instead of writing files.
     """
-    return run_units([unit], keep_trajectory, step_progress)[0]
+    return run_units([unit], keep_trajectory, step_progress, **kw)[0]
 
 
-def run_units(units, keep_trajectory: bool = True, step_progress=None) -> list[tuple[list[dict], dict | None]]:
+def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_dir: Path | None = None,
+              full_log: bool = False) -> list[UnitResult]:
     """Run units that differ only in swept PLANT_KEYS (robot masses, damping) as one batch: every seed of
     every unit a row, each on its unit's plant (``ClosedLoop``'s plants); run_unit's results, per unit.
-    A batch too large to run at once runs unit by unit. Never raises."""
+    With figure_dir, each unit's figure is drawn there (here, in the worker). A batch too large to run at
+    once runs unit by unit. Never raises."""
     try:
         scenarios = [load_scenario(u.scenario, u.overrides) for u in units]
         seeds = [s for u in units for s in u.seeds]
@@ -64,7 +76,8 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None) -> list[t
             try:
                 check_size(scenarios[0], len(seeds), units[0].duration)
             except ScenarioError:
-                return [r for u in units for r in run_units([u], keep_trajectory, step_progress)]
+                return [r for u in units for r in run_units([u], keep_trajectory, step_progress, figure_dir,
+                                                            full_log)]
         traj = simulate(scenarios[0], units[0].controller, seeds=seeds, duration=units[0].duration,
                         progress=step_progress, plants=plants if len(units) > 1 else None)
         metrics = trajectory_metrics(traj, scenarios[0])
@@ -73,7 +86,7 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None) -> list[t
         tb = traceback.extract_tb(err.__traceback__)
         if tb:
             message += f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})"
-        return [(_error_rows(u, message), None) for u in units]
+        return [UnitResult(_error_rows(u, message)) for u in units]
     out, first = [], 0
     per_row_wall = traj.wall_time_s / len(seeds)
     for u, sc in zip(units, scenarios):
@@ -85,9 +98,21 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None) -> list[t
                 "diverged", f"at step {step} (t = {step * traj.meta['dt']:.3f} s): {traj.diverged_reason[b]}")
             rows.append({**row, "status": status, "message": message, **m, "steps": steps,
                          "wall_time_s": per_row_wall, "steps_per_s": steps / per_row_wall, "version": __version__})
-        out.append((rows, _figure_trajectory(traj, sc, first) if keep_trajectory else None))
+        data = figure_data(traj, sc, first, full_log) if keep_trajectory else None
+        out.append(UnitResult(rows, data, _unit_figure(data, u, figure_dir)))
         first += len(u.seeds)
     return out
+
+
+def _unit_figure(data, unit: RunUnit, figure_dir: Path | None) -> Path | None:
+    if data is None or figure_dir is None:
+        return None
+    from .figures import run_figure, unit_figure_path
+
+    try:
+        return run_figure(data, figure_tag(unit.name, unit.grid), unit.controller, unit_figure_path(figure_dir, unit))
+    except Exception:  # drawn again, with its error shown, by bench_figures in the main process
+        return None
 
 
 def plant_groups(units) -> list[list[RunUnit]]:
@@ -100,36 +125,30 @@ def plant_groups(units) -> list[list[RunUnit]]:
     return list(groups.values())
 
 
-def _figure_trajectory(traj, sc, b: int = 0) -> dict:
-    """Batch row b's run (a unit's first seed), decimated to at most MAX_FIGURE_SAMPLES steps."""
-    row = traj.row(b)
-    every = max(1, math.ceil(len(row["t"]) / MAX_FIGURE_SAMPLES))
-    arrays = {k: v[::every] for k, v in row.items() if k in ("t", "target", "obstacles", *PER_RUN_KEYS)}
-    arrays.update(ring_order=sc.outer.ring_order, R=sc.outer.R, l=sc.outer.l, d=sc.outer.d,
-                  ctrlrange=sc.ctrlrange, dim=sc.dim)
-    arrays.update(traj.fault_arrays())
-    return arrays
-
-
 EXECUTORS = ("local", "ray")
 
 
 def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
               progress=None, step_progress=None, executor: str = "local", address: str | None = None,
-              video: bool = False, overwrite: bool = False) -> BenchResult:
+              video: bool = False, overwrite: bool = False, save_trajectories: bool = False) -> BenchResult:
     """Run the planned units; ``progress(done, total, unit)`` after each finished unit, and
     ``step_progress(done, total)`` over the control steps when a single unit runs.
 
     ``executor``: ``local`` (``workers`` processes, default one per core) or ``ray`` (the
     cluster at ``address``, or a local Ray instance). ``video``: one tiled video per
-    scenario variant (a tile per controller) into ``videos/``. An ``out_dir`` holding another bench's files
+    scenario variant (a tile per controller) into ``videos/``. ``save_trajectories``: keep each unit's
+    full first-seed log in ``trajectories/`` (default: the figures' envelopes and a strided copy). An ``out_dir`` holding another bench's files
     is refused unless ``resume`` (finish it) or ``overwrite`` (remove the files its bench.json lists).
     """
     out = Path(out_dir)
     grid_keys = [k for k, _ in units[0].grid] if units else []
     kept, earlier_files = prepare_output(out, grid_keys, resume, overwrite)
     manifest = Manifest(out, {"units": [u.slug for u in units], "seeds": sorted({len(u.seeds) for u in units}),
-                              "figures": figures, "video": video}, earlier_files)
+                              "figures": figures, "video": video, "save_trajectories": save_trajectories},
+                        earlier_files)
+    fig_dir = out / "figures" if figures else None
+    keep = figures or video or save_trajectories
+    drawn = {}
     done_keys = {_row_key(r, grid_keys) for r in kept}
     todo = []
     for u in units:
@@ -142,8 +161,10 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     manifest.add(out / "results.csv")
     count = [0]
 
-    def finished(unit, result):
-        unit_rows, arrays = result
+    def finished(unit, result: UnitResult):
+        unit_rows, arrays = result.rows, result.data
+        if result.figure is not None:
+            drawn[unit.slug] = result.figure
         if arrays is not None:
             atomic_write(out / "trajectories" / f"{unit.slug}.npz", lambda f: np.savez(f, **arrays))
             manifest.add(out / "trajectories" / f"{unit.slug}.npz")
@@ -157,15 +178,17 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     order = sorted(todo, key=lambda u: -_unit_cost(u))
     workers = workers or min(len(todo), os.cpu_count() or 1)
     if executor == "ray":
-        _run_on_ray(order, address, finished, figures or video)
+        _run_on_ray(order, address, finished, keep, save_trajectories)
     elif workers <= 1 or len(todo) <= 1:
         for group in plant_groups(todo):
-            for u, result in zip(group, run_units(group, figures or video, step_progress if len(todo) == 1 else None)):
+            for u, result in zip(group, run_units(group, keep, step_progress if len(todo) == 1 else None, fig_dir,
+                                                  save_trajectories)):
                 finished(u, result)
     else:
         warm_up({u.controller for u in todo})  # compiled (or loaded) once here, inherited by the forked workers
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(run_units, group, figures or video): group for group in plant_groups(order)}
+            futures = {pool.submit(run_units, group, keep, None, fig_dir, save_trajectories): group
+                       for group in plant_groups(order)}
             try:
                 for fut in as_completed(futures):
                     for u, result in zip(futures[fut], _pool_result(futures[fut], fut)):
@@ -177,21 +200,24 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     write_results(out / "results.csv", rows, grid_keys)
     summary = summarize(rows, grid_keys)
     atomic_write(out / "summary.json", lambda f: f.write(json.dumps(summary, indent=2).encode() + b"\n"))
-    figure_paths = []
+    groups: dict = {}
     if figures:
         from .figures import bench_figures
 
-        figure_paths = bench_figures(out, units, rows, grid_keys)
+        groups = bench_figures(out, units, rows, grid_keys, drawn)
     if video:
-        figure_paths += bench_videos(out, units)
-    write_report(out / "report.md", summary, grid_keys, figure_paths, units)
+        for tag, path in bench_videos(out, units):
+            groups.setdefault(tag, []).append(path)
+    figure_paths = [path for paths in groups.values() for path in paths]
+    write_report(out / "report.md", summary, grid_keys, groups, units)
     manifest.add(out / "summary.json", out / "report.md", *figure_paths)
     failed = sum(r["status"] != "ok" for r in rows)
     return BenchResult(rows, summary, grid_keys, failed, out, figure_paths)
 
 
-def bench_videos(out: Path, units, width: int = 480, height: int = 360) -> list[Path]:
-    """One mp4 per scenario variant, a tile per controller in lockstep, from the saved first-seed logs."""
+def bench_videos(out: Path, units, width: int = 480, height: int = 360) -> list[tuple[str, Path]]:
+    """One mp4 per scenario variant, a tile per controller in lockstep, from the saved first-seed logs:
+    (tag, path) each."""
     from ..render import render_video
 
     groups: dict = {}
@@ -205,8 +231,8 @@ def bench_videos(out: Path, units, width: int = 480, height: int = 360) -> list[
         runs = [(u.controller, scenario, dict(np.load(f))) for u, f in members]
         duration = float(runs[0][2]["t"][-1])
         speed = max(1.0, duration / 30.0)  # at most 30 s of video
-        paths.append(render_video(runs, out / "videos" / f"{tag}.mp4", fps=30, speed=speed,
-                                  width=width, height=height))
+        paths.append((tag, render_video(runs, out / "videos" / f"{tag}.mp4", fps=30, speed=speed,
+                                        width=width, height=height)))
     return paths
 
 
@@ -224,12 +250,12 @@ def connect_ray(address: str | None):
     return ray
 
 
-def _run_on_ray(order, address, finished, figures: bool) -> None:
+def _run_on_ray(order, address, finished, keep: bool, save_trajectories: bool) -> None:
     """Each batch (plant_groups) a Ray task; rows are written as the tasks complete. A task whose
     worker dies becomes error rows (the others go on)."""
     ray = connect_ray(address)
     task = ray.remote(run_units)
-    pending = {task.remote(group, figures): group for group in plant_groups(order)}
+    pending = {task.remote(group, keep, None, None, save_trajectories): group for group in plant_groups(order)}
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)
         group = pending.pop(ready[0])
@@ -237,7 +263,7 @@ def _run_on_ray(order, address, finished, figures: bool) -> None:
             results = ray.get(ready[0])
         except Exception as err:  # the task's worker died or Ray failed it
             message = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
-            results = [(_error_rows(u, message), None) for u in group]
+            results = [UnitResult(_error_rows(u, message)) for u in group]
         for unit, result in zip(group, results):
             finished(unit, result)
 
@@ -257,8 +283,8 @@ def _pool_result(units, fut):
     try:
         return fut.result()
     except BrokenProcessPool:
-        return [(_error_rows(u, "BrokenProcessPool: a worker process died (killed, out of memory or crashed) "
-                                "before this unit finished; run the bench again with --resume to rerun it"), None)
+        return [UnitResult(_error_rows(u, "BrokenProcessPool: a worker process died (killed, out of memory or crashed) "
+                                           "before this unit finished; run the bench again with --resume to rerun it"))
                 for u in units]
 
 

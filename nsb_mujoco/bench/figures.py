@@ -1,11 +1,16 @@
-"""Benchmark figures (matplotlib, PNG): one consistent colour per controller across all figures.
+"""Benchmark figures (matplotlib, PNG): one consistent colour and line style per controller.
 
-* ``{scenario}__{controller}.png``: trajectories, adjacent distances against l, distances to
-  the target against R, position and velocity tracking errors, commanded forces;
-* ``{scenario}__comparison.png``: the controllers side by side;
+Drawn from each run's figure data (:mod:`.figure_data`: min/max envelopes of the full log, so no
+spike is hidden and a panel costs the same whatever the run's length):
+
+* ``{scenario}__{controller}.png``: trajectories, spacing and radius errors, position and velocity
+  tracking errors, commanded forces against ``ctrlrange`` over the run and over its first seconds;
+* ``{scenario}__comparison.png``: the controllers side by side (worst robot at each time);
 * ``{scenario}__forces_irpd_vs_rpd.png``: commanded forces of IRPD-SMC and RPD-SMC (paper Figs. 7–8);
 * ``{scenario}__obstacle_distance.png``: distance to the obstacle against d (paper Fig. 10);
-* ``sweep__{key}.png``: each metric against a swept scenario value.
+* ``sweep__{scenario}__{key}.png``: each metric against a swept scenario value.
+
+File names hold only ``[a-z0-9_.-]``.
 """
 
 from __future__ import annotations
@@ -18,12 +23,16 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..core.metrics import error_series  # noqa: E402
-from .plan import figure_tag  # noqa: E402
+from .figure_data import HEAD_SECONDS  # noqa: E402
+from .plan import figure_tag, safe_name  # noqa: E402
+from .series import series  # noqa: E402,F401 (figures and tests read it here too)
 
 CONTROLLER_COLOURS = {"irpd_smc": "#d62728", "rpd_smc": "#ff7f0e", "pd_smc": "#1f77b4",
                       "apd_smc": "#2ca02c", "asmc": "#9467bd"}
 _EXTRA = ["#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"]
+CONTROLLER_STYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
+CONTROLLER_MARKERS = ("o", "s", "^", "v", "D", "x", "+", "*")
+AXIS_STYLES = ("-", "--", ":")
 ROBOT_CMAP = plt.get_cmap("tab10")
 SWEEP_METRICS = ("tracking_final", "spacing_error_final", "radius_error_final", "torque_peak",
                  "saturation_fraction", "control_variation")
@@ -36,42 +45,22 @@ def controller_colour(name: str, others=()) -> str:
     return _EXTRA[extra.index(name) % len(_EXTRA)] if name in extra else _EXTRA[0]
 
 
+def controller_style(name: str, names) -> dict:
+    """Colour, line style and marker of a controller, so that overlapping lines stay apart."""
+    k = list(names).index(name) if name in names else 0
+    return {"color": controller_colour(name, names), "ls": CONTROLLER_STYLES[k % len(CONTROLLER_STYLES)],
+            "marker": CONTROLLER_MARKERS[k % len(CONTROLLER_MARKERS)], "markevery": 0.1, "ms": 4}
+
+
+def axis_names(dim: int) -> str:
+    return "x, y, z"[:3 * dim - 2]
+
+
 def _save(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def _rings(run):
-    """[(from time, ring order, l)]: the scenario's ring, then one per robot-lost fault (``ring_t``)."""
-    rings = [(-np.inf, np.asarray(run["ring_order"]), float(run["l"]))]
-    for t, order, l in zip(run.get("ring_t", ()), run.get("ring_orders", ()), run.get("ring_l", ())):
-        rings.append((float(t), order[order >= 0], float(l)))
-    return rings
-
-
-def series(run) -> dict:
-    """The per-step errors of a logged run (core.metrics.error_series: tracking, velocity, radius, spacing (T, n),
-    clearance (T,)), over the ring in effect at each time; after a robot is lost its entries are NaN."""
-    rings = _rings(run)
-    if len(rings) == 1:
-        return error_series(run, R=float(run["R"]), l=rings[0][2], order=rings[0][1])
-    t = run["t"]
-    out = None
-    for (since, order, l), (until, _, _) in zip(rings, rings[1:] + [(np.inf, None, None)]):
-        now = (t >= since) & (t < until)
-        part = error_series({key: run[key][now] for key in ("q", "qdot", "q_d", "qdot_d", "target", "obstacles")},
-                            R=float(run["R"]), l=l, order=order)
-        if out is None:
-            out = {key: np.full((len(t),) + value.shape[1:], np.nan) for key, value in part.items()}
-        gone = np.setdiff1d(np.arange(run["q"].shape[1]), order)
-        for key, value in part.items():
-            out[key][now] = value
-            if value.ndim == 2 and key != "spacing":
-                out[key][np.ix_(now, gone)] = np.nan
-        out["spacing"][np.ix_(now, np.arange(len(order), run["q"].shape[1]))] = np.nan
-    return out
 
 
 def _mark_faults(ax, run):
@@ -114,105 +103,122 @@ def _trajectory_axes(fig, spec, run, title):
     return ax
 
 
-def run_figure(run: dict, scenario: str, controller: str, path: Path) -> Path:
-    """Six panels for one scenario and controller (first seed)."""
-    t = run["t"]
-    errors = series(run)
-    n = errors["tracking"].shape[1]
-    fig = plt.figure(figsize=(13, 7.5))
-    grid = fig.add_gridspec(2, 3)
-    _trajectory_axes(fig, grid[0, 0], run, "trajectories")
-    panels = [
-        (grid[0, 1], errors["spacing"], "spacing error |edge − l| (m)", "ring edge"),
-        (grid[0, 2], errors["radius"], "radius error |‖q_i − q_t‖ − R| (m)", "robot"),
-        (grid[1, 0], errors["tracking"], "position tracking error ‖e‖ (m)", "robot"),
-        (grid[1, 1], errors["velocity"], "velocity tracking error ‖ė‖ (m/s)", "robot"),
-    ]
-    for spec, values, ylabel, what in panels:
-        ax = fig.add_subplot(spec)
-        for i in range(n):
-            ax.plot(t, values[:, i], color=ROBOT_CMAP(i % 10), lw=0.9, label=f"{what} {i}")
-        _mark_faults(ax, run)
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel(ylabel)
-        ax.legend(fontsize=6, ncol=2)
-    ax = fig.add_subplot(grid[1, 2])
-    _mark_faults(ax, run)
-    tau = run["tau_cmd"]
-    for i in range(n):
+def _time_panel(ax, t, values, what, ylabel):
+    for i in range(values.shape[1]):
+        ax.plot(t, values[:, i], color=ROBOT_CMAP(i % 10), lw=0.9, label=f"{what} {i}")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=6, ncol=2)
+
+
+def _force_panel(ax, t, tau, ctrlrange, dim: int, title: str):
+    """Commanded forces (colour = robot, line style = axis) against the actuators' range."""
+    for i in range(tau.shape[1]):
         for a in range(tau.shape[2]):
-            ax.plot(t, tau[:, i, a], color=ROBOT_CMAP(i % 10), lw=0.7, ls=["-", "--", ":"][a])
+            ax.plot(t, tau[:, i, a], color=ROBOT_CMAP(i % 10), lw=0.7, ls=AXIS_STYLES[a])
+    for bound in np.asarray(ctrlrange, dtype=float):
+        ax.axhline(bound, color="k", lw=0.8, ls=(0, (4, 2)))
     ax.set_xlabel("t (s)")
     ax.set_ylabel("commanded force τ (N)")
-    ax.set_title("line style: axis x, y, z", fontsize=8)
-    fig.suptitle(f"{scenario} · {controller}")
+    ax.set_title(f"{title}; line style: axis {axis_names(dim)}; dashed black: ctrlrange", fontsize=8)
+
+
+def run_figure(data: dict, scenario: str, controller: str, path: Path) -> Path:
+    """Seven panels for one scenario and controller (first seed), from its figure data."""
+    t = data["env_t"]
+    dim = int(data["dim"])
+    fig = plt.figure(figsize=(17, 7.5))
+    grid = fig.add_gridspec(2, 4)
+    _trajectory_axes(fig, grid[:, 0], data, "trajectories")
+    panels = [(grid[0, 1], "spacing", "spacing error |edge − l| (m)", "ring edge"),
+              (grid[0, 2], "radius", "radius error |‖q_i − q_t‖ − R| (m)", "robot"),
+              (grid[0, 3], "tracking", "position tracking error ‖e‖ (m)", "robot"),
+              (grid[1, 1], "velocity", "velocity tracking error ‖ė‖ (m/s)", "robot")]
+    for spec, key, ylabel, what in panels:
+        ax = fig.add_subplot(spec)
+        _time_panel(ax, t, data[f"env_{key}"], what, ylabel)
+        _mark_faults(ax, data)
+    ax = fig.add_subplot(grid[1, 2])
+    _mark_faults(ax, data)
+    _force_panel(ax, t, data["env_tau"], data["ctrlrange"], dim, "whole run")
+    ax = fig.add_subplot(grid[1, 3])
+    _force_panel(ax, data["head_t"], data["head_tau"], data["ctrlrange"], dim, f"first {HEAD_SECONDS:g} s")
+    fig.suptitle(f"{scenario} · {controller} (first seed; each line the min/max of its samples per pixel)")
     fig.tight_layout()
     return _save(fig, path)
 
 
+def _positive(values: np.ndarray) -> np.ndarray:
+    """values with the non-positive ones (which a log axis cannot show) as NaN."""
+    return np.where(values > 0, values, np.nan)
+
+
 def comparison_figure(runs: dict, scenario: str, path: Path) -> Path:
-    """The controllers side by side: worst-robot errors and the largest force over time."""
+    """The controllers side by side: the worst robot's errors at each time and the largest force."""
     fig, axes = plt.subplots(2, 2, figsize=(12, 7.5))
     names = list(runs)
-    for name, run in runs.items():
-        t = run["t"]
-        errors = series(run)
-        colour = controller_colour(name, names)
-        axes[0, 0].semilogy(t, np.maximum(np.nanmax(errors["tracking"], axis=1), 1e-6), color=colour, lw=1, label=name)
-        axes[0, 1].semilogy(t, np.maximum(np.nanmax(errors["radius"], axis=1), 1e-6), color=colour, lw=1)
-        axes[1, 0].semilogy(t, np.maximum(np.nanmax(errors["spacing"], axis=1), 1e-6), color=colour, lw=1)
-        axes[1, 1].plot(t, np.abs(run["tau_cmd"]).max(axis=(1, 2)), color=colour, lw=1)
-    labels = [("max ‖e_i‖ (m)", "position tracking error"), ("max |‖q_i − q_t‖ − R| (m)", "radius error"),
-              ("max |edge − l| (m)", "spacing error"), ("max |τ| (N)", "largest commanded force")]
+    zeros = set()
+    for name, data in runs.items():
+        t, style = data["env_t"], controller_style(name, names)
+        for ax, key in zip(axes.flat[:3], ("worst_tracking", "worst_radius", "worst_spacing")):
+            values = data[f"env_{key}"]
+            if np.any(values <= 0):
+                zeros.add(name)
+            ax.semilogy(t, _positive(values), lw=1, label=name, **style)
+        axes[1, 1].plot(t, data["env_peak_tau"], lw=1, label=name, **style)
+    labels = [("max_i ‖e_i‖ (m)", "position tracking error, worst robot"),
+              ("max_i |‖q_i − q_t‖ − R| (m)", "radius error, worst robot"),
+              ("max_j |edge_j − l| (m)", "spacing error, worst ring edge"),
+              ("max |τ| (N)", "largest commanded force")]
     for ax, (ylabel, title) in zip(axes.flat, labels):
         ax.set_xlabel("t (s)")
         ax.set_ylabel(ylabel)
         ax.set_title(title, fontsize=9)
-    axes[0, 0].legend(fontsize=8)
-    for ax in axes.flat:
         _mark_faults(ax, next(iter(runs.values())))
-    fig.suptitle(f"{scenario}: controllers compared (first seed)")
+    axes[0, 0].legend(fontsize=8)
+    note = f"; exact zeros not drawn ({', '.join(sorted(zeros))})" if zeros else ""
+    fig.suptitle(f"{scenario}: controllers compared (first seed){note}")
     fig.tight_layout()
     return _save(fig, path)
 
 
 def forces_figure(runs: dict, scenario: str, path: Path, names=("irpd_smc", "rpd_smc")) -> Path:
-    """Commanded forces of two controllers on a shared axis (the paper's Figs. 7–8)."""
-    fig, axes = plt.subplots(1, len(names), figsize=(12, 4.2), sharey=True)
-    for ax, name in zip(np.atleast_1d(axes), names):
-        run = runs[name]
-        tau, t = run["tau_cmd"], run["t"]
-        for i in range(tau.shape[1]):
-            for a in range(tau.shape[2]):
-                ax.plot(t, tau[:, i, a], color=ROBOT_CMAP(i % 10), lw=0.7, ls=["-", "--", ":"][a])
-        ax.set_title(f"{name}: peak {np.abs(tau).max():.1f} N", color=controller_colour(name))
-        ax.set_xlabel("t (s)")
-    np.atleast_1d(axes)[0].set_ylabel("commanded force τ (N), colour = robot, style = axis")
-    fig.suptitle(f"{scenario}: commanded forces")
+    """Commanded forces of two controllers against ctrlrange, over the run and its first seconds (the
+    paper's Figs. 7–8)."""
+    fig, axes = plt.subplots(2, len(names), figsize=(12, 7.5), sharey="row")
+    for col, name in enumerate(names):
+        data = runs[name]
+        dim = int(data["dim"])
+        peak = float(data["torque_peak"]) if "torque_peak" in data else float(np.nanmax(data["env_peak_tau"]))
+        _force_panel(axes[0, col], data["env_t"], data["env_tau"], data["ctrlrange"], dim, "whole run")
+        _force_panel(axes[1, col], data["head_t"], data["head_tau"], data["ctrlrange"], dim,
+                     f"first {HEAD_SECONDS:g} s")
+        axes[0, col].set_title(f"{name}: peak {peak:.1f} N", color=controller_colour(name))
+    fig.suptitle(f"{scenario}: commanded forces (colour = robot, line style = axis {axis_names(dim)})")
     fig.tight_layout()
     return _save(fig, path)
 
 
 def obstacle_figure(runs: dict, scenario: str, path: Path) -> Path:
-    """Each robot's distance to the nearest obstacle against the safety distance d (paper Fig. 10)."""
+    """The closest robot's distance to an obstacle against the safety distance d (paper Fig. 10)."""
     fig, ax = plt.subplots(figsize=(8, 4.2))
     names = list(runs)
     d = None
-    for name, run in runs.items():
-        ax.plot(run["t"], series(run)["clearance"], color=controller_colour(name, names), lw=1,
-                label=f"{name} (closest robot)")
-        d = float(run["d"])
+    for name, data in runs.items():
+        ax.plot(data["env_t"], data["env_clearance"], lw=1, label=name, **controller_style(name, names))
+        d = float(data["d"])
     ax.axhline(d, color="k", ls="--", lw=1, label="d")
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("distance to obstacle (m)")
+    ax.set_ylabel("closest robot's distance to an obstacle (m)")
     ax.legend(fontsize=8)
-    ax.set_title(f"{scenario}: obstacle clearance")
+    ax.set_title(f"{scenario}: obstacle clearance (first seed)")
     fig.tight_layout()
     return _save(fig, path)
 
 
-def sweep_figure(rows, key: str, path: Path) -> Path:
-    """Each metric's mean over seeds against the swept value, one line per controller."""
+def sweep_figure(rows, scenario: str, key: str, path: Path) -> Path:
+    """Each metric's mean over seeds against the swept value, one line per controller, for one scenario."""
+    rows = [r for r in rows if r["scenario"] == scenario]
     names = sorted({r["controller"] for r in rows})
     fig, axes = plt.subplots(2, 3, figsize=(13, 7))
     for ax, metric in zip(axes.flat, SWEEP_METRICS):
@@ -230,33 +236,51 @@ def sweep_figure(rows, key: str, path: Path) -> Path:
                 xs = sorted(pts, key=str)
                 xv = list(range(len(xs)))
                 ax.set_xticks(xv, [str(x) for x in xs])
-            ax.plot(xv, [np.mean(pts[x]) for x in xs], "o-", color=controller_colour(name, names), label=name)
+            style = controller_style(name, names) | {"markevery": None}
+            ax.plot(xv, [np.mean(pts[x]) for x in xs], label=name, **style)
         ax.set_xlabel(key)
         ax.set_ylabel(metric)
     axes.flat[0].legend(fontsize=8)
-    fig.suptitle(f"metrics against {key} (mean over seeds and scenarios)")
+    fig.suptitle(f"{scenario}: metrics against {key} (each point the mean over seeds)")
     fig.tight_layout()
     return _save(fig, path)
 
 
-def bench_figures(out: Path, units, rows, grid_keys) -> list[Path]:
-    """All figures of a bench, from the first seed's saved trajectory of each unit."""
+def scenario_figures(runs: dict, tag: str, fig_dir: Path) -> list[Path]:
+    """The figures that compare a scenario variant's controllers (runs: controller → figure data)."""
+    paths = [comparison_figure(runs, tag, fig_dir / f"{tag}__comparison.png")]
+    if "irpd_smc" in runs and "rpd_smc" in runs:
+        paths.append(forces_figure(runs, tag, fig_dir / f"{tag}__forces_irpd_vs_rpd.png"))
+    if any(np.asarray(r["obstacles"]).shape[1] for r in runs.values()):
+        paths.append(obstacle_figure(runs, tag, fig_dir / f"{tag}__obstacle_distance.png"))
+    return paths
+
+
+def unit_figure_path(fig_dir: Path, unit) -> Path:
+    return fig_dir / f"{unit.slug}.png"
+
+
+def bench_figures(out: Path, units, rows, grid_keys, drawn=None) -> dict[str, list[Path]]:
+    """All figures of a bench from each unit's saved figure data: tag → its figure files (the per-unit
+    figures the workers drew, ``drawn``: unit slug → path, are not drawn again)."""
     fig_dir = out / "figures"
-    paths = []
-    by_scenario: dict = {}
+    drawn = drawn or {}
+    by_tag: dict = {}
     for u in units:
         f = out / "trajectories" / f"{u.slug}.npz"
         if f.exists():
-            by_scenario.setdefault((u.name, u.grid), {})[u.controller] = dict(np.load(f))
-    for (name, grid), runs in by_scenario.items():
-        tag = figure_tag(name, grid)
-        for controller, run in runs.items():
-            paths.append(run_figure(run, tag, controller, fig_dir / f"{tag}__{controller.replace(':', '-')}.png"))
-        paths.append(comparison_figure(runs, tag, fig_dir / f"{tag}__comparison.png"))
-        if "irpd_smc" in runs and "rpd_smc" in runs:
-            paths.append(forces_figure(runs, tag, fig_dir / f"{tag}__forces_irpd_vs_rpd.png"))
-        if any(r["obstacles"].shape[1] for r in runs.values()):
-            paths.append(obstacle_figure(runs, tag, fig_dir / f"{tag}__obstacle_distance.png"))
-    for key in grid_keys:
-        paths.append(sweep_figure(rows, key, fig_dir / f"sweep__{key}.png"))
-    return paths
+            with np.load(f) as z:
+                by_tag.setdefault(figure_tag(u.name, u.grid), {})[u] = {k: z[k] for k in z.files}
+    groups: dict = {}
+    for tag, runs in by_tag.items():
+        paths = groups.setdefault(tag, [])
+        for u, data in runs.items():
+            path = drawn.get(u.slug)
+            paths.append(path if path is not None and path.exists()
+                         else run_figure(data, tag, u.controller, unit_figure_path(fig_dir, u)))
+        paths += scenario_figures({u.controller: data for u, data in runs.items()}, tag, fig_dir)
+    for name in sorted({u.name for u in units}):
+        for key in grid_keys:
+            groups.setdefault(f"sweep__{safe_name(name)}", []).append(
+                sweep_figure(rows, name, key, fig_dir / f"sweep__{safe_name(name)}__{safe_name(key)}.png"))
+    return groups

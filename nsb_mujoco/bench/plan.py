@@ -8,6 +8,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import re
 from dataclasses import dataclass
 
 from ..core.controllers import CONTROLLERS, make_scenario_controller
@@ -36,7 +37,7 @@ class RunUnit:
 
     @property
     def slug(self) -> str:
-        return figure_tag(self.name, self.grid) + "__" + self.controller.replace(":", "-").replace(".", "-")
+        return figure_tag(self.name, self.grid) + "__" + safe_name(self.controller)
 
 
 def parse_grid(texts) -> list[tuple[str, list]]:
@@ -126,6 +127,11 @@ def grid_text(value) -> str:
     return str(value)
 
 
+def safe_name(text) -> str:
+    """text for a file name: lower case, every run of characters outside [a-z0-9_.-] one "-"."""
+    return re.sub(r"[^a-z0-9_.-]+", "-", str(text).lower()).strip("-") or "-"
+
+
 def figure_tag(name: str, grid) -> str:
-    """The prefix of a scenario variant's figure files: name, then __key=value per swept key."""
-    return name + "".join(f"__{k.split('.')[-1]}={v}" for k, v in grid)
+    """The prefix of a scenario variant's files: its name, then __key-value per swept key (safe_name)."""
+    return safe_name(name) + "".join(f"__{safe_name(k.split('.')[-1])}-{safe_name(grid_text(v))}" for k, v in grid)

@@ -147,7 +147,8 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def write_report(path: Path, summary, grid_keys, figures, units) -> None:
+def write_report(path: Path, summary, grid_keys, figures: dict, units) -> None:
+    """report.md: a table per scenario variant (figures: its tag → its figure and video files)."""
     lines = ["# nsb-mujoco benchmark report", "",
              f"nsb-mujoco {__version__}. Each cell is the mean over seeds; `success` counts the runs that did "
              "the task (docs/metrics.md: the verdict). A value is **bold** when it is clearly the best of its "
@@ -165,14 +166,17 @@ def write_report(path: Path, summary, grid_keys, figures, units) -> None:
                 text = format_value(value)
                 cells.append(f"**{text}**" if best.get(col) == i else text)
             lines.append("| " + " | ".join(cells) + " |")
-        figs = [f for f in figures if Path(f).stem.startswith(tag + "__")
-                and not Path(f).stem[len(tag) + 2:].split("__")[0].count("=")]
+        files = figures.get(tag, [])
+        figs = [f for f in files if Path(f).suffix == ".png"]
         if figs:
             lines += ["", "Figures: " + ", ".join(f"[{Path(f).stem}](figures/{Path(f).name})" for f in figs)]
-        videos = [f for f in figures if Path(f).parent.name == "videos" and Path(f).stem == tag]
+        videos = [f for f in files if Path(f).suffix == ".mp4"]
         if videos:
             lines += ["", "Video: " + ", ".join(f"[{Path(f).name}](videos/{Path(f).name})" for f in videos)]
         lines.append("")
+    sweeps = [f for tag, files in figures.items() if tag.startswith("sweep__") for f in files]
+    if sweeps:
+        lines += ["## Sweeps", "", ", ".join(f"[{Path(f).stem}](figures/{Path(f).name})" for f in sweeps), ""]
     lines += ["## Columns", "", "| column | unit | meaning |", "|---|---|---|",
               "| success | runs | runs that did the task, of those run (final-window means within the scenario's "
               "`success` tolerances, no divergence) |"]
