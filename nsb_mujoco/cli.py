@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 
 from . import __version__
 from .core.controllers import CONTROLLERS, controller_class, controller_names
@@ -136,6 +137,19 @@ def _summary(metrics: dict, out_paths) -> str:
     return "\n".join(lines)
 
 
+FIRST_COMPILE_SECONDS = (25, 7)  # measured (2 cores): the first controller's loop; each further one
+
+
+def _compile_notice(controllers: int) -> None:
+    """One line on stderr before a run that compiles the closed loop (the first in this installation)."""
+    from .sim import loop_cached
+
+    if not loop_cached():
+        first, more = FIRST_COMPILE_SECONDS
+        print(f"compiling the closed loop for first use (~{first + more * (controllers - 1)} s; later runs load "
+              "it from the cache)…", file=sys.stderr, flush=True)
+
+
 def _mute_mujoco_warnings() -> None:
     """MuJoCo prints each warning (and appends it to MUJOCO_LOG.TXT in the working directory). The closed
     loop reads MuJoCo's warning counters instead and marks the run diverged with MuJoCo's text as the
@@ -157,6 +171,8 @@ def _cmd_run(args) -> int:
         raise ScenarioError(f"--seed: expected a non-negative integer, got {args.seed}")
     if args.out:
         ensure_writable_dir(args.out)
+    if not args.quiet:
+        _compile_notice(1)
     progress, close = _progress(args.quiet)
     try:
         result = run_scenario(scenario, args.controller, seed=args.seed, duration=args.duration,
@@ -187,6 +203,9 @@ def _cmd_bench(args) -> int:
         connect_ray(args.address)
     elif args.address:
         raise ScenarioError("--address: only with --executor ray")
+    if not args.quiet:
+        _compile_notice(len({u.controller for u in units}))
+    started = time.perf_counter()
     bar = None
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
@@ -201,12 +220,20 @@ def _cmd_bench(args) -> int:
             if unit is not None:
                 bar.set_postfix_str(unit.slug, refresh=False)
             bar.refresh()
+        elif not args.quiet and unit is not None:  # no terminal: a line per finished unit
+            print(f"bench: {done}/{total} done: {unit.slug}", file=sys.stderr, flush=True)
+
+    def notify(text):
+        if bar is not None:
+            bar.set_postfix_str(text)
+        elif not args.quiet:
+            print(f"bench: {text}", file=sys.stderr, flush=True)
 
     try:
         result = run_bench(units, args.out, workers=args.workers, resume=args.resume, overwrite=args.overwrite,
                            save_trajectories=args.save_trajectories,
                            figures=not args.no_figures, progress=progress, step_progress=progress,
-                           executor=args.executor, address=args.address, video=args.video)
+                           executor=args.executor, address=args.address, video=args.video, notify=notify)
     finally:
         if bar is not None:
             bar.close()
@@ -222,8 +249,10 @@ def _cmd_bench(args) -> int:
             for i, row in enumerate(table):
                 print("  " + "  ".join(str(c).rjust(w) if j else str(c).ljust(w)
                                        for j, (c, w) in enumerate(zip(row, widths))))
-        print(f"\n{len(result.rows)} runs, {result.failed} failed or diverged; wrote {result.out_dir}/results.csv, "
-              f"summary.json, report.md" + (f" and {len(result.figures)} figures in figures/" if result.figures else ""))
+        successes = sum(r.get("success") is True for r in result.rows)
+        print(f"\n{len(result.rows)} runs in {time.perf_counter() - started:.1f} s: {successes} did the task, "
+              f"{result.failed} failed or diverged; results in {result.out_dir}/ (report.md, results.csv, "
+              f"summary.json" + (f", {len(result.figures)} figures" if result.figures else "") + ")")
     return EXIT_RUN_FAILED if result.failed else EXIT_OK
 
 

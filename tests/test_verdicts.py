@@ -79,3 +79,24 @@ def test_results_csv_carries_the_verdict_after_status_and_message(tmp_path):
     assert rows["apd_smc"]["success"] == "True" and rows["apd_smc"]["failure"] == ""
     summary = {e["controller"]: e for e in json.loads((out / "summary.json").read_text())}
     assert (summary["irpd_smc"]["successes"], summary["apd_smc"]["successes"]) == (0, 1)
+
+
+def test_long_work_says_what_it_does(tmp_path, capsys, monkeypatch):
+    import nsb_mujoco.core.jit as jit
+
+    monkeypatch.setattr(jit, "CACHE_DIR", str(tmp_path / "empty-cache"))  # as on a fresh install
+    assert cli.main(["run", "paper_case1_2d", "--duration", "0.05"]) == 0
+    assert capsys.readouterr().err.startswith("compiling the closed loop for first use (~25 s;")
+    monkeypatch.undo()
+    out = tmp_path / "b"
+    assert cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc,asmc", "--duration", "0.2",
+                     "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()  # not a terminal: one line per finished unit, then what follows
+    done = [line for line in lines if " done: " in line]
+    assert [line[:len("bench: 1/2 done: ")] for line in done] == ["bench: 1/2 done: ", "bench: 2/2 done: "]
+    assert sorted(line.rsplit(" ", 1)[1] for line in done) == ["paper_case1_2d__asmc", "paper_case1_2d__pd_smc"]
+    assert "bench: drawing the figures that compare controllers…" in lines
+    last = captured.out.strip().splitlines()[-1]
+    assert re.match(rf"2 runs in \d+\.\d s: 0 did the task, 0 failed or diverged; results in {out}/ \(report.md",
+                    last), last

@@ -130,15 +130,18 @@ EXECUTORS = ("local", "ray")
 
 def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
               progress=None, step_progress=None, executor: str = "local", address: str | None = None,
-              video: bool = False, overwrite: bool = False, save_trajectories: bool = False) -> BenchResult:
+              video: bool = False, overwrite: bool = False, save_trajectories: bool = False,
+              notify=None) -> BenchResult:
     """Run the planned units; ``progress(done, total, unit)`` after each finished unit, and
     ``step_progress(done, total)`` over the control steps when a single unit runs.
 
     ``executor``: ``local`` (``workers`` processes, default one per core) or ``ray`` (the
     cluster at ``address``, or a local Ray instance). ``video``: one tiled video per
     scenario variant (a tile per controller) into ``videos/``. ``save_trajectories``: keep each unit's
-    full first-seed log in ``trajectories/`` (default: the figures' envelopes and a strided copy). An ``out_dir`` holding another bench's files
-    is refused unless ``resume`` (finish it) or ``overwrite`` (remove the files its bench.json lists).
+    full first-seed log in ``trajectories/`` (default: the figures' envelopes and a strided copy).
+    ``notify(text)`` says what the bench does after the runs (drawing figures, rendering videos). An
+    ``out_dir`` holding another bench's files is refused unless ``resume`` (finish it) or ``overwrite``
+    (remove the files its bench.json lists).
     """
     out = Path(out_dir)
     grid_keys = [k for k, _ in units[0].grid] if units else []
@@ -204,8 +207,12 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     if figures:
         from .figures import bench_figures
 
+        if notify:
+            notify("drawing the figures that compare controllers…")
         groups = bench_figures(out, units, rows, grid_keys, drawn)
     if video:
+        if notify:
+            notify("rendering videos…")
         for tag, path in bench_videos(out, units):
             groups.setdefault(tag, []).append(path)
     figure_paths = [path for paths in groups.values() for path in paths]

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 from typing import NamedTuple
 
 import mujoco
@@ -558,6 +559,14 @@ def warning_reason(warning, p: int) -> str:
     if kind.name in ("mjWARN_CONTACTFULL", "mjWARN_CNSTRFULL"):
         effect = "MuJoCo ran out of arena memory"
     return f"MuJoCo warning {kind.name}: {text}{robot}; {effect}"
+
+
+def loop_cached() -> bool:
+    """Whether the package's numba cache already holds a compiled loop driver (False: the first run in this
+    installation compiles it, which takes a while). Always True under NUMBA_DISABLE_JIT."""
+    from ..core.jit import CACHE_DIR
+
+    return CACHE_DIR is None or any(Path(CACHE_DIR).rglob("stages.advance-*.nbi"))  # numba's index of the driver
 
 
 def warm_up(controllers=("irpd_smc",)) -> None:
