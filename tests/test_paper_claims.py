@@ -1,56 +1,54 @@
-"""The paper's Case 1 claims (the paper's qualitative results) on the full 80 s run, and Case 2 / obstacle claims on shortened runs."""
+"""The paper's claims and the printed laws' known failure modes (nsb_mujoco.bench.claims, which the report
+judges by the same thresholds) on whole runs of their scenarios; the feed-forward, obstacle and Case 2
+geometry claims on shortened runs."""
 
+import copy
 import json
 
 import numpy as np
 import pytest
 
 from nsb_mujoco.bench import plan, run_bench
+from nsb_mujoco.bench.claims import CLAIMS, judge
 from nsb_mujoco.run import run_scenario
 from nsb_mujoco.scenario import load_scenario
 
 
+SCENARIOS = sorted({claim.scenario for claim in CLAIMS})
+
+
 @pytest.fixture(scope="module")
-def case1(tmp_path_factory):
-    """The full 80 s Case 1 for all five controllers, through the bench; claims read from summary.json."""
-    out = tmp_path_factory.mktemp("case1")
-    result = run_bench(plan(["paper_case1_2d"], "all"), out, workers=2, figures=False)
+def summary(tmp_path_factory):
+    """Every scenario a claim is about, whole, with all five controllers, through the bench."""
+    out = tmp_path_factory.mktemp("claims")
+    result = run_bench(plan(SCENARIOS, "all"), out, workers=2, figures=False)
     assert result.failed == 0
-    summary = json.loads((out / "summary.json").read_text())
-    return {e["controller"]: {k: v["mean"] for k, v in e["metrics"].items() if k != "diverged"}
-            | {"diverged": e["metrics"]["diverged"]["any"]} for e in summary}
+    return json.loads((out / "summary.json").read_text())
 
 
-def test_irpd_smc_reaches_near_zero_error_despite_the_constant_disturbance(case1):
-    m = case1["irpd_smc"]
-    assert not m["diverged"]
-    assert m["tracking_final"] < 0.005
-    assert m["spacing_error_final"] < 0.01
-    assert m["torque_final"] < 3.0
-    # at the end the command cancels the 2 N disturbance (the only force left)
-    assert m["torque_final"] > 1.9
+@pytest.mark.parametrize("index", range(len(CLAIMS)), ids=[f"{c.scenario}-{i}" for i, c in enumerate(CLAIMS)])
+def test_the_bench_reproduces_each_claim(summary, index):
+    claim, status, numbers = judge(summary)[index]
+    assert status == "reproduced", f"{claim.scenario}: {claim.statement}: {numbers}"
 
 
-def test_pd_smc_keeps_a_steady_state_error(case1):
-    assert case1["pd_smc"]["tracking_final"] > 5 * case1["irpd_smc"]["tracking_final"]
-    assert case1["pd_smc"]["tracking_final"] > 0.01
+def test_a_claim_that_fails_is_reported_so(summary):
+    """The judge can fail: Case 1 with PD-SMC made to track perfectly breaks "PD-SMC keeps an error"."""
+    doctored = copy.deepcopy(summary)
+    for entry in doctored:
+        if entry["scenario"] == "paper_case1_2d" and entry["controller"] == "pd_smc":
+            entry["metrics"]["tracking_final"]["mean"] = 1e-4
+    verdicts = {claim.statement[:20]: status for claim, status, _ in judge(doctored)}
+    assert verdicts["PD-SMC keeps a visib"] == "not reproduced"
+    assert verdicts["APD-SMC and ASMC sit"] == "not reproduced"
+    assert all(status == "not run" for claim, status, _ in judge([e for e in summary
+                                                                  if e["scenario"] != "paper_case2_3d"])
+               if claim.scenario == "paper_case2_3d")
 
 
-def test_adaptive_baselines_sit_in_between(case1):
-    for name in ("apd_smc", "asmc"):
-        assert case1["irpd_smc"]["tracking_final"] < case1[name]["tracking_final"] < case1["pd_smc"]["tracking_final"]
-
-
-def test_robots_end_on_the_circle_with_a_small_lag(case1):
-    for m in case1.values():
-        assert m["radius_error_final"] < 0.2  # lag behind the 0.1 m/s target, no feed-forward
-
-
-def test_irpd_smc_initial_peak_below_rpd_smc(case1):
-    irpd, rpd = case1["irpd_smc"]["torque_peak"], case1["rpd_smc"]["torque_peak"]
-    assert irpd < 0.7 * rpd
-    # the RBF network learns the constant disturbance: RPD-SMC also ends with zero error
-    assert case1["rpd_smc"]["tracking_final"] < 0.005
+def test_the_rbf_network_learns_the_constant_disturbance(summary):
+    rpd = next(e for e in summary if e["scenario"] == "paper_case1_2d" and e["controller"] == "rpd_smc")
+    assert rpd["metrics"]["tracking_final"]["mean"] < 0.005  # RPD-SMC too ends with zero error
 
 
 def test_target_feedforward_reduces_or_removes_the_radial_lag():

@@ -10,6 +10,7 @@ import numpy as np
 from .. import __version__
 from ..core.metrics import METRIC_GLOSSARY, METRIC_KEYS, METRIC_UNITS
 from ..files import atomic_write
+from .claims import NOT_RUN, judge
 from .plan import figure_tag, grid_text
 
 # the direction in which a metric is better, for "best" marks and "worst" values
@@ -177,6 +178,13 @@ def write_report(path: Path, summary, grid_keys, figures: dict, units) -> None:
     sweeps = [f for tag, files in figures.items() if tag.startswith("sweep__") for f in files]
     if sweeps:
         lines += ["## Sweeps", "", ", ".join(f"[{Path(f).stem}](figures/{Path(f).name})" for f in sweeps), ""]
+    judged = [j for j in judge(summary) if j[1] != NOT_RUN]
+    if judged:
+        lines += ["## Paper claims", "", "What the paper shows (and where the printed laws fail), judged on this bench's "
+                  "means over seeds by the thresholds stated (the same as the test suite's, "
+                  "`tests/test_paper_claims.py`).", "", "| scenario | claim | this bench | measured |", "|---|---|---|---|"]
+        lines += [f"| {c.scenario} | {_cell(c.statement)} | {status} | {_cell(numbers)} |" for c, status, numbers in judged]
+        lines.append("")
     lines += ["## Columns", "", "| column | unit | meaning |", "|---|---|---|",
               "| success | runs | runs that did the task, of those run (final-window means within the scenario's "
               "`success` tolerances, no divergence) |"]
