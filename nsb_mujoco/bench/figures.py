@@ -34,6 +34,9 @@ CONTROLLER_STYLES = ("-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (1, 1)))
 CONTROLLER_MARKERS = ("o", "s", "^", "v", "D", "x", "+", "*")
 AXIS_STYLES = ("-", "--", ":")
 ROBOT_CMAP = plt.get_cmap("tab10")
+# fixed margins (tight_layout would cost a third of a figure's time), in figure fractions
+MARGINS = {"left": 0.07, "right": 0.985, "bottom": 0.08, "top": 0.9, "wspace": 0.3, "hspace": 0.35}
+MARGINS_ONE = {"left": 0.11, "right": 0.97, "bottom": 0.13, "top": 0.9}
 SWEEP_METRICS = ("tracking_final", "spacing_error_final", "radius_error_final", "torque_peak",
                  "saturation_fraction", "control_variation")
 
@@ -49,7 +52,7 @@ def controller_style(name: str, names) -> dict:
     """Colour, line style and marker of a controller, so that overlapping lines stay apart."""
     k = list(names).index(name) if name in names else 0
     return {"color": controller_colour(name, names), "ls": CONTROLLER_STYLES[k % len(CONTROLLER_STYLES)],
-            "marker": CONTROLLER_MARKERS[k % len(CONTROLLER_MARKERS)], "markevery": 0.1, "ms": 4}
+            "marker": CONTROLLER_MARKERS[k % len(CONTROLLER_MARKERS)], "markevery": (0.02 * (k % 5), 0.1), "ms": 4}
 
 
 def axis_names(dim: int) -> str:
@@ -104,11 +107,14 @@ def _trajectory_axes(fig, spec, run, title):
 
 
 def _time_panel(ax, t, values, what, ylabel):
+    """One line per robot (colours as in the trajectories' legend) or, for what="ring edge", per ring edge
+    (its own legend)."""
     for i in range(values.shape[1]):
         ax.plot(t, values[:, i], color=ROBOT_CMAP(i % 10), lw=0.9, label=f"{what} {i}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel(ylabel)
-    ax.legend(fontsize=6, ncol=2)
+    if what != "robot":
+        ax.legend(fontsize=6, ncol=2)
 
 
 def _force_panel(ax, t, tau, ctrlrange, dim: int, title: str):
@@ -128,7 +134,7 @@ def run_figure(data: dict, scenario: str, controller: str, path: Path) -> Path:
     t = data["env_t"]
     dim = int(data["dim"])
     fig = plt.figure(figsize=(17, 7.5))
-    grid = fig.add_gridspec(2, 4)
+    grid = fig.add_gridspec(2, 4, **MARGINS)
     _trajectory_axes(fig, grid[:, 0], data, "trajectories")
     panels = [(grid[0, 1], "spacing", "spacing error |edge − l| (m)", "ring edge"),
               (grid[0, 2], "radius", "radius error |‖q_i − q_t‖ − R| (m)", "robot"),
@@ -143,8 +149,8 @@ def run_figure(data: dict, scenario: str, controller: str, path: Path) -> Path:
     _force_panel(ax, t, data["env_tau"], data["ctrlrange"], dim, "whole run")
     ax = fig.add_subplot(grid[1, 3])
     _force_panel(ax, data["head_t"], data["head_tau"], data["ctrlrange"], dim, f"first {HEAD_SECONDS:g} s")
-    fig.suptitle(f"{scenario} · {controller} (first seed; each line the min/max of its samples per pixel)")
-    fig.tight_layout()
+    fig.suptitle(f"{scenario} · {controller} (first seed; colour = robot as in the trajectories; each line the "
+                 "min/max of its samples per pixel)")
     return _save(fig, path)
 
 
@@ -155,7 +161,7 @@ def _positive(values: np.ndarray) -> np.ndarray:
 
 def comparison_figure(runs: dict, scenario: str, path: Path) -> Path:
     """The controllers side by side: the worst robot's errors at each time and the largest force."""
-    fig, axes = plt.subplots(2, 2, figsize=(12, 7.5))
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7.5), gridspec_kw=MARGINS)
     names = list(runs)
     zeros = set()
     for name, data in runs.items():
@@ -178,14 +184,13 @@ def comparison_figure(runs: dict, scenario: str, path: Path) -> Path:
     axes[0, 0].legend(fontsize=8)
     note = f"; exact zeros not drawn ({', '.join(sorted(zeros))})" if zeros else ""
     fig.suptitle(f"{scenario}: controllers compared (first seed){note}")
-    fig.tight_layout()
     return _save(fig, path)
 
 
 def forces_figure(runs: dict, scenario: str, path: Path, names=("irpd_smc", "rpd_smc")) -> Path:
     """Commanded forces of two controllers against ctrlrange, over the run and its first seconds (the
     paper's Figs. 7–8)."""
-    fig, axes = plt.subplots(2, len(names), figsize=(12, 7.5), sharey="row")
+    fig, axes = plt.subplots(2, len(names), figsize=(12, 7.5), sharey="row", gridspec_kw=MARGINS)
     for col, name in enumerate(names):
         data = runs[name]
         dim = int(data["dim"])
@@ -195,13 +200,12 @@ def forces_figure(runs: dict, scenario: str, path: Path, names=("irpd_smc", "rpd
                      f"first {HEAD_SECONDS:g} s")
         axes[0, col].set_title(f"{name}: peak {peak:.1f} N", color=controller_colour(name))
     fig.suptitle(f"{scenario}: commanded forces (colour = robot, line style = axis {axis_names(dim)})")
-    fig.tight_layout()
     return _save(fig, path)
 
 
 def obstacle_figure(runs: dict, scenario: str, path: Path) -> Path:
     """The closest robot's distance to an obstacle against the safety distance d (paper Fig. 10)."""
-    fig, ax = plt.subplots(figsize=(8, 4.2))
+    fig, ax = plt.subplots(figsize=(8, 4.2), gridspec_kw=MARGINS_ONE)
     names = list(runs)
     d = None
     for name, data in runs.items():
@@ -212,7 +216,6 @@ def obstacle_figure(runs: dict, scenario: str, path: Path) -> Path:
     ax.set_ylabel("closest robot's distance to an obstacle (m)")
     ax.legend(fontsize=8)
     ax.set_title(f"{scenario}: obstacle clearance (first seed)")
-    fig.tight_layout()
     return _save(fig, path)
 
 
@@ -220,7 +223,7 @@ def sweep_figure(rows, scenario: str, key: str, path: Path) -> Path:
     """Each metric's mean over seeds against the swept value, one line per controller, for one scenario."""
     rows = [r for r in rows if r["scenario"] == scenario]
     names = sorted({r["controller"] for r in rows})
-    fig, axes = plt.subplots(2, 3, figsize=(13, 7))
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7), gridspec_kw=MARGINS)
     for ax, metric in zip(axes.flat, SWEEP_METRICS):
         for name in names:
             pts: dict = {}
@@ -242,7 +245,6 @@ def sweep_figure(rows, scenario: str, key: str, path: Path) -> Path:
         ax.set_ylabel(metric)
     axes.flat[0].legend(fontsize=8)
     fig.suptitle(f"{scenario}: metrics against {key} (each point the mean over seeds)")
-    fig.tight_layout()
     return _save(fig, path)
 
 
