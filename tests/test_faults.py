@@ -52,7 +52,10 @@ def test_a_dead_actuator_zeroes_the_force_and_the_robot_falls_behind():
     assert np.all(dead.tau_applied[0, 1001:, 2] == 0) and np.abs(dead.tau_cmd[0, 1001:, 2]).max() > 1
     e = lambda tr: np.linalg.norm(tr.q_d[0, -1] - tr.q[0, -1], axis=-1)  # noqa: E731
     assert e(dead)[2] > 10 * e(healthy)[2]  # the dead robot drifts off its reference
-    assert dead.metrics[0]["tracking_final"] > 5 * healthy.metrics[0]["tracking_final"]
+    # a robot with every actuator dead is disabled: outside the metrics and the verdict, and reported so
+    assert dead.metrics[0]["disabled_robots"] == [2] and healthy.metrics[0]["disabled_robots"] == []
+    assert dead.metrics[0]["tracking_final"] == healthy.metrics[0]["tracking_final"]  # the others' references
+    # (the tasks run on the integrated reference) and states are those of the healthy run
     assert dead.diverged_step[0] == -1  # a fault is not a divergence: the run goes to the end
 
 
@@ -95,7 +98,8 @@ def test_a_robot_lost_from_the_start_is_the_scenario_without_it():
     keep = [0, 2, 3, 4]
     for key in ("q", "q_d", "tau_cmd", "tau_applied"):
         np.testing.assert_array_equal(lost.arrays[key][0][:, keep], four.arrays[key][0], err_msg=key)
-    assert lost.metrics[0] == four.metrics[0]
+    assert lost.metrics[0]["disabled_robots"] == [1] and four.metrics[0]["disabled_robots"] == []
+    assert {**lost.metrics[0], "disabled_robots": []} == four.metrics[0]
     assert np.all(lost.tau_cmd[0, :, 1] == 0) and np.all(lost.qdot_d[0, :, 1] == 0)
 
 

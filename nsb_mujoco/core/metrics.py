@@ -8,7 +8,9 @@ be decimated; :func:`metric_values` turns the sums of a batch into each row's me
 
 "Final window": the last 10 s, or the last 20 % of a run shorter than 50 s. Norms are Euclidean per
 robot; "max" is over robots. A metric that does not apply (no obstacle, never settled) is ``None``.
-A robot removed from the formation (a ``robot_lost`` fault) no longer counts in any metric.
+A robot removed from the formation (a ``robot_lost`` fault) or whose every actuator failed (gain 0)
+is *disabled*: while it is, it counts in no metric, nor do the ring edges that end or start at it;
+``disabled_robots`` lists the robots that ever were.
 
 The verdict (:data:`VERDICT_KEYS`): ``success`` is whether the task was done — the final-window means
 of the tracking, radius and spacing errors within the scenario's tolerances (``success:``), and the
@@ -99,6 +101,7 @@ ROBOT_SUMS = record_type({
     "radius": "f8",  # Σ |‖q_i − q_t‖ − R|
     "spacing": "f8",  # Σ |‖q_{k_j} − q_{k_{j−1}}‖ − l| of the ring edge ending at robot i
     "count": "f8",  # window steps in which the robot counted
+    "disabled_steps": "f8",  # steps in which it did not (disabled)
     "recent_tracking": "f8",  # Σ over the last settling_steps steps (the moving means' sums)
     "recent_radius": "f8",
     "recent_spacing": "f8",
@@ -129,7 +132,7 @@ class Step(NamedTuple):
     tau_applied: np.ndarray  # the force MuJoCo applied (NaN: none)
     target: np.ndarray  # (p,)
     obstacles: np.ndarray  # (m, p)
-    lost: np.ndarray  # (n,) nonzero for a robot removed from the formation
+    lost: np.ndarray  # (n,) nonzero for a robot that does not count (disabled: lost, or its actuators dead)
 
 
 class Motion(NamedTuple):
@@ -290,6 +293,7 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
     sums.actuator_steps += counting * p
     for i in range(n):
         if lost[i] != 0:
+            robot_sums[i].disabled_steps += 1.0
             continue
         sums.sum_e2 += errors.tracking[i] * errors.tracking[i]
         if window:
@@ -300,7 +304,10 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
     order = ring.order
     for i in range(n):
         scratch[i] = 0.0
-    for j in range(order.shape[0]):
+    nr = order.shape[0]
+    for j in range(nr):
+        if lost[order[j]] != 0 or lost[order[j - 1 if j > 0 else nr - 1]] != 0:
+            continue  # an edge at a disabled robot
         scratch[order[j]] = errors.spacing[j]
         if window:
             robot_sums[order[j]].spacing += errors.spacing[j]
@@ -346,7 +353,7 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, has_obstacles: 
         T, W = int(s["steps"]), int(s["win_steps"])
         if T == 0:  # stopped before its first step: nothing to measure
             out.append({**dict.fromkeys(METRIC_KEYS), "diverged": bool(diverged[b]),
-                        **verdict(None, {}, params[0], bool(diverged[b]))})
+                        **verdict(None, {}, params[0], bool(diverged[b])), "disabled_robots": []})
             continue
         count = r["count"]
         counted = np.flatnonzero(count > 0)
@@ -375,7 +382,8 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, has_obstacles: 
             "settling_time": settle,
             "diverged": bool(diverged[b]),
         }
-        out.append({**metrics, **verdict(metrics, worst, params[0], bool(diverged[b]))})
+        out.append({**metrics, **verdict(metrics, worst, params[0], bool(diverged[b])),
+                    "disabled_robots": np.flatnonzero(r["disabled_steps"] > 0).tolist()})
     return out
 
 

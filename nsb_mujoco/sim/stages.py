@@ -375,7 +375,7 @@ def record(b, c, setup, state, window, rec, work):
         target, obstacles = window.target[c, b].position, window.obstacles[c, b]
         accumulate(rec.sums[b], rec.robot_sums[b], axes.tau_last, rec.recent[b],
                    Step(k, k * loop.h, axes.q, axes.qdot, axes.q_d, axes.qdot_d, axes.tau, axes.tau_applied, target,
-                        obstacles, robots.lost),
+                        obstacles, robots.disabled),
                    ring_of(setup, row.ring), rec.metric[0],
                    StepErrors(robots.tracking_error, robots.velocity_error, robots.radius_error, robots.spacing_error),
                    work.tmp)
