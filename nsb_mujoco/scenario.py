@@ -58,6 +58,8 @@ class OuterConfig:
     chi: ChiConfig
     evaluate_on: str  # reference | measured
     target_feedforward: str  # none | radial | translation
+    centroid_gain: float = 0.0  # Λ_4 of the centroid task (outer.centroid_task.gain); 0: no centroid task
+    robot_distance: float = 0.0  # d_r of inter-robot avoidance (outer.robot_avoidance.distance); 0: none
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,9 @@ class SuccessTolerances:
     radius: float  # default 0.05 R
     spacing: float  # default 0.05 l
     clearance_margin: float  # closest obstacle approach may fall this far below d; default 0.25 d
+    # with robot avoidance: two robots closer than this fail the task (d_r − success.separation_margin, default
+    # 0.25 d_r); 0 without it
+    minimum_separation: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -226,7 +231,7 @@ _TOP_KEYS = {"name", "description", "dim", "duration", "timestep", "control_deci
 _ROBOT_KEYS = {"initial_positions", "mass", "damping", "radius", "ctrlrange"}
 _MOTION_KEYS = {"start", "velocity", "amplitude", "omega", "phase", "waypoints"}
 _OUTER_KEYS = {"R", "d", "l", "ring_order", "ring_jacobian", "gains", "chi", "evaluate_on",
-               "target_feedforward"}
+               "target_feedforward", "centroid_task", "robot_avoidance"}
 _CHI_KEYS = {"mode", "value", "rho", "r", "gamma", "min", "max"}
 _PIECE_KEYS = {"kind", "robots", "start", "until", "amplitude", "omega", "phase", "value", "at",
                "mean", "std"}
@@ -426,7 +431,19 @@ def _outer(ck: _Checker, raw, n: int, p: int, q0: np.ndarray, target0: np.ndarra
         chi=chi,
         evaluate_on=ck.choice("outer.evaluate_on", raw.get("evaluate_on", "reference"), ("reference", "measured")),
         target_feedforward=_feedforward(ck, raw.get("target_feedforward", False)),
+        centroid_gain=_optional_task(ck, "outer.centroid_task", raw, "gain", 2.0),
+        robot_distance=_optional_task(ck, "outer.robot_avoidance", raw, "distance", None),
     )
+
+
+def _optional_task(ck: _Checker, path: str, raw: dict, key: str, default) -> float:
+    """The number of an optional task's section (``{key: value}``; absent, null or false: off, 0.0); a
+    section without its key takes ``default``, or must give it where default is None."""
+    section = raw.get(path.split(".")[-1])
+    if section is None or section is False:
+        return 0.0
+    section = ck.mapping(path, section, {key}, set() if default is not None else {key})
+    return ck.number(f"{path}.{key}", section.get(key, default), positive=True)
 
 
 def validate(raw, source: str = "<scenario>") -> Scenario:
@@ -531,11 +548,19 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
 
 
 def _success(ck: _Checker, raw, outer: OuterConfig) -> SuccessTolerances:
-    section = ck.mapping("success", raw, {"tracking", "radius", "spacing", "clearance_margin"})
+    section = ck.mapping("success", raw, {"tracking", "radius", "spacing", "clearance_margin", "separation_margin"})
     defaults = {"tracking": 0.02 * outer.R, "radius": 0.05 * outer.R, "spacing": 0.05 * outer.l,
                 "clearance_margin": 0.25 * outer.d}
-    return SuccessTolerances(**{key: ck.number(f"success.{key}", section.get(key, default), nonnegative=True)
-                                for key, default in defaults.items()})
+    values = {key: ck.number(f"success.{key}", section.get(key, default), nonnegative=True)
+              for key, default in defaults.items()}
+    margin = ck.number("success.separation_margin", section.get("separation_margin", 0.25 * outer.robot_distance),
+                       nonnegative=True)
+    if "separation_margin" in section and not outer.robot_distance:
+        ck.fail("success.separation_margin", "applies only with outer.robot_avoidance")
+    if outer.robot_distance and margin >= outer.robot_distance:
+        ck.fail("success.separation_margin", f"must be below outer.robot_avoidance.distance ({outer.robot_distance})"
+                f", got {margin}")
+    return SuccessTolerances(**values, minimum_separation=max(outer.robot_distance - margin, 0.0))
 
 
 # ---------------------------------------------------------------- overrides and loading
@@ -614,16 +639,41 @@ def resolve_path(name_or_path: str) -> Path:
                         f"(shipped: {', '.join(shipped_scenarios())})")
 
 
-def read_raw(name_or_path: str) -> tuple[dict, str]:
-    path = resolve_path(name_or_path)
+class _UniqueKeyLoader(_Loader):
+    """_Loader that refuses a mapping key given twice (YAML keeps the last silently)."""
+
+
+def _unique_mapping(loader, node, deep=False):
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise ScenarioError(f"line {key_node.start_mark.line + 1}: {key!r} is defined twice")
+        seen.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
+
+
+def read_yaml(path: Path, unique_keys: bool = False):
+    """A YAML file's content (numbers as users write them: _Loader); ``unique_keys``: a key given twice in a
+    mapping is refused. A read or syntax error is a ScenarioError naming the file."""
     try:
-        raw = _yaml(path.read_text())
+        return yaml.load(path.read_text(), Loader=_UniqueKeyLoader if unique_keys else _Loader)  # noqa: S506
+    except ScenarioError as err:
+        raise ScenarioError(f"{path}: {err}") from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise ScenarioError(f"{path}: not valid YAML{where} ({getattr(err, 'problem', err)})") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ScenarioError(f"{path}: cannot read ({err})") from None
+
+
+def read_raw(name_or_path: str) -> tuple[dict, str]:
+    path = resolve_path(name_or_path)
+    raw = read_yaml(path)
     if not isinstance(raw, dict):
         raise ScenarioError(f"{path}: expected a mapping of scenario keys at the top level")
     return raw, str(path)

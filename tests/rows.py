@@ -47,7 +47,7 @@ def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
     radius_gain = np.asarray(cfg.radius_gain, dtype=float)
     out = np.empty((B, n, p))
     errors = TaskErrors(np.empty((B, n, m)), np.empty((B, n)), np.empty((B, n)))
-    work = workspace(n, p, m)
+    work = workspace(n, p, m, cfg.robot_distance > 0.0)
     for b in range(B):
         task_velocity(q[b], Scene(target[b], velocity[b], obstacles[b]), outer, ring, radius_gain, e_norm[b],
                       qdot_norm[b], TaskErrors(errors.obstacle[b], errors.ring[b], errors.radius[b]), out[b], work)
@@ -91,7 +91,7 @@ class ReferenceStages:
         target["position"], target["velocity"] = _rows(q_target, B, (p,)), _rows(qdot_target, B, (p,))
         window = Window(target, obstacles[None].copy(), np.zeros((1, 1, B, 1, 3)), np.zeros((1, 1, B, n, p)),
                         records(NOISE, (1, B, n, p)))
-        work = workspace(n, p, m)
+        work = workspace(n, p, m, self.cfg.robot_distance > 0.0)
         for b in range(B):
             stages.outer_layer(b, 0, self.setup, self.state, window, work)
             stages.advance_reference(b, self.setup, self.state)

@@ -66,9 +66,15 @@ def test_rbf_features_match_the_definition():
     e, ed, qd, qdd, qddd = (rng.normal(size=(4, 2)) * 3 for _ in range(5))
     centres = np.array(CENTRES, float)
     phi = np.empty(len(CENTRES))
+    target, velocity = np.array([4.0, -2.0]), np.array([0.5, 0.1])
     for i in range(4):
-        rbf_features(TrackingRow(e, ed, qd, qdd, qddd), i, centres, 25.0, phi)
+        row = TrackingRow(e, ed, qd, qdd, qddd, target, velocity)
+        rbf_features(row, i, centres, 25.0, phi)
         X = np.concatenate([e[i], ed[i], qd[i], qdd[i], qddd[i]])
+        want = np.exp(-((X[None, :] - centres[:, None]) ** 2).sum(-1) / 625.0)
+        np.testing.assert_allclose(phi, want, rtol=1e-12)
+        rbf_features(row, i, centres, 25.0, phi, True)  # rbf_input relative: the reference about the target
+        X = np.concatenate([e[i], ed[i], qd[i] - target, qdd[i] - velocity, qddd[i]])
         want = np.exp(-((X[None, :] - centres[:, None]) ** 2).sum(-1) / 625.0)
         np.testing.assert_allclose(phi, want, rtol=1e-12)
 

@@ -38,6 +38,45 @@ def test_each_law_matches_the_oracle_over_steps(name, p, switch):
         np.testing.assert_allclose(controller.memory.reshape(state.shape), state, rtol=1e-11, atol=1e-13)
 
 
+OPTIONS = {
+    "irpd_smc": {"anti_windup": "conditional", "leakage": 0.3, "rbf_input": "relative"},
+    "rpd_smc": {"anti_windup": "conditional", "leakage": 0.3, "rbf_input": "relative"},
+    "apd_smc": {"anti_windup": "conditional", "leakage": 0.3, "rho_max": 0.12},
+    "asmc": {"anti_windup": "conditional", "leakage": 0.3, "rho_max": 0.12},
+}
+
+
+@pytest.mark.parametrize("p", [2, 3])
+@pytest.mark.parametrize("name", list(OPTIONS))
+def test_each_law_with_its_adaptation_options_matches_the_oracle(name, p):
+    """anti_windup against a ±6 N range some commands exceed, leakage, rho_max or the relative RBF input."""
+    B, n, dt, bounds = 3, 4, 0.002, (-6.0, 6.0)
+    controller = make_controller(name, OPTIONS[name])
+    controller.set_actuator_range(bounds)
+    controller.reset(B, n, p, dt)
+    g = controller.gains
+    state = oracle_laws.start_state(name, g, B, n, p)
+    rng = np.random.default_rng(11 + p)
+    clipped = 0
+    for _ in range(12):
+        arrays = [rng.normal(size=(B, n, p)) * scale for scale in (1.0, 2.0, 4.0, 1.0, 0.5)]
+        target, velocity = rng.normal(size=(B, p)) * 3.0, rng.normal(size=(B, p))
+        x = ControlInput(0.0, *arrays, target, velocity)
+        ours, theirs = controller(x), oracle_laws.STEPS[name](g, x, state, dt, bounds)
+        np.testing.assert_allclose(ours, theirs, rtol=1e-11, atol=1e-12)
+        clipped += (np.abs(theirs) > 6.0).sum()
+    assert 0 < clipped < 12 * B * n * p  # some axes learn, some do not
+    np.testing.assert_allclose(controller.memory.reshape(state.shape), state, rtol=1e-11, atol=1e-13)
+
+
+def test_the_relative_rbf_input_needs_the_target():
+    controller = make_controller("irpd_smc", {"rbf_input": "relative"})
+    controller.reset(1, 2, 2, 0.01)
+    zeros = np.zeros((1, 2, 2))
+    with pytest.raises(ValueError, match="rbf_input relative needs the target"):
+        controller(ControlInput(0.0, zeros, zeros, zeros, zeros, zeros))
+
+
 def _outer(n, p, **kw):
     rng = np.random.default_rng(n + p)
     base = dict(R=5.0, d=2.0, l=2 * 5.0 * math.sin(math.pi / n), ring_order=rng.permutation(n),
@@ -65,6 +104,11 @@ CASES = {
     "translation_feedforward": {"target_feedforward": "translation"},
     "constant_chi": {"chi": ChiConfig(mode="constant", value=1.7)},
     "tight_chi_bounds": {"chi": ChiConfig(mode="adaptive", min=1.3, max=2.0)},
+    "centroid_task": {"centroid_gain": 1.5},
+    "centroid_with_feedforward": {"centroid_gain": 2.0, "target_feedforward": "radial"},
+    "robot_avoidance": {"robot_distance": 5.0},
+    "robot_avoidance_constant_chi": {"robot_distance": 5.0, "chi": ChiConfig(mode="constant", value=1.7)},
+    "every_option": {"robot_distance": 5.0, "centroid_gain": 2.0, "ring_jacobian": "paper"},
 }
 
 
@@ -81,6 +125,9 @@ def test_task_velocity_matches_the_dense_composition(case, p, m):
     theirs, their_errors = oracle_nsb(q, target, velocity, obstacles, cfg, e_norm, speed)
     if m:
         assert (their_errors.obstacle > 0).any()  # task 1 acts somewhere
+    if cfg.robot_distance:  # several pairs inside d_r, sharing robots: the joint solve is exercised
+        gaps = np.linalg.norm(q[:, :, None] - q[:, None], axis=-1) + np.eye(n) * 1e9
+        assert ((gaps < cfg.robot_distance).sum(axis=(1, 2)) >= 4).any()  # two pairs (each counted twice)
     np.testing.assert_allclose(ours, theirs, rtol=1e-8, atol=1e-9)
     for a, b in zip(our_errors, their_errors):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)

@@ -14,7 +14,8 @@ is *disabled*: while it is, it counts in no metric, nor do the ring edges that e
 
 The verdict (:data:`VERDICT_KEYS`): ``success`` is whether the task was done — the final-window means
 of the tracking, radius and spacing errors within the scenario's tolerances (``success:``), and the
-closest obstacle approach no nearer than ``d − clearance_margin``; ``failure`` names the first
+closest obstacle approach no nearer than ``d − clearance_margin`` and, with robot avoidance, no two robots
+nearer than ``d_r − separation_margin``; ``failure`` names the first
 criterion missed with its value, tolerance and robot (``None`` on success). ``settling_time`` uses the
 same tolerances on 1 s moving means.
 """
@@ -72,6 +73,7 @@ METRIC_PARAMS = record_type({
     "radius_tolerance": "f8",
     "spacing_tolerance": "f8",
     "minimum_clearance": "f8",  # d − the clearance margin: closer to an obstacle fails the task
+    "minimum_separation": "f8",  # with robot avoidance, two robots closer than this fail the task; else 0
     "settling_steps": "i8",  # control steps in a moving mean (SETTLING_WINDOW)
 })
 
@@ -162,7 +164,7 @@ def metric_params(R, d, ctrlrange, dt: float, duration: float, steps: int, toler
                    window_start=(steps - 1) * dt - final_window_length(duration) + 0.5 * dt,
                    tracking_tolerance=tolerances.tracking, radius_tolerance=tolerances.radius,
                    spacing_tolerance=tolerances.spacing, minimum_clearance=d - tolerances.clearance_margin,
-                   settling_steps=settling_steps(dt))
+                   minimum_separation=tolerances.minimum_separation, settling_steps=settling_steps(dt))
 
 
 def start_sums(batch: int, n: int):
@@ -408,6 +410,10 @@ def verdict(metrics, worst, params, diverged: bool) -> dict:
     if clearance is not None and not clearance >= params["minimum_clearance"]:
         return failed(f"obstacle clearance {clearance:.3g} m < {params['minimum_clearance']:.3g} m "
                       "(d − clearance margin)")
+    separation = metrics["robot_separation_min"]
+    if params["minimum_separation"] > 0 and separation is not None and not separation >= params["minimum_separation"]:
+        return failed(f"robot separation {separation:.3g} m < {params['minimum_separation']:.3g} m "
+                      "(robot avoidance distance − separation margin)")
     return {"success": True, "failure": None}
 
 

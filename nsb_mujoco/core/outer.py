@@ -12,9 +12,16 @@ Tasks, highest priority first (task k's error f̃_k = f_d − f, Jacobian J_k, q
    gradient (δ_jᵀ in block k_j, −δ_jᵀ in block k_{j−1}) or the paper's printed block-diagonal form;
 3. distance R to the target (:func:`radius_task`): f̃_i = R²/2 − ‖q_i − q_t‖²/2, J_3 = blockdiag((q_i − q_t)ᵀ).
 
-:func:`task_velocity` composes them (eq. 2): q̇_d = q̇_1 + N_1 [q̇_2 + N_2 q̇_3], with N_k x = x − J_k⁺(J_k x)
-applied without forming N_k. The ring of a :class:`Ring` may cover a subset of the robots (the others lost:
-their desired velocity and task errors are zero).
+Options beyond the paper (off unless the scenario's outer section turns them on):
+
+- inter-robot avoidance (``robot_avoidance``, :func:`avoidance_task`), in task 1 beside the obstacles: a row
+  f̃ = d_r − ‖q_i − q_j‖ for each pair closer than d_r, r̂ᵀ in block i and −r̂ᵀ in block j;
+- the centroid (``centroid_task``, :func:`centroid_task`), task 4 below task 3: f̃_4 = q_t − mean_i q_i,
+  J_4 = (1/n)[I … I], J_4⁺ = [I; …; I].
+
+:func:`task_velocity` composes them (eq. 2): q̇_d = q̇_1 + N_1 [q̇_2 + N_2 (q̇_3 + N_3 q̇_4)] (q̇_4 = 0 without the
+centroid task), with N_k x = x − J_k⁺(J_k x) applied without forming N_k. The ring of a :class:`Ring` may cover a
+subset of the robots (the others lost: their desired velocity and task errors are zero, and no task sees them).
 """
 
 from __future__ import annotations
@@ -50,6 +57,8 @@ OUTER = record_type({
     "chi_gamma": "f8",  # γ in eq. 26
     "chi_min": "f8",
     "chi_max": "f8",
+    "centroid_gain": "f8",  # Λ_4 of the centroid task; 0: off
+    "robot_distance": "f8",  # d_r of inter-robot avoidance, m; 0: off
 })
 
 
@@ -62,7 +71,7 @@ def outer_params(cfg) -> np.ndarray:
                    feedforward=FEEDFORWARDS.index(cfg.target_feedforward),
                    evaluate_on=EVALUATE_ON.index(cfg.evaluate_on), chi_mode=CHI_MODES.index(chi.mode),
                    chi_value=chi.value, chi_rho=chi.rho, chi_r=chi.r, chi_gamma=chi.gamma, chi_min=chi.min,
-                   chi_max=chi.max)
+                   chi_max=chi.max, centroid_gain=cfg.centroid_gain, robot_distance=cfg.robot_distance)
 
 
 class Scene(NamedTuple):
@@ -101,20 +110,22 @@ class Workspace(NamedTuple):
     rhs_copy: np.ndarray  # (n,)
     tmp: np.ndarray  # (n,)
     member: np.ndarray  # (n,) 1 for a robot in the ring
-    rows: np.ndarray  # (m, p) unit rows r̂ of the active obstacles of one robot
-    normal: np.ndarray  # (m, m) their Gram matrix
-    normal_eig: np.ndarray  # (m, m)
-    obstacle_rhs: np.ndarray  # (m,)
-    obstacle_tmp: np.ndarray  # (m,)
-    active: np.ndarray  # (m,) int64 indices of the active obstacles
+    rows: np.ndarray  # (k, p) unit rows r̂ of task 1's active rows (one robot's, or all with robot avoidance)
+    normal: np.ndarray  # (k, k) their Gram matrix J_1 J_1ᵀ
+    normal_eig: np.ndarray  # (k, k)
+    obstacle_rhs: np.ndarray  # (k,)
+    obstacle_tmp: np.ndarray  # (k,)
+    active: np.ndarray  # (2k,) int64: the active obstacles of one robot; with robot avoidance each row's blocks
 
 
 @jit
-def workspace(n, p, m):
-    """The scratch arrays of task_velocity (allocated once per caller, reused every step)."""
+def workspace(n, p, m, pairs=False):
+    """The scratch arrays of task_velocity (allocated once per caller, reused every step); ``pairs``: room for
+    robot avoidance's rows (k = n m + n(n − 1)/2 rows in task 1, else k = m)."""
+    k = n * m + n * (n - 1) // 2 if pairs else m
     return Workspace(np.empty((n, p)), np.empty((n, p)), np.empty((n, n)), np.empty((n, n)), np.empty((n, n)),
-                     np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((m, p)), np.empty((m, m)),
-                     np.empty((m, m)), np.empty(m), np.empty(m), np.empty(m, dtype=np.int64))
+                     np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty((k, p)), np.empty((k, k)),
+                     np.empty((k, k)), np.empty(k), np.empty(k), np.empty(max(2 * k, m), dtype=np.int64))
 
 
 @jit
@@ -132,6 +143,14 @@ def adaptive_chi(error, tracking_norm, speed, outer):
     else:
         chi = outer.chi_min
     return min(max(chi, outer.chi_min), outer.chi_max)
+
+
+@jit
+def avoidance_gain(error, tracking_norm, speed, outer):
+    """χ of a task-1 row with error f̃ > 0: eq. 26 (adaptive_chi) from ‖e‖ and ‖q̂̇‖, or the constant."""
+    if outer.chi_mode == 1:
+        return adaptive_chi(error, tracking_norm, speed, outer)
+    return outer.chi_value
 
 
 @jit
@@ -162,6 +181,36 @@ def radius_task(q, scene, outer, gain, member, errors, out):
             out[i, a] = (q[i, a] - target[a]) * coef
             if outer.feedforward == 2:
                 out[i, a] += target_velocity[a]
+
+
+@jit
+def centroid_task(q, scene, outer, member, task3, v4):
+    """Task 4 under task 3: task3 (q̇_3, n × p) += N_3 q̇_4 with q̇_4 = J_4⁺ Λ_4 f̃_4 = 1 ⊗ v4, v4 = Λ_4 (q_t − mean
+    q) over the ring's robots (v4: a (p,) scratch); N_3 v = v − u_i (u_i·v)/‖u_i‖² per robot, u_i = q_i − q_t."""
+    n, p = q.shape
+    count = 0.0
+    for i in range(n):
+        count += member[i]
+    if count == 0.0:
+        return
+    target = scene.target
+    for a in range(p):
+        mean = 0.0
+        for i in range(n):
+            mean += member[i] * q[i, a]
+        v4[a] = outer.centroid_gain * (target[a] - mean / count)
+    for i in range(n):
+        if member[i] == 0.0:
+            continue
+        sq = 0.0
+        dot = 0.0
+        for a in range(p):
+            u = q[i, a] - target[a]
+            sq += u * u
+            dot += u * v4[a]
+        coef = dot / max(sq, EPS)
+        for a in range(p):
+            task3[i, a] += v4[a] - (q[i, a] - target[a]) * coef
 
 
 @jit
@@ -283,10 +332,7 @@ def obstacle_task(q, scene, outer, tracking_norm, speed, errors, out, work):
             o = active[c]
             depth = errors.obstacle[i, o]
             inv = 1.0 / max(outer.d - depth, EPS)
-            if outer.chi_mode == 1:
-                chi = adaptive_chi(depth, tracking_norm[i], speed[i], outer)
-            else:
-                chi = outer.chi_value
+            chi = avoidance_gain(depth, tracking_norm[i], speed[i], outer)
             proj = 0.0
             for a in range(p):
                 rows[c, a] = (q[i, a] - obstacles[o, a]) * inv
@@ -308,9 +354,107 @@ def obstacle_task(q, scene, outer, tracking_norm, speed, errors, out, work):
 
 
 @jit
+def distance(x, y):
+    """‖x − y‖ of two (p,) points."""
+    sq = 0.0
+    for a in range(x.shape[0]):
+        u = x[a] - y[a]
+        sq += u * u
+    return np.sqrt(sq)
+
+
+@jit
+def add_row(work, count, x, y, dist, i, j, target_rate, out):
+    """Row ``count`` of avoidance_task's J_1: r̂ = (x − y)/dist in block i and, for a pair (j ≥ 0), −r̂ in block
+    j; its right-hand side target_rate − J_1 out (J_1 out = r̂·(out_i − out_j))."""
+    inv = 1.0 / max(dist, EPS)
+    proj = 0.0
+    for a in range(x.shape[0]):
+        r = (x[a] - y[a]) * inv
+        work.rows[count, a] = r
+        proj += r * (out[i, a] - out[j, a]) if j >= 0 else r * out[i, a]
+    work.active[2 * count], work.active[2 * count + 1] = i, j
+    work.obstacle_rhs[count] = target_rate - proj
+
+
+@jit
+def close_pairs(q, outer, member):
+    """Whether two of the ring's robots are closer than robot avoidance's d_r."""
+    n = q.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            if member[i] != 0.0 and member[j] != 0.0 and distance(q[i], q[j]) < outer.robot_distance:
+                return True
+    return False
+
+
+@jit
+def avoidance_task(q, scene, outer, tracking_norm, speed, errors, out, work):
+    """Task 1 with inter-robot avoidance, on top of the others (out holds q̇_2 + N_2 q̇_3): f̃_1 into
+    errors.obstacle and out += J_1⁺(χ f̃_1 − J_1 out), J_1's rows every active row at once: r̂_oᵀ in block i for
+    an obstacle o inside d of robot i (as obstacle_task), and for each pair of the ring's robots closer than
+    d_r a row f̃ = d_r − ‖q_i − q_j‖ with r̂ᵀ in block i and −r̂ᵀ in block j, r̂ = (q_i − q_j)/‖q_i − q_j‖;
+    J_1⁺ = J_1ᵀ(J_1 J_1ᵀ)⁺."""
+    n, p = q.shape
+    obstacles = scene.obstacles
+    m = obstacles.shape[0]
+    rows, rhs, blocks = work.rows, work.obstacle_rhs, work.active
+    count = 0
+    for i in range(n):
+        for o in range(m):
+            errors.obstacle[i, o] = 0.0
+        if work.member[i] == 0.0:
+            continue
+        for o in range(m):
+            dist = distance(q[i], obstacles[o])
+            depth = outer.d - dist
+            if depth > 0.0:
+                errors.obstacle[i, o] = depth
+                chi = avoidance_gain(depth, tracking_norm[i], speed[i], outer)
+                add_row(work, count, q[i], obstacles[o], dist, i, -1, chi * depth, out)
+                count += 1
+    for i in range(n):
+        for j in range(i + 1, n):
+            if work.member[i] == 0.0 or work.member[j] == 0.0:
+                continue
+            dist = distance(q[i], q[j])
+            depth = outer.robot_distance - dist
+            if depth > 0.0:
+                # a pair's χ: eq. 26 with the larger ‖e‖ and the larger ‖q̂̇‖ of the two robots
+                chi = avoidance_gain(depth, max(tracking_norm[i], tracking_norm[j]), max(speed[i], speed[j]), outer)
+                add_row(work, count, q[i], q[j], dist, i, j, chi * depth, out)
+                count += 1
+    if count == 0:
+        return
+    H = work.normal[:count, :count]
+    for c in range(count):
+        for c2 in range(count):
+            share = 0.0  # Σ over the blocks the two rows share of the product of their signs
+            for x in range(2):
+                for y in range(2):
+                    if blocks[2 * c + x] >= 0 and blocks[2 * c + x] == blocks[2 * c2 + y]:
+                        share += (1.0 - 2.0 * x) * (1.0 - 2.0 * y)
+            acc = 0.0
+            if share != 0.0:
+                for a in range(p):
+                    acc += rows[c, a] * rows[c2, a]
+            H[c, c2] = share * acc
+    symmetric_pinv_solve(H, rhs[:count], work.normal_eig[:count, :count], work.obstacle_tmp[:count], OBSTACLE_RCOND)
+    for c in range(count):
+        i, j = blocks[2 * c], blocks[2 * c + 1]
+        for a in range(p):
+            w = rows[c, a] * rhs[c]
+            out[i, a] += w
+            if j >= 0:
+                out[j, a] -= w
+
+
+@jit
 def task_velocity(q, scene, outer, ring, radius_gain, tracking_norm, speed, errors, out, work):
-    """q̇_d = q̇_1 + N_1 [q̇_2 + N_2 q̇_3] (eq. 2) at positions q (n, p) into out (n, p), the task errors
-    into errors. tracking_norm and speed (n,) feed the adaptive obstacle gain (eq. 26)."""
+    """q̇_d = q̇_1 + N_1 [q̇_2 + N_2 (q̇_3 + N_3 q̇_4)] (eq. 2; q̇_4 = 0 without the centroid task) at positions q
+    (n, p) into out (n, p), the task errors into errors. tracking_norm and speed (n,) feed the adaptive
+    obstacle gain (eq. 26). Task 1 is solved per robot (obstacle_task) unless robot avoidance has a pair
+    inside d_r (avoidance_task: all rows at once)."""
     n = q.shape[0]
     member = work.member
     for i in range(n):
@@ -318,5 +462,10 @@ def task_velocity(q, scene, outer, ring, radius_gain, tracking_norm, speed, erro
     for j in range(ring.order.shape[0]):
         member[ring.order[j]] = 1.0
     radius_task(q, scene, outer, radius_gain, member, errors, work.task3)
+    if outer.centroid_gain > 0.0:
+        centroid_task(q, scene, outer, member, work.task3, work.edges[0])  # edges: free until ring_task
     ring_task(q, outer, ring, errors, work.task3, out, work)
-    obstacle_task(q, scene, outer, tracking_norm, speed, errors, out, work)
+    if outer.robot_distance > 0.0 and close_pairs(q, outer, member):
+        avoidance_task(q, scene, outer, tracking_norm, speed, errors, out, work)
+    else:
+        obstacle_task(q, scene, outer, tracking_norm, speed, errors, out, work)

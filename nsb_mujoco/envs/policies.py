@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.controllers import CONTROLLERS, ControlInput, make_scenario_controller
+from ..core.controllers import CONTROLLERS, CompiledController, ControlInput, make_scenario_controller
 from ..core.controllers.base import step_time
 from ..errors import ScenarioError
 
@@ -100,6 +100,8 @@ class ControllerPolicy(_Policy):
         super().__init__(desc)
         sc = desc["scenario"]
         self.controller = make_scenario_controller(name, sc.controller, sc.source, options or None)
+        if isinstance(self.controller, CompiledController):
+            self.controller.set_actuator_range(sc.ctrlrange)  # for anti_windup: conditional
         self.name = getattr(self.controller, "name", name)
         self._B = None
 
@@ -121,7 +123,8 @@ class ControllerPolicy(_Policy):
                 self.controller.reset_rows(np.flatnonzero(start))
             else:
                 reset_rows(self.controller, np.flatnonzero(start), B, n, p, dt)
-        x = ControlInput(step_time(t), get("q"), get("qdot"), get("q_d"), get("qdot_d"), get("qddot_d"))
+        x = ControlInput(step_time(t), get("q"), get("qdot"), get("q_d"), get("qdot_d"), get("qddot_d"), get("target"),
+                         get("target_velocity"))
         return self._action(np.asarray(self.controller(x), dtype=np.float64), batched)
 
 

@@ -110,6 +110,8 @@ class ClosedLoop:
             controller, sc.controller, sc.source, controller_options)
         self.controller_name = getattr(self.controller, "name", str(controller))
         self.compiled_law = isinstance(self.controller, CompiledController)
+        if self.compiled_law:
+            self.controller.set_actuator_range(sc.ctrlrange)  # for anti_windup: conditional
         self.sm = build_model(sc)
         self.nthread = max(1, min(nthread or 2, B))
         self.faults = FaultSchedule(sc.faults)
@@ -128,7 +130,7 @@ class ClosedLoop:
         self.env = no_env(n, p, m)  # an env (nsb_mujoco.envs) sets its own
         self.state = allocate_state(B, n, p, m)
         # scratch arrays of the compiled stages, one set per thread
-        self.work = [(*workspace(n, p, m), np.empty(max(len(getattr(self.controller, "table", ())), 1)))
+        self.work = [(*workspace(n, p, m, sc.outer.robot_distance > 0.0), np.empty(max(len(getattr(self.controller, "table", ())), 1)))
                      for _ in range(self.nthread)]
         self._rings, self._fault_table, self._fault_robots = self._ring_and_fault_tables()
         self.ring_changes = self._ring_changes()
@@ -367,8 +369,10 @@ class ClosedLoop:
 
     def _input(self, s=None) -> ControlInput:
         axes = self.state.axes
+        target = self.window.target[self.cursor]
         return ControlInput(step_time(self.state.rows["clock"] * self.h), axes["q_meas"].copy(), axes["qdot_meas"].copy(),
-                            axes["q_d"].copy(), axes["qdot_d"].copy(), axes["qddot_d"].copy())
+                            axes["q_d"].copy(), axes["qdot_d"].copy(), axes["qddot_d"].copy(),
+                            target["position"].copy(), target["velocity"].copy())
 
     def sense(self) -> Sensed:
         """Stage 1 at every row's t_k: the true and the measured state (draws the measurement noise)."""

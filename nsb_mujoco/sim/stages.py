@@ -140,7 +140,8 @@ def outer_layer(b, c, setup, state, window, work):
         for i in range(n):
             for a in range(p):
                 axes[i, a].q_d_next = axes[i, a].q_meas
-    if outer.chi_mode == 1 and obstacles.shape[0] > 0:  # ‖e_i‖ and ‖q̂̇_i‖ feed the adaptive gain (eq. 26)
+    if outer.chi_mode == 1 and (obstacles.shape[0] > 0 or outer.robot_distance > 0.0):
+        # ‖e_i‖ and ‖q̂̇_i‖ feed the adaptive gain of task 1 (eq. 26)
         for i in range(n):
             se, sv = 0.0, 0.0
             for a in range(p):
@@ -180,11 +181,13 @@ def advance_reference(b, setup, state):
 
 
 @jit
-def command(b, control, state, scratch):
+def command(b, c, control, state, window, scratch):
     """Stage 4: τ from the controller's law (advancing its memory); zero for a lost robot."""
     axes, robots = state.axes[b], state.robots[b]
+    target = window.target[c, b]
     control_law(control.gains[0], control.table, control.memory[b],
-                TrackingRow(axes.e, axes.edot, axes.q_d, axes.qdot_d, axes.qddot_d), axes.tau, scratch)
+                TrackingRow(axes.e, axes.edot, axes.q_d, axes.qdot_d, axes.qddot_d, target.position, target.velocity),
+                axes.tau, scratch)
     n, p = axes.shape
     for i in range(n):
         if robots[i].lost != 0.0:
@@ -497,7 +500,7 @@ def advance(rows, c0, begin, count, info_at, gains, bundle, action):
                 elif stage == ADVANCE:
                     advance_reference(b, setup, state)
                 elif stage == COMMAND_STAGE:
-                    command(b, control, state, scratch)
+                    command(b, c, control, state, window, scratch)
                 elif stage == CHECK:
                     check(b, c, setup, state, window)
                 else:

@@ -37,8 +37,9 @@ def obstacle_gain(err1, e_norm, qdot_norm, chi):
 
 
 def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
-    """q̇_d = q̇_1 + N_1 [q̇_2 + N_2 q̇_3] with dense J_k, J_k⁺ = pinv(J_k), N_k = I − J_k⁺ J_k, for robots in
-    ``cfg.ring_order`` (the others: zero velocity and errors). q_target, qdot_target (p,) or (B, p)."""
+    """q̇_d = q̇_1 + N_1 [q̇_2 + N_2 (q̇_3 + N_3 q̇_4)] with dense J_k, J_k⁺ = pinv(J_k), N_k = I − J_k⁺ J_k, for
+    robots in ``cfg.ring_order`` (the others: zero velocity and errors); task 4 (centroid) and task 1's pair rows
+    (robot avoidance) where cfg turns them on. q_target, qdot_target (p,) or (B, p)."""
     B, n, p = q.shape
     members = np.sort(np.asarray(cfg.ring_order))
     local_order = np.searchsorted(members, cfg.ring_order)
@@ -63,18 +64,42 @@ def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
             qd3 = qd3 + P3 @ J3 @ tile
         elif cfg.target_feedforward == "translation":
             qd3 = qd3 + tile
+        centroid_gain = getattr(cfg, "centroid_gain", 0.0)
+        if centroid_gain:  # task 4 under task 3: J_4 = (1/n)[I … I], q̇_4 = J_4⁺ Λ_4 f̃_4
+            J4 = np.tile(np.eye(p), nm) / nm
+            qd4 = np.linalg.pinv(J4) @ (centroid_gain * (qt[b] - qm[b].mean(axis=0)))
+            qd3 = qd3 + (I - P3 @ J3) @ qd4
         J2 = J2o.dense()[b]
         P2 = np.linalg.pinv(J2, rcond=1e-10)
         v = P2 @ (np.asarray(cfg.ring_gain) * err2[b]) + (I - P2 @ J2) @ qd3
+        rows, gains = [], []
         if m:
             obs_b = obstacles if obstacles.ndim == 2 else obstacles[b]
             err1, _, _, J1o = obstacle_task(qm[b:b + 1], obs_b, cfg.d)
             if J1o.any_active:
                 chi = obstacle_gain(err1, e_norm[b:b + 1, members], qdot_norm[b:b + 1, members], cfg.chi)
-                J1 = J1o.dense()[0]
-                P1 = np.linalg.pinv(J1, rcond=1e-12)
-                v = P1 @ (chi * err1)[0].reshape(-1) + (I - P1 @ J1) @ v
+                rows.append(J1o.dense()[0])
+                gains.append((chi * err1)[0].reshape(-1))
             errors.obstacle[b, members] = err1[0]
+        distance = getattr(cfg, "robot_distance", 0.0)
+        if distance:  # a row per pair closer than d_r: r̂ᵀ in block i, −r̂ᵀ in block j
+            en, vn = e_norm[b, members], qdot_norm[b, members]
+            for i in range(nm):
+                for j in range(i + 1, nm):
+                    delta = qm[b, i] - qm[b, j]
+                    depth = distance - np.linalg.norm(delta)
+                    if depth > 0:
+                        row = np.zeros(nm * p)
+                        unit = delta / np.linalg.norm(delta)
+                        row[i * p:(i + 1) * p], row[j * p:(j + 1) * p] = unit, -unit
+                        chi = obstacle_gain(np.array([[depth]]), np.array([max(en[i], en[j])]),
+                                            np.array([max(vn[i], vn[j])]), cfg.chi)[0, 0]
+                        rows.append(row[None])
+                        gains.append(np.array([chi * depth]))
+        if rows:
+            J1 = np.vstack(rows)
+            P1 = np.linalg.pinv(J1, rcond=1e-12)
+            v = P1 @ np.concatenate(gains) + (I - P1 @ J1) @ v
         out[b, members] = v.reshape(nm, p)
         errors.ring[b, :nm] = err2[b]
         errors.radius[b, members] = err3[b]

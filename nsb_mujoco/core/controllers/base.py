@@ -42,6 +42,10 @@ from ..jit import jit
 from ..records import records
 
 SWITCH_FUNCTIONS = ("tanh", "sign")
+ANTI_WINDUP = ("none", "conditional")
+RBF_INPUTS = ("absolute", "relative")  # the network sees q_d, q̇_d | q_d − q_t, q̇_d − q̇_t
+# the options whose value is a word, and their words (a record holds the word's index)
+OPTION_CHOICES = {"switch": SWITCH_FUNCTIONS, "anti_windup": ANTI_WINDUP, "rbf_input": RBF_INPUTS}
 
 
 class ControlInput(NamedTuple):
@@ -55,6 +59,8 @@ class ControlInput(NamedTuple):
     q_d: np.ndarray  # reference from the outer layer
     qdot_d: np.ndarray
     qddot_d: np.ndarray
+    target: np.ndarray | None = None  # the target's position (B, p), as the outer layer sees it
+    target_velocity: np.ndarray | None = None  # (B, p)
 
     @property
     def e(self) -> np.ndarray:
@@ -74,13 +80,15 @@ def step_time(t: np.ndarray):
 
 
 class TrackingRow(NamedTuple):
-    """A law's input for one batch row, each (n, p): the errors and the reference (the RBF input)."""
+    """A law's input for one batch row: the errors and the reference, each (n, p), and the target (p,)."""
 
     e: np.ndarray
     edot: np.ndarray
     q_d: np.ndarray
     qdot_d: np.ndarray
     qddot_d: np.ndarray
+    target: np.ndarray  # (p,) position
+    target_velocity: np.ndarray  # (p,)
 
 
 @runtime_checkable
@@ -104,11 +112,23 @@ class SlidingGains:
 
 
 @dataclass(frozen=True)
-class AdaptiveGains(SlidingGains):
-    """The options of an adaptive switching gain ρ̂: ρ̂̇ = μ |s| per axis, ρ̂(0) = ρ̂_0."""
+class AdaptationOptions:
+    """How an adaptive law learns (default: as printed). ``anti_windup: conditional`` makes no update on an
+    axis whose command lies outside the actuators' ctrlrange at that step; ``leakage`` σ_m > 0 adds the
+    σ-modification −σ_m (estimate − its start) to the update."""
+
+    anti_windup: str = "none"
+    leakage: float = 0.0
+
+
+@dataclass(frozen=True)
+class AdaptiveGains(AdaptationOptions, SlidingGains):
+    """The options of an adaptive switching gain ρ̂: ρ̂̇ = μ (|s| − σ_m (ρ̂ − ρ̂_0)) per axis, ρ̂(0) = ρ̂_0,
+    kept ≤ rho_max."""
 
     mu: float = 2.0
     rho0: float = 0.1  # ρ̂(0)
+    rho_max: float = float("inf")  # projection: ρ̂ never above this
 
 
 @jit
@@ -124,9 +144,19 @@ def switch(s, use_sign):
 
 
 @jit
-def adapt_gain(gains, rho, i, a, s):
-    """ρ̂ ← ρ̂ + dt μ |s| for robot i, axis a (explicit Euler of ρ̂̇ = μ |s|); rho (n, 1, p)."""
-    rho[i, 0, a] += gains.dt * gains.mu * abs(s)
+def learns(gains, command):
+    """Whether an adaptive law updates its estimate on an axis that commanded ``command`` (AdaptationOptions:
+    not while the command lies outside ctrlrange under anti_windup conditional)."""
+    return gains.anti_windup == 0 or (gains.lower <= command and command <= gains.upper)
+
+
+@jit
+def adapt_gain(gains, rho, i, a, s, command):
+    """ρ̂ ← min(ρ̂ + dt μ (|s| − σ_m (ρ̂ − ρ̂_0)), rho_max) for robot i, axis a (explicit Euler), unless the
+    axis does not learn at this command; rho (n, 1, p)."""
+    if learns(gains, command):
+        r = rho[i, 0, a]
+        rho[i, 0, a] = min(r + gains.dt * gains.mu * (abs(s) - gains.leakage * (r - gains.rho0)), gains.rho_max)
 
 
 # ---------------------------------------------------------------- the laws' dispatch
@@ -176,13 +206,13 @@ def axis_command(gains, memory, i, a, e, edot, s):
 
 
 @by_record_type
-def axis_update(gains, memory, i, a, s):
+def axis_update(gains, memory, i, a, s, command):
     """A per-axis law's state after its command: ρ̂(k+1) for an adaptive gain (adapt_gain), else nothing."""
-    axis_update.registry[gains.dtype.names](gains, memory, i, a, s)
+    axis_update.registry[gains.dtype.names](gains, memory, i, a, s, command)
 
 
 @jit
-def keep_state(gains, memory, i, a, s):
+def keep_state(gains, memory, i, a, s, command):
     """A per-axis law without state."""
 
 
@@ -196,7 +226,7 @@ def per_axis_law(gains, table, memory, x, tau, scratch):
             e, edot = x.e[i, a], x.edot[i, a]
             s = sliding_surface(e, edot, gains.r)
             tau[i, a] = axis_command(gains, memory, i, a, e, edot, s)
-            axis_update(gains, memory, i, a, s)
+            axis_update(gains, memory, i, a, s, tau[i, a])
 
 
 # the forces come from outside (a controller in Python, a policy): the loop's law that writes nothing
@@ -212,27 +242,29 @@ register_law(GIVEN_FORCES, given_forces_law)
 
 
 @jit
-def apply_law(gains, table, memory, e, edot, q_d, qdot_d, qddot_d, tau):
-    """control_law for every batch row: gains (1,) records, memory (B, n, k, p), the rest (B, n, p)."""
+def apply_law(gains, table, memory, e, edot, q_d, qdot_d, qddot_d, target, target_velocity, tau):
+    """control_law for every batch row: gains (1,) records, memory (B, n, k, p), the target (B, p), the rest
+    (B, n, p)."""
     g = gains[0]
     scratch = np.empty(max(table.shape[0], 1))
     for b in range(e.shape[0]):
-        control_law(g, table, memory[b], TrackingRow(e[b], edot[b], q_d[b], qdot_d[b], qddot_d[b]), tau[b],
-                    scratch)
+        control_law(g, table, memory[b], TrackingRow(e[b], edot[b], q_d[b], qdot_d[b], qddot_d[b], target[b],
+                                                     target_velocity[b]), tau[b], scratch)
 
 
 # ---------------------------------------------------------------- options
 
 def gains_record_type(gains_cls) -> np.dtype:
-    """The record type of a Gains dataclass: a float field per number, ``switch`` as an integer code
-    (SWITCH_FUNCTIONS order), tuples left to the table; then ``dt``, the control period."""
+    """The record type of a Gains dataclass: a float field per number, a word option (OPTION_CHOICES) as the
+    index of its word, tuples left to the table; then the actuators' ``lower`` and ``upper`` bound (N) and
+    ``dt``, the control period."""
     fields = []
     for f in dataclasses.fields(gains_cls):
         if isinstance(f.default, str):
             fields.append((f.name, "i8"))
         elif not isinstance(f.default, tuple):
             fields.append((f.name, "f8"))
-    fields.append(("dt", "f8"))
+    fields += [("lower", "f8"), ("upper", "f8"), ("dt", "f8")]
     return np.dtype(fields, align=True)
 
 
@@ -251,8 +283,8 @@ def configure(gains_cls, overrides: dict, controller: str, paths: dict | None = 
             raise ScenarioError(f"{path}: not an option of {controller} (options: {', '.join(listed)})")
         default = fields[key].default
         if isinstance(default, str):
-            if value not in SWITCH_FUNCTIONS:
-                raise ScenarioError(f"{path}: expected one of {', '.join(SWITCH_FUNCTIONS)}, got {value!r}")
+            if value not in OPTION_CHOICES[key]:
+                raise ScenarioError(f"{path}: expected one of {', '.join(OPTION_CHOICES[key])}, got {value!r}")
         elif isinstance(default, tuple):
             if (not isinstance(value, (list, tuple)) or not value
                     or not all(_is_number(v) and _finite(v) for v in value)):
@@ -341,20 +373,27 @@ class CompiledController(GainsController):
         vectors = [getattr(self.gains, f.name) for f in dataclasses.fields(self.Gains)]
         self.table = np.array([v for vector in vectors if isinstance(vector, tuple) for v in vector], dtype=float)
         self.params = self.memory = None
+        self.actuator_range = (-np.inf, np.inf)
 
     def memory_slots(self, p: int) -> int:
         """Per robot, the state's rows of p values (k of memory (B, n, k, p))."""
         return 0
+
+    def set_actuator_range(self, ctrlrange) -> None:
+        """The actuators' [lower, upper] (N), which anti_windup conditional compares commands with (default:
+        unbounded; the closed loop sets the scenario's)."""
+        self.actuator_range = (float(ctrlrange[0]), float(ctrlrange[1]))
 
     def gains_record(self, dt: float) -> np.ndarray:
         values = {}
         for f in dataclasses.fields(self.Gains):
             value = getattr(self.gains, f.name)
             if isinstance(value, str):
-                values[f.name] = SWITCH_FUNCTIONS.index(value)
+                values[f.name] = OPTION_CHOICES[f.name].index(value)
             elif not isinstance(value, tuple):
                 values[f.name] = value
-        return records(self.record, dt=float(dt), **values)
+        lower, upper = self.actuator_range
+        return records(self.record, dt=float(dt), lower=lower, upper=upper, **values)
 
     def reset(self, batch: int, n: int, p: int, dt: float) -> None:
         self.dt = float(dt)
@@ -369,7 +408,15 @@ class CompiledController(GainsController):
         q = np.asarray(x.q, dtype=float)
         tau = np.empty(q.shape)
         parts = [np.ascontiguousarray(a, dtype=float) for a in (x.e, x.edot, x.q_d, x.qdot_d, x.qddot_d)]
-        apply_law(self.params, self.table, self.memory, *parts, tau)
+        if x.target is None or x.target_velocity is None:
+            if getattr(self.gains, "rbf_input", "absolute") != "absolute":
+                raise ValueError(f"{self.name}: rbf_input {self.gains.rbf_input} needs the target in the "
+                                 "ControlInput (target, target_velocity)")
+            target = velocity = np.zeros((q.shape[0], q.shape[2]))
+        else:
+            target, velocity = (np.ascontiguousarray(np.broadcast_to(v, (q.shape[0], q.shape[2])), dtype=float)
+                                for v in (x.target, x.target_velocity))
+        apply_law(self.params, self.table, self.memory, *parts, target, velocity, tau)
         return tau
 
 
