@@ -27,6 +27,7 @@ def _parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run one scenario with one controller")
     run.add_argument("scenario", help="a YAML file or a shipped scenario name (see `nsb-mujoco list`)")
+    run.add_argument("--variants", metavar="FILE", help="a variants file: more named variants for --controller")
     run.add_argument("--controller", default="irpd_smc",
                      help=f"one of {', '.join(controller_names())}, or module:Class (default irpd_smc)")
     run.add_argument("--duration", type=float, help="seconds to simulate (default: the scenario's)")
@@ -43,7 +44,10 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("scenarios", nargs="*", metavar="SCENARIO",
                        help="YAML files or shipped names (default: paper_case1_2d paper_case2_3d)")
     bench.add_argument("--controllers", default="all",
-                       help="comma-separated names or module:Class, or all (default)")
+                       help="comma-separated controllers, variants (see `nsb-mujoco list`) or module:Class, "
+                            "or all (default: the five built-in controllers)")
+    bench.add_argument("--variants", metavar="FILE",
+                       help="a variants file: named controllers with options and outer keys, beside the shipped ones")
     bench.add_argument("--seeds", type=int, default=1, help="runs per scenario and controller (default 1)")
     bench.add_argument("--duration", type=float, help="seconds to simulate (default: each scenario's)")
     bench.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -93,7 +97,8 @@ def _parser() -> argparse.ArgumentParser:
                         help="override a scenario key, as for run")
     render.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
 
-    sub.add_parser("list", help="list shipped scenarios and available controllers")
+    listing = sub.add_parser("list", help="list shipped scenarios, controllers and variants")
+    listing.add_argument("--variants", metavar="FILE", help="also list the variants of this file")
     return parser
 
 
@@ -163,7 +168,11 @@ def _cmd_run(args) -> int:
     from .run import run_scenario
     from .scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, args.overrides)
+    from .variants import load_variants
+
+    variant = load_variants(args.variants).get(args.controller)
+    keys = list(args.overrides) + list(variant.overrides() if variant else ())
+    scenario = load_scenario(args.scenario, keys)
     _mute_mujoco_warnings()
     if args.duration is not None and not 0 < args.duration < float("inf"):
         raise ScenarioError(f"--duration: expected a positive number of seconds, got {args.duration}")
@@ -175,8 +184,10 @@ def _cmd_run(args) -> int:
         _compile_notice(1)
     progress, close = _progress(args.quiet)
     try:
-        result = run_scenario(scenario, args.controller, seed=args.seed, duration=args.duration,
-                              progress=progress, log_every=args.log_every)
+        result = run_scenario(scenario, variant.controller if variant else args.controller, seed=args.seed,
+                              duration=args.duration, progress=progress, log_every=args.log_every)
+        if variant:
+            result.metrics.update(controller=variant.name, variant_of=variant.controller)
     finally:
         close()
     paths = result.save(args.out) if args.out else ()
@@ -190,7 +201,10 @@ def _cmd_bench(args) -> int:
 
     if args.workers < 0:
         raise ScenarioError(f"--workers: expected a non-negative number of processes, got {args.workers}")
-    units = plan(args.scenarios, args.controllers, args.seeds, args.duration, args.overrides, args.grid)
+    from .variants import load_variants
+
+    units = plan(args.scenarios, args.controllers, args.seeds, args.duration, args.overrides, args.grid,
+                 load_variants(args.variants))
     _mute_mujoco_warnings()
     from .bench import prepare_output
 
@@ -204,7 +218,7 @@ def _cmd_bench(args) -> int:
     elif args.address:
         raise ScenarioError("--address: only with --executor ray")
     if not args.quiet:
-        _compile_notice(len({u.controller for u in units}))
+        _compile_notice(len({u.runs for u in units}))
     started = time.perf_counter()
     bar = None
     if not args.quiet and sys.stderr.isatty():
@@ -372,6 +386,11 @@ def _cmd_list(args) -> int:
     for name in CONTROLLERS:
         cls = controller_class(name)
         print(f"  {name:<24} {(sys.modules[cls.__module__].__doc__ or '').splitlines()[0]}")
+    from .variants import load_variants
+
+    print("variants (--controllers NAME; --variants FILE adds more):")
+    for name, variant in load_variants(getattr(args, "variants", None)).items():
+        print(f"  {name:<24} {variant.description or variant.controller}")
     return EXIT_OK
 
 

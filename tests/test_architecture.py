@@ -109,6 +109,8 @@ def test_every_subpackage_imports_from_a_non_editable_install(tmp_path):
         from nsb_mujoco.sim.model import build_model
         assert "paper_case1_2d" in shipped_scenarios()
         build_model(load_scenario("paper_case2_3d"))  # the MJCF assets are installed too
+        from nsb_mujoco.variants import load_variants
+        assert "irpd_smc_aw" in load_variants()  # and the shipped sets (scenarios/sets)
         print(len(names))
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,

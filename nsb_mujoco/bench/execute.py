@@ -78,7 +78,7 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
             except ScenarioError:
                 return [r for u in units for r in run_units([u], keep_trajectory, step_progress, figure_dir,
                                                             full_log)]
-        traj = simulate(scenarios[0], units[0].controller, seeds=seeds, duration=units[0].duration,
+        traj = simulate(scenarios[0], units[0].runs, seeds=seeds, duration=units[0].duration,
                         progress=step_progress, plants=plants if len(units) > 1 else None)
         metrics = trajectory_metrics(traj, scenarios[0])
     except Exception as err:  # recorded in the results, the others go on
@@ -188,7 +188,7 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
                                                   save_trajectories)):
                 finished(u, result)
     else:
-        warm_up({u.controller for u in todo})  # compiled (or loaded) once here, inherited by the forked workers
+        warm_up({u.runs for u in todo})  # compiled (or loaded) once here, inherited by the forked workers
         with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = {pool.submit(run_units, group, keep, None, fig_dir, save_trajectories): group
                        for group in plant_groups(order)}
@@ -234,8 +234,7 @@ def bench_videos(out: Path, units, width: int = 480, height: int = 360) -> list[
             groups.setdefault(figure_tag(u.name, u.grid), []).append((u, f))
     paths = []
     for tag, members in groups.items():
-        scenario = load_scenario(members[0][0].scenario, members[0][0].overrides)
-        runs = [(u.controller, scenario, dict(np.load(f))) for u, f in members]
+        runs = [(u.controller, load_scenario(u.scenario, u.overrides), dict(np.load(f))) for u, f in members]
         duration = float(runs[0][2]["t"][-1])
         speed = max(1.0, duration / 30.0)  # at most 30 s of video
         paths.append((tag, render_video(runs, out / "videos" / f"{tag}.mp4", fps=30, speed=speed,

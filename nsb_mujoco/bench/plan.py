@@ -1,6 +1,7 @@
 """The benchmark's plan: scenarios × grid points × controllers, validated before any run starts.
 
-One unit is one scenario variant with one controller; its seeds run as one batch.
+One unit is one scenario variant with one controller (or a named variant of one: nsb_mujoco.variants);
+its seeds run as one batch.
 """
 
 from __future__ import annotations
@@ -25,11 +26,17 @@ class RunUnit:
 
     scenario: str  # shipped name or path, as given
     name: str  # the scenario's name
-    overrides: tuple  # --set strings, then the grid point's
+    overrides: tuple  # --set strings, then the grid point's, then the variant's keys
     grid: tuple  # ((key, value), ...) of this grid point
-    controller: str
+    controller: str  # its name in results, tables and files: a controller or a variant
     seeds: tuple
     duration: float | None = None
+    law: str = ""  # the controller that runs (a variant's controller); "" = controller
+
+    @property
+    def runs(self) -> str:
+        """The controller that runs: the law of a variant, else the controller itself."""
+        return self.law or self.controller
 
     @property
     def key(self) -> tuple:
@@ -74,26 +81,35 @@ def _split_top_level(text: str) -> list[str]:
     return out
 
 
-def resolve_controllers(spec: str | None) -> list[str]:
+def resolve_controllers(spec: str | None, variants: dict | None = None) -> list[str]:
+    """The names of ``--controllers``: ``all`` (the built-ins), or a comma-separated list of built-ins,
+    variants (``variants``: name → Variant) and module:Class; a name twice is refused."""
     if spec is None or spec == "all":
         return list(CONTROLLERS)
+    variants = variants or {}
     names = [c.strip() for c in spec.split(",") if c.strip()]
     if not names:
         raise ScenarioError("--controllers: expected a comma-separated list of controllers, or all")
     for name in names:
-        if ":" not in name and name not in CONTROLLERS:
-            raise ScenarioError(f"--controllers: unknown controller {name!r} "
-                                f"(valid: {', '.join(CONTROLLERS)}, or module:Class)")
+        if ":" not in name and name not in CONTROLLERS and name not in variants:
+            raise ScenarioError(f"--controllers: unknown controller {name!r} (valid: {', '.join(CONTROLLERS)}, "
+                                f"a variant ({', '.join(variants) or 'none'}), or module:Class)")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ScenarioError(f"--controllers: {twice[0]!r} is listed twice")
     return names
 
 
-def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, overrides=(), grid=()) -> list[RunUnit]:
-    """All the work of a bench, every scenario variant and controller validated first."""
+def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, overrides=(), grid=(),
+         variants: dict | None = None) -> list[RunUnit]:
+    """All the work of a bench, every scenario variant and controller validated first; ``variants``
+    (name → nsb_mujoco.variants.Variant) the named variants ``controllers`` may list."""
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ScenarioError(f"--seeds: expected a positive number of seeds, got {seeds}")
     if duration is not None and not 0 < duration < math.inf:
         raise ScenarioError(f"--duration: expected a positive number of seconds, got {duration}")
-    names = resolve_controllers(controllers)
+    variants = variants or {}
+    names = resolve_controllers(controllers, variants)
     grid = parse_grid(grid) if grid and isinstance(grid[0], str) else list(grid)
     units = []
     for scenario in scenarios or DEFAULT_SCENARIOS:
@@ -103,9 +119,19 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
             point = tuple((k, grid_text(v)) for k, v in point)
             check_size(sc, seeds, duration)  # seeds run as one batch: refuse one too large before any run
             for name in names:
-                _check_controller(sc, name)
-                units.append(RunUnit(scenario, sc.name, extra, point, name,
-                                     tuple(sc.seed + i for i in range(seeds)), duration))
+                variant = variants.get(name)
+                if variant is None:
+                    _check_controller(sc, name)
+                    units.append(RunUnit(scenario, sc.name, extra, point, name,
+                                         tuple(sc.seed + i for i in range(seeds)), duration))
+                    continue
+                keys = extra + variant.overrides()
+                try:
+                    _check_controller(load_scenario(scenario, keys), variant.controller)
+                except ScenarioError as err:
+                    raise ScenarioError(f"variant {name} ({variant.source}): {err}") from None
+                units.append(RunUnit(scenario, sc.name, keys, point, name, tuple(sc.seed + i for i in range(seeds)),
+                                     duration, variant.controller))
     labels = {}
     for u in units:
         other = labels.setdefault(u.key, u.scenario)
