@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from .schedules.disturbance import DISTURBANCE_KINDS, DisturbancePiece
+from .schedules.randomize import ObstaclePlacement, RandomizeConfig
 from .errors import ScenarioError
 from .schedules.faults import FAULT_KINDS, FaultPiece
 from .schedules.motion import Motion
@@ -109,6 +110,7 @@ class Scenario:
     divergence_distance: float = 1e3  # m from the target
     velocity_bound: float = 1e3
     faults: tuple[FaultPiece, ...] = ()
+    randomize: RandomizeConfig | None = None  # per-seed draws (schedules.randomize); None: every seed alike
     raw: dict = field(default_factory=dict, repr=False)  # the validated mapping, overrides applied
 
     @property
@@ -227,7 +229,7 @@ def _join(path: str, key) -> str:
 
 _TOP_KEYS = {"name", "description", "dim", "duration", "timestep", "control_decimation", "seed",
              "robots", "target", "obstacles", "outer", "controller", "disturbance", "noise",
-             "divergence", "physics", "faults", "success"}
+             "divergence", "physics", "faults", "success", "randomize"}
 _ROBOT_KEYS = {"initial_positions", "mass", "damping", "radius", "ctrlrange"}
 _MOTION_KEYS = {"start", "velocity", "amplitude", "omega", "phase", "waypoints"}
 _OUTER_KEYS = {"R", "d", "l", "ring_order", "ring_jacobian", "gains", "chi", "evaluate_on",
@@ -543,8 +545,50 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         velocity_noise_std=ck.number("noise.velocity_std", noise.get("velocity_std", 0.0), nonnegative=True),
         divergence_distance=divergence_distance,
         velocity_bound=velocity_bound,
+        randomize=_randomize(ck, raw.get("randomize"), n, len(obstacles)),
         raw=raw,
     )
+
+
+def _range(ck: _Checker, path: str, value, *, positive: bool) -> tuple[float, float]:
+    """[lo, hi] with lo ≤ hi (both > 0, or ≥ 0)."""
+    if not isinstance(value, list) or len(value) != 2:
+        ck.fail(path, f"expected [low, high], got {_describe(value)}")
+    lo, hi = (ck.number(f"{path}[{k}]", v, positive=positive, nonnegative=not positive) for k, v in enumerate(value))
+    if lo > hi:
+        ck.fail(path, f"expected low ≤ high, got {value}")
+    return lo, hi
+
+
+def _randomize(ck: _Checker, raw, n: int, m: int) -> RandomizeConfig | None:
+    if raw is None:
+        return None
+    section = ck.mapping("randomize", raw, {"jitter", "annulus", "mass", "disturbance", "obstacle"})
+    if "jitter" in section and "annulus" in section:
+        ck.fail("randomize.annulus", "give jitter or annulus, not both")
+    annulus = _range(ck, "randomize.annulus", section["annulus"], positive=False) if "annulus" in section else None
+    if annulus is not None and annulus[1] <= 0:
+        ck.fail("randomize.annulus", f"expected r_max > 0, got {list(annulus)}")
+    obstacle = None
+    if "obstacle" in section:
+        place = ck.mapping("randomize.obstacle", section["obstacle"], {"obstacle", "robot", "fraction", "at"}, {"robot"})
+        k = ck.number("randomize.obstacle.obstacle", place.get("obstacle", 0), integer=True, nonnegative=True)
+        if k >= m:
+            ck.fail("randomize.obstacle.obstacle", f"expected an obstacle index below {m} (the obstacles listed), got {k}")
+        robot = ck.number("randomize.obstacle.robot", place["robot"], integer=True, nonnegative=True)
+        if robot >= n:
+            ck.fail("randomize.obstacle.robot", f"expected a robot index below {n}, got {robot}")
+        fraction = ck.number("randomize.obstacle.fraction", place.get("fraction", 0.5), nonnegative=True)
+        if fraction > 1:
+            ck.fail("randomize.obstacle.fraction", f"expected a number in [0, 1], got {fraction}")
+        obstacle = ObstaclePlacement(int(k), int(robot), fraction,
+                                     ck.number("randomize.obstacle.at", place.get("at", 0.0), nonnegative=True))
+    return RandomizeConfig(
+        jitter=ck.number("randomize.jitter", section.get("jitter", 0.0), nonnegative=True), annulus=annulus,
+        mass=_range(ck, "randomize.mass", section["mass"], positive=True) if "mass" in section else None,
+        disturbance=(_range(ck, "randomize.disturbance", section["disturbance"], positive=False)
+                     if "disturbance" in section else None),
+        obstacle=obstacle)
 
 
 def _success(ck: _Checker, raw, outer: OuterConfig) -> SuccessTolerances:

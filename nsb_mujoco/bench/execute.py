@@ -97,7 +97,8 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
             status, message = ("ok", "") if step < 0 else (
                 "diverged", f"at step {step} (t = {step * traj.meta['dt']:.3f} s): {traj.diverged_reason[b]}")
             rows.append({**row, "status": status, "message": message, **m, "steps": steps,
-                         "wall_time_s": per_row_wall, "steps_per_s": steps / per_row_wall, "version": __version__})
+                         "wall_time_s": per_row_wall, "steps_per_s": steps / per_row_wall, "version": __version__,
+                         **traj.meta["draws"][b]})
         data = figure_data(traj, sc, first, full_log) if keep_trajectory else None
         out.append(UnitResult(rows, data, _unit_figure(data, u, figure_dir)))
         first += len(u.seeds)

@@ -13,7 +13,10 @@ from .output import claim
 from .plan import grid_text
 
 BASE_COLUMNS = ("scenario", "controller", "seed")
-TAIL_COLUMNS = ("status", "message", *VERDICT_KEYS, *METRIC_KEYS, "steps", "wall_time_s", "steps_per_s", "version")
+# what a row drew from its scenario's randomize section (empty where nothing is drawn): schedules.randomize
+DRAW_COLUMNS = ("draw_start", "draw_mass_scale", "draw_disturbance_scale", "draw_obstacle")
+TAIL_COLUMNS = ("status", "message", *VERDICT_KEYS, *METRIC_KEYS, "steps", "wall_time_s", "steps_per_s", "version",
+                *DRAW_COLUMNS)
 
 def columns(grid_keys) -> list[str]:
     return [*BASE_COLUMNS, *grid_keys, *TAIL_COLUMNS]

@@ -21,6 +21,8 @@ stops there. A non-finite command is never handed to MuJoCo.
 
 from __future__ import annotations
 
+import copy
+import json
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -35,7 +37,9 @@ from ..core.metrics import RECENT, metric_params, metric_values, settling_steps,
 from ..core.outer import outer_params, workspace
 from ..core.jit import bundle
 from ..core.records import as_records, records
+from ..scenario import validate_with_overrides
 from ..schedules.faults import FAULT_KINDS, FaultSchedule
+from ..schedules.randomize import draw, draw_columns
 from . import stages
 from .model import build_model
 from .plant import Plant
@@ -113,6 +117,13 @@ class ClosedLoop:
         if self.compiled_law:
             self.controller.set_actuator_range(sc.ctrlrange)  # for anti_windup: conditional
         self.sm = build_model(sc)
+        self.draws = None if sc.randomize is None else randomize_draws(sc, self.seeds)
+        if self.draws is not None:
+            if initial_positions is None and (sc.randomize.jitter or sc.randomize.annulus is not None):
+                initial_positions = self.draws.initial_positions
+            if sc.randomize.mass is not None:
+                plants = [with_mass(plant, plant.mass * scale)
+                          for plant, scale in zip(plants or [sc] * B, self.draws.mass_scale)]
         self.nthread = max(1, min(nthread or 2, B))
         self.faults = FaultSchedule(sc.faults)
         models = [self.sm.model] * B if plants is None else self._plant_models(plants)
@@ -121,7 +132,7 @@ class ClosedLoop:
                       else Plant(models, B, safe=sc.contacts))
         self.initial_positions = (None if initial_positions is None
                                   else self._row_positions(initial_positions, "initial_positions"))
-        self.inputs = Inputs(sc, self.sm, B, self.seeds)
+        self.inputs = Inputs(sc, self.sm, B, self.seeds, self.draws)
         self.window_steps = window_steps(B, n, p)
         self._all_rows = np.arange(B, dtype=np.int64)
         self._no_action = np.zeros(0)
@@ -534,7 +545,8 @@ class ClosedLoop:
         arrays = {"t": np.arange(L) * (K * self.h)}
         for key in PER_RUN_KEYS:
             arrays[key] = rec.log[key]
-        arrays["target"], arrays["obstacles"] = rec.target[0], rec.obstacles[0]
+        arrays["target"] = rec.target[0]
+        arrays["obstacles"] = rec.obstacles if self.inputs.obstacle_shift is not None else rec.obstacles[0]
         diverged = self.diverged_step.copy()
         sc = self.scenario
         return Trajectory(arrays=arrays, diverged_step=diverged, diverged_reason=self.diverged_reason,
@@ -544,7 +556,14 @@ class ClosedLoop:
                           log_every=K,
                           meta={"scenario": sc.name, "controller": self.controller_name, "seeds": list(self.seeds),
                                 "dt": self.h, "duration": self.duration, "faults": self.faults.events(),
-                                "ring_changes": self.ring_changes, "compiled": compiled})
+                                "ring_changes": self.ring_changes, "compiled": compiled, "draws": self.draw_columns()})
+
+    def draw_columns(self) -> list[dict]:
+        """Per row, what it drew from the scenario's randomize section (results.csv's draw_* columns)."""
+        if self.draws is None:
+            return [{} for _ in range(self.B)]
+        obstacles0 = self.scenario.obstacle_positions(0.0) if self.m else np.zeros((0, self.p))
+        return [draw_columns(self.scenario.randomize, self.draws, b, obstacles0) for b in range(self.B)]
 
 
 def first_line(text: str) -> str:
@@ -571,6 +590,21 @@ def loop_cached() -> bool:
     from ..core.jit import CACHE_DIR
 
     return CACHE_DIR is None or any(Path(CACHE_DIR).rglob("stages.advance-*.nbi"))  # numba's index of the driver
+
+
+def randomize_draws(sc, seeds):
+    """The randomize draws (schedules.randomize.Draws) of a scenario's rows with these seeds."""
+    place = sc.randomize.obstacle
+    at = 0.0 if place is None else place.at
+    obstacles0 = sc.obstacle_positions(0.0) if sc.obstacles else np.zeros((0, sc.dim))
+    return draw(sc.randomize, seeds, sc.initial_positions, sc.target.position(np.array(0.0)),
+                sc.target.position(np.array(at)), sc.outer.R, obstacles0)
+
+
+def with_mass(scenario, mass):
+    """The scenario with robots.mass set to ``mass`` (n,): a plant of its own (ClosedLoop's plants)."""
+    return validate_with_overrides(copy.deepcopy(scenario.raw), scenario.source,
+                                   [f"robots.mass={json.dumps([float(v) for v in mass])}"])
 
 
 def warm_up(controllers=("irpd_smc",)) -> None:

@@ -69,7 +69,9 @@ def build_spec(scenario) -> tuple[mujoco.MjSpec, list[bool]]:
     for k, obstacle in enumerate(scenario.obstacles):
         child = _load("obstacle.xml")
         body = child.body("body")
-        is_moving = obstacle.motion.moving
+        placed = scenario.randomize is not None and scenario.randomize.obstacle is not None
+        # a moving obstacle, or one each seed places anew (randomize.obstacle), is a mocap body
+        is_moving = obstacle.motion.moving or (placed and scenario.randomize.obstacle.obstacle == k)
         body.mocap = is_moving
         body.pos = _xyz(obstacle.motion.position(0.0))
         child.geom("sphere").size[0] = obstacle.radius

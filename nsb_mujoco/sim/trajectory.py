@@ -26,7 +26,7 @@ TRAJECTORY_DOC = {
     "tau_applied": "(B, T, n, p) forces MuJoCo applied (clipped to ctrlrange), N",
     "disturbance": "(B, T, n, p) disturbance τ^d at the control step, N",
     "target": "(T, p) target position, m",
-    "obstacles": "(T, m, p) obstacle centres, m",
+    "obstacles": "(T, m, p) obstacle centres, m; (B, T, m, p) where the rows' obstacles differ (randomize.obstacle)",
     "diverged_step": "(B,) first control step at which the run diverged, −1 if it did not",
 }
 
@@ -71,7 +71,7 @@ class Trajectory:
     def row(self, b: int) -> dict:
         """Arrays of batch row b, truncated at its divergence step."""
         end = len(self.arrays["t"]) if self.diverged_step[b] < 0 else self.diverged_step[b] // self.log_every + 1
-        return {key: value[b, :end] if key in PER_RUN_KEYS else value[:end]
+        return {key: value[b, :end] if key in PER_RUN_KEYS or (key == "obstacles" and value.ndim == 4) else value[:end]
                 for key, value in self.arrays.items()}
 
 

@@ -18,8 +18,12 @@ from .state import NOISE, TARGET, Window
 class Inputs:
     """The scenario's inputs for B rows with their seeds; ``window(clocks, W)`` gives a Window."""
 
-    def __init__(self, scenario, model, batch: int, seeds):
+    def __init__(self, scenario, model, batch: int, seeds, draws=None):
+        """``draws``: the rows' randomize draws (schedules.randomize.Draws): each row's disturbance multiplier
+        and obstacle shifts."""
         self.scenario, self.B = scenario, batch
+        self.disturbance_scale = None if draws is None else draws.disturbance_scale
+        self.obstacle_shift = None if draws is None or not draws.obstacle_shift.any() else draws.obstacle_shift
         self.n, self.p = scenario.n, scenario.dim
         self.m = len(scenario.obstacles)
         self.h, self.dt, self.dec = scenario.control_dt, scenario.timestep, scenario.control_decimation
@@ -63,6 +67,8 @@ class Inputs:
         target = records(TARGET, (steps, B, p))
         target["position"], target["velocity"] = position, velocity
         obstacles = np.broadcast_to(obstacles, (steps, B) + obstacles.shape[2:])
+        if self.obstacle_shift is not None:
+            obstacles = obstacles + self.obstacle_shift
         mocap = np.empty((steps, dec, B) + self.mocap_base.shape)
         mocap[...] = self.mocap_base
         for j in range(dec):
@@ -71,11 +77,15 @@ class Inputs:
                 at_j, obstacles_j = position, obstacles
             else:
                 at_j, _, obstacles_j = self.scene(tj)
+                if self.obstacle_shift is not None:
+                    obstacles_j = obstacles_j + self.obstacle_shift
             mocap[:, j, :, self.target_mocap, :p] = at_j
             for k, idx in self.moving:
                 mocap[:, j, :, idx, :p] = obstacles_j[..., k, :]
         physics_times = (times[:, None, :] + np.arange(dec)[None, :, None] * self.dt).reshape(steps * dec, -1)
         disturbance = self.disturbance.forces(physics_times, peek=True).reshape(steps, dec, B, n, p)
+        if self.disturbance_scale is not None:
+            disturbance = disturbance * self.disturbance_scale[:, None, None]
         noise = records(NOISE, (steps, B, n, p))
         position_draws, velocity_draws = self.noise.draws(steps, peek=True)
         if position_draws is not None:
