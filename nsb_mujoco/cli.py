@@ -42,10 +42,13 @@ def _parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="run controllers side by side: tables, figures, report")
     bench.add_argument("scenarios", nargs="*", metavar="SCENARIO",
-                       help="YAML files or shipped names (default: paper_case1_2d paper_case2_3d)")
+                       help="YAML files or shipped names (default: the paper suite)")
+    bench.add_argument("--suite", metavar="NAME",
+                       help="run a suite of scenarios (see `nsb-mujoco list`) and end with its leaderboard")
+    bench.add_argument("--suites", metavar="FILE", help="a suites file to take --suite from instead of the shipped one")
     bench.add_argument("--controllers", default="all",
-                       help="comma-separated controllers, variants (see `nsb-mujoco list`) or module:Class, "
-                            "or all (default: the five built-in controllers)")
+                       help="comma-separated controllers, variants (see `nsb-mujoco list`), module:Class, "
+                            "and all: the five built-in controllers (default: all)")
     bench.add_argument("--variants", metavar="FILE",
                        help="a variants file: named controllers with options and outer keys, beside the shipped ones")
     bench.add_argument("--seeds", type=int, default=1, help="runs per scenario and controller (default 1)")
@@ -99,6 +102,7 @@ def _parser() -> argparse.ArgumentParser:
 
     listing = sub.add_parser("list", help="list shipped scenarios, controllers and variants")
     listing.add_argument("--variants", metavar="FILE", help="also list the variants of this file")
+    listing.add_argument("--suites", metavar="FILE", help="list the suites of this file instead of the shipped ones")
     return parser
 
 
@@ -201,9 +205,16 @@ def _cmd_bench(args) -> int:
 
     if args.workers < 0:
         raise ScenarioError(f"--workers: expected a non-negative number of processes, got {args.workers}")
+    from .suites import DEFAULT_SUITE, suite
     from .variants import load_variants
 
-    units = plan(args.scenarios, args.controllers, args.seeds, args.duration, args.overrides, args.grid,
+    if args.suite is not None and args.scenarios:
+        raise ScenarioError("--suite: give a suite or scenarios, not both")
+    if args.suites is not None and args.suite is None:
+        raise ScenarioError("--suites: names a file to take --suite from; give --suite NAME too")
+    suite_name = args.suite if args.suite is not None else (None if args.scenarios else DEFAULT_SUITE)
+    scenarios = suite(suite_name, args.suites).scenarios if suite_name else args.scenarios
+    units = plan(scenarios, args.controllers, args.seeds, args.duration, args.overrides, args.grid,
                  load_variants(args.variants))
     _mute_mujoco_warnings()
     from .bench import prepare_output
@@ -247,7 +258,8 @@ def _cmd_bench(args) -> int:
         result = run_bench(units, args.out, workers=args.workers, resume=args.resume, overwrite=args.overwrite,
                            save_trajectories=args.save_trajectories,
                            figures=not args.no_figures, progress=progress, step_progress=progress,
-                           executor=args.executor, address=args.address, video=args.video, notify=notify)
+                           executor=args.executor, address=args.address, video=args.video, notify=notify,
+                           suite=suite_name)
     finally:
         if bar is not None:
             bar.close()
@@ -258,16 +270,27 @@ def _cmd_bench(args) -> int:
         for title, cols, rows, _ in comparison_tables(result.summary, result.grid_keys):
             keep = [0, 1] + [cols.index(c) for c in short] + [len(cols) - 1]
             table = [[header(cols[j]) for j in keep]] + [[format_value(r[j]) for j in keep] for r in rows]
-            widths = [max(len(str(row[j])) for row in table) for j in range(len(keep))]
             print(f"\n{title}")
-            for i, row in enumerate(table):
-                print("  " + "  ".join(str(c).rjust(w) if j else str(c).ljust(w)
-                                       for j, (c, w) in enumerate(zip(row, widths))))
+            _print_table(table)
+        if result.leaderboard is not None:
+            from .bench.leaderboard import leaderboard_table
+
+            titles, cells = leaderboard_table(result.leaderboard, format_value)
+            print(f"\nleaderboard, suite {suite_name} (success over scenarios × seeds; medians)")
+            _print_table([titles] + cells, left=2)
         successes = sum(r.get("success") is True for r in result.rows)
         print(f"\n{len(result.rows)} runs in {time.perf_counter() - started:.1f} s: {successes} did the task, "
               f"{result.failed} failed or diverged; results in {result.out_dir}/ (report.md, results.csv, "
               f"summary.json" + (f", {len(result.figures)} figures" if result.figures else "") + ")")
     return EXIT_RUN_FAILED if result.failed else EXIT_OK
+
+
+def _print_table(table, left: int = 1) -> None:
+    """Rows of cells, columns aligned: the first ``left`` left-aligned, the others right-aligned."""
+    widths = [max(len(str(row[j])) for row in table) for j in range(len(table[0]))]
+    for row in table:
+        print("  " + "  ".join(str(c).ljust(w) if j < left else str(c).rjust(w)
+                               for j, (c, w) in enumerate(zip(row, widths))))
 
 
 def _cmd_render(args) -> int:
@@ -386,8 +409,12 @@ def _cmd_list(args) -> int:
     for name in CONTROLLERS:
         cls = controller_class(name)
         print(f"  {name:<24} {(sys.modules[cls.__module__].__doc__ or '').splitlines()[0]}")
+    from .suites import load_suites
     from .variants import load_variants
 
+    print("suites (bench --suite NAME):")
+    for name, entry in load_suites(getattr(args, "suites", None)).items():
+        print(f"  {name:<24} {len(entry.scenarios)} scenarios: {entry.description}")
     print("variants (--controllers NAME; --variants FILE adds more):")
     for name, variant in load_variants(getattr(args, "variants", None)).items():
         print(f"  {name:<24} {variant.description or variant.controller}")

@@ -114,6 +114,13 @@ class Scenario:
     raw: dict = field(default_factory=dict, repr=False)  # the validated mapping, overrides applied
 
     @property
+    def draws_per_seed(self) -> bool:
+        """Whether a run depends on its seed: measurement noise, a gaussian disturbance or a randomize
+        section. Without them every seed of a built-in controller gives the same run, bit for bit."""
+        return bool(self.position_noise_std > 0 or self.velocity_noise_std > 0 or self.randomize is not None
+                    or any(piece.kind == "gaussian" for piece in self.disturbance))
+
+    @property
     def n(self) -> int:
         return self.initial_positions.shape[0]
 

@@ -20,7 +20,7 @@ def main() -> None:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                             check=True).stdout.strip()
     rows = []
-    for unit in plan():
+    for unit in plan(["paper_case1_2d", "paper_case2_3d"]):
         rows += run_units([unit], keep_trajectory=False)[0].rows
     path = Path(__file__).parent / "data" / "default_bench_metrics.json"
     path.write_text(json.dumps({"recorded_at": commit, "metrics": [{k: r[k] for k in KEYS} for r in rows]},

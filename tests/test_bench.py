@@ -197,6 +197,35 @@ def test_a_batch_row_gives_the_metrics_of_a_single_run(tmp_path):
         assert float(row[key]) == single[key]
 
 
+def test_a_scenario_that_draws_nothing_per_seed_runs_once_and_its_seeds_copy_that_run(tmp_path, monkeypatch):
+    """Case 1 (no noise, no gaussian disturbance, no randomize) runs one row for its 3 seeds under a built-in
+    controller, and every seed's row holds the metrics of its own single run; with noise (Case 2) or a Python
+    controller every seed runs."""
+    from nsb_mujoco.bench import execute
+    from nsb_mujoco.run import run_scenario
+
+    calls = []
+    simulate = execute.simulate
+    monkeypatch.setattr(execute, "simulate", lambda *a, **kw: (calls.append(list(kw["seeds"])), simulate(*a, **kw))[1])
+    run_bench(plan(["paper_case1_2d", "paper_case2_3d"], "pd_smc", seeds=3, duration=0.3), tmp_path / "a",
+              figures=False, workers=1)
+    assert sorted(calls) == [[0], [0, 1, 2]]
+    rows = read_csv(tmp_path / "a" / "results.csv")
+    case1 = [r for r in rows if r["scenario"] == "paper_case1_2d"]
+    assert [r["seed"] for r in case1] == ["0", "1", "2"]
+    alone = run_scenario(load_scenario("paper_case1_2d"), "pd_smc", seed=2, duration=0.3).metrics
+    for key in ("tracking_rms", "torque_peak", "control_variation", "spacing_error_final"):
+        assert float(case1[2][key]) == alone[key]
+    noisy = [float(r["tracking_rms"]) for r in rows if r["scenario"] == "paper_case2_3d"]
+    assert len(set(noisy)) == 3
+    (tmp_path / "mine.py").write_text("from nsb_mujoco.core.controllers.pd_smc import PDSMC\n\n"
+                                      "class Mine(PDSMC):\n    pass\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    calls.clear()
+    run_bench(plan(["paper_case1_2d"], "mine:Mine", seeds=2, duration=0.2), tmp_path / "b", figures=False, workers=1)
+    assert calls == [[0, 1]]  # a Python controller may draw: every seed runs
+
+
 def test_a_mass_and_damping_sweep_runs_as_one_batch_with_the_numbers_of_single_runs(tmp_path, monkeypatch):
     """Grid points that differ only in robot masses and damping are the rows of one batch (each row on
     its own plant: its own MjModel), and each row scores as the single run of its point."""
@@ -212,7 +241,7 @@ def test_a_mass_and_damping_sweep_runs_as_one_batch_with_the_numbers_of_single_r
     simulate = execute.simulate
     monkeypatch.setattr(execute, "simulate", lambda *a, **kw: (calls.append(len(kw["seeds"])), simulate(*a, **kw))[1])
     run_bench(units, tmp_path, figures=False, workers=1)
-    assert calls == [8, 8]  # 4 grid points × 2 seeds per batch
+    assert calls == [4, 4]  # 4 grid points per batch, one row each: Case 1 draws nothing per seed
     rows = read_csv(tmp_path / "results.csv")
     row = next(r for r in rows if (r["robots.mass"], r["robots.damping"], r["outer.R"], r["seed"]) == ("2.5", "0.4",
                                                                                                         "6", "1"))

@@ -1,4 +1,4 @@
-"""Regression: every metric of the default bench (paper_case1_2d and paper_case2_3d, every built-in
+"""Regression: every metric of the paper's two cases (paper_case1_2d and paper_case2_3d, every built-in
 controller, the scenarios' seed) against tests/data/default_bench_metrics.json, a file recorded from a
 real run (its ``recorded_at`` names the commit). Re-record it only on purpose, in a commit of its own,
 when a change is meant to move these numbers: ``python tests/record_golden.py``."""
@@ -24,7 +24,7 @@ def _close(value, expected) -> bool:
 @pytest.fixture(scope="module")
 def default_bench_rows():
     rows = []
-    for unit in plan():
+    for unit in plan(["paper_case1_2d", "paper_case2_3d"]):
         rows += run_units([unit], keep_trajectory=False)[0].rows
     return {(r["scenario"], r["controller"], r["seed"]): r for r in rows}
 

@@ -116,6 +116,13 @@ def test_unknown_and_repeated_names_in_controllers_are_refused():
         plan(["paper_case1_2d"], "irpd_smc_xx", variants=load_variants())
     with pytest.raises(ScenarioError, match="'pd_smc' is listed twice"):
         plan(["paper_case1_2d"], "pd_smc,pd_smc")
+    with pytest.raises(ScenarioError, match="'asmc' is listed twice"):
+        plan(["paper_case1_2d"], "all,asmc")
+
+
+def test_all_in_a_list_is_the_five_built_ins():
+    units = plan(["paper_case1_2d"], "all,irpd_smc_aw", variants=load_variants())
+    assert [u.controller for u in units] == [*CONTROLLERS, "irpd_smc_aw"]
 
 
 def test_the_shipped_file_is_a_plain_variants_file():

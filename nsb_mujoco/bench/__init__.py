@@ -7,12 +7,12 @@
 
 from .execute import (EXECUTORS, BenchResult, bench_videos, connect_ray, plant_groups, run_bench, run_unit,
                       run_units)
-from .plan import DEFAULT_SCENARIOS, RunUnit, figure_tag, grid_text, parse_grid, plan, resolve_controllers
+from .plan import RunUnit, figure_tag, grid_text, parse_grid, plan, resolve_controllers
 from .report import (HIGHER_IS_BETTER, REPORT_COLUMNS, best_row, comparison_tables, header, format_value,
                      summarize, write_report)
 from .results import BASE_COLUMNS, TAIL_COLUMNS, columns, prepare_output, read_results, write_results
 
-__all__ = ["BASE_COLUMNS", "DEFAULT_SCENARIOS", "EXECUTORS", "HIGHER_IS_BETTER", "REPORT_COLUMNS", "TAIL_COLUMNS",
+__all__ = ["BASE_COLUMNS", "EXECUTORS", "HIGHER_IS_BETTER", "REPORT_COLUMNS", "TAIL_COLUMNS",
            "BenchResult", "RunUnit", "bench_videos", "best_row", "columns", "comparison_tables",
            "connect_ray", "figure_tag", "format_value", "grid_text", "header", "parse_grid", "plan", "plant_groups",
            "prepare_output", "read_results", "resolve_controllers", "run_bench", "run_unit", "run_units",

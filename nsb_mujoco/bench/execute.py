@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
+from ..core.controllers import CONTROLLERS
 from ..errors import ScenarioError
 from ..files import atomic_write
 from ..scenario import load_scenario
@@ -29,7 +30,8 @@ from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
 from ..sim.loop import warm_up
 from .figure_data import figure_data
 from .output import Manifest
-from .plan import RunUnit, figure_tag
+from .leaderboard import leaderboard, success_matrix, write_leaderboard
+from .plan import RunUnit, figure_tag, safe_name
 from .report import summarize, write_report
 from .results import _row_key, prepare_output, write_results
 
@@ -41,6 +43,7 @@ class BenchResult:
     failed: int
     out_dir: Path
     figures: list = field(default_factory=list)
+    leaderboard: list | None = None  # a suite bench's (bench.leaderboard)
 
 
 @dataclass
@@ -66,12 +69,15 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
               full_log: bool = False) -> list[UnitResult]:
     """Run units that differ only in swept PLANT_KEYS (robot masses, damping) as one batch: every seed of
     every unit a row, each on its unit's plant (``ClosedLoop``'s plants); run_unit's results, per unit.
-    With figure_dir, each unit's figure is drawn there (here, in the worker). A batch too large to run at
-    once runs unit by unit. Never raises."""
+    A scenario that draws nothing per seed (Scenario.draws_per_seed) under a built-in controller runs one
+    row per unit: its seeds would repeat that run bit for bit, so their rows are its copies (each with the
+    run's wall time). With figure_dir, each unit's figure is drawn there (here, in the worker). A batch too
+    large to run at once runs unit by unit. Never raises."""
     try:
         scenarios = [load_scenario(u.scenario, u.overrides) for u in units]
-        seeds = [s for u in units for s in u.seeds]
-        plants = [sc for u, sc in zip(units, scenarios) for _ in u.seeds]
+        once = units[0].runs in CONTROLLERS and not any(sc.draws_per_seed for sc in scenarios)
+        seeds = [u.seeds[0] for u in units] if once else [s for u in units for s in u.seeds]
+        plants = scenarios if once else [sc for u, sc in zip(units, scenarios) for _ in u.seeds]
         if len(units) > 1:
             try:
                 check_size(scenarios[0], len(seeds), units[0].duration)
@@ -91,17 +97,18 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
     per_row_wall = traj.wall_time_s / len(seeds)
     for u, sc in zip(units, scenarios):
         rows = []
-        for b, (row, m) in enumerate(zip(_base_rows(u), metrics[first:first + len(u.seeds)]), start=first):
+        for k, row in enumerate(_base_rows(u)):
+            b = first + (0 if once else k)  # the batch row this seed's run is
             step = int(traj.diverged_step[b])
             steps = traj.steps if step < 0 else step + 1
             status, message = ("ok", "") if step < 0 else (
                 "diverged", f"at step {step} (t = {step * traj.meta['dt']:.3f} s): {traj.diverged_reason[b]}")
-            rows.append({**row, "status": status, "message": message, **m, "steps": steps,
+            rows.append({**row, "status": status, "message": message, **metrics[b], "steps": steps,
                          "wall_time_s": per_row_wall, "steps_per_s": steps / per_row_wall, "version": __version__,
                          **traj.meta["draws"][b]})
         data = figure_data(traj, sc, first, full_log) if keep_trajectory else None
         out.append(UnitResult(rows, data, _unit_figure(data, u, figure_dir)))
-        first += len(u.seeds)
+        first += 1 if once else len(u.seeds)
     return out
 
 
@@ -132,7 +139,7 @@ EXECUTORS = ("local", "ray")
 def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
               progress=None, step_progress=None, executor: str = "local", address: str | None = None,
               video: bool = False, overwrite: bool = False, save_trajectories: bool = False,
-              notify=None) -> BenchResult:
+              notify=None, suite: str | None = None) -> BenchResult:
     """Run the planned units; ``progress(done, total, unit)`` after each finished unit, and
     ``step_progress(done, total)`` over the control steps when a single unit runs.
 
@@ -216,11 +223,21 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
             notify("rendering videos…")
         for tag, path in bench_videos(out, units):
             groups.setdefault(tag, []).append(path)
+    board = None
+    if suite is not None:  # a suite's leaderboard: leaderboard.csv, its heat map and a report section
+        board = leaderboard(rows)
+        write_leaderboard(out / "leaderboard.csv", board)
+        manifest.add(out / "leaderboard.csv")
+        if figures:
+            from .figures import leaderboard_figure
+
+            groups[f"leaderboard__{safe_name(suite)}"] = [leaderboard_figure(
+                *success_matrix(rows), suite, out / "figures" / f"leaderboard__{safe_name(suite)}.png")]
     figure_paths = [path for paths in groups.values() for path in paths]
-    write_report(out / "report.md", summary, grid_keys, groups, units)
+    write_report(out / "report.md", summary, grid_keys, groups, units, board, suite)
     manifest.add(out / "summary.json", out / "report.md", *figure_paths)
     failed = sum(r["status"] != "ok" for r in rows)
-    return BenchResult(rows, summary, grid_keys, failed, out, figure_paths)
+    return BenchResult(rows, summary, grid_keys, failed, out, figure_paths, board)
 
 
 def bench_videos(out: Path, units, width: int = 480, height: int = 360) -> list[tuple[str, Path]]:

@@ -8,7 +8,8 @@ spike is hidden and a panel costs the same whatever the run's length):
 * ``{scenario}__comparison.png``: the controllers side by side (worst robot at each time);
 * ``{scenario}__forces_irpd_vs_rpd.png``: commanded forces of IRPD-SMC and RPD-SMC (paper Figs. 7–8);
 * ``{scenario}__obstacle_distance.png``: distance to the obstacle against d (paper Fig. 10);
-* ``sweep__{scenario}__{key}.png``: each metric against a swept scenario value.
+* ``sweep__{scenario}__{key}.png``: each metric against a swept scenario value;
+* ``leaderboard__{suite}.png``: a suite's success rate per scenario × controller (a heat map).
 
 File names hold only ``[a-z0-9_.-]``.
 """
@@ -256,6 +257,22 @@ def scenario_figures(runs: dict, tag: str, fig_dir: Path) -> list[Path]:
     if any(np.asarray(r["obstacles"]).shape[1] for r in runs.values()):
         paths.append(obstacle_figure(runs, tag, fig_dir / f"{tag}__obstacle_distance.png"))
     return paths
+
+
+def leaderboard_figure(scenarios, controllers, rates, suite: str, path: Path) -> Path:
+    """The success rate of each scenario (rows) × controller (columns), 0 red to 1 green, the share written in
+    each cell ("—" where not run)."""
+    grid = np.array([[np.nan if r is None else r for r in line] for line in rates], dtype=float)
+    fig, ax = plt.subplots(figsize=(1.6 + 0.9 * len(controllers), 1.2 + 0.42 * len(scenarios)))
+    fig.subplots_adjust(left=min(0.5, 0.25 + 0.012 * max(map(len, scenarios))), right=0.98, bottom=0.3, top=0.9)
+    ax.imshow(np.ma.masked_invalid(grid), cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
+    for i in range(len(scenarios)):
+        for j in range(len(controllers)):
+            ax.text(j, i, "—" if np.isnan(grid[i, j]) else f"{grid[i, j]:.0%}", ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(len(controllers)), controllers, rotation=40, ha="right", fontsize=8)
+    ax.set_yticks(range(len(scenarios)), scenarios, fontsize=8)
+    ax.set_title(f"suite {suite}: share of runs that did the task", fontsize=10)
+    return _save(fig, path)
 
 
 def unit_figure_path(fig_dir: Path, unit) -> Path:

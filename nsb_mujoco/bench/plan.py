@@ -16,8 +16,8 @@ from ..core.controllers import CONTROLLERS, make_scenario_controller
 from ..errors import ScenarioError
 from ..scenario import load_scenario, parse_override
 from ..sim import check_size
+from ..suites import DEFAULT_SUITE, suite
 
-DEFAULT_SCENARIOS = ("paper_case1_2d", "paper_case2_3d")
 
 
 @dataclass(frozen=True)
@@ -82,12 +82,13 @@ def _split_top_level(text: str) -> list[str]:
 
 
 def resolve_controllers(spec: str | None, variants: dict | None = None) -> list[str]:
-    """The names of ``--controllers``: ``all`` (the built-ins), or a comma-separated list of built-ins,
-    variants (``variants``: name → Variant) and module:Class; a name twice is refused."""
+    """The names of ``--controllers``: a comma-separated list of built-ins, variants (``variants``: name →
+    Variant), module:Class and ``all`` (the built-ins); a name twice is refused."""
     if spec is None or spec == "all":
         return list(CONTROLLERS)
     variants = variants or {}
     names = [c.strip() for c in spec.split(",") if c.strip()]
+    names = [n for c in names for n in (CONTROLLERS if c == "all" else [c])]  # all,irpd_smc_aw: the five and one
     if not names:
         raise ScenarioError("--controllers: expected a comma-separated list of controllers, or all")
     for name in names:
@@ -112,7 +113,7 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
     names = resolve_controllers(controllers, variants)
     grid = parse_grid(grid) if grid and isinstance(grid[0], str) else list(grid)
     units = []
-    for scenario in scenarios or DEFAULT_SCENARIOS:
+    for scenario in scenarios or suite(DEFAULT_SUITE).scenarios:  # the default bench: the paper suite
         for point in itertools.product(*[[(k, v) for v in values] for k, values in grid]):
             extra = tuple(overrides) + tuple(f"{k}={json.dumps(v)}" for k, v in point)
             sc = load_scenario(scenario, extra)

@@ -11,7 +11,8 @@ from .. import __version__
 from ..core.metrics import METRIC_GLOSSARY, METRIC_KEYS, METRIC_UNITS
 from ..files import atomic_write
 from .claims import NOT_RUN, judge
-from .plan import figure_tag, grid_text
+from .leaderboard import leaderboard_table
+from .plan import figure_tag, grid_text, safe_name
 
 # the direction in which a metric is better, for "best" marks and "worst" values
 HIGHER_IS_BETTER = {"obstacle_clearance_min", "robot_separation_min"}
@@ -148,8 +149,9 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def write_report(path: Path, summary, grid_keys, figures: dict, units) -> None:
-    """report.md: a table per scenario variant (figures: its tag → its figure and video files)."""
+def write_report(path: Path, summary, grid_keys, figures: dict, units, board=None, suite: str | None = None) -> None:
+    """report.md: a suite's leaderboard (``board``: bench.leaderboard's entries), then a table per scenario
+    variant (figures: its tag → its figure and video files)."""
     lines = ["# nsb-mujoco benchmark report", "",
              f"nsb-mujoco {__version__}. Each cell is the mean over seeds; `success` counts the runs that did "
              "the task (docs/metrics.md: the verdict). A value is **bold** when it is clearly the best of its "
@@ -159,6 +161,18 @@ def write_report(path: Path, summary, grid_keys, figures: dict, units) -> None:
              "confidence intervals and worst cases are in `summary.json`, every run in `results.csv`.", ""]
     seeds = sorted({len(u.seeds) for u in units})
     lines += [f"Seeds per cell: {', '.join(map(str, seeds))}.", ""]
+    if board is not None:
+        titles, cells = leaderboard_table(board, format_value)
+        lines += [f"## Leaderboard: suite {suite}", "",
+                  f"Per controller over the suite's {len({u.name for u in units})} scenarios × seeds: `success` the "
+                  "share of runs that did the task (a diverged or errored run counts as a failure), then the "
+                  "median of each metric over the runs that have it. Also in `leaderboard.csv`.", "",
+                  "| " + " | ".join(map(header, titles)) + " |", "|" + "---|" * len(titles)]
+        lines += ["| " + " | ".join(row) + " |" for row in cells]
+        heat = figures.get(f"leaderboard__{safe_name(suite)}", [])
+        if heat:
+            lines += ["", f"![success per scenario and controller](figures/{Path(heat[0]).name})"]
+        lines.append("")
     for (title, cols, rows, best), tag in zip(comparison_tables(summary, grid_keys), _table_tags(summary, grid_keys)):
         lines += [f"## {title}", "", "| " + " | ".join(map(header, cols)) + " |", "|" + "---|" * len(cols)]
         for i, row in enumerate(rows):

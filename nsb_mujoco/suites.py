@@ -1,0 +1,83 @@
+"""Suites: named sets of scenarios, run by ``nsb-mujoco bench --suite NAME``.
+
+A suites file is YAML, a mapping from a name (``[a-z0-9_]+``) to an entry::
+
+    stress:
+      description: where the printed laws fail    # one line, shown by `nsb-mujoco list`
+      scenarios: [saturated_case1_2d, heavy_robot_2d]   # shipped names or YAML paths (required)
+
+A path (a name with ``/`` or ending in ``.yaml``/``.yml``) is relative to the suites file's folder.
+The shipped suites (``scenarios/sets/suites.yaml``) are ``paper`` (the default bench) and ``stress``;
+``--suites FILE`` reads another file instead. A suite bench ends with a leaderboard
+(nsb_mujoco.bench.leaderboard).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import ScenarioError
+from .scenario import read_yaml, scenario_dir
+
+DEFAULT_SUITE = "paper"
+NAME = re.compile(r"^[a-z0-9_]+$")
+ENTRY_KEYS = {"scenarios", "description"}
+
+
+@dataclass(frozen=True)
+class Suite:
+    name: str
+    description: str
+    scenarios: tuple[str, ...]
+
+
+def shipped_suites_path() -> Path:
+    return scenario_dir() / "sets" / "suites.yaml"
+
+
+def load_suites(path=None) -> dict[str, Suite]:
+    """The suites of a suites file (default: the shipped one), each checked; ScenarioError naming file and
+    key. A scenario name is checked when the bench plans it."""
+    path = Path(path) if path is not None else shipped_suites_path()
+    raw = read_yaml(path, unique_keys=True)
+    if not isinstance(raw, dict) or not raw:
+        raise ScenarioError(f"{path}: expected a mapping from suite names to entries")
+    out = {}
+    for name, entry in raw.items():
+        if not isinstance(name, str) or not NAME.match(name):
+            raise ScenarioError(f"{path}: suite name {name!r}: expected lower-case letters, digits and _")
+        where = f"{path}: {name}"
+        if not isinstance(entry, dict):
+            raise ScenarioError(f"{where}: expected a mapping with scenarios and description")
+        unknown = sorted(set(map(str, entry)) - ENTRY_KEYS)
+        if unknown:
+            raise ScenarioError(f"{where}.{unknown[0]}: unknown key (allowed: {', '.join(sorted(ENTRY_KEYS))})")
+        scenarios = entry.get("scenarios")
+        if not isinstance(scenarios, list) or not scenarios or not all(isinstance(s, str) and s for s in scenarios):
+            raise ScenarioError(f"{where}.scenarios: expected a non-empty list of scenario names or paths")
+        if len(set(scenarios)) != len(scenarios):
+            twice = next(s for s in scenarios if scenarios.count(s) > 1)
+            raise ScenarioError(f"{where}.scenarios: {twice!r} is listed twice")
+        description = entry.get("description", "")
+        if not isinstance(description, str):
+            raise ScenarioError(f"{where}.description: expected a string")
+        out[name] = Suite(name, description, tuple(_beside(path, s) for s in scenarios))
+    return out
+
+
+def _beside(path: Path, scenario: str) -> str:
+    """A scenario path relative to the suites file's folder; a shipped name as it is."""
+    if "/" not in scenario and not scenario.endswith((".yaml", ".yml")):
+        return scenario
+    return str(Path(path).parent / scenario) if not Path(scenario).is_absolute() else scenario
+
+
+def suite(name: str, path=None) -> Suite:
+    """A suite by name from a suites file (default: the shipped one); an unknown name is a ScenarioError
+    listing the suites."""
+    suites = load_suites(path)
+    if name not in suites:
+        raise ScenarioError(f"--suite: unknown suite {name!r} (valid: {', '.join(suites)})")
+    return suites[name]
