@@ -8,7 +8,7 @@ import time
 
 from . import __version__
 from .core.controllers import CONTROLLERS, controller_class, controller_names
-from .errors import ScenarioError
+from .errors import ScenarioError, one_line
 from .files import ensure_writable_dir
 from .core.metrics import METRIC_KEYS
 
@@ -192,6 +192,11 @@ def _cmd_run(args) -> int:
                               duration=args.duration, progress=progress, log_every=args.log_every)
         if variant:
             result.metrics.update(controller=variant.name, variant_of=variant.controller)
+    except (ScenarioError, KeyboardInterrupt):
+        raise
+    except BaseException as err:  # the controller's code failed (even by sys.exit()): one line, exit 1
+        print(f"nsb-mujoco: error: the run failed: {one_line(err)}", file=sys.stderr)
+        return EXIT_RUN_FAILED
     finally:
         close()
     paths = result.save(args.out) if args.out else ()
@@ -431,6 +436,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("nsb-mujoco: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout left (`nsb-mujoco list | head`): every file is written already
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so that Python's exit flush is quiet
+        return EXIT_OK
 
 
 if __name__ == "__main__":

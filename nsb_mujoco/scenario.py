@@ -630,8 +630,48 @@ _Loader.add_implicit_resolver(
     list("-+0123456789."))
 
 
-def _yaml(text: str):
-    return yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
+MAX_YAML_BYTES = 1 << 20  # a scenario, variants or suites file: at most 1 MiB
+MAX_YAML_NODES = 100_000  # and at most this many nodes once every alias is expanded ("billion laughs")
+
+
+def _expanded_nodes(node, sizes: dict, open_: set) -> int:
+    """How many nodes ``node`` stands for with every alias expanded (memoized per node); ScenarioError past
+    MAX_YAML_NODES or on an alias inside its own anchor."""
+    key = id(node)
+    if key in sizes:
+        return sizes[key]
+    if key in open_:
+        raise ScenarioError(f"line {node.start_mark.line + 1}: an alias refers to its own anchor (a cycle)")
+    open_.add(key)
+    children = (node.value if isinstance(node, yaml.SequenceNode)
+                else [n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode) else [])
+    total = 1
+    for child in children:
+        total += _expanded_nodes(child, sizes, open_)
+        if total > MAX_YAML_NODES:
+            raise ScenarioError(f"more than {MAX_YAML_NODES:,} values once its aliases are expanded (line "
+                                f"{node.start_mark.line + 1})")
+    open_.discard(key)
+    sizes[key] = total
+    return total
+
+
+def _yaml(text: str, loader_class=None):
+    """YAML text as Python values (``_Loader`` by default), bounded: at most MAX_YAML_BYTES characters and
+    MAX_YAML_NODES nodes after alias expansion, checked before any value is built."""
+    if len(text) > MAX_YAML_BYTES:
+        raise ScenarioError(f"{len(text):,} characters: larger than the {MAX_YAML_BYTES:,} accepted")
+    if "\0" in text:
+        raise ScenarioError(f"a NUL character at line {text.count(chr(10), 0, text.index(chr(0))) + 1}: not a text file")
+    loader = (loader_class or _Loader)(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _expanded_nodes(node, {}, set())
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
 
 
 def parse_override(text: str, source: str = "--set") -> tuple[list[str], Any]:
@@ -646,6 +686,8 @@ def parse_override(text: str, source: str = "--set") -> tuple[list[str], Any]:
         parsed = _yaml(value) if value.strip() else None
     except yaml.YAMLError as err:
         raise ScenarioError(f"{source} {text!r}: value is not valid YAML ({str(err).splitlines()[0]})") from None
+    except ScenarioError as err:
+        raise ScenarioError(f"{source} {text[:80]!r}: {err}") from None
     if value.strip() == "":
         raise ScenarioError(f"{source} {text!r}: missing value after '='")
     return parts, parsed
@@ -711,7 +753,10 @@ def read_yaml(path: Path, unique_keys: bool = False):
     """A YAML file's content (numbers as users write them: _Loader); ``unique_keys``: a key given twice in a
     mapping is refused. A read or syntax error is a ScenarioError naming the file."""
     try:
-        return yaml.load(path.read_text(), Loader=_UniqueKeyLoader if unique_keys else _Loader)  # noqa: S506
+        size = path.stat().st_size
+        if size > MAX_YAML_BYTES:
+            raise ScenarioError(f"{size:,} bytes: larger than the {MAX_YAML_BYTES:,} accepted")
+        return _yaml(path.read_text(), _UniqueKeyLoader if unique_keys else _Loader)
     except ScenarioError as err:
         raise ScenarioError(f"{path}: {err}") from None
     except yaml.YAMLError as err:

@@ -54,7 +54,11 @@ class ExitsItsWorker(_Once):
 class Interrupts(_Once):
     name = "interrupts"
 
-    def fail(self):
+    def fail(self):  # Ctrl-C in a terminal: SIGINT reaches the bench's own process, and a worker too
+        import multiprocessing
+
+        if multiprocessing.parent_process() is not None:
+            os.kill(os.getppid(), signal.SIGINT)
         raise KeyboardInterrupt
 '''
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
@@ -23,7 +22,7 @@ import numpy as np
 
 from .. import __version__
 from ..core.controllers import CONTROLLERS
-from ..errors import ScenarioError
+from ..errors import ScenarioError, one_line
 from ..files import atomic_write
 from ..scenario import load_scenario
 from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
@@ -87,12 +86,10 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
         traj = simulate(scenarios[0], units[0].runs, seeds=seeds, duration=units[0].duration,
                         progress=step_progress, plants=plants if len(units) > 1 else None)
         metrics = trajectory_metrics(traj, scenarios[0])
-    except Exception as err:  # recorded in the results, the others go on
-        message = f"{type(err).__name__}: {err}".splitlines()[0]
-        tb = traceback.extract_tb(err.__traceback__)
-        if tb:
-            message += f" (at {Path(tb[-1].filename).name}:{tb[-1].lineno})"
-        return [UnitResult(_error_rows(u, message)) for u in units]
+    except BaseException as err:  # recorded in the results, the others go on: even a controller's sys.exit()
+        if isinstance(err, KeyboardInterrupt) and not _in_worker:
+            raise  # Ctrl-C in the bench's own process stops the bench (its finished rows are written)
+        return [UnitResult(_error_rows(u, one_line(err))) for u in units]
     out, first = [], 0
     per_row_wall = traj.wall_time_s / len(seeds)
     for u, sc in zip(units, scenarios):
@@ -110,6 +107,17 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
         out.append(UnitResult(rows, data, _unit_figure(data, u, figure_dir)))
         first += 1 if once else len(u.seeds)
     return out
+
+
+_in_worker = False  # True in a bench's worker process (local pool or Ray): every exception of a unit is its own
+
+
+def worker_run_units(*args) -> list[UnitResult]:
+    """run_units in a worker: there a KeyboardInterrupt or SystemExit a unit raises is that unit's error (a
+    real Ctrl-C reaches the bench's own process too, which stops the bench)."""
+    global _in_worker
+    _in_worker = True
+    return run_units(*args)
 
 
 def _unit_figure(data, unit: RunUnit, figure_dir: Path | None) -> Path | None:
@@ -198,7 +206,7 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     else:
         warm_up({u.runs for u in todo})  # compiled (or loaded) once here, inherited by the forked workers
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(run_units, group, keep, None, fig_dir, save_trajectories): group
+            futures = {pool.submit(worker_run_units, group, keep, None, fig_dir, save_trajectories): group
                        for group in plant_groups(order)}
             try:
                 for fut in as_completed(futures):
@@ -278,7 +286,7 @@ def _run_on_ray(order, address, finished, keep: bool, save_trajectories: bool) -
     """Each batch (plant_groups) a Ray task; rows are written as the tasks complete. A task whose
     worker dies becomes error rows (the others go on)."""
     ray = connect_ray(address)
-    task = ray.remote(run_units)
+    task = ray.remote(worker_run_units)
     pending = {task.remote(group, keep, None, None, save_trajectories): group for group in plant_groups(order)}
     while pending:
         ready, _ = ray.wait(list(pending), num_returns=1)
@@ -316,7 +324,8 @@ def _unit_cost(unit: RunUnit) -> float:
     try:
         sc = load_scenario(unit.scenario, unit.overrides)
         duration = unit.duration or sc.duration
-        return duration / sc.control_dt * sc.n * len(unit.seeds)
+        rows = len(unit.seeds) if sc.draws_per_seed or unit.runs not in CONTROLLERS else 1  # as run_units runs it
+        return duration / sc.control_dt * sc.n * rows
     except ScenarioError:
         return 0.0
 

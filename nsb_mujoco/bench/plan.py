@@ -142,7 +142,15 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
 
 
 def _check_controller(scenario, name: str) -> None:
-    make_scenario_controller(name, scenario.controller, scenario.source)
+    """Refuse a controller that does not exist or whose options are bad (ScenarioError). A module:Class
+    whose constructor raises is the user's code failing, not bad input: its units run and record the error."""
+    try:
+        make_scenario_controller(name, scenario.controller, scenario.source)
+    except (ScenarioError, KeyboardInterrupt):
+        raise
+    except BaseException:
+        if ":" not in name:
+            raise
 
 
 def grid_text(value) -> str:

@@ -43,8 +43,8 @@ from ..schedules.randomize import draw, draw_columns
 from . import stages
 from .model import build_model
 from .plant import Plant
-from .state import (COMMAND, ERROR, FAULT, LOG, LOOP, POSITION, REASONS, RING, UNSENT, VELOCITY, WARNING, Control,
-                    Record, Setup, allocate_state, empty_record, no_env)
+from .state import (ACTION, ACTION_LIMIT, COMMAND, ERROR, FAULT, LOG, LOOP, POSITION, REASONS, RING, UNSENT, VELOCITY,
+                    WARNING, Control, Record, Setup, allocate_state, empty_record, no_env)
 from .trajectory import PER_RUN_KEYS, PLANT_KEYS, Trajectory, check_size, window_steps, without_plant_keys
 from .window import Inputs
 
@@ -261,6 +261,8 @@ class ClosedLoop:
             return self.errors.get(b, "MuJoCo error")
         if code == UNSENT:
             return f"command of robot {robot} non-finite (not sent to MuJoCo)"
+        if code == ACTION:
+            return f"action of robot {robot} non-finite or beyond ±{ACTION_LIMIT:g} (the episode ends; zero sent)"
         bound = {POSITION: self.scenario.divergence_distance, VELOCITY: self.scenario.velocity_bound}.get(code, np.inf)
         what = "non-finite" if row["nonfinite"] or code == COMMAND else f"beyond {bound:g}"
         return f"{REASONS[code]} of robot {robot} {what}"

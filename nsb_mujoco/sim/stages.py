@@ -32,8 +32,8 @@ from ..core.escort import Seen, observe, reward
 from ..core.metrics import Step, StepErrors, accumulate, obstacle_distances, step_errors
 from ..core.outer import Ring, Scene, TaskErrors, Workspace, task_velocity
 from .plant import GAINPRM_WIDTH, matrix, step_physics, warnings
-from .state import (COMMAND, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup, State, Window,
-                    loop_spec)
+from .state import (ACTION, ACTION_LIMIT, COMMAND, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup,
+                    State, Window, loop_spec)
 
 LOOP_SPEC = loop_spec()
 LOOP_BUNDLE = bundle_type(LOOP_SPEC)  # the loop's arrays as one argument (see advance)
@@ -459,12 +459,16 @@ def take_action(b, action, state, env):
     """An env's action for row b (env.params: the mapping to physical units) into the state: the commanded forces
     (force mode), or the desired velocities, kept in ±velocity_limit (velocity mode)."""
     params = env.params[0]
-    axes = state.axes[b]
+    axes, row = state.axes[b], state.rows[b]
     n, p = axes.shape
     at = b * n * p
     for i in range(n):
         for a in range(p):
             u = params.action_offset + params.action_scale * action[at + i * p + a]
+            if not abs(u) <= ACTION_LIMIT:  # NaN, ±inf or absurd: the episode ends here, nothing non-finite flows
+                u = 0.0
+                if row.alive:
+                    diverge(row, ACTION, i, 1)
             if params.velocity_mode:
                 axes[i, a].qdot_given = min(max(u, -params.velocity_limit), params.velocity_limit)
             else:

@@ -65,8 +65,9 @@ ROW = record_type({
     "nonfinite": "i8",  # 1: the bad value was non-finite, 0: beyond its bound
     "ring": "i8",  # the ring in effect (0: the scenario's; robots lost: a later one)
 })
-REASONS = ("", "command", "distance from the target", "speed", "warning", "unsent", "error")
-COMMAND, POSITION, VELOCITY, WARNING, UNSENT, ERROR = range(1, 7)
+REASONS = ("", "command", "distance from the target", "speed", "warning", "unsent", "error", "action")
+COMMAND, POSITION, VELOCITY, WARNING, UNSENT, ERROR, ACTION = range(1, 8)
+ACTION_LIMIT = 1e150  # an env's action beyond this (or non-finite) ends its episode: its square stays finite
 
 # the loop's settings
 LOOP = record_type({

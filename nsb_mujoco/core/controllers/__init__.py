@@ -39,6 +39,8 @@ def import_class(spec: str):
         cls = getattr(module, attr)
     except (ImportError, AttributeError, ValueError) as err:
         raise ScenarioError(f"controller {spec!r}: cannot import ({err})") from None
+    if not isinstance(cls, type):
+        raise ScenarioError(f"controller {spec!r}: {attr} is a {type(cls).__name__}, not a class")
     return cls
 
 

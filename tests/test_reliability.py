@@ -1,0 +1,174 @@
+"""Nothing a user controller does loses results or lies (issue 15): whatever it raises, even SystemExit,
+KeyboardInterrupt inside a worker or GeneratorExit, in its constructor or its step, becomes its unit's
+error rows; the other units run and are recorded; the bench's exit status says some failed."""
+
+import csv
+import json
+import textwrap
+
+import pytest
+
+from nsb_mujoco import cli
+
+USER_MODULE = '''
+import sys
+
+class Fine:
+    name = "fine"
+
+    def __init__(self):
+        pass
+
+    def reset(self, batch, n, p, dt):
+        pass
+
+    def __call__(self, x):
+        return 9.0 * x.e + 6.0 * x.edot
+
+class Exits0(Fine):
+    def __call__(self, x):
+        if x.t > 0.05:
+            sys.exit(0)
+        return super().__call__(x)
+
+class Exits3(Fine):
+    def __call__(self, x):
+        if x.t > 0.05:
+            sys.exit(3)
+        return super().__call__(x)
+
+class Interrupts(Fine):
+    def __call__(self, x):
+        raise KeyboardInterrupt
+
+class GenExit(Fine):
+    def __call__(self, x):
+        raise GeneratorExit("closed")
+
+class BadInit(Fine):
+    def __init__(self):
+        raise RuntimeError("cannot build")
+
+class ExitInit(Fine):
+    def __init__(self):
+        sys.exit(0)
+'''
+
+SHORT = ["--duration", "0.2", "--no-figures", "--quiet"]
+
+
+@pytest.fixture
+def user_module(tmp_path, monkeypatch):
+    (tmp_path / "rel_ctrl.py").write_text(textwrap.dedent(USER_MODULE))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return "rel_ctrl"
+
+
+def rows_of(out):
+    with open(out / "results.csv", newline="") as f:
+        return {r["controller"]: r for r in csv.DictReader(f)}
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_whatever_a_controller_raises_is_its_units_error_and_the_bench_goes_on(tmp_path, user_module, workers):
+    names = ["Exits0", "Exits3", "GenExit", "BadInit", "ExitInit"] + (["Interrupts"] if workers == "2" else [])
+    controllers = ",".join([f"{user_module}:{n}" for n in names] + [f"{user_module}:Fine", "pd_smc"])
+    out = tmp_path / "b"
+    rc = cli.main(["bench", "paper_case1_2d", "--controllers", controllers, "--workers", workers, "--out", str(out),
+                   *SHORT])
+    assert rc == 1  # some units failed: never 0 (a false success) nor the controller's own exit status
+    rows = rows_of(out)
+    assert len(rows) == len(names) + 2
+    assert rows["pd_smc"]["status"] == "ok" and rows[f"{user_module}:Fine"]["status"] == "ok"
+    expected = {"Exits0": "SystemExit: 0", "Exits3": "SystemExit: 3", "GenExit": "GeneratorExit: closed",
+                "BadInit": "RuntimeError: cannot build", "ExitInit": "SystemExit: 0", "Interrupts": "KeyboardInterrupt"}
+    for name in names:
+        row = rows[f"{user_module}:{name}"]
+        assert row["status"] == "error" and row["message"].startswith(expected[name]), row
+    assert len(json.loads((out / "summary.json").read_text())) == len(names) + 2
+    assert (out / "report.md").is_file()
+
+
+def test_a_controller_spec_that_is_not_a_class_is_refused_with_one_line(tmp_path, capsys):
+    rc = cli.main(["bench", "paper_case1_2d", "--controllers", "sys:exit", "--out", str(tmp_path / "o"), *SHORT])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert "controller 'sys:exit': exit is a builtin_function_or_method, not a class" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_run_with_a_controller_that_exits_fails_with_one_line(user_module, capsys):
+    rc = cli.main(["run", "paper_case1_2d", "--controller", f"{user_module}:Exits0", "--duration", "0.2", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 1 and len(err.splitlines()) == 1, err
+    assert err.startswith("nsb-mujoco: error: the run failed: SystemExit: 0 (at rel_ctrl.py:")
+
+
+BOMB = "a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{chr(98 + i)}: &{chr(98 + i)} [{', '.join([f'*{chr(97 + i)}'] * 10)}]\n" for i in range(8)) + "name: *i\n"
+
+
+@pytest.mark.parametrize("content, message", [
+    (BOMB, "more than 100,000 values once its aliases are expanded"),
+    ("name: x\nrobots: [" + "1, " * 600_000 + "1]\n", "bytes: larger than the 1,048,576 accepted"),
+    ("name: ok\n\0dim: 2\n", "a NUL character at line 2: not a text file"),
+])
+def test_an_oversized_or_binary_scenario_file_is_refused_with_one_line_before_it_is_built(tmp_path, capsys,
+                                                                                         content, message):
+    path = tmp_path / "big.yaml"
+    path.write_text(content)
+    rc = cli.main(["run", str(path), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and message in err and str(path) in err, err
+
+
+def test_a_circular_alias_in_an_override_is_refused_with_one_line(tmp_path, capsys):
+    rc = cli.main(["bench", "paper_case1_2d", "--grid", "robots.mass=&a [*a]", "--out", str(tmp_path / "o"), *SHORT])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "an alias refers to its own anchor" in err, err
+
+
+def test_a_scenario_name_never_writes_outside_out(tmp_path):
+    """A name with ../ or an absolute path becomes a file-name-safe tag (fixed in fad9593: safe_name)."""
+    out = tmp_path / "inside" / "out"
+    for name in ("../../escape", str(tmp_path / "abs")):
+        rc = cli.main(["bench", "paper_case1_2d", "--set", f"name={name}", "--controllers", "pd_smc", "--duration",
+                       "0.2", "--quiet", "--overwrite", "--out", str(out)])
+        assert rc == 0
+        written = [p for p in tmp_path.rglob("*") if p.is_file()]
+        assert written and all(out in p.parents for p in written), [p for p in written if out not in p.parents]
+
+
+def test_output_piped_to_a_reader_that_leaves_is_not_a_traceback(tmp_path):
+    """`nsb-mujoco list | head`: the reader is gone before the first line (its end closed at once)."""
+    import subprocess
+    import sys
+
+    err_path = tmp_path / "err.txt"
+    with open(err_path, "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "nsb_mujoco.cli", "list"], stdout=subprocess.PIPE, stderr=err)
+        proc.stdout.close()
+        rc = proc.wait(timeout=120)
+    assert err_path.read_text() == "" and rc == 0
+
+
+@pytest.mark.parametrize("mode", ["force", "velocity"])
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), 1e300])
+def test_a_non_finite_or_absurd_action_ends_the_episode_with_a_finite_reward(mode, bad):
+    import gymnasium as gym
+    import numpy as np
+
+    env = gym.make("nsb_mujoco/Escort2D-v0", action_mode=mode, overrides=["duration=0.5"])
+    env.reset(seed=0)
+    action = np.zeros(env.action_space.shape)
+    obs, reward, terminated, truncated, info = env.step(action)
+    assert np.isfinite(reward) and not terminated
+    action[3] = bad  # robot 1, axis y
+    obs, reward, terminated, truncated, info = env.step(action)
+    assert terminated and not truncated
+    assert np.isfinite(reward) and np.isfinite(obs).all()
+    assert info["diverged"] and info["diverged_reason"].startswith("action of robot 1 non-finite or beyond")
+    assert info["reward_termination"] < 0  # the episode's end is paid for, as a divergence is
+    for _ in range(2):  # a step after the end stays frozen and finite (reward 0)
+        obs, reward, terminated, truncated, info = env.unwrapped.step(np.zeros(env.action_space.shape))
+        assert reward == 0.0 and terminated and np.isfinite(obs).all()
