@@ -302,3 +302,28 @@ def test_bench_video_tiles_the_controllers(tmp_path):
     frames = iio.imread(video)
     assert frames.shape[0] >= 10 and frames.shape[2] == 2 * 480 and frames.shape[1] == 360
     assert "videos/paper_case1_2d.mp4" in (tmp_path / "report.md").read_text()
+
+
+def test_an_actuator_range_sweep_runs_as_one_batch_each_row_with_its_own_range(tmp_path, monkeypatch):
+    """robots.ctrlrange is a plant key: ±5 N and ±100 N are rows of one batch, each clipped by MuJoCo, counted
+    as saturated and (anti_windup conditional) learning against its own range, as its single run."""
+    from nsb_mujoco.bench import execute
+    from nsb_mujoco.run import run_scenario
+    from nsb_mujoco.variants import load_variants
+
+    units = plan(["saturated_near_bound_2d"], "irpd_smc_aw", duration=2.0, grid=["robots.ctrlrange=[-5,5],[-100,100]"],
+                 variants=load_variants())
+    calls = []
+    simulate = execute.simulate
+    monkeypatch.setattr(execute, "simulate", lambda *a, **kw: (calls.append(len(kw["seeds"])), simulate(*a, **kw))[1])
+    run_bench(units, tmp_path, figures=False, workers=1)
+    assert calls == [2]
+    rows = {r["robots.ctrlrange"]: r for r in read_csv(tmp_path / "results.csv")}
+    assert float(rows["[-5, 5]"]["saturation_fraction"]) > 0 == float(rows["[-100, 100]"]["saturation_fraction"])
+    assert float(rows["[-5, 5]"]["torque_applied_peak"]) <= 5.0 < float(rows["[-100, 100]"]["torque_applied_peak"])
+    for text, bound in (("[-5, 5]", 5), ("[-100, 100]", 100)):
+        alone = run_scenario(load_scenario("saturated_near_bound_2d", [f"robots.ctrlrange=[-{bound},{bound}]",
+                                                                       "controller.anti_windup=conditional"]),
+                             "irpd_smc", duration=2.0).metrics
+        for key in ("tracking_rms", "torque_peak", "saturation_fraction", "control_variation"):
+            assert float(rows[text][key]) == pytest.approx(alone[key], rel=1e-12), (text, key)

@@ -68,7 +68,7 @@ def test_rbf_features_match_the_definition():
     phi = np.empty(len(CENTRES))
     target, velocity = np.array([4.0, -2.0]), np.array([0.5, 0.1])
     for i in range(4):
-        row = TrackingRow(e, ed, qd, qdd, qddd, target, velocity)
+        row = TrackingRow(e, ed, qd, qdd, qddd, target, velocity, -np.inf, np.inf)
         rbf_features(row, i, centres, 25.0, phi)
         X = np.concatenate([e[i], ed[i], qd[i], qdd[i], qddd[i]])
         want = np.exp(-((X[None, :] - centres[:, None]) ** 2).sum(-1) / 625.0)

@@ -52,6 +52,11 @@ class BadInit(Fine):
 class ExitInit(Fine):
     def __init__(self):
         sys.exit(0)
+
+class Writes(Fine):
+    def __call__(self, x):
+        x.q_d[...] = 1e9  # into the loop's reference, if it could
+        return super().__call__(x)
 '''
 
 SHORT = ["--duration", "0.2", "--no-figures", "--quiet"]
@@ -71,7 +76,7 @@ def rows_of(out):
 
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_whatever_a_controller_raises_is_its_units_error_and_the_bench_goes_on(tmp_path, user_module, workers):
-    names = ["Exits0", "Exits3", "GenExit", "BadInit", "ExitInit"] + (["Interrupts"] if workers == "2" else [])
+    names = ["Exits0", "Exits3", "GenExit", "BadInit", "ExitInit", "Writes"] + (["Interrupts"] if workers == "2" else [])
     controllers = ",".join([f"{user_module}:{n}" for n in names] + [f"{user_module}:Fine", "pd_smc"])
     out = tmp_path / "b"
     rc = cli.main(["bench", "paper_case1_2d", "--controllers", controllers, "--workers", workers, "--out", str(out),
@@ -81,7 +86,8 @@ def test_whatever_a_controller_raises_is_its_units_error_and_the_bench_goes_on(t
     assert len(rows) == len(names) + 2
     assert rows["pd_smc"]["status"] == "ok" and rows[f"{user_module}:Fine"]["status"] == "ok"
     expected = {"Exits0": "SystemExit: 0", "Exits3": "SystemExit: 3", "GenExit": "GeneratorExit: closed",
-                "BadInit": "RuntimeError: cannot build", "ExitInit": "SystemExit: 0", "Interrupts": "KeyboardInterrupt"}
+                "BadInit": "RuntimeError: cannot build", "ExitInit": "SystemExit: 0", "Interrupts": "KeyboardInterrupt",
+                "Writes": "ValueError: assignment destination is read-only"}
     for name in names:
         row = rows[f"{user_module}:{name}"]
         assert row["status"] == "error" and row["message"].startswith(expected[name]), row
@@ -172,3 +178,23 @@ def test_a_non_finite_or_absurd_action_ends_the_episode_with_a_finite_reward(mod
     for _ in range(2):  # a step after the end stays frozen and finite (reward 0)
         obs, reward, terminated, truncated, info = env.unwrapped.step(np.zeros(env.action_space.shape))
         assert reward == 0.0 and terminated and np.isfinite(obs).all()
+
+
+@pytest.mark.parametrize("seed, status, problem", [
+    ("zero", "ok", "seed 'zero' is not an integer"),
+    ("1.5", "ok", "seed 1.5 is not an integer"),
+    ("0", "fine", "status 'fine' is not one of ok, diverged, error"),
+])
+def test_resume_refuses_an_edited_results_row_with_one_line(tmp_path, capsys, seed, status, problem):
+    out = tmp_path / "b"
+    args = ["bench", "paper_case1_2d", "--controllers", "pd_smc,asmc", "--out", str(out), *SHORT]
+    assert cli.main(args) == 0
+    lines = (out / "results.csv").read_text().splitlines()
+    cells = lines[2].split(",")
+    cells[2], cells[3] = seed, status
+    lines[2] = ",".join(cells)
+    (out / "results.csv").write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    assert cli.main(args + ["--resume"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"results.csv: line 3: {problem}" in err, err

@@ -1,6 +1,6 @@
 """Running the benchmark: units on local worker processes or a Ray cluster, rows written as they finish.
 
-Each unit's seeds run as one batch (and the units that differ only in swept robot masses and damping,
+Each unit's seeds run as one batch (and the units that differ only in swept robot masses, damping and ctrlrange,
 ``PLANT_KEYS``, as one batch too: ``plant_groups``); a unit never raises, a failure becomes its rows with
 status ``error``. Under the output directory: ``bench.json``, ``results.csv``, ``summary.json``,
 ``report.md``, ``figures/`` and ``trajectories/`` (the first seed's figure data of each unit:
@@ -66,7 +66,7 @@ def run_unit(unit: RunUnit, keep_trajectory: bool = True, step_progress=None, **
 
 def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_dir: Path | None = None,
               full_log: bool = False) -> list[UnitResult]:
-    """Run units that differ only in swept PLANT_KEYS (robot masses, damping) as one batch: every seed of
+    """Run units that differ only in swept PLANT_KEYS (robot masses, damping, ctrlrange) as one batch: every seed of
     every unit a row, each on its unit's plant (``ClosedLoop``'s plants); run_unit's results, per unit.
     A scenario that draws nothing per seed (Scenario.draws_per_seed) under a built-in controller runs one
     row per unit: its seeds would repeat that run bit for bit, so their rows are its copies (each with the

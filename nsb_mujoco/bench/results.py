@@ -51,7 +51,24 @@ def read_results(path: Path, grid_keys) -> list[dict]:
     if header != columns(grid_keys):
         raise ScenarioError(f"{path}: not the results of this bench (its columns differ: other scenario keys "
                             "swept, or not an nsb-mujoco results file); move it away or use another --out")
-    return [_typed(row) for row in rows]
+    return [_checked(_typed(row), path, line) for line, row in enumerate(rows, start=2)]
+
+
+STATUSES = ("ok", "diverged", "error")
+
+
+def _checked(row: dict, path: Path, line: int) -> dict:
+    """An earlier row as --resume keeps it, or ScenarioError naming its line (a row edited or cut short)."""
+    seed = row.get("seed")
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        problem = f"seed {seed!r} is not an integer"
+    elif not row.get("scenario") or not row.get("controller"):
+        problem = "no scenario or controller"
+    elif row.get("status") not in STATUSES:
+        problem = f"status {row.get('status')!r} is not one of {', '.join(STATUSES)}"
+    else:
+        return row
+    raise ScenarioError(f"{path}: line {line}: {problem}; fix or remove that row, or use another --out")
 
 
 def _typed(row: dict) -> dict:
@@ -66,7 +83,7 @@ def _typed(row: dict) -> dict:
         else:
             try:
                 number = float(value)
-                out[key] = int(number) if key in ("seed", "steps") else number
+                out[key] = int(number) if key in ("seed", "steps") and number.is_integer() else number
             except ValueError:
                 out[key] = value
     return out

@@ -66,8 +66,6 @@ SETTLING_WINDOW = 1.0  # s: settling_time judges 1 s moving means of the errors
 METRIC_PARAMS = record_type({
     "R": "f8",  # distance to the target, m
     "d": "f8",  # safety distance, m
-    "lower": "f8",  # the actuators' ctrlrange, N
-    "upper": "f8",
     "window_start": "f8",  # first time (s) in the final window
     "tracking_tolerance": "f8",  # the success tolerances (m), which settling_time applies to moving means
     "radius_tolerance": "f8",
@@ -135,6 +133,8 @@ class Step(NamedTuple):
     target: np.ndarray  # (p,)
     obstacles: np.ndarray  # (m, p)
     lost: np.ndarray  # (n,) nonzero for a robot that does not count (disabled: lost, or its actuators dead)
+    lower: float  # the row's actuator range (ctrlrange, N): a command outside it saturates
+    upper: float
 
 
 class Motion(NamedTuple):
@@ -157,11 +157,10 @@ def settling_steps(dt: float) -> int:
     return max(1, int(round(SETTLING_WINDOW / dt)))
 
 
-def metric_params(R, d, ctrlrange, dt: float, duration: float, steps: int, tolerances) -> np.ndarray:
+def metric_params(R, d, dt: float, duration: float, steps: int, tolerances) -> np.ndarray:
     """The METRIC_PARAMS record of a run of ``steps`` control steps of dt (its final window ends at the
     planned last step); tolerances as the scenario's ``success`` (tracking, radius, spacing, m)."""
-    return records(METRIC_PARAMS, R=R, d=d, lower=ctrlrange[0], upper=ctrlrange[1],
-                   window_start=(steps - 1) * dt - final_window_length(duration) + 0.5 * dt,
+    return records(METRIC_PARAMS, R=R, d=d, window_start=(steps - 1) * dt - final_window_length(duration) + 0.5 * dt,
                    tracking_tolerance=tolerances.tracking, radius_tolerance=tolerances.radius,
                    spacing_tolerance=tolerances.spacing, minimum_clearance=d - tolerances.clearance_margin,
                    minimum_separation=tolerances.minimum_separation, settling_steps=settling_steps(dt))
@@ -324,7 +323,7 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
                 applied = step.tau_applied[i, a]
                 if applied == applied:
                     applied_peak = max(applied_peak, abs(applied))
-                if x < params.lower or x > params.upper:
+                if x < step.lower or x > step.upper:
                     saturated += 1.0
                 if step.k > 0:
                     change += abs(x - tau_last[i, a])
@@ -418,13 +417,14 @@ def verdict(metrics, worst, params, diverged: bool) -> dict:
 
 
 @jit
-def _fold_log(sums, robot_sums, tau_last, recent, t, tau, tau_applied, motion, lost, ring, params, errors):
-    """Every logged step of a run (Motion; t (T,), tau and tau_applied (T, n, p)) into its sums."""
+def _fold_log(sums, robot_sums, tau_last, recent, t, tau, tau_applied, motion, lost, ctrlrange, ring, params, errors):
+    """Every logged step of a run (Motion; t (T,), tau and tau_applied (T, n, p); ctrlrange (2,)) into its sums."""
     scratch = np.empty(motion.q.shape[1])
     for k in range(t.shape[0]):
         accumulate(sums[0], robot_sums[0], tau_last, recent,
                    Step(k, t[k], motion.q[k], motion.qdot[k], motion.q_d[k], motion.qdot_d[k], tau[k], tau_applied[k],
-                        motion.target[k], motion.obstacles[k], lost), ring, params[0], errors, scratch)
+                        motion.target[k], motion.obstacles[k], lost, ctrlrange[0], ctrlrange[1]), ring, params[0],
+                   errors, scratch)
 
 
 @jit
@@ -476,13 +476,13 @@ def log_metrics(run: dict, *, R, d, l, order, ctrlrange, dt: float, duration: fl
     n, p = motion.q.shape[1:]
     end = t[-1] if t_end is None else t_end
     steps = int(round(end / dt)) + 1
-    params = metric_params(R, d, ctrlrange, dt, duration, steps, tolerances)
+    params = metric_params(R, d, dt, duration, steps, tolerances)
     sums, robot_sums = start_sums(1, n)
     tau = np.ascontiguousarray(run["tau_cmd"], dtype=float)
     tau_applied = np.ascontiguousarray(run["tau_applied"], dtype=float)
     recent = np.zeros((settling_steps(dt), n, RECENT))
     errors = StepErrors(np.empty(n), np.empty(n), np.empty(n), np.empty(n))
     ring = Ring(np.asarray(order, dtype=np.int64), np.ones(len(order)), float(l))
-    _fold_log(sums, robot_sums, np.zeros((n, p)), recent, t, tau, tau_applied, motion, np.zeros(n), ring, params,
-              errors)
+    _fold_log(sums, robot_sums, np.zeros((n, p)), recent, t, tau, tau_applied, motion, np.zeros(n),
+              np.asarray(ctrlrange, dtype=float), ring, params, errors)
     return metric_values(sums, robot_sums, [diverged], params, dt, motion.obstacles.shape[1] > 0)[0]

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.controllers import CONTROLLERS, CompiledController, ControlInput, make_scenario_controller
-from ..core.controllers.base import step_time
+from ..core.controllers.base import read_only, step_time
 from ..errors import ScenarioError
 
 POLICIES = (*CONTROLLERS, "nsb")
@@ -123,8 +123,8 @@ class ControllerPolicy(_Policy):
                 self.controller.reset_rows(np.flatnonzero(start))
             else:
                 reset_rows(self.controller, np.flatnonzero(start), B, n, p, dt)
-        x = ControlInput(step_time(t), get("q"), get("qdot"), get("q_d"), get("qdot_d"), get("qddot_d"), get("target"),
-                         get("target_velocity"))
+        x = read_only(ControlInput(step_time(t), get("q"), get("qdot"), get("q_d"), get("qdot_d"), get("qddot_d"),
+                                   get("target"), get("target_velocity")))
         return self._action(np.asarray(self.controller(x), dtype=np.float64), batched)
 
 

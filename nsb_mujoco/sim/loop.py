@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 
 from ..core.controllers import CompiledController, ControlInput, make_scenario_controller
-from ..core.controllers.base import GIVEN_FORCES, step_time
+from ..core.controllers.base import GIVEN_FORCES, read_only, step_time
 from ..core.metrics import RECENT, metric_params, metric_values, settling_steps, start_sums
 from ..core.outer import outer_params, workspace
 from ..core.jit import bundle
@@ -114,8 +114,6 @@ class ClosedLoop:
             controller, sc.controller, sc.source, controller_options)
         self.controller_name = getattr(self.controller, "name", str(controller))
         self.compiled_law = isinstance(self.controller, CompiledController)
-        if self.compiled_law:
-            self.controller.set_actuator_range(sc.ctrlrange)  # for anti_windup: conditional
         self.sm = build_model(sc)
         self.draws = None if sc.randomize is None else randomize_draws(sc, self.seeds)
         if self.draws is not None:
@@ -128,6 +126,8 @@ class ClosedLoop:
         self.faults = FaultSchedule(sc.faults)
         models = [self.sm.model] * B if plants is None else self._plant_models(plants)
         self.row_models = models
+        # each row's actuator range [lower, upper] (B, 2), N: its plant's, as MuJoCo clips (state rows' lower, upper)
+        self.ctrlrange = np.array([plant.ctrlrange for plant in (plants or [sc] * B)], dtype=float).reshape(B, 2)
         self.plant = (Plant.own_models(models, B, safe=sc.contacts) if self.faults.has_gain
                       else Plant(models, B, safe=sc.contacts))
         self.initial_positions = (None if initial_positions is None
@@ -292,11 +292,12 @@ class ClosedLoop:
         self.controller.reset(B, n, p, self.h)
         self.state = allocate_state(B, n, p, self.m)
         self.state.rows["alive"] = 1
+        self.state.rows["lower"], self.state.rows["upper"] = self.ctrlrange.T
         self.errors = {}
         self._fail(failed, "MuJoCo error at reset")
         self.setup, self.control = self._setup()
         sc = self.scenario
-        self.metric = metric_params(sc.outer.R, sc.outer.d, sc.ctrlrange, self.h, self.duration, self.steps,
+        self.metric = metric_params(sc.outer.R, sc.outer.d, self.h, self.duration, self.steps,
                                     sc.success)
         self.record = self._allocate_record() if self._record else empty_record(n, p, self.m, self.metric)
         self.window, self.cursor, self.k = None, 0, 0
@@ -335,6 +336,7 @@ class ClosedLoop:
         for part, new in zip(self.state, fresh):
             part[ids] = new
         self.state.rows["alive"][ids] = 1
+        self.state.rows["lower"][ids], self.state.rows["upper"][ids] = self.ctrlrange[ids].T
         for b in ids:
             self.errors.pop(int(b), None)
         self._fail(failed, "MuJoCo error at reset")
@@ -385,7 +387,7 @@ class ClosedLoop:
         target = self.window.target[self.cursor]
         return ControlInput(step_time(self.state.rows["clock"] * self.h), axes["q_meas"].copy(), axes["qdot_meas"].copy(),
                             axes["q_d"].copy(), axes["qdot_d"].copy(), axes["qddot_d"].copy(),
-                            target["position"].copy(), target["velocity"].copy())
+                            target["position"].copy(), target["velocity"].copy(), self.ctrlrange.copy())
 
     def sense(self) -> Sensed:
         """Stage 1 at every row's t_k: the true and the measured state (draws the measurement noise)."""
@@ -416,7 +418,7 @@ class ClosedLoop:
 
     def python_command(self) -> None:
         """Stage 4 for a controller in Python: its forces (zero for a lost robot) into the state."""
-        tau = np.asarray(self.controller(self._input()), dtype=float)
+        tau = np.asarray(self.controller(read_only(self._input())), dtype=float)
         self.state.axes["tau"] = np.where(self.state.robots["lost"][..., None] != 0, 0.0, tau)
 
     def check(self, s: Sensed = None, tau=None) -> np.ndarray:
@@ -624,6 +626,6 @@ def warm_up(controllers=("irpd_smc",)) -> None:
 def simulate(scenario, controller="irpd_smc", seeds=None, duration=None, progress=None, **kw) -> Trajectory:
     """Run a scenario closed-loop; B = len(seeds) runs in one batch (default: the scenario's seed).
 
-    ``plants`` (one scenario per row, differing at most in PLANT_KEYS: robot masses and damping) and
+    ``plants`` (one scenario per row, differing at most in PLANT_KEYS: robot masses, damping, ctrlrange) and
     ``initial_positions`` (B, n, p) give the rows their own physics and starts."""
     return ClosedLoop(scenario, controller, seeds=seeds, duration=duration, **kw).run(progress)

@@ -183,10 +183,11 @@ def advance_reference(b, setup, state):
 @jit
 def command(b, c, control, state, window, scratch):
     """Stage 4: τ from the controller's law (advancing its memory); zero for a lost robot."""
-    axes, robots = state.axes[b], state.robots[b]
+    axes, robots, row = state.axes[b], state.robots[b], state.rows[b]
     target = window.target[c, b]
     control_law(control.gains[0], control.table, control.memory[b],
-                TrackingRow(axes.e, axes.edot, axes.q_d, axes.qdot_d, axes.qddot_d, target.position, target.velocity),
+                TrackingRow(axes.e, axes.edot, axes.q_d, axes.qdot_d, axes.qddot_d, target.position, target.velocity,
+                            row.lower, row.upper),
                 axes.tau, scratch)
     n, p = axes.shape
     for i in range(n):
@@ -378,7 +379,7 @@ def record(b, c, setup, state, window, rec, work):
         target, obstacles = window.target[c, b].position, window.obstacles[c, b]
         accumulate(rec.sums[b], rec.robot_sums[b], axes.tau_last, rec.recent[b],
                    Step(k, k * loop.h, axes.q, axes.qdot, axes.q_d, axes.qdot_d, axes.tau, axes.tau_applied, target,
-                        obstacles, robots.disabled),
+                        obstacles, robots.disabled, row.lower, row.upper),
                    ring_of(setup, row.ring), rec.metric[0],
                    StepErrors(robots.tracking_error, robots.velocity_error, robots.radius_error, robots.spacing_error),
                    work.tmp)

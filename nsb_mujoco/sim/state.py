@@ -64,6 +64,8 @@ ROW = record_type({
     "reason_robot": "i8",
     "nonfinite": "i8",  # 1: the bad value was non-finite, 0: beyond its bound
     "ring": "i8",  # the ring in effect (0: the scenario's; robots lost: a later one)
+    "lower": "f8",  # the row's actuator range (its plant's ctrlrange, N): MuJoCo clips to it
+    "upper": "f8",
 })
 REASONS = ("", "command", "distance from the target", "speed", "warning", "unsent", "error", "action")
 COMMAND, POSITION, VELOCITY, WARNING, UNSENT, ERROR, ACTION = range(1, 8)

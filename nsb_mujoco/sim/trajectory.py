@@ -76,7 +76,7 @@ class Trajectory:
 
 
 # the scenario keys that may differ between the rows of one batch (ClosedLoop's plants): model numbers
-PLANT_KEYS = ("robots.mass", "robots.damping")
+PLANT_KEYS = ("robots.mass", "robots.damping", "robots.ctrlrange")
 
 
 def without_plant_keys(raw: dict) -> dict:

@@ -61,6 +61,7 @@ class ControlInput(NamedTuple):
     qddot_d: np.ndarray
     target: np.ndarray | None = None  # the target's position (B, p), as the outer layer sees it
     target_velocity: np.ndarray | None = None  # (B, p)
+    ctrlrange: np.ndarray | None = None  # each row's actuator range [lower, upper] (B, 2), N: MuJoCo clips to it
 
     @property
     def e(self) -> np.ndarray:
@@ -71,6 +72,19 @@ class ControlInput(NamedTuple):
     def edot(self) -> np.ndarray:
         """ė = q̇_d − q̂̇."""
         return self.qdot_d - self.qdot
+
+
+def read_only(x: ControlInput) -> ControlInput:
+    """x with every array a read-only copy, as a Python controller receives it: one that writes into its
+    inputs raises instead of corrupting the loop's state."""
+    def frozen(a):
+        if not isinstance(a, np.ndarray):
+            return a
+        a = a.copy()
+        a.flags.writeable = False
+        return a
+
+    return ControlInput(*(frozen(v) for v in x))
 
 
 def step_time(t: np.ndarray):
@@ -89,6 +103,8 @@ class TrackingRow(NamedTuple):
     qddot_d: np.ndarray
     target: np.ndarray  # (p,) position
     target_velocity: np.ndarray  # (p,)
+    lower: float  # the row's actuator range (N)
+    upper: float
 
 
 @runtime_checkable
@@ -144,17 +160,18 @@ def switch(s, use_sign):
 
 
 @jit
-def learns(gains, command):
+def learns(gains, x, command):
     """Whether an adaptive law updates its estimate on an axis that commanded ``command`` (AdaptationOptions:
-    not while the command lies outside ctrlrange under anti_windup conditional)."""
-    return gains.anti_windup == 0 or (gains.lower <= command and command <= gains.upper)
+    not while the command lies outside the row's actuator range, x.lower..x.upper, under anti_windup
+    conditional)."""
+    return gains.anti_windup == 0 or (x.lower <= command and command <= x.upper)
 
 
 @jit
-def adapt_gain(gains, rho, i, a, s, command):
+def adapt_gain(gains, rho, x, i, a, s, command):
     """ρ̂ ← min(ρ̂ + dt μ (|s| − σ_m (ρ̂ − ρ̂_0)), rho_max) for robot i, axis a (explicit Euler), unless the
-    axis does not learn at this command; rho (n, 1, p)."""
-    if learns(gains, command):
+    axis does not learn at this command (learns(): x the row's TrackingRow); rho (n, 1, p)."""
+    if learns(gains, x, command):
         r = rho[i, 0, a]
         rho[i, 0, a] = min(r + gains.dt * gains.mu * (abs(s) - gains.leakage * (r - gains.rho0)), gains.rho_max)
 
@@ -206,13 +223,14 @@ def axis_command(gains, memory, i, a, e, edot, s):
 
 
 @by_record_type
-def axis_update(gains, memory, i, a, s, command):
-    """A per-axis law's state after its command: ρ̂(k+1) for an adaptive gain (adapt_gain), else nothing."""
-    axis_update.registry[gains.dtype.names](gains, memory, i, a, s, command)
+def axis_update(gains, memory, x, i, a, s, command):
+    """A per-axis law's state after its command: ρ̂(k+1) for an adaptive gain (adapt_gain), else nothing; x the
+    row's TrackingRow."""
+    axis_update.registry[gains.dtype.names](gains, memory, x, i, a, s, command)
 
 
 @jit
-def keep_state(gains, memory, i, a, s, command):
+def keep_state(gains, memory, x, i, a, s, command):
     """A per-axis law without state."""
 
 
@@ -226,7 +244,7 @@ def per_axis_law(gains, table, memory, x, tau, scratch):
             e, edot = x.e[i, a], x.edot[i, a]
             s = sliding_surface(e, edot, gains.r)
             tau[i, a] = axis_command(gains, memory, i, a, e, edot, s)
-            axis_update(gains, memory, i, a, s, tau[i, a])
+            axis_update(gains, memory, x, i, a, s, tau[i, a])
 
 
 # the forces come from outside (a controller in Python, a policy): the loop's law that writes nothing
@@ -242,29 +260,29 @@ register_law(GIVEN_FORCES, given_forces_law)
 
 
 @jit
-def apply_law(gains, table, memory, e, edot, q_d, qdot_d, qddot_d, target, target_velocity, tau):
-    """control_law for every batch row: gains (1,) records, memory (B, n, k, p), the target (B, p), the rest
-    (B, n, p)."""
+def apply_law(gains, table, memory, e, edot, q_d, qdot_d, qddot_d, target, target_velocity, ctrlrange, tau):
+    """control_law for every batch row: gains (1,) records, memory (B, n, k, p), the target (B, p), the actuator
+    ranges (B, 2), the rest (B, n, p)."""
     g = gains[0]
     scratch = np.empty(max(table.shape[0], 1))
     for b in range(e.shape[0]):
         control_law(g, table, memory[b], TrackingRow(e[b], edot[b], q_d[b], qdot_d[b], qddot_d[b], target[b],
-                                                     target_velocity[b]), tau[b], scratch)
+                                                     target_velocity[b], ctrlrange[b, 0], ctrlrange[b, 1]),
+                    tau[b], scratch)
 
 
 # ---------------------------------------------------------------- options
 
 def gains_record_type(gains_cls) -> np.dtype:
     """The record type of a Gains dataclass: a float field per number, a word option (OPTION_CHOICES) as the
-    index of its word, tuples left to the table; then the actuators' ``lower`` and ``upper`` bound (N) and
-    ``dt``, the control period."""
+    index of its word, tuples left to the table; then ``dt``, the control period."""
     fields = []
     for f in dataclasses.fields(gains_cls):
         if isinstance(f.default, str):
             fields.append((f.name, "i8"))
         elif not isinstance(f.default, tuple):
             fields.append((f.name, "f8"))
-    fields += [("lower", "f8"), ("upper", "f8"), ("dt", "f8")]
+    fields.append(("dt", "f8"))
     return np.dtype(fields, align=True)
 
 
@@ -380,8 +398,9 @@ class CompiledController(GainsController):
         return 0
 
     def set_actuator_range(self, ctrlrange) -> None:
-        """The actuators' [lower, upper] (N), which anti_windup conditional compares commands with (default:
-        unbounded; the closed loop sets the scenario's)."""
+        """The actuators' [lower, upper] (N) that anti_windup conditional compares commands with when a
+        ControlInput does not carry its rows' ``ctrlrange`` (default: unbounded). The closed loop gives each
+        row its own (the row's plant); an env's policy sets its scenario's here."""
         self.actuator_range = (float(ctrlrange[0]), float(ctrlrange[1]))
 
     def gains_record(self, dt: float) -> np.ndarray:
@@ -392,8 +411,7 @@ class CompiledController(GainsController):
                 values[f.name] = OPTION_CHOICES[f.name].index(value)
             elif not isinstance(value, tuple):
                 values[f.name] = value
-        lower, upper = self.actuator_range
-        return records(self.record, dt=float(dt), lower=lower, upper=upper, **values)
+        return records(self.record, dt=float(dt), **values)
 
     def reset(self, batch: int, n: int, p: int, dt: float) -> None:
         self.dt = float(dt)
@@ -416,7 +434,9 @@ class CompiledController(GainsController):
         else:
             target, velocity = (np.ascontiguousarray(np.broadcast_to(v, (q.shape[0], q.shape[2])), dtype=float)
                                 for v in (x.target, x.target_velocity))
-        apply_law(self.params, self.table, self.memory, *parts, target, velocity, tau)
+        ctrlrange = np.ascontiguousarray(np.broadcast_to(self.actuator_range if x.ctrlrange is None else x.ctrlrange,
+                                                         (q.shape[0], 2)), dtype=float)
+        apply_law(self.params, self.table, self.memory, *parts, target, velocity, ctrlrange, tau)
         return tau
 
 

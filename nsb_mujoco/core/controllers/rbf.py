@@ -84,7 +84,7 @@ def network_law(gains, centres, weights, x, tau, phi):
             s = sliding_surface(ea, ed, gains.r)
             tau[i, a] = rbf_output(weights[i], phi, a) + pd_terms(gains, ea, ed) + gains.k * switch(s, use_sign)
         for a in range(p):
-            if learns(gains, tau[i, a]):
+            if learns(gains, x, tau[i, a]):
                 rbf_update(weights[i], phi, sliding_surface(x.e[i, a], x.edot[i, a], gains.r), a, gains.dt * gains.mu,
                            gains.leakage)
 
