@@ -226,7 +226,10 @@ def _cmd_bench(args) -> int:
 
     if args.resume and args.overwrite:
         raise ScenarioError("--resume and --overwrite: choose one (finish the bench in --out, or replace it)")
-    prepare_output(args.out, [k for k, _ in units[0].grid], args.resume, args.overwrite)  # fail before any run
+    from .bench.output import bench_settings
+
+    prepare_output(args.out, [k for k, _ in units[0].grid], args.resume, args.overwrite,  # fail before any run
+                   bench_settings(units))
     if args.executor == "ray":
         from .bench import connect_ray
 

@@ -6,6 +6,7 @@ import csv
 import json
 import textwrap
 
+import numpy as np
 import pytest
 
 from nsb_mujoco import cli
@@ -198,3 +199,98 @@ def test_resume_refuses_an_edited_results_row_with_one_line(tmp_path, capsys, se
     assert cli.main(args + ["--resume"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and f"results.csv: line 3: {problem}" in err, err
+
+
+@pytest.mark.parametrize("action, message", [
+    (np.zeros(10, complex) + 1j, "action: expected real numbers, got an array of complex128"),
+    ("abc", "action: expected real numbers, got an array of <U3"),
+    (np.zeros(9), "action: expected 10 values (5 robots × 2 axes), got shape (9,)"),
+])
+def test_a_complex_string_or_misshapen_action_raises_a_clear_error(action, message):
+    import gymnasium as gym
+
+    from nsb_mujoco.errors import ScenarioError
+
+    env = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.5"]).unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ScenarioError) as err:
+        env.step(action)
+    assert str(err.value) == message or str(err.value).startswith(message)
+
+
+def test_deep_copying_an_env_is_refused_rather_than_stepping_wrong_numbers():
+    import copy
+    import pickle
+
+    import gymnasium as gym
+
+    env = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.5"]).unwrapped
+    env.reset(seed=0)
+    env.step(np.zeros(10))
+    with pytest.raises(TypeError, match="cannot be deep-copied: make another with the same arguments"):
+        copy.deepcopy(env)
+    again = pickle.loads(pickle.dumps(env))  # EzPickle rebuilds it from its arguments
+    again.reset(seed=0)
+    fresh = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.5"]).unwrapped
+    fresh.reset(seed=0)
+    assert again.step(np.full(10, 0.1))[1] == fresh.step(np.full(10, 0.1))[1]
+
+
+def test_at_the_divergence_step_the_disturbance_is_logged_and_the_applied_force_is_nan():
+    """Nothing was applied at the step a run stopped (NaN, by design); the disturbance of that step is there."""
+    from nsb_mujoco.scenario import load_scenario
+    from nsb_mujoco.sim import simulate
+
+    tr = simulate(load_scenario("paper_case1_2d", ["controller.k_a=1e6", "divergence.velocity=5"]), "irpd_smc",
+                  duration=1)
+    k = int(tr.diverged_step[0])
+    assert k > 0 and np.isfinite(tr.disturbance[0, k]).all() and np.isfinite(tr.tau_cmd[0, k]).all()
+    assert np.isnan(tr.tau_applied[0, k]).all() and np.isfinite(tr.tau_applied[0, k - 1]).all()
+
+
+def test_an_out_another_live_bench_writes_to_is_refused_and_a_dead_ones_lock_is_taken_over(tmp_path, capsys):
+    import subprocess
+    import sys
+
+    out = tmp_path / "b"
+    out.mkdir()
+    args = ["bench", "paper_case1_2d", "--controllers", "pd_smc", "--out", str(out), *SHORT]
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (out / ".bench.lock").write_text(f"{other.pid}\n")
+        assert cli.main(args) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and f"another bench (pid {other.pid}) is writing there" in err, err
+        assert not (out / "results.csv").exists()
+    finally:
+        other.kill()
+        other.wait()
+    assert cli.main(args) == 0  # the lock of a bench that is gone is stale
+    assert (out / "results.csv").is_file() and not (out / ".bench.lock").exists()
+
+
+def test_resume_refuses_other_settings_with_one_line_and_accepts_more_seeds_and_controllers(tmp_path, capsys):
+    out = tmp_path / "b"
+    base = ["bench", "paper_case1_2d", "--controllers", "pd_smc", "--out", str(out), "--no-figures", "--quiet"]
+    assert cli.main(base + ["--duration", "0.2"]) == 0
+    capsys.readouterr()
+    for extra, what in ((["--duration", "0.3"], "paper_case1_2d__pd_smc ran in {} with another duration (0.2, now 0.3)"),
+                        (["--duration", "0.2", "--set", "outer.R=6"], "paper_case1_2d__pd_smc ran in {} with another "
+                                                                      "overrides ([], now [\"outer.R=6\"])")):
+        assert cli.main(base + extra + ["--resume"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and what.format(out) in err, err
+    scenario = tmp_path / "mine.yaml"  # a scenario file edited between a bench and its resume
+    from nsb_mujoco.scenario import scenario_dir
+
+    scenario.write_text((scenario_dir() / "paper_case1_2d.yaml").read_text())
+    mine = ["bench", str(scenario), "--controllers", "pd_smc", "--out", str(tmp_path / "m"), "--no-figures", "--quiet",
+            "--duration", "0.2"]
+    assert cli.main(mine) == 0
+    scenario.write_text(scenario.read_text().replace("R: 5.0", "R: 6.0"))
+    assert cli.main(mine + ["--resume"]) == 2
+    assert "with another scenario file" in capsys.readouterr().err
+    assert cli.main(base + ["--duration", "0.2", "--seeds", "2", "--controllers", "pd_smc,asmc", "--resume"]) == 0
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert sorted((r["controller"], r["seed"]) for r in rows) == [("asmc", "0"), ("asmc", "1"), ("pd_smc", "0"),
+                                                                  ("pd_smc", "1")]

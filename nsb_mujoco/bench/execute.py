@@ -23,12 +23,12 @@ import numpy as np
 from .. import __version__
 from ..core.controllers import CONTROLLERS
 from ..errors import ScenarioError, one_line
-from ..files import atomic_write
+from ..files import atomic_write, ensure_writable_dir
 from ..scenario import load_scenario
 from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
 from ..sim.loop import warm_up
 from .figure_data import figure_data
-from .output import Manifest
+from .output import Manifest, bench_settings, locked
 from .leaderboard import leaderboard, success_matrix, write_leaderboard
 from .plan import RunUnit, figure_tag, safe_name
 from .report import summarize, write_report
@@ -144,10 +144,7 @@ def plant_groups(units) -> list[list[RunUnit]]:
 EXECUTORS = ("local", "ray")
 
 
-def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
-              progress=None, step_progress=None, executor: str = "local", address: str | None = None,
-              video: bool = False, overwrite: bool = False, save_trajectories: bool = False,
-              notify=None, suite: str | None = None) -> BenchResult:
+def run_bench(units, out_dir, **options) -> BenchResult:
     """Run the planned units; ``progress(done, total, unit)`` after each finished unit, and
     ``step_progress(done, total)`` over the control steps when a single unit runs.
 
@@ -156,15 +153,27 @@ def run_bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures
     scenario variant (a tile per controller) into ``videos/``. ``save_trajectories``: keep each unit's
     full first-seed log in ``trajectories/`` (default: the figures' envelopes and a strided copy).
     ``notify(text)`` says what the bench does after the runs (drawing figures, rendering videos). An
-    ``out_dir`` holding another bench's files is refused unless ``resume`` (finish it) or ``overwrite``
-    (remove the files its bench.json lists).
+    ``out_dir`` holding another bench's files is refused unless ``resume`` (finish it, if it ran with the same
+    settings: output.bench_settings) or ``overwrite`` (remove the files its bench.json lists); one that another
+    live bench is writing to is refused.
     """
+    out = ensure_writable_dir(out_dir)
+    with locked(out):  # the directory is this bench's until it ends (output.LOCK)
+        return _bench(units, out, **options)
+
+
+def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
+           progress=None, step_progress=None, executor: str = "local", address: str | None = None,
+           video: bool = False, overwrite: bool = False, save_trajectories: bool = False,
+           notify=None, suite: str | None = None) -> BenchResult:
+    """run_bench's work, with out locked."""
     out = Path(out_dir)
     grid_keys = [k for k, _ in units[0].grid] if units else []
-    kept, earlier_files = prepare_output(out, grid_keys, resume, overwrite)
+    settings = bench_settings(units)
+    kept, earlier_files = prepare_output(out, grid_keys, resume, overwrite, settings)
     manifest = Manifest(out, {"units": [u.slug for u in units], "seeds": sorted({len(u.seeds) for u in units}),
-                              "figures": figures, "video": video, "save_trajectories": save_trajectories},
-                        earlier_files)
+                              "figures": figures, "video": video, "save_trajectories": save_trajectories,
+                              "settings": settings}, earlier_files)
     fig_dir = out / "figures" if figures else None
     keep = figures or video or save_trajectories
     drawn = {}

@@ -9,7 +9,7 @@ from pathlib import Path
 from ..core.metrics import METRIC_KEYS, VERDICT_KEYS
 from ..errors import ScenarioError
 from ..files import atomic_write, ensure_writable_dir
-from .output import claim
+from .output import check_resumable, check_unlocked, claim
 from .plan import grid_text
 
 BASE_COLUMNS = ("scenario", "controller", "seed")
@@ -94,10 +94,15 @@ def _row_key(row: dict, grid_keys) -> tuple:
 
 
 
-def prepare_output(out_dir, grid_keys, resume: bool, overwrite: bool = False) -> tuple[list[dict], list[str]]:
+def prepare_output(out_dir, grid_keys, resume: bool, overwrite: bool = False,
+                   settings: dict | None = None) -> tuple[list[dict], list[str]]:
     """Check the output directory is writable and this bench's (output.claim: another bench's files are
-    refused unless resume or overwrite); return the finished rows to keep and the files kept (resuming)."""
+    refused unless resume or overwrite; resuming, its settings must be ``settings``, output.bench_settings);
+    return the finished rows to keep and the files kept (resuming)."""
     out = ensure_writable_dir(out_dir)
+    check_unlocked(out)
+    if resume and settings is not None:
+        check_resumable(out, settings)
     results = out / "results.csv"
     if resume and results.exists():  # a foreign or corrupt file is reported, never overwritten
         earlier = [r for r in read_results(results, grid_keys) if r["status"] in ("ok", "diverged")]

@@ -298,7 +298,10 @@ class EscortCore:
     def _flat_action(self, action) -> np.ndarray:
         """The action as the compiled step takes it: float64 (B·n·p,), C-contiguous (a view where it can be)."""
         if type(action) is not np.ndarray or action.dtype != np.float64 or not action.flags.c_contiguous:
-            action = np.ascontiguousarray(action, dtype=np.float64)
+            given = np.asarray(action)
+            if given.dtype.kind not in "fiub":
+                _fail(f"action: expected real numbers, got an array of {given.dtype} (shape {given.shape})")
+            action = np.ascontiguousarray(given, dtype=np.float64)
         if action.size != self._action_size:
             self.physical_action(action)  # raises the one-line error
         return action.reshape(-1)
@@ -350,6 +353,13 @@ def split_observation(obs, structure, shapes) -> dict:
 
 class CoreFaces:
     """What an env shows of its EscortCore: the scenario, the observation's layout, the action's units."""
+
+    def __deepcopy__(self, memo):
+        # the loop's compiled stages work on arrays that are views of one another (the info block, the
+        # observation, the bundles): a deep copy would cut those ties, and EzPickle's copy is a new env that
+        # was never reset; either would step wrong numbers silently
+        raise TypeError("an nsb_mujoco env cannot be deep-copied: make another with the same arguments "
+                        "(gym.make(...), or pickle, which rebuilds it) and reset it with the seed you need")
 
     def adopt(self, core: EscortCore) -> None:
         self.core = core
@@ -470,7 +480,11 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     - divergence: the state or the command becomes non-finite or leaves the scenario's
       `divergence` bounds (`ClosedLoop.check`); `info["diverged_reason"]` says which;
     - collision (if `terminate_on_collision`, default true): a robot's centre comes closer to an
-      obstacle's centre than the obstacle's radius plus the robot's radius.
+      obstacle's centre than the obstacle's radius plus the robot's radius;
+    - an action that is non-finite or beyond ±1e150 (in physical units): zero is sent instead, the
+      episode ends with a finite reward (its termination cost) and `diverged_reason` names the robot.
+      An action of complex numbers, strings or the wrong size raises `ScenarioError`. An env cannot be
+      deep-copied (`TypeError`): make another with the same arguments.
 
     ### Truncation
     At the scenario's `duration`: `duration / dt` steps (`env.max_episode_steps`), 80 000 for
@@ -520,7 +534,10 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     Bad arguments raise `nsb_mujoco.ScenarioError` (one line naming what is wrong).
 
     ## Version History
-    * v0: Initial version (MuJoCo ≥ 4.0, Gymnasium ≥ 1.0).
+    * v0: Initial version (MuJoCo ≥ 4.0, Gymnasium ≥ 1.0). Fixes applied since: a non-finite or absurd
+      action ends the episode with a finite reward (it used to give NaN or −inf rewards for the rest of the
+      episode); a complex or string action raises; `copy.deepcopy` raises instead of giving an env that
+      was never reset.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 1000}
