@@ -58,6 +58,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                        help="sweep a scenario key (repeatable: the Cartesian product runs)")
     bench.add_argument("--workers", type=int, default=0, help="local worker processes (default: one per core)")
+    bench.add_argument("--timeout", type=float, default=1800.0, metavar="SECONDS",
+                       help="stop a unit (a controller's seeds on a scenario) that runs longer in a worker "
+                            "process, recording it as error rows (default: 1800)")
     bench.add_argument("--executor", choices=("local", "ray"), default="local",
                        help="local processes (default) or a Ray cluster (the optional extra ray)")
     bench.add_argument("--address", help="with --executor ray: the cluster address (default: a local Ray instance)")
@@ -210,6 +213,8 @@ def _cmd_bench(args) -> int:
 
     if args.workers < 0:
         raise ScenarioError(f"--workers: expected a non-negative number of processes, got {args.workers}")
+    if not 0 < args.timeout < float("inf"):
+        raise ScenarioError(f"--timeout: expected a positive number of seconds, got {args.timeout}")
     from .suites import DEFAULT_SUITE, suite
     from .variants import load_variants
 
@@ -267,7 +272,7 @@ def _cmd_bench(args) -> int:
                            save_trajectories=args.save_trajectories,
                            figures=not args.no_figures, progress=progress, step_progress=progress,
                            executor=args.executor, address=args.address, video=args.video, notify=notify,
-                           suite=suite_name)
+                           suite=suite_name, timeout=args.timeout)
     finally:
         if bar is not None:
             bar.close()

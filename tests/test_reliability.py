@@ -3,6 +3,7 @@ KeyboardInterrupt inside a worker or GeneratorExit, in its constructor or its st
 error rows; the other units run and are recorded; the bench's exit status says some failed."""
 
 import csv
+from pathlib import Path
 import json
 import textwrap
 
@@ -294,3 +295,121 @@ def test_resume_refuses_other_settings_with_one_line_and_accepts_more_seeds_and_
     rows = list(csv.DictReader(open(out / "results.csv")))
     assert sorted((r["controller"], r["seed"]) for r in rows) == [("asmc", "0"), ("asmc", "1"), ("pd_smc", "0"),
                                                                   ("pd_smc", "1")]
+
+
+HANGING = '''
+import time
+
+class Hangs:
+    name = "hangs"
+
+    def reset(self, batch, n, p, dt):
+        pass
+
+    def __call__(self, x):
+        while True:
+            time.sleep(0.05)
+'''
+
+
+def _children(pid: int) -> list[int]:
+    from pathlib import Path
+
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def _running(pid: int) -> bool:
+    """The process exists and is not a zombie."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="the parent-death signal is Linux's")
+def test_the_workers_of_a_killed_bench_die_with_it(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    (tmp_path / "hang_ctrl.py").write_text(HANGING)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    bench = subprocess.Popen([sys.executable, "-m", "nsb_mujoco.cli", "bench", "paper_case1_2d", "--controllers",
+                              "hang_ctrl:Hangs,pd_smc,asmc", "--workers", "2", "--duration", "0.2", "--quiet",
+                              "--no-figures", "--out", str(tmp_path / "o")], env=env, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while len(_children(bench.pid)) < 2 and time.time() < deadline:
+            time.sleep(0.2)
+        workers = _children(bench.pid)
+        assert len(workers) >= 2, "the bench never started its workers"
+    finally:
+        bench.send_signal(signal.SIGKILL)
+        bench.wait()
+    deadline = time.time() + 10
+    while any(map(_running, workers)) and time.time() < deadline:
+        time.sleep(0.1)
+    alive = [w for w in workers if _running(w)]
+    assert not alive, f"workers {alive} outlived the bench"
+
+
+def test_a_hanging_unit_is_stopped_at_its_timeout_and_the_others_finish(tmp_path, capsys, monkeypatch):
+    import time
+
+    (tmp_path / "hang_ctrl.py").write_text(HANGING)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "b"
+    began = time.monotonic()
+    rc = cli.main(["bench", "paper_case2_3d", "--controllers", "hang_ctrl:Hangs,pd_smc,asmc", "--workers", "2",
+                   "--timeout", "3", "--out", str(out), *SHORT])
+    assert rc == 1 and time.monotonic() - began < 60
+    rows = rows_of(out)
+    assert rows["pd_smc"]["status"] == rows["asmc"]["status"] == "ok"
+    assert rows["hang_ctrl:Hangs"]["status"] == "error"
+    assert rows["hang_ctrl:Hangs"]["message"].startswith("TimeoutError: the unit ran longer than --timeout 3 s")
+
+
+def test_sigint_to_the_bench_alone_stops_it_at_once_and_keeps_what_finished(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    (tmp_path / "hang_ctrl.py").write_text(HANGING)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    out = tmp_path / "o"
+    bench = subprocess.Popen([sys.executable, "-m", "nsb_mujoco.cli", "bench", "paper_case1_2d", "--controllers",
+                              "pd_smc,hang_ctrl:Hangs,asmc", "--workers", "2", "--duration", "0.2", "--no-figures",
+                              "--out", str(out)], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not any(r["controller"] == "asmc" for r in _rows_if_any(out)):
+        time.sleep(0.2)  # pd_smc and asmc finish; the hanging unit holds a worker
+    try:
+        began = time.monotonic()
+        bench.send_signal(signal.SIGINT)  # to the bench's process only, not its workers
+        rc = bench.wait(timeout=30)
+        stopped = time.monotonic() - began
+    finally:
+        bench.kill()
+    assert rc == 130 and stopped < 10, (rc, stopped)
+    assert "nsb-mujoco: interrupted" in bench.stderr.read()
+    assert {r["controller"] for r in _rows_if_any(out)} == {"pd_smc", "asmc"}
+
+
+def _rows_if_any(out):
+    try:
+        with open(out / "results.csv", newline="") as f:
+            return list(csv.DictReader(f))
+    except OSError:
+        return []

@@ -21,7 +21,10 @@ from nsb_mujoco.core.controllers import make_controller
 
 
 class _Once:
+    """Fails once (the marker file records it), or while ``always`` until the marker + ".fixed" exists."""
+
     name = "once"
+    always = False
 
     def __init__(self):
         self.inner = make_controller("pd_smc")
@@ -31,7 +34,7 @@ class _Once:
 
     def __call__(self, x):
         marker = os.environ["NSB_TEST_MARKER"]
-        if x.t > 0.02 and not os.path.exists(marker):
+        if x.t > 0.02 and not os.path.exists(marker + ".fixed" if self.always else marker):
             open(marker, "w").close()
             self.fail()
         return self.inner(x)
@@ -49,6 +52,14 @@ class ExitsItsWorker(_Once):
 
     def fail(self):
         os._exit(3)
+
+
+class AlwaysKillsItsWorker(KillsItsWorker):
+    always = True
+
+
+class AlwaysExitsItsWorker(ExitsItsWorker):
+    always = True
 
 
 class Interrupts(_Once):
@@ -77,11 +88,13 @@ def breaker(tmp_path, monkeypatch):
     return tmp_path
 
 
-@pytest.mark.parametrize("killer", ["KillsItsWorker", "ExitsItsWorker"])
-def test_a_killed_worker_gives_error_rows_and_resume_finishes(breaker, killer):
+@pytest.mark.parametrize("killer", ["AlwaysKillsItsWorker", "AlwaysExitsItsWorker"])
+def test_a_unit_that_kills_its_worker_fails_alone_and_resume_finishes(breaker, killer):
+    """The pool breaks for every unit in flight; each runs again in a process of its own, so only the unit
+    that kills its worker ends as error rows (issue 15, case 7) and the healthy ones are ok."""
     out = breaker / "out"
     controllers = f"pd_smc,breaker_mod:{killer},asmc"
-    units = plan(["paper_case1_2d"], controllers, seeds=2, duration=0.05)
+    units = plan(["paper_case2_3d"], controllers, seeds=2, duration=0.05)  # noise: every seed runs
     res = run_bench(units, out, workers=2, figures=False)  # no BrokenProcessPool escapes
     rows = read_csv(out / "results.csv")
     assert len(rows) == 6  # every planned row is there: nothing is lost silently
@@ -91,19 +104,29 @@ def test_a_killed_worker_gives_error_rows_and_resume_finishes(breaker, killer):
         assert row["status"] == "error"
         assert row["message"].startswith("BrokenProcessPool: a worker process died") and "--resume" in row["message"]
     others = [r for r in rows if not r["controller"].startswith("breaker_mod")]
-    assert all(r["status"] == "ok" or r["message"].startswith("BrokenProcessPool") for r in others)
-    assert res.failed >= 2
-    kept = {(r["controller"], r["seed"]): r for r in others if r["status"] == "ok"}
+    assert [r["status"] for r in others] == ["ok"] * 4
+    assert res.failed == 2
+    kept = {(r["controller"], r["seed"]): r for r in others}
 
+    (breaker / "broke_once.fixed").touch()
     seen = []
     again = run_bench(units, out, workers=2, resume=True, figures=False,
                       progress=lambda d, t, u: seen.append(u.controller))
     assert again.failed == 0
     rows = read_csv(out / "results.csv")
     assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)
-    assert f"breaker_mod:{killer}" in seen and not {c for c, _ in kept} & set(seen)  # only the rest ran
+    assert seen == [f"breaker_mod:{killer}"]  # only the rest ran
     for key, row in kept.items():  # the finished rows are kept as they were, wall time and all
         assert {(r["controller"], r["seed"]): r for r in rows}[key] == row
+
+
+@pytest.mark.parametrize("killer", ["KillsItsWorker", "ExitsItsWorker"])
+def test_a_unit_whose_worker_died_once_succeeds_when_it_runs_again_alone(breaker, killer):
+    out = breaker / "out"
+    units = plan(["paper_case2_3d"], f"pd_smc,breaker_mod:{killer},asmc", seeds=2, duration=0.05)
+    assert run_bench(units, out, workers=2, figures=False).failed == 0
+    assert (breaker / "broke_once").exists()  # it did kill its worker once
+    assert [r["status"] for r in read_csv(out / "results.csv")] == ["ok"] * 6
 
 
 @pytest.mark.parametrize("workers", ["1", "2"])

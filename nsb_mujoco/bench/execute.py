@@ -13,7 +13,9 @@ from __future__ import annotations
 import json
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import multiprocessing
+import time
+from concurrent.futures import FIRST_COMPLETED, CancelledError, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -142,6 +144,7 @@ def plant_groups(units) -> list[list[RunUnit]]:
 
 
 EXECUTORS = ("local", "ray")
+DEFAULT_TIMEOUT = 1800.0  # s a unit may run in a worker process before the bench stops it (--timeout)
 
 
 def run_bench(units, out_dir, **options) -> BenchResult:
@@ -152,7 +155,9 @@ def run_bench(units, out_dir, **options) -> BenchResult:
     cluster at ``address``, or a local Ray instance). ``video``: one tiled video per
     scenario variant (a tile per controller) into ``videos/``. ``save_trajectories``: keep each unit's
     full first-seed log in ``trajectories/`` (default: the figures' envelopes and a strided copy).
-    ``notify(text)`` says what the bench does after the runs (drawing figures, rendering videos). An
+    ``notify(text)`` says what the bench does after the runs (drawing figures, rendering videos). ``timeout``
+    (s, default DEFAULT_TIMEOUT; None: none): a unit in a worker process that runs longer is stopped and
+    recorded as error rows (units run in the bench's own process, ``workers`` 1, are not timed). An
     ``out_dir`` holding another bench's files is refused unless ``resume`` (finish it, if it ran with the same
     settings: output.bench_settings) or ``overwrite`` (remove the files its bench.json lists); one that another
     live bench is writing to is refused.
@@ -165,7 +170,7 @@ def run_bench(units, out_dir, **options) -> BenchResult:
 def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: bool = True,
            progress=None, step_progress=None, executor: str = "local", address: str | None = None,
            video: bool = False, overwrite: bool = False, save_trajectories: bool = False,
-           notify=None, suite: str | None = None) -> BenchResult:
+           notify=None, suite: str | None = None, timeout: float | None = DEFAULT_TIMEOUT) -> BenchResult:
     """run_bench's work, with out locked."""
     out = Path(out_dir)
     grid_keys = [k for k, _ in units[0].grid] if units else []
@@ -214,16 +219,18 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
                 finished(u, result)
     else:
         warm_up({u.runs for u in todo})  # compiled (or loaded) once here, inherited by the forked workers
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(worker_run_units, group, keep, None, fig_dir, save_trajectories): group
-                       for group in plant_groups(order)}
-            try:
-                for fut in as_completed(futures):
-                    for u, result in zip(futures[fut], _pool_result(futures[fut], fut)):
-                        finished(u, result)
-            except KeyboardInterrupt:  # the finished rows are written; the queued units do not start
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
+        args = (keep, None, fig_dir, save_trajectories)
+        broken, timed_out = _run_pool(plant_groups(order), workers, args, finished, timeout)
+        for group in broken:  # each again in a process of its own: only the unit that kills its worker fails
+            again, late = _run_pool([group], 1, args, finished, timeout)
+            timed_out += late
+            for u in (u for g in again for u in g):
+                finished(u, UnitResult(_error_rows(u, "BrokenProcessPool: a worker process died (killed, out of "
+                                                      "memory or crashed) before this unit finished; run the bench "
+                                                      "again with --resume to rerun it")))
+        for u in (u for g in timed_out for u in g):
+            finished(u, UnitResult(_error_rows(u, f"TimeoutError: the unit ran longer than --timeout {timeout:g} s and "
+                                                  "was stopped; --resume (with a larger --timeout) reruns it")))
     rows = _ordered(rows, units, grid_keys)
     write_results(out / "results.csv", rows, grid_keys)
     summary = summarize(rows, grid_keys)
@@ -318,15 +325,64 @@ def _error_rows(unit: RunUnit, message: str) -> list[dict]:
     return [{**row, "status": "error", "message": message, "version": __version__} for row in _base_rows(unit)]
 
 
-def _pool_result(units, fut):
-    """A worker's results for its units; if a worker process died (killed, out of memory, a crash in native
-    code), error rows for each unit that had not finished, so that the bench goes on and --resume reruns them."""
+def _run_pool(groups, workers: int, args, finished, timeout: float | None) -> tuple[list, list]:
+    """Run groups of units on ``workers`` processes, ``finished(unit, result)`` as each ends. Returns
+    (broken, timed_out): the groups to run again, alone (a worker died and the pool broke for every group
+    in flight, or the pool was stopped for another group's time), and the groups that ran longer than
+    ``timeout`` s, counted from when the pool handed them to a worker. Ctrl-C stops the workers at once:
+    what finished is kept."""
+    broken, timed_out = [], []
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=die_with_parent)
     try:
-        return fut.result()
-    except BrokenProcessPool:
-        return [UnitResult(_error_rows(u, "BrokenProcessPool: a worker process died (killed, out of memory or crashed) "
-                                           "before this unit finished; run the bench again with --resume to rerun it"))
-                for u in units]
+        futures = {pool.submit(worker_run_units, group, *args): group for group in groups}
+        started, pending = {}, set(futures)
+        while pending:
+            done, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+            for fut in done:
+                try:
+                    results = fut.result()
+                except (BrokenProcessPool, CancelledError):
+                    broken.append(futures[fut])
+                    continue
+                for u, result in zip(futures[fut], results):
+                    finished(u, result)
+            now = time.monotonic()
+            for fut in pending:
+                if fut.running():
+                    started.setdefault(fut, now)
+            late = {f for f in pending if timeout and now - started.get(f, now) > timeout}
+            if late:  # a unit hangs: stop the workers; the others in flight run again, alone
+                timed_out += [futures[f] for f in late]
+                broken += [futures[f] for f in pending - late]
+                _stop_workers(pool)
+                break
+    except KeyboardInterrupt:
+        _stop_workers(pool)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    return broken, timed_out
+
+
+def _stop_workers(pool) -> None:
+    """End this process's worker processes now (SIGTERM; the pool breaks) and drop the queued work."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    for child in multiprocessing.active_children():
+        child.terminate()
+
+
+def die_with_parent() -> None:
+    """A worker process's first act: end when the bench's process ends, however it ends (Linux's parent-death
+    signal; elsewhere nothing), so that no worker outlives a killed bench."""
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() == 1:  # the bench was gone before the signal was set
+        os._exit(1)
 
 
 def _unit_cost(unit: RunUnit) -> float:
