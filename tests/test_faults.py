@@ -59,6 +59,24 @@ def test_a_dead_actuator_zeroes_the_force_and_the_robot_falls_behind():
     assert dead.diverged_step[0] == -1  # a fault is not a divergence: the run goes to the end
 
 
+def test_a_robot_with_one_dead_axis_is_disabled_and_the_docs_example_runs_to_the_end():
+    """docs/scenarios.md's faults example on Case 1: robot 4's dead y axis let the constant 2 N push it ~990 m
+    and the run read diverged at t = 71.5 s (issue 15, case 12); a robot that cannot push along an axis is
+    disabled instead, outside the bounds and the verdict, and the run goes to the end (a task failure, not a
+    divergence)."""
+    example = ["{kind: actuator_failure, robots: [0], start: 20, scale: 0.3}",
+               "{kind: actuator_failure, robots: [4], start: 30, scale: [1, 0]}",
+               "{kind: actuator_bias, robots: [2], start: 10, until: 15, value: [3, -3]}",
+               "{kind: sensor_dropout, robots: all, start: 40, until: 40.5}",
+               "{kind: robot_lost, robots: [1], start: 50}"]
+    traj, _, _ = run("paper_case1_2d", example, duration=80.0)
+    assert traj.diverged_step[0] == -1 and traj.steps == 80_000
+    assert np.linalg.norm(traj.q[0, -1, 4] - traj.target[0, -1]) > 100  # robot 4 really ran away
+    assert traj.metrics[0]["disabled_robots"] == [1, 4]  # robot 0 at 30 % force still counts
+    # the task itself fails, honestly: robot 4 stays in the ring, so its runaway drags the references of the others
+    assert traj.metrics[0]["success"] is False and traj.metrics[0]["failure"].startswith("tracking error")
+
+
 # ---------------------------------------------------------------- actuator bias
 
 def test_actuator_bias_adds_to_the_command_inside_its_window():
@@ -156,12 +174,17 @@ def test_a_lost_or_dead_robot_leaving_the_bounds_is_no_divergence(piece):
     assert distance_from_target(traj)[-1, 0] > 10.5  # robot 0 drifted out, the run did not care
 
 
-def test_a_robot_with_one_axis_failed_still_counts_for_divergence():
-    traj, loop, _ = run("paper_case1_2d", ["{kind: actuator_failure, robots: [0], start: 0.05, scale: [1, 0]}"],
-                        duration=0.5, extra=["divergence.distance=10.5",
-                                             "disturbance=[{kind: constant, value: [0, -100], robots: [0], "
-                                             "start: 0.05}]"])
-    assert traj.diverged_step[0] > 0
+def test_a_robot_with_one_axis_failed_is_outside_the_divergence_bounds_but_a_working_one_is_not():
+    """SPEC §6 (issue 15, case 12): a robot whose actuator failed, on any axis, is disabled like a lost one;
+    the same push on a robot whose actuators work is a divergence."""
+    push = ["divergence.distance=10.5", "disturbance=[{kind: constant, value: [0, -100], robots: [0], start: 0.05}]"]
+    dead, _, _ = run("paper_case1_2d", ["{kind: actuator_failure, robots: [0], start: 0.05, scale: [1, 0]}"],
+                     duration=0.5, extra=push)
+    assert dead.diverged_step[0] == -1 and dead.metrics[0]["disabled_robots"] == [0]
+    assert np.linalg.norm(dead.q[0, -1, 0] - dead.target[0, -1]) > 10.5  # beyond the bound, and not counted
+    weak, loop, _ = run("paper_case1_2d", ["{kind: actuator_failure, robots: [0], start: 0.05, scale: [1, 0.01]}"],
+                        duration=0.5, extra=push)
+    assert weak.diverged_step[0] > 0
     assert loop.reason(0) == "distance from the target of robot 0 beyond 10.5"
 
 

@@ -8,7 +8,7 @@ be decimated; :func:`metric_values` turns the sums of a batch into each row's me
 
 "Final window": the last 10 s, or the last 20 % of a run shorter than 50 s. Norms are Euclidean per
 robot; "max" is over robots. A metric that does not apply (no obstacle, never settled) is ``None``.
-A robot removed from the formation (a ``robot_lost`` fault) or whose every actuator failed (gain 0)
+A robot removed from the formation (a ``robot_lost`` fault) or with an actuator failed (gain 0 on an axis)
 is *disabled*: while it is, it counts in no metric, nor do the ring edges that end or start at it;
 ``disabled_robots`` lists the robots that ever were.
 

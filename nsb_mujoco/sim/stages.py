@@ -89,9 +89,9 @@ def fault_state(b, t, setup, state, plant):
             for a in range(p):
                 axes[i, a].gain = 0.0
                 axes[i, a].bias = 0.0
-        failed = True
+        failed = False  # an axis without force: the robot cannot be held to the task (SPEC §6)
         for a in range(p):
-            failed = failed and axes[i, a].gain == 0.0
+            failed = failed or axes[i, a].gain == 0.0
         robots[i].disabled = 1.0 if failed else 0.0
     if setup.loop[0].gain_faults:
         gainprm = matrix(plant[b].actuator_gainprm, n * p, GAINPRM_WIDTH)

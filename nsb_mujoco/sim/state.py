@@ -52,7 +52,7 @@ ROBOT = record_type({
     "speed": "f8",  # ‖q̂̇‖
     "frozen": "f8",  # 1: measurement held (sensor dropout)
     "lost": "f8",  # 1: removed from the formation (robot_lost)
-    "disabled": "f8",  # 1: lost, or every actuator failed (gain 0): outside the divergence bounds
+    "disabled": "f8",  # 1: lost, or an actuator failed (gain 0 on some axis): outside the divergence bounds
     "reward": "f8",  # the env's per-robot reward
 })
 
