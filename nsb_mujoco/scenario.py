@@ -61,6 +61,7 @@ class OuterConfig:
     target_feedforward: str  # none | radial | translation
     centroid_gain: float = 0.0  # Λ_4 of the centroid task (outer.centroid_task.gain); 0: no centroid task
     robot_distance: float = 0.0  # d_r of inter-robot avoidance (outer.robot_avoidance.distance); 0: none
+    max_reference_speed: float = 50.0  # m/s: a robot's composed q̇_d is scaled down to this (a singular task)
 
 
 @dataclass(frozen=True)
@@ -240,7 +241,7 @@ _TOP_KEYS = {"name", "description", "dim", "duration", "timestep", "control_deci
 _ROBOT_KEYS = {"initial_positions", "mass", "damping", "radius", "ctrlrange"}
 _MOTION_KEYS = {"start", "velocity", "amplitude", "omega", "phase", "waypoints"}
 _OUTER_KEYS = {"R", "d", "l", "ring_order", "ring_jacobian", "gains", "chi", "evaluate_on",
-               "target_feedforward", "centroid_task", "robot_avoidance"}
+               "target_feedforward", "centroid_task", "robot_avoidance", "max_reference_speed"}
 _CHI_KEYS = {"mode", "value", "rho", "r", "gamma", "min", "max"}
 _PIECE_KEYS = {"kind", "robots", "start", "until", "amplitude", "omega", "phase", "value", "at",
                "mean", "std"}
@@ -442,6 +443,8 @@ def _outer(ck: _Checker, raw, n: int, p: int, q0: np.ndarray, target0: np.ndarra
         target_feedforward=_feedforward(ck, raw.get("target_feedforward", False)),
         centroid_gain=_optional_task(ck, "outer.centroid_task", raw, "gain", 2.0),
         robot_distance=_optional_task(ck, "outer.robot_avoidance", raw, "distance", None),
+        max_reference_speed=ck.number("outer.max_reference_speed", raw.get("max_reference_speed", 50.0),
+                                      positive=True),
     )
 
 

@@ -413,3 +413,39 @@ def _rows_if_any(out):
             return list(csv.DictReader(f))
     except OSError:
         return []
+
+
+def test_bound_reference_speed_scales_only_the_robots_beyond_the_cap():
+    from nsb_mujoco.core.outer import bound_reference_speed
+
+    v = np.array([[0.6, 0.8], [60.0, -80.0], [np.nan, 1.0], [30.0, 40.0]])
+    capped = np.full(4, 7.0)
+    assert bound_reference_speed(v, 50.0, capped) == 1
+    np.testing.assert_allclose(v[[0, 3]], [[0.6, 0.8], [30.0, 40.0]])  # at or below the cap: untouched
+    np.testing.assert_allclose(v[1], [30.0, -40.0], rtol=1e-15)  # 100 m/s → 50 m/s, same direction
+    assert np.isnan(v[2, 0])  # non-finite: left to the divergence check
+    assert capped.tolist() == [0.0, 1.0, 0.0, 0.0]
+
+
+def test_a_robot_starting_on_the_target_is_capped_reported_and_fails_the_task(tmp_path):
+    """Issue 15, case 5: the radius task is singular at the target (its Jacobian's direction is undefined);
+    the reference speed spiked to 4.85e4 m/s and the run read ok. Now q̇_d is cut to max_reference_speed,
+    results.csv counts the steps, and the verdict fails."""
+    from nsb_mujoco.scenario import load_scenario
+    from nsb_mujoco.sim import simulate, trajectory_metrics
+
+    on_target = ["robots.initial_positions=[[3, 0], [-5, 5], [-5, -5], [5, -10], [5, 0]]"]
+    sc = load_scenario("paper_case1_2d", on_target + ["outer.max_reference_speed=20"])
+    tr = simulate(sc, "pd_smc", duration=0.5)
+    m = trajectory_metrics(tr, sc)[0]
+    speed = np.linalg.norm(np.diff(tr.q_d[0], axis=0), axis=-1) / sc.control_dt
+    assert speed.max() <= 20.0 + 1e-9 and m["reference_capped_steps"] > 0
+    assert m["success"] is False and m["failure"].startswith("reference speed capped on")
+    assert "(robot 0)" in m["failure"]
+    healthy = load_scenario("paper_case1_2d")
+    assert trajectory_metrics(simulate(healthy, "pd_smc", duration=0.5), healthy)[0]["reference_capped_steps"] == 0
+    out = tmp_path / "b"
+    assert cli.main(["bench", "paper_case1_2d", "--set", on_target[0], "--controllers", "pd_smc", "--out", str(out),
+                     "--duration", "0.5", "--no-figures", "--quiet"]) == 0
+    (row,) = rows_of(out).values()
+    assert int(row["reference_capped_steps"]) > 0 and row["success"] == "False"

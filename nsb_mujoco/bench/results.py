@@ -55,6 +55,7 @@ def read_results(path: Path, grid_keys) -> list[dict]:
 
 
 STATUSES = ("ok", "diverged", "error")
+INTEGER_COLUMNS = ("seed", "steps", "reference_capped_steps")  # read back as int, so a kept row is rewritten as it was
 
 
 def _checked(row: dict, path: Path, line: int) -> dict:
@@ -83,7 +84,7 @@ def _typed(row: dict) -> dict:
         else:
             try:
                 number = float(value)
-                out[key] = int(number) if key in ("seed", "steps") and number.is_integer() else number
+                out[key] = int(number) if key in INTEGER_COLUMNS and number.is_integer() else number
             except ValueError:
                 out[key] = value
     return out

@@ -32,7 +32,7 @@ from .records import record_type, records
 METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
                "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
                "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
-               "settling_time", "diverged")
+               "reference_capped_steps", "settling_time", "diverged")
 VERDICT_KEYS = ("success", "failure")
 
 # each metric's unit and one-line definition (docs/metrics.md says the same at length)
@@ -40,7 +40,8 @@ METRIC_UNITS = {
     "tracking_rms": "m", "tracking_final": "m", "velocity_error_final": "m/s", "radius_error_final": "m",
     "spacing_error_final": "m", "torque_peak": "N", "torque_applied_peak": "N", "torque_final": "N",
     "saturation_fraction": "1", "control_variation": "N", "obstacle_clearance_min": "m",
-    "safety_violation_time": "s", "robot_separation_min": "m", "settling_time": "s", "diverged": "",
+    "safety_violation_time": "s", "robot_separation_min": "m", "reference_capped_steps": "1", "settling_time": "s",
+    "diverged": "",
 }
 METRIC_GLOSSARY = {
     "tracking_rms": "RMS over robots and steps of the position tracking error ‖q_d,i − q_i‖",
@@ -56,6 +57,8 @@ METRIC_GLOSSARY = {
     "obstacle_clearance_min": "closest approach of a robot's centre to an obstacle's centre",
     "safety_violation_time": "time with some robot within d of an obstacle",
     "robot_separation_min": "closest approach of two robots' centres",
+    "reference_capped_steps": "control steps at which a robot's NSB reference speed was cut to "
+                              "outer.max_reference_speed (a singular task: a failure of the task)",
     "settling_time": "when the 1 s moving means of every robot's errors enter the success tolerances for good",
     "diverged": "the simulation stopped early (non-finite, beyond the divergence bounds, MuJoCo warning)",
 }
@@ -92,6 +95,8 @@ SUMS = record_type({
     "separation": "f8",  # min ‖q_i − q_j‖ over pairs of robots
     "violations": "f8",  # steps with some robot inside d of an obstacle
     "last_unsettled": "f8",  # last step at which a moving mean was beyond its tolerance (−1: none)
+    "capped_steps": "f8",  # steps at which some counted robot's reference speed was capped
+    "capped_robot": "f8",  # the first such robot (−1: none)
 })
 
 # a row's per-robot sums over the final window
@@ -135,6 +140,7 @@ class Step(NamedTuple):
     lost: np.ndarray  # (n,) nonzero for a robot that does not count (disabled: lost, or its actuators dead)
     lower: float  # the row's actuator range (ctrlrange, N): a command outside it saturates
     upper: float
+    capped: np.ndarray  # (n,) nonzero where the robot's reference speed was capped (outer.bound_reference_speed)
 
 
 class Motion(NamedTuple):
@@ -168,7 +174,7 @@ def metric_params(R, d, dt: float, duration: float, steps: int, tolerances) -> n
 
 def start_sums(batch: int, n: int):
     """Zeroed sums of a batch: SUMS (B,), ROBOT_SUMS (B, n)."""
-    sums = records(SUMS, batch, clearance=np.inf, separation=np.inf, last_unsettled=-1.0)
+    sums = records(SUMS, batch, clearance=np.inf, separation=np.inf, last_unsettled=-1.0, capped_robot=-1.0)
     return sums, records(ROBOT_SUMS, (batch, n))
 
 
@@ -338,6 +344,12 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
         sums.win_steps += 1.0
         sums.peak_final = max(sums.peak_final, peak)
     sums.separation = min(sums.separation, closest_pair(q, lost))
+    for i in range(n):
+        if step.capped[i] != 0.0 and lost[i] == 0:
+            sums.capped_steps += 1.0
+            if sums.capped_robot < 0:
+                sums.capped_robot = i
+            break
     if m:
         closest, inside, _ = obstacle_distances(q, obstacles, lost, params.d, obstacles[:, 0], scratch)
         sums.clearance = min(sums.clearance, closest)
@@ -380,9 +392,12 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, has_obstacles: 
             "obstacle_clearance_min": float(s["clearance"]) if has_obstacles else None,
             "safety_violation_time": float(s["violations"] * dt),
             "robot_separation_min": float(s["separation"]) if np.isfinite(s["separation"]) else None,
+            "reference_capped_steps": int(s["capped_steps"]),
             "settling_time": settle,
             "diverged": bool(diverged[b]),
         }
+        if s["capped_steps"]:
+            worst["reference"] = (int(s["capped_steps"]), int(s["capped_robot"]))
         out.append({**metrics, **verdict(metrics, worst, params[0], bool(diverged[b])),
                     "disabled_robots": np.flatnonzero(r["disabled_steps"] > 0).tolist()})
     return out
@@ -390,7 +405,8 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, has_obstacles: 
 
 def verdict(metrics, worst, params, diverged: bool) -> dict:
     """``success`` and ``failure`` (the first criterion missed, its value, tolerance and robot; None on success)
-    of a run's metrics; worst: each final-window mean's (value, robot)."""
+    of a run's metrics; worst: each final-window mean's (value, robot), and "reference": (steps, first robot)
+    where a reference speed was capped."""
     def failed(reason):
         return {"success": False, "failure": reason}
 
@@ -398,6 +414,10 @@ def verdict(metrics, worst, params, diverged: bool) -> dict:
         return failed("the run diverged")
     if not worst:
         return failed("no step in the final window")
+    if "reference" in worst:
+        steps, robot = worst["reference"]
+        return failed(f"reference speed capped on {steps} control step(s) (robot {robot}): a task was singular "
+                      "there (outer.max_reference_speed)")
     for key, name, tolerance, where in (
             ("tracking", "tracking error", params["tracking_tolerance"], "robot"),
             ("radius", "radius error", params["radius_tolerance"], "robot"),
@@ -419,12 +439,12 @@ def verdict(metrics, worst, params, diverged: bool) -> dict:
 @jit
 def _fold_log(sums, robot_sums, tau_last, recent, t, tau, tau_applied, motion, lost, ctrlrange, ring, params, errors):
     """Every logged step of a run (Motion; t (T,), tau and tau_applied (T, n, p); ctrlrange (2,)) into its sums."""
-    scratch = np.empty(motion.q.shape[1])
+    scratch, no_cap = np.empty(motion.q.shape[1]), np.zeros(motion.q.shape[1])  # a log holds no capping
     for k in range(t.shape[0]):
         accumulate(sums[0], robot_sums[0], tau_last, recent,
                    Step(k, t[k], motion.q[k], motion.qdot[k], motion.q_d[k], motion.qdot_d[k], tau[k], tau_applied[k],
-                        motion.target[k], motion.obstacles[k], lost, ctrlrange[0], ctrlrange[1]), ring, params[0],
-                   errors, scratch)
+                        motion.target[k], motion.obstacles[k], lost, ctrlrange[0], ctrlrange[1], no_cap), ring,
+                   params[0], errors, scratch)
 
 
 @jit

@@ -59,6 +59,7 @@ OUTER = record_type({
     "chi_max": "f8",
     "centroid_gain": "f8",  # Λ_4 of the centroid task; 0: off
     "robot_distance": "f8",  # d_r of inter-robot avoidance, m; 0: off
+    "max_reference_speed": "f8",  # m/s: bound of each robot's composed q̇_d (bound_reference_speed)
 })
 
 
@@ -71,7 +72,8 @@ def outer_params(cfg) -> np.ndarray:
                    feedforward=FEEDFORWARDS.index(cfg.target_feedforward),
                    evaluate_on=EVALUATE_ON.index(cfg.evaluate_on), chi_mode=CHI_MODES.index(chi.mode),
                    chi_value=chi.value, chi_rho=chi.rho, chi_r=chi.r, chi_gamma=chi.gamma, chi_min=chi.min,
-                   chi_max=chi.max, centroid_gain=cfg.centroid_gain, robot_distance=cfg.robot_distance)
+                   chi_max=chi.max, centroid_gain=cfg.centroid_gain, robot_distance=cfg.robot_distance,
+                   max_reference_speed=cfg.max_reference_speed)
 
 
 class Scene(NamedTuple):
@@ -469,3 +471,24 @@ def task_velocity(q, scene, outer, ring, radius_gain, tracking_norm, speed, erro
         avoidance_task(q, scene, outer, tracking_norm, speed, errors, out, work)
     else:
         obstacle_task(q, scene, outer, tracking_norm, speed, errors, out, work)
+
+
+@jit
+def bound_reference_speed(v, cap, capped):
+    """Scale each robot's composed q̇_d (v (n, p), in place) down to speed ``cap`` where it is faster: a task is
+    singular there (a robot on the target, two robots at one point, a ring edge of zero length) and its
+    pseudoinverse would command a spike. capped (n,) ← 1 where it was scaled, else 0; returns how many were."""
+    n, p = v.shape
+    count = 0
+    for i in range(n):
+        s2 = 0.0
+        for a in range(p):
+            s2 += v[i, a] * v[i, a]
+        capped[i] = 0.0
+        if s2 > cap * cap and np.isfinite(s2):  # a non-finite q̇_d is left to the divergence check
+            scale = cap / np.sqrt(s2)
+            for a in range(p):
+                v[i, a] *= scale
+            capped[i] = 1.0
+            count += 1
+    return count

@@ -30,7 +30,7 @@ from ..core.controllers.base import TrackingRow, control_law
 from ..core.jit import bundle_type, jit, unbundle
 from ..core.escort import Seen, observe, reward
 from ..core.metrics import Step, StepErrors, accumulate, obstacle_distances, step_errors
-from ..core.outer import Ring, Scene, TaskErrors, Workspace, task_velocity
+from ..core.outer import Ring, Scene, TaskErrors, Workspace, bound_reference_speed, task_velocity
 from .plant import GAINPRM_WIDTH, matrix, step_physics, warnings
 from .state import (ACTION, ACTION_LIMIT, COMMAND, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup,
                     State, Window, loop_spec)
@@ -154,6 +154,7 @@ def outer_layer(b, c, setup, state, window, work):
     task_velocity(at, Scene(target.position, target.velocity, obstacles), outer, ring_of(setup, row.ring),
                   setup.radius_gain, robots.tracking_norm, robots.speed,
                   TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), axes.qdot_nsb, work)
+    bound_reference_speed(axes.qdot_nsb, outer.max_reference_speed, robots.reference_capped)
     h = setup.loop[0].h
     for i in range(n):
         for a in range(p):
@@ -379,7 +380,7 @@ def record(b, c, setup, state, window, rec, work):
         target, obstacles = window.target[c, b].position, window.obstacles[c, b]
         accumulate(rec.sums[b], rec.robot_sums[b], axes.tau_last, rec.recent[b],
                    Step(k, k * loop.h, axes.q, axes.qdot, axes.q_d, axes.qdot_d, axes.tau, axes.tau_applied, target,
-                        obstacles, robots.disabled, row.lower, row.upper),
+                        obstacles, robots.disabled, row.lower, row.upper, robots.reference_capped),
                    ring_of(setup, row.ring), rec.metric[0],
                    StepErrors(robots.tracking_error, robots.velocity_error, robots.radius_error, robots.spacing_error),
                    work.tmp)

@@ -49,6 +49,7 @@ ROBOT = record_type({
     "radius_task": "f8",  # f̃_3
     "ring_task": "f8",  # f̃_2 by ring position
     "tracking_norm": "f8",  # ‖q_d − q̂‖, for the adaptive obstacle gain
+    "reference_capped": "f8",  # 1 if this step's q̇_d of the robot was scaled to outer.max_reference_speed
     "speed": "f8",  # ‖q̂̇‖
     "frozen": "f8",  # 1: measurement held (sensor dropout)
     "lost": "f8",  # 1: removed from the formation (robot_lost)

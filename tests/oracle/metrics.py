@@ -9,7 +9,7 @@ from .tasks import obstacle_offsets, ring_edges
 METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
                "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
                "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
-               "settling_time", "diverged", "success")
+               "reference_capped_steps", "settling_time", "diverged", "success")
 
 
 def final_window_length(duration: float) -> float:
@@ -91,6 +91,7 @@ def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange
         "safety_violation_time": 0.0,
         "robot_separation_min": float(min(np.linalg.norm(q[:, i] - q[:, j], axis=-1).min()
                                           for i in range(q.shape[1]) for j in range(i + 1, q.shape[1]))),
+        "reference_capped_steps": 0,  # a log does not say where the outer layer capped its reference
         "diverged": bool(diverged),
     }
     spacing_by_robot = np.zeros_like(spacing)
