@@ -8,7 +8,7 @@ import time
 
 from . import __version__
 from .core.controllers import CONTROLLERS, controller_class, controller_names
-from .errors import ScenarioError, one_line
+from .errors import OutputError, ScenarioError, one_line
 from .files import ensure_writable_dir
 from .core.metrics import METRIC_KEYS
 
@@ -195,7 +195,7 @@ def _cmd_run(args) -> int:
                               duration=args.duration, progress=progress, log_every=args.log_every)
         if variant:
             result.metrics.update(controller=variant.name, variant_of=variant.controller)
-    except (ScenarioError, KeyboardInterrupt):
+    except (ScenarioError, OutputError, KeyboardInterrupt):
         raise
     except BaseException as err:  # the controller's code failed (even by sys.exit()): one line, exit 1
         print(f"nsb-mujoco: error: the run failed: {one_line(err)}", file=sys.stderr)
@@ -441,6 +441,9 @@ def main(argv=None) -> int:
     except ScenarioError as err:
         print(f"nsb-mujoco: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OutputError as err:  # a full disk, a permission lost mid-run: what was written before stays whole
+        print(f"nsb-mujoco: error: {err}", file=sys.stderr)
+        return EXIT_RUN_FAILED
     except KeyboardInterrupt:
         print("nsb-mujoco: interrupted", file=sys.stderr)
         return 130

@@ -8,6 +8,11 @@ class ScenarioError(ValueError):
     """
 
 
+class OutputError(Exception):
+    """An output file could not be written (a full disk, a permission lost mid-run). The message is one line
+    naming the file; nothing is left under that name but its previous complete content, if any."""
+
+
 def one_line(err: BaseException) -> str:
     """An exception as one line: its type, the first line of its message and where it was raised (the
     innermost frame's file and line), e.g. ``RuntimeError: boom (at mine.py:12)``."""

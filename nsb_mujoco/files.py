@@ -6,13 +6,21 @@ import os
 import tempfile
 from pathlib import Path
 
-from .errors import ScenarioError
+from .errors import OutputError, ScenarioError
 
 
 def atomic_write(path, write) -> None:
     """Write a file through ``write(binary_file)`` to a temporary file, then rename it over ``path``:
-    readers see the old file or the whole new one, never a part."""
+    readers see the old file or the whole new one, never a part. An OSError on the way (a full disk) is an
+    OutputError naming the file."""
     path = Path(path)
+    try:
+        _atomic_write(path, write)
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {err.strerror or err}") from None
+
+
+def _atomic_write(path: Path, write) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:

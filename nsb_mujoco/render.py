@@ -48,7 +48,7 @@ from pathlib import Path  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .errors import ScenarioError  # noqa: E402
+from .errors import OutputError, ScenarioError  # noqa: E402
 from .sim.model import build_spec  # noqa: E402
 
 CAMERA_MODES = ("auto", "top", "follow", "free")
@@ -688,17 +688,30 @@ def render_video(runs, out_path, fps=30, speed=1.0, width=640, height=480, camer
     frames = iter_frames(runs, times, width, height, camera, trail_seconds)
     first = next(frames)  # GL and camera errors before a file is opened
     path.parent.mkdir(parents=True, exist_ok=True)
-    writer = (_GifWriter if gif else _Mp4Writer)(path, float(fps))
+    partial = path.with_name(f".{path.stem}.partial{path.suffix}")  # renamed to path once whole
+    writer = None
     try:
+        writer = (_GifWriter if gif else _Mp4Writer)(partial, float(fps))
         for k, image in enumerate(itertools.chain([first], frames)):
             writer.append(image)
             if progress is not None:
                 progress(k + 1, len(times))
-    except (OSError, BrokenPipeError) as err:
-        raise RenderError(f"{path}: writing the video failed ({err})") from None
+        writer, closing = None, writer
+        closing.close()  # the encoder finishes the file here (a full disk shows now, if not before)
+        os.replace(partial, path)
+    except RenderError:
+        raise
+    except (OSError, RuntimeError, ValueError) as err:  # imageio and its ffmpeg pipe report write failures so
+        raise OutputError(f"cannot write {path}: writing the video failed "
+                          f"({str(err).splitlines()[0] if str(err) else type(err).__name__})") from None
     finally:
         frames.close()
-        writer.close()
+        if writer is not None:
+            try:
+                writer.close()
+            except (OSError, RuntimeError, ValueError):
+                pass
+        partial.unlink(missing_ok=True)
     return path
 
 

@@ -449,3 +449,45 @@ def test_a_robot_starting_on_the_target_is_capped_reported_and_fails_the_task(tm
                      "--duration", "0.5", "--no-figures", "--quiet"]) == 0
     (row,) = rows_of(out).values()
     assert int(row["reference_capped_steps"]) > 0 and row["success"] == "False"
+
+
+def _full_disk(*args, **kwargs):
+    import errno
+
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+
+def test_a_full_disk_in_a_bench_ends_with_one_line_and_keeps_the_finished_rows(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(np, "savez", _full_disk)  # the first unit's figure data cannot be written
+    out = tmp_path / "b"
+    rc = cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc,asmc", "--workers", "1", "--duration", "0.2",
+                   "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 1 and len(err.splitlines()) == 1, err
+    assert err == f"nsb-mujoco: error: cannot write {out}/trajectories/paper_case1_2d__pd_smc.npz: No space left on device"
+    assert [r["controller"] for r in _rows_if_any(out)] == ["pd_smc"]  # the finished unit's rows are there
+    assert not list(out.rglob("*.npz")) and not list(out.rglob(".*.tmp"))  # nothing half written
+
+
+def test_a_full_disk_in_run_ends_with_one_line_and_leaves_no_partial_file(tmp_path, capsys, monkeypatch):
+    import json
+
+    monkeypatch.setattr(np, "savez", _full_disk)
+    rc = cli.main(["run", "paper_case1_2d", "--duration", "0.2", "--quiet", "--out", str(tmp_path)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 1 and err == f"nsb-mujoco: error: cannot write {tmp_path}/trajectory.npz: No space left on device"
+    assert json.loads((tmp_path / "metrics.json").read_text())["steps"] == 200  # written before, and whole
+    assert not (tmp_path / "trajectory.npz").exists() and not list(tmp_path.glob(".*"))
+
+
+def test_a_video_that_cannot_be_finished_is_not_reported_written(tmp_path, capsys, monkeypatch):
+    from nsb_mujoco import render
+
+    monkeypatch.setattr(render._Mp4Writer, "close", _full_disk)
+    out = tmp_path / "v.mp4"
+    rc = cli.main(["render", "paper_case1_2d", "--duration", "0.2", "--width", "160", "--height", "120", "--out",
+                   str(out)])
+    captured = capsys.readouterr()
+    assert rc == 1 and "wrote" not in captured.out
+    assert captured.err.strip().startswith(f"nsb-mujoco: error: cannot write {out}: writing the video failed")
+    assert not out.exists() and not list(tmp_path.glob(".*"))

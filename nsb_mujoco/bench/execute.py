@@ -198,11 +198,11 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
         unit_rows, arrays = result.rows, result.data
         if result.figure is not None:
             drawn[unit.slug] = result.figure
+        rows.extend(unit_rows)  # the rows first: a failing write of the figure data loses none of them
+        write_results(out / "results.csv", _ordered(rows, units, grid_keys), grid_keys)
         if arrays is not None:
             atomic_write(out / "trajectories" / f"{unit.slug}.npz", lambda f: np.savez(f, **arrays))
             manifest.add(out / "trajectories" / f"{unit.slug}.npz")
-        rows.extend(unit_rows)
-        write_results(out / "results.csv", _ordered(rows, units, grid_keys), grid_keys)
         count[0] += 1
         if progress:
             progress(count[0], len(todo), unit)

@@ -24,6 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..files import atomic_write  # noqa: E402
 from .figure_data import HEAD_SECONDS  # noqa: E402
 from .plan import figure_tag, safe_name  # noqa: E402
 from .series import series  # noqa: E402,F401 (figures and tests read it here too)
@@ -61,9 +62,11 @@ def axis_names(dim: int) -> str:
 
 
 def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    """The figure as a PNG at path, written whole or not at all (files.atomic_write)."""
+    try:
+        atomic_write(path, lambda f: fig.savefig(f, dpi=110, format="png"))
+    finally:
+        plt.close(fig)
     return path
 
 
