@@ -516,3 +516,48 @@ def test_rgb_array_frames_change_between_steps():
     assert env.render().shape == (48, 64, 3)
     assert env.unwrapped.frames.renderer().camera.distance == 60.0
     env.close()
+
+
+def test_pettingzoo_aec_entry_points_max_cycles_and_render_tests_pass():
+    """env() / raw_env() (the AEC form), max_cycles as PettingZoo's convention, render_test headless (human
+    is listed only where a window can open)."""
+    pytest.importorskip("pettingzoo")
+    from pettingzoo.test import api_test, max_cycles_test, render_test, seed_test
+
+    from nsb_mujoco.envs import pettingzoo as pz
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        api_test(pz.env(scenario="paper_case1_2d", overrides=SHORT), num_cycles=50)
+        seed_test(lambda: pz.env(scenario="paper_case2_3d", overrides=SHORT), num_cycles=20)
+    max_cycles_test(pz)
+    assert pz.parallel_env(max_cycles=7).max_cycles == 7
+    kw = dict(scenario="paper_case1_2d", overrides=["duration=0.05"], width=64, height=48)
+    if not pz.human_possible():
+        with pytest.warns(UserWarning, match="render_mode='human' without a display"):
+            assert pz.parallel_env(render_mode="human", **kw).render() is None
+        assert pz.parallel_env(**kw).metadata["render_modes"] == ["rgb_array"]
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*render_mode='human' without a display")
+        render_test(lambda render_mode=None: pz.env(render_mode=render_mode, **kw))
+    assert pz.raw_env(overrides=SHORT).unwrapped.possible_agents == [f"robot_{i}" for i in range(5)]
+
+
+def test_pettingzoo_refuses_a_partial_action_dict_and_a_step_after_the_end():
+    pytest.importorskip("pettingzoo")
+    from nsb_mujoco.envs.pettingzoo import parallel_env
+
+    env = parallel_env(max_cycles=2)
+    with pytest.raises(ScenarioError, match=r"step\(\): the episode has ended \(or never began\)"):
+        env.step({})
+    env.reset(seed=0)
+    act = {agent: np.zeros(2) for agent in env.agents}
+    with pytest.raises(ScenarioError, match="actions: no action for robot_4"):
+        env.step({a: v for a, v in act.items() if a != "robot_4"})
+    with pytest.raises(ScenarioError, match=r"actions\['robot_0'\]: expected 2 real numbers"):
+        env.step({**act, "robot_0": np.zeros(3)})
+    env.step(act)
+    *_, truncations, _ = env.step(act)
+    assert all(truncations.values()) and env.agents == []
+    with pytest.raises(ScenarioError, match="the episode has ended"):
+        env.step(act)

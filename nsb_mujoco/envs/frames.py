@@ -138,7 +138,7 @@ class FrameSource:
 
         image = self.frame(q, target, obstacles, t)
         if self._window is None:
-            if not plt.get_backend().lower().startswith(("qt", "tk", "gtk", "wx", "macosx")):
+            if not can_open_window():
                 raise ScenarioError(f"render_mode='human': matplotlib's backend {plt.get_backend()!r} cannot open "
                                     "a window (set MPLBACKEND=TkAgg or QtAgg, or use render_mode='rgb_array')")
             fig, ax = plt.subplots(figsize=(self.width / 100, self.height / 100), dpi=100)
@@ -160,3 +160,10 @@ class FrameSource:
 
             plt.close(self._window[0])
             self._window = None
+
+
+def can_open_window() -> bool:
+    """Whether matplotlib's backend can open a window (``human`` render mode)."""
+    import matplotlib
+
+    return matplotlib.get_backend().lower().startswith(("qt", "tk", "gtk", "wx", "macosx"))

@@ -1,6 +1,9 @@
-"""PettingZoo ParallelEnv of the escort task: each robot is an agent (optional extra ``pettingzoo``).
+"""PettingZoo environments of the escort task: each robot is an agent (optional extra ``pettingzoo``).
 
-``EscortParallelEnv(**kwargs)`` takes :class:`~nsb_mujoco.envs.escort.EscortEnv`'s keywords. Agents
+PettingZoo's entry points: ``parallel_env(**kwargs)`` (:class:`EscortParallelEnv`), ``env(**kwargs)`` (the AEC
+form, order enforced) and ``raw_env(**kwargs)`` (the AEC form without that wrapper). They take
+:class:`~nsb_mujoco.envs.escort.EscortEnv`'s keywords, ``shared_reward`` and ``max_cycles`` (PettingZoo's
+convention: the episode is truncated after that many steps; default: the scenario's duration). Agents
 ``robot_0 … robot_{n−1}``; robot i's action is its own ``p`` entries of the env's action
 (forces or desired velocities, in the same units). Its observation (``observation_structure``
 names the slices) holds, in order: ``time``; its own measured ``q``, ``qdot`` and reference
@@ -12,7 +15,10 @@ names the slices) holds, in order: ``time``; its own measured ``q``, ``qdot`` an
 Rewards: with ``shared_reward=True`` (default) every agent gets the team reward (the env's);
 otherwise robot i gets its own ``info["reward_robots"][i]``. The episode is the team's: a
 termination or truncation ends it for all agents. Infos: robot i's entries of the per-robot
-quantities, and the team's scalars.
+quantities, and the team's scalars. ``step`` needs an action for every live agent; a step before
+``reset()`` or after the episode ended raises ``ScenarioError``. ``metadata["render_modes"]`` lists
+``human`` only where a window can open (headless: ``rgb_array`` alone; ``render_mode="human"`` there
+warns and draws nothing, so that PettingZoo's ``render_test`` runs).
 """
 
 from __future__ import annotations
@@ -25,20 +31,42 @@ from pettingzoo import ParallelEnv
 
 from ..errors import ScenarioError
 from .escort import PER_ROBOT_INFO, EscortEnv
+from .frames import can_open_window, display_available
+
+
+def human_possible() -> bool:
+    """Whether render_mode='human' can show a window here."""
+    return display_available() and can_open_window()
 
 
 class EscortParallelEnv(ParallelEnv):
     metadata = {"name": "nsb_mujoco_escort_v0", "render_modes": ["rgb_array", "human"], "render_fps": 1000,
                 "is_parallelizable": True}
 
-    def __init__(self, shared_reward: bool = True, **kwargs):
+    def __init__(self, shared_reward: bool = True, max_cycles: int | None = None, **kwargs):
         if not isinstance(shared_reward, bool):
             raise ScenarioError(f"shared_reward: expected true or false, got {shared_reward!r}")
+        self._draws_nothing = kwargs.get("render_mode") == "human" and not human_possible()
+        if self._draws_nothing:  # PettingZoo's render_test asks for human first, display or not
+            from gymnasium import logger
+
+            logger.warn("render_mode='human' without a display (or a windowing matplotlib backend): render() "
+                        "draws nothing and returns None; use render_mode='rgb_array' for frames")
+            kwargs = {**kwargs, "render_mode": None}
         self.env = EscortEnv(**kwargs)
+        if max_cycles is not None:  # the same env with a duration of max_cycles control periods
+            if isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1:
+                raise ScenarioError(f"max_cycles: expected a positive number of steps, got {max_cycles!r}")
+            dt = self.env.dt
+            self.env.close()
+            self.env = EscortEnv(**{**kwargs, "overrides": [*kwargs.get("overrides", ()),
+                                                            f"duration={int(max_cycles) * dt!r}"]})
+        self.max_cycles = self.env.max_episode_steps
         self.core = core = self.env.core
         self.shared_reward = shared_reward
-        self.render_mode = self.env.render_mode
-        self.metadata = {**self.metadata, **self.env.metadata}
+        self.render_mode = "human" if self._draws_nothing else self.env.render_mode
+        modes = [m for m in self.env.metadata["render_modes"] if m != "human" or human_possible()]
+        self.metadata = {**self.metadata, **self.env.metadata, "render_modes": modes}
         n, p, m = core.n, core.p, core.m
         self.possible_agents = [f"robot_{i}" for i in range(n)]
         self.agents = []
@@ -107,11 +135,20 @@ class EscortParallelEnv(ParallelEnv):
 
     def step(self, actions):
         core = self.core
+        if not self.agents:
+            raise ScenarioError("step(): the episode has ended (or never began): call reset() first")
+        missing = [agent for agent in self.agents if agent not in actions]
+        if missing:
+            raise ScenarioError(f"actions: no action for {', '.join(missing)} (every live agent needs one)")
         action = np.zeros((core.n, core.p))
         for agent, a in actions.items():
             if agent not in self._index:
                 raise ScenarioError(f"actions: unknown agent {agent!r} (agents: {', '.join(self.possible_agents)})")
-            action[self._index[agent]] = np.asarray(a, dtype=np.float64).reshape(core.p)
+            a = np.asarray(a)
+            if a.size != core.p or a.dtype.kind not in "fiub":
+                raise ScenarioError(f"actions[{agent!r}]: expected {core.p} real numbers, got {a.dtype} of shape "
+                                    f"{a.shape}")
+            action[self._index[agent]] = a.astype(np.float64).reshape(core.p)
         obs, reward, terminated, truncated, info = self.env.step(action.reshape(-1))
         self._state = obs
         observations, infos = self._split(obs, info)
@@ -125,12 +162,26 @@ class EscortParallelEnv(ParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     def render(self):
-        return self.env.render()
+        return None if self._draws_nothing else self.env.render()
 
     def close(self):
         self.env.close()
 
 
 def parallel_env(**kwargs) -> EscortParallelEnv:
-    """PettingZoo's conventional constructor name."""
+    """PettingZoo's conventional constructor name: the parallel form."""
     return EscortParallelEnv(**kwargs)
+
+
+def raw_env(**kwargs):
+    """The AEC form (agents act in turn; the robots then step together), without order enforcement."""
+    from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+
+    return parallel_to_aec_wrapper(parallel_env(**kwargs))
+
+
+def env(**kwargs):
+    """The AEC form as PettingZoo's own environments give it (order enforced)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(**kwargs))
