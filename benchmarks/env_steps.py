@@ -9,8 +9,9 @@ unwrapped env, with a fixed action (the env alone) and with the IRPD-SMC policy
 ``EscortVectorEnv`` (env-steps per second over all rows), directly and as
 ``gym.make_vec(..., vectorization_mode="vector_entry_point")`` with episodes short enough
 (``--episode`` s) that the per-env autoreset runs, with a fixed action and with the batched
-IRPD-SMC policy, against ``vectorization_mode="sync"`` (one EscortEnv per env). This is a
-script, not a test.
+IRPD-SMC policy, against ``vectorization_mode="sync"`` (one EscortEnv per env); and, with the
+``pettingzoo`` extra, PettingZoo's ``parallel_env()`` (a dict of actions in, dicts out) with its
+ratio to ``gym.make`` in this run. This is a script, not a test.
 """
 
 from __future__ import annotations
@@ -84,6 +85,26 @@ def make_vec_rate(num_envs: int, steps: int, repeats: int, mode: str, episode: f
     return rate
 
 
+def pettingzoo_rate(steps: int, repeats: int) -> float | None:
+    """steps/s of nsb_mujoco.envs.pettingzoo.parallel_env() on Case 1 with fixed actions (None without the extra)."""
+    try:
+        from nsb_mujoco.envs.pettingzoo import parallel_env
+    except ImportError:
+        return None
+    env = parallel_env()
+
+    def make_run():
+        env.reset(seed=0)
+        actions = {agent: np.zeros(env.action_space(agent).shape) for agent in env.agents}
+
+        def run():
+            for _ in range(steps):
+                env.step(actions)
+        return run
+
+    return median_rate(make_run, steps, repeats)
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000)
@@ -108,6 +129,9 @@ def main(argv=None) -> None:
         (f"make_vec sync num_envs={N}, autoreset every {episode:g} s",
          make_vec_rate(N, max(1, vec_steps // 10), repeats, "sync", episode)),
     ]
+    pz = pettingzoo_rate(steps, repeats)
+    if pz is not None:
+        rows.append((f"PettingZoo parallel_env, fixed actions ({pz / rows[0][1]:.2f}x gym.make)", pz))
     width = max(len(label) for label, _ in rows)
     print(f"env.step() steps/s (vector envs: env-steps/s over all envs), force mode, paper Case 1 "
           f"(median of {repeats} × {steps} steps; vector envs {vec_steps}, sync {max(1, vec_steps // 10)})")

@@ -120,9 +120,14 @@ class EscortParallelEnv(ParallelEnv):
         return self._state.copy()
 
     def _split(self, obs, info):
+        """Per agent: its observation (one gather) and its info: its own entries of the per-robot values (a
+        float, or its own copy of a (p,) row), and the team's scalars."""
         per_agent = obs[self._gather]
-        observations = {agent: per_agent[i] for i, agent in enumerate(self.agents)}
-        infos = {agent: {key: (value[i].copy() if key in PER_ROBOT_INFO else value) for key, value in info.items()}
+        observations = dict(zip(self.agents, per_agent))
+        columns = {key: (value.tolist() if value.ndim == 1 else list(value.copy()))
+                   for key, value in info.items() if key in PER_ROBOT_INFO}
+        team = [(key, value) for key, value in info.items() if key not in columns]
+        infos = {agent: dict(team, **{key: column[i] for key, column in columns.items()})
                  for i, agent in enumerate(self.agents)}
         return observations, infos
 
@@ -137,19 +142,14 @@ class EscortParallelEnv(ParallelEnv):
         core = self.core
         if not self.agents:
             raise ScenarioError("step(): the episode has ended (or never began): call reset() first")
-        missing = [agent for agent in self.agents if agent not in actions]
-        if missing:
-            raise ScenarioError(f"actions: no action for {', '.join(missing)} (every live agent needs one)")
-        action = np.zeros((core.n, core.p))
-        for agent, a in actions.items():
-            if agent not in self._index:
-                raise ScenarioError(f"actions: unknown agent {agent!r} (agents: {', '.join(self.possible_agents)})")
-            a = np.asarray(a)
-            if a.size != core.p or a.dtype.kind not in "fiub":
-                raise ScenarioError(f"actions[{agent!r}]: expected {core.p} real numbers, got {a.dtype} of shape "
-                                    f"{a.shape}")
-            action[self._index[agent]] = a.astype(np.float64).reshape(core.p)
-        obs, reward, terminated, truncated, info = self.env.step(action.reshape(-1))
+        try:  # the episode is the team's: every agent lives, in index order
+            action = np.asarray([actions[agent] for agent in self.agents])
+        except (KeyError, ValueError):
+            action = None
+        if (action is None or len(actions) != len(self.agents) or action.dtype.kind not in "fiub"
+                or action.size != core.n * core.p):
+            self._refuse(actions)
+        obs, reward, terminated, truncated, info = self.env.step(action.astype(np.float64, copy=False).reshape(-1))
         self._state = obs
         observations, infos = self._split(obs, info)
         robot_rewards = info["reward_robots"]
@@ -160,6 +160,20 @@ class EscortParallelEnv(ParallelEnv):
         if terminated or truncated:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
+
+    def _refuse(self, actions) -> None:
+        """The one-line error of an action dict that is not one action of p real numbers per live agent."""
+        missing = [agent for agent in self.agents if agent not in actions]
+        if missing:
+            raise ScenarioError(f"actions: no action for {', '.join(missing)} (every live agent needs one)")
+        for agent, a in actions.items():
+            if agent not in self._index:
+                raise ScenarioError(f"actions: unknown agent {agent!r} (agents: {', '.join(self.possible_agents)})")
+            a = np.asarray(a)
+            if a.size != self.core.p or a.dtype.kind not in "fiub":
+                raise ScenarioError(f"actions[{agent!r}]: expected {self.core.p} real numbers, got {a.dtype} of "
+                                    f"shape {a.shape}")
+        raise ScenarioError("actions: expected one action per live agent")  # not reached: one of the above
 
     def render(self):
         return None if self._draws_nothing else self.env.render()
