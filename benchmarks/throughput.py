@@ -117,14 +117,19 @@ def plain_numpy_case1(steps: int) -> None:
 
 
 def mpe2_formation(steps: int, repeats: int):
-    """Steps per second of MPE2's simple_formation (5 agents), if the `peers` extra is installed."""
-    try:
-        from mpe2 import simple_formation_v1 as formation  # noqa: F401
-    except ImportError:
+    """(version, steps per second) of MPE2's newest installed simple_formation (5 agents), if the `peers` extra
+    is installed; None (and a line saying so) if not."""
+    import importlib
+
+    for version in range(9, -1, -1):  # whichever simple_formation_vK the installed mpe2 has, newest first
         try:
-            from mpe2 import simple_formation_v0 as formation  # noqa: F401
+            formation = importlib.import_module(f"mpe2.simple_formation_v{version}")
+            break
         except ImportError:
-            return None
+            continue
+    else:
+        print("MPE2 simple_formation not installed (pip install -e '.[peers]'): its row is left out")
+        return None
     env = formation.parallel_env(N=5)
     env.reset(seed=0)
 
@@ -135,7 +140,7 @@ def mpe2_formation(steps: int, repeats: int):
             env.step(actions)
             if not env.agents:
                 env.reset(seed=0)
-    return median_rate(go, steps, repeats)
+    return f"v{version}", median_rate(go, steps, repeats)
 
 
 def env_step(mode: str, num_envs: int, steps: int, repeats: int):
@@ -209,9 +214,16 @@ def main() -> None:
             label = {"single": "single (gym.make, Gymnasium's wrappers)"}.get(mode, mode)
             rows.append((f"env.step(), force mode, Case 1, {label}" + ("" if num == 1 else f", {num} envs"),
                          f"{rate:,.0f} env-steps/s", f"{rate / raw1:.2f}× raw mj_step" if num == 1 else ""))
+    from env_steps import pettingzoo_rate  # benchmarks/ is the script's folder
+
+    pz = pettingzoo_rate(10 * S, R)
+    if pz is not None:
+        rows.append(("PettingZoo parallel_env, Case 1, 5 agents, fixed actions", f"{pz:,.0f} steps/s",
+                     f"{pz / raw1:.2f}× raw mj_step"))
     mpe = mpe2_formation(S // 2, R)
     if mpe is not None:
-        rows.append(("MPE2 simple_formation, 5 agents (peers extra)", f"{mpe:,.0f} steps/s", ""))
+        version, rate = mpe
+        rows.append((f"MPE2 simple_formation_{version}, 5 agents (peers extra)", f"{rate:,.0f} steps/s", ""))
 
     width = max(len(r[0]) for r in rows)
     table = "\n".join(f"| {a} | {b} | {c} |" for a, b, c in rows)

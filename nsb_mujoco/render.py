@@ -619,6 +619,50 @@ class _Mp4Writer:
         self._writer.close()
 
 
+class VideoFile:
+    """A video being written: frames go to the encoder as they come (an mp4 holds none in memory; a GIF holds
+    them until close), into a hidden partial file that ``close()`` renames to ``path`` once the encoder
+    has finished it. A write that fails is an OutputError naming the file, and nothing is left behind."""
+
+    def __init__(self, path: Path, fps: float):
+        self.path = Path(path)
+        self.partial = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
+        self.frames = 0
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._writer = self._guard(lambda: (_GifWriter if self.path.suffix.lower() == ".gif" else _Mp4Writer)(
+            self.partial, float(fps)))
+
+    def _guard(self, write):
+        try:
+            return write()
+        except (OSError, RuntimeError, ValueError) as err:  # imageio and its ffmpeg pipe report write failures so
+            self.abort()
+            raise OutputError(f"cannot write {self.path}: writing the video failed "
+                              f"({str(err).splitlines()[0] if str(err) else type(err).__name__})") from None
+
+    def append(self, image: np.ndarray) -> None:
+        self._guard(lambda: self._writer.append(image))
+        self.frames += 1
+
+    def close(self) -> Path:
+        """Finish the file (the encoder writes its end here: a full disk shows now, if not before)."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            self._guard(writer.close)
+            self._guard(lambda: os.replace(self.partial, self.path))
+        return self.path
+
+    def abort(self) -> None:
+        """Drop the partial file (an error, or an interrupt)."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            try:
+                writer.close()
+            except (OSError, RuntimeError, ValueError):
+                pass
+        self.partial.unlink(missing_ok=True)
+
+
 def ffmpeg_available() -> tuple[bool, str]:
     """Whether imageio can write mp4 (the ffmpeg of the imageio-ffmpeg wheel), and why not."""
     try:
@@ -687,31 +731,16 @@ def render_video(runs, out_path, fps=30, speed=1.0, width=640, height=480, camer
                             "in memory until written); raise the speed, lower fps or size, or write an mp4")
     frames = iter_frames(runs, times, width, height, camera, trail_seconds)
     first = next(frames)  # GL and camera errors before a file is opened
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.stem}.partial{path.suffix}")  # renamed to path once whole
-    writer = None
+    video = VideoFile(path, float(fps))
     try:
-        writer = (_GifWriter if gif else _Mp4Writer)(partial, float(fps))
         for k, image in enumerate(itertools.chain([first], frames)):
-            writer.append(image)
+            video.append(image)
             if progress is not None:
                 progress(k + 1, len(times))
-        writer, closing = None, writer
-        closing.close()  # the encoder finishes the file here (a full disk shows now, if not before)
-        os.replace(partial, path)
-    except RenderError:
-        raise
-    except (OSError, RuntimeError, ValueError) as err:  # imageio and its ffmpeg pipe report write failures so
-        raise OutputError(f"cannot write {path}: writing the video failed "
-                          f"({str(err).splitlines()[0] if str(err) else type(err).__name__})") from None
+        video.close()
     finally:
         frames.close()
-        if writer is not None:
-            try:
-                writer.close()
-            except (OSError, RuntimeError, ValueError):
-                pass
-        partial.unlink(missing_ok=True)
+        video.abort()  # after close(): nothing to drop
     return path
 
 

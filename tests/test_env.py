@@ -561,3 +561,25 @@ def test_pettingzoo_refuses_a_partial_action_dict_and_a_step_after_the_end():
     assert all(truncations.values()) and env.agents == []
     with pytest.raises(ScenarioError, match="the episode has ended"):
         env.step(act)
+
+
+def test_record_episodes_streams_frames_at_its_fps_into_one_video(tmp_path):
+    import imageio.v3 as iio
+
+    from nsb_mujoco.envs import RecordEpisodes
+
+    env = RecordEpisodes(gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.5"], render_mode="rgb_array",
+                                  width=64, height=48), tmp_path / "ep.mp4", fps=20)
+    for seed in (0, 1):  # two episodes of 0.5 s at 20 frames per simulated second: 11 frames each
+        env.reset(seed=seed)
+        done = False
+        while not done:
+            *_, terminated, truncated, _ = env.step(np.zeros(10))
+            done = terminated or truncated
+    assert env.frames_written == 22 and not (tmp_path / "ep.mp4").exists()  # a partial file until close
+    env.close()
+    frames = np.stack(list(iio.imiter(tmp_path / "ep.mp4")))
+    assert frames.shape == (22, 48, 64, 3) and frames.std() > 0
+    assert not list(tmp_path.glob(".*"))
+    with pytest.raises(ScenarioError, match="render_mode must be 'rgb_array'"):
+        RecordEpisodes(gym.make("nsb_mujoco/Escort2D-v0"), tmp_path / "x.mp4")
