@@ -583,3 +583,26 @@ def test_record_episodes_streams_frames_at_its_fps_into_one_video(tmp_path):
     assert not list(tmp_path.glob(".*"))
     with pytest.raises(ScenarioError, match="render_mode must be 'rgb_array'"):
         RecordEpisodes(gym.make("nsb_mujoco/Escort2D-v0"), tmp_path / "x.mp4")
+
+
+def test_residual_mode_adds_the_scaled_action_to_the_classical_force():
+    """A zero residual is the classical run (IRPD-SMC through the env = simulate); a residual of a = 1 on one
+    axis adds residual_scale × 100 N to that axis's command at that step."""
+    from nsb_mujoco.scenario import load_scenario
+    from nsb_mujoco.sim import simulate
+
+    env = gym.make("nsb_mujoco/Escort2D-v0", action_mode="residual", overrides=["duration=0.2"]).unwrapped
+    env.reset(seed=0)
+    taus = [env.step(np.zeros(10))[4]["tau_cmd"].copy() for _ in range(200)]
+    classical = simulate(load_scenario("paper_case1_2d"), "irpd_smc", duration=0.2)
+    np.testing.assert_array_equal(np.array(taus), classical.tau_cmd[0])
+    env.reset(seed=0)
+    push = np.zeros(10)
+    push[3] = 1.0  # robot 1, y
+    tau = env.step(push)[4]["tau_cmd"]
+    expected = classical.tau_cmd[0, 0].copy()
+    expected[1, 1] += 0.2 * 100.0
+    np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-12)
+    assert env.action_space.shape == (10,) and env.core.physical_action(np.ones(10)).max() == 20.0
+    with pytest.raises(ScenarioError, match="residual_scale"):
+        gym.make("nsb_mujoco/Escort2D-v0", action_mode="residual", residual_scale=0)

@@ -30,6 +30,7 @@ ENV = record_type({
     "max_episode_steps": "i8",
     "velocity_mode": "i8",  # 1: the action is the desired velocity; the observation's reference is what the NSB
     #                          layer would command from here
+    "residual_mode": "i8",  # 1: the action is a force added to the inner controller's (residual learning)
     "action_scale": "f8",  # physical action = offset + scale · a (N, or m/s)
     "action_offset": "f8",
     "velocity_limit": "f8",  # desired velocities are kept in ±velocity_limit, m/s

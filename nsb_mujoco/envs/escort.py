@@ -29,7 +29,7 @@ from ..sim.loop import ClosedLoop
 from ..sim.state import Env
 from .frames import FrameSource, positive_int, render_modes
 
-ACTION_MODES = ("force", "velocity")
+ACTION_MODES = ("force", "velocity", "residual")
 
 # the defaults of the reward weights, also shown in EscortEnv's docstring
 REWARD_DEFAULTS = {
@@ -110,7 +110,7 @@ class EscortCore:
 
     def __init__(self, num_rows: int, scenario="paper_case1_2d", *, frame_skip=None, reset_noise_scale=0.0,
                  action_mode="force", inner_controller="irpd_smc", velocity_limit=5.0, normalize_action=True,
-                 overrides=(), terminate_on_collision=True, **weights):
+                 residual_scale=0.2, overrides=(), terminate_on_collision=True, **weights):
         unknown = set(weights) - set(REWARD_DEFAULTS)
         if unknown:
             _fail(f"{sorted(unknown)[0]}: unknown keyword (reward weights: {', '.join(REWARD_DEFAULTS)})")
@@ -130,10 +130,14 @@ class EscortCore:
         self.scenario = sc = load_env_scenario(scenario, overrides, frame_skip)
         self.B = positive_int("num_envs", num_rows)
         velocity = action_mode == "velocity"
-        if not velocity:
+        inner = action_mode != "force"  # velocity and residual mode run the inner controller
+        if not inner:
             make_controller(inner_controller)  # unused in force mode (the policy is the inner layer): checked only
-        self.loop = ClosedLoop(sc, inner_controller if velocity else _PolicyForces(), seeds=[sc.seed] * self.B,
+        self.residual_scale = _number("residual_scale", residual_scale, positive=True)
+        self.loop = ClosedLoop(sc, inner_controller if inner else _PolicyForces(), seeds=[sc.seed] * self.B,
                                velocity_given=velocity, record=False)
+        if action_mode == "residual" and not self.loop.compiled_law:
+            _fail(f"action_mode='residual': needs a built-in inner controller, got {inner_controller!r}")
         self.n, self.p, self.m = sc.n, sc.dim, len(sc.obstacles)
         self.dt = sc.control_dt
         self.max_episode_steps = self.loop.steps
@@ -147,7 +151,9 @@ class EscortCore:
 
     def _build_spaces(self) -> None:
         sc, n, p, m = self.scenario, self.n, self.p, self.m
-        lo, hi = sc.ctrlrange if self.action_mode == "force" else (-self.velocity_limit, self.velocity_limit)
+        lo, hi = {"force": tuple(sc.ctrlrange), "velocity": (-self.velocity_limit, self.velocity_limit),
+                  "residual": (-self.residual_scale * float(np.abs(sc.ctrlrange).max()),
+                               self.residual_scale * float(np.abs(sc.ctrlrange).max()))}[self.action_mode]
         lo, hi = np.full(n * p, float(lo)), np.full(n * p, float(hi))
         # physical action = offset + scale · a (a in [-1, 1] when normalised, else the physical value)
         if self.normalize_action:
@@ -197,6 +203,7 @@ class EscortCore:
         sc, B, n = self.scenario, self.B, self.n
         params = records(ENV, **self.weights, terminate_on_collision=int(self.terminate_on_collision),
                          max_episode_steps=self.max_episode_steps, velocity_mode=int(self.action_mode == "velocity"),
+                         residual_mode=int(self.action_mode == "residual"),
                          action_scale=self.action_scale[0], action_offset=self.action_offset[0],
                          velocity_limit=self.velocity_limit,
                          force_max=float(np.abs(sc.ctrlrange).max()), lower=sc.ctrlrange[0], upper=sc.ctrlrange[1],
@@ -310,7 +317,7 @@ class EscortCore:
         """The step's stages from the policy's action to the next observation (the compiled step maps the action
         to physical units); returns the row of the info block written."""
         loop = self.loop
-        first = stages.COMMAND_STAGE if self.action_mode == "force" else stages.ADVANCE
+        first = stages.ADVANCE if self.action_mode == "velocity" else stages.COMMAND_STAGE
         if first == stages.ADVANCE and not loop.compiled_law:  # an inner controller in Python: its forces between
             loop.run_stages(stages.ADVANCE, 1, action=action)   # two calls
             loop.python_command()
@@ -399,6 +406,11 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     - `"velocity"`: the policy is the outer layer. Its desired velocities replace the NSB
       layer's (`OuterLayer.follow`: `q_d` is their integral, `q̈_d` their difference quotient)
       and the `inner_controller` tracks them.
+    - `"residual"`: residual learning over the classical layers. The NSB layer and the
+      `inner_controller` run as in `nsb-mujoco run`; the policy's action, a force of at most
+      `residual_scale` (default 0.2) times the larger `ctrlrange` bound, is added to the
+      controller's command before MuJoCo clips it (`tau_cmd` is the sum). A zero action gives the
+      classical run exactly.
 
     Registered ids: `nsb_mujoco/Escort2D-v0` (paper Case 1, scenario `paper_case1_2d`: 5 robots,
     80 s), `nsb_mujoco/Escort3D-v0` (paper Case 2, `paper_case2_3d`: 6 robots, obstacle, position
@@ -416,6 +428,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     |---|---|---|---|
     | `force` | the commanded actuator forces τ | N | each actuator's `ctrlrange` |
     | `velocity` | the desired velocities q̇_d | m/s | `±velocity_limit` |
+    | `residual` | a force added to the inner controller's | N | `±residual_scale · max|ctrlrange|` |
 
     Forces outside `ctrlrange` are clipped by MuJoCo (the commanded value is what `info`
     reports as `tau_cmd`); velocities are clipped to `±velocity_limit`. With
@@ -513,7 +526,8 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     |---|---|---|---|
     | `scenario` | **str, Path, Scenario** | `"paper_case1_2d"` | shipped scenario name or YAML path |
     | `overrides` | **list[str]** | `[]` | `--set`-style `"key=value"` scenario overrides, e.g. `"duration=10"`, `"outer.R=6"` |
-    | `action_mode` | **str** | `"force"` | `"force"` (policy = inner layer) or `"velocity"` (policy = outer layer) |
+    | `action_mode` | **str** | `"force"` | `"force"` (policy = inner layer), `"velocity"` (policy = outer layer) or `"residual"` (policy adds to the inner layer's force) |
+    | `residual_scale` | **float** | `0.2` | residual mode: the action's bound as a fraction of the larger `ctrlrange` bound |
     | `inner_controller` | **str** | `"irpd_smc"` | velocity mode's inner layer: `irpd_smc`, `rpd_smc`, `pd_smc`, `apd_smc`, `asmc` or `module:Class` (options from the scenario's `controller` section) |
     | `velocity_limit` | **float** | `5.0` | bound of the desired velocities in velocity mode (m/s); the NSB layer's own start-up velocities reach about 11 m/s in the paper cases |
     | `normalize_action` | **bool** | `True` | action Box `[-1, 1]` scaled to the physical range, or the physical range itself |
@@ -546,16 +560,16 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
                  camera_name=None, camera_id=None, default_camera_config=None, frame_skip=None,
                  reset_noise_scale: float = 0.0, action_mode: str = "force", inner_controller: str = "irpd_smc",
                  velocity_limit: float = 5.0, normalize_action: bool = True, overrides=(),
-                 terminate_on_collision: bool = True, **reward_weights):
+                 terminate_on_collision: bool = True, residual_scale: float = 0.2, **reward_weights):
         utils.EzPickle.__init__(self, scenario, render_mode, width, height, camera_name, camera_id,
                                 default_camera_config, frame_skip, reset_noise_scale, action_mode,
                                 inner_controller, velocity_limit, normalize_action, overrides,
-                                terminate_on_collision, **reward_weights)
+                                terminate_on_collision, residual_scale, **reward_weights)
         self.core = core = EscortCore(1, scenario, frame_skip=frame_skip, reset_noise_scale=reset_noise_scale,
                                       action_mode=action_mode, inner_controller=inner_controller,
                                       velocity_limit=velocity_limit, normalize_action=normalize_action,
-                                      overrides=overrides, terminate_on_collision=terminate_on_collision,
-                                      **reward_weights)
+                                      residual_scale=residual_scale, overrides=overrides,
+                                      terminate_on_collision=terminate_on_collision, **reward_weights)
         self.frames = FrameSource(core.scenario, core.loop.sm.model, render_mode, width, height, camera_name,
                                   camera_id, default_camera_config)
         self.render_mode = render_mode

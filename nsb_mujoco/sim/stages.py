@@ -183,7 +183,8 @@ def advance_reference(b, setup, state):
 
 @jit
 def command(b, c, control, state, window, scratch):
-    """Stage 4: τ from the controller's law (advancing its memory); zero for a lost robot."""
+    """Stage 4: τ from the controller's law (advancing its memory), plus an env's residual force (0 unless
+    residual mode); zero for a lost robot."""
     axes, robots, row = state.axes[b], state.robots[b], state.rows[b]
     target = window.target[c, b]
     control_law(control.gains[0], control.table, control.memory[b],
@@ -192,9 +193,8 @@ def command(b, c, control, state, window, scratch):
                 axes.tau, scratch)
     n, p = axes.shape
     for i in range(n):
-        if robots[i].lost != 0.0:
-            for a in range(p):
-                axes[i, a].tau = 0.0
+        for a in range(p):
+            axes[i, a].tau = 0.0 if robots[i].lost != 0.0 else axes[i, a].tau + axes[i, a].residual
 
 
 @jit
@@ -473,6 +473,8 @@ def take_action(b, action, state, env):
                     diverge(row, ACTION, i, 1)
             if params.velocity_mode:
                 axes[i, a].qdot_given = min(max(u, -params.velocity_limit), params.velocity_limit)
+            elif params.residual_mode:
+                axes[i, a].residual = u
             else:
                 axes[i, a].tau = u
 

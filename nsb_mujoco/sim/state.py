@@ -39,6 +39,7 @@ AXIS = record_type({
     "disturbance": "f8",  # τ^d at t_k
     "gain": "f8",  # actuator gain (1 healthy, 0 dead)
     "bias": "f8",  # force added to the command by a fault
+    "residual": "f8",  # a force an env's policy adds to the controller's command (residual mode), N
 })
 
 ROBOT = record_type({
