@@ -770,6 +770,33 @@ def read_yaml(path: Path, unique_keys: bool = False):
         raise ScenarioError(f"{path}: cannot read ({err})") from None
 
 
+ENTRY_NAME = re.compile(r"^[a-z0-9_]+$")  # the names of a variants or suites file
+
+
+def read_named_entries(path: Path, kind: str, keys, shape: str) -> list[tuple[str, str, dict]]:
+    """A YAML file that maps names (``[a-z0-9_]+``) to mappings whose keys are among ``keys`` (a variants or a
+    suites file), as (name, where, entry) with ``where`` the file and name for messages; [] for an empty file.
+    A wrong name, entry or key is a ScenarioError naming them; ``kind`` names the entries (variant, suite),
+    ``shape`` says what an entry holds."""
+    raw = read_yaml(path, unique_keys=True)
+    if raw is None:
+        return []
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{path}: expected a mapping from {kind} names to entries")
+    out = []
+    for name, entry in raw.items():
+        if not isinstance(name, str) or not ENTRY_NAME.match(name):
+            raise ScenarioError(f"{path}: {kind} name {name!r}: expected lower-case letters, digits and _")
+        where = f"{path}: {name}"
+        if not isinstance(entry, dict):
+            raise ScenarioError(f"{where}: expected a mapping with {shape}")
+        unknown = sorted(set(map(str, entry)) - set(keys))
+        if unknown:
+            raise ScenarioError(f"{where}.{unknown[0]}: unknown key (allowed: {', '.join(sorted(keys))})")
+        out.append((name, where, entry))
+    return out
+
+
 def read_raw(name_or_path: str) -> tuple[dict, str]:
     path = resolve_path(name_or_path)
     raw = read_yaml(path)

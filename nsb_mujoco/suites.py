@@ -14,15 +14,13 @@ The shipped suites (``scenarios/sets/suites.yaml``) are ``paper`` (the default b
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import ScenarioError
-from .scenario import read_yaml, scenario_dir
+from .scenario import read_named_entries, scenario_dir
 
 DEFAULT_SUITE = "paper"
-NAME = re.compile(r"^[a-z0-9_]+$")
 ENTRY_KEYS = {"scenarios", "description"}
 
 
@@ -41,19 +39,11 @@ def load_suites(path=None) -> dict[str, Suite]:
     """The suites of a suites file (default: the shipped one), each checked; ScenarioError naming file and
     key. A scenario name is checked when the bench plans it."""
     path = Path(path) if path is not None else shipped_suites_path()
-    raw = read_yaml(path, unique_keys=True)
-    if not isinstance(raw, dict) or not raw:
+    entries = read_named_entries(path, "suite", ENTRY_KEYS, "scenarios and description")
+    if not entries:
         raise ScenarioError(f"{path}: expected a mapping from suite names to entries")
     out = {}
-    for name, entry in raw.items():
-        if not isinstance(name, str) or not NAME.match(name):
-            raise ScenarioError(f"{path}: suite name {name!r}: expected lower-case letters, digits and _")
-        where = f"{path}: {name}"
-        if not isinstance(entry, dict):
-            raise ScenarioError(f"{where}: expected a mapping with scenarios and description")
-        unknown = sorted(set(map(str, entry)) - ENTRY_KEYS)
-        if unknown:
-            raise ScenarioError(f"{where}.{unknown[0]}: unknown key (allowed: {', '.join(sorted(ENTRY_KEYS))})")
+    for name, where, entry in entries:
         scenarios = entry.get("scenarios")
         if not isinstance(scenarios, list) or not scenarios or not all(isinstance(s, str) and s for s in scenarios):
             raise ScenarioError(f"{where}.scenarios: expected a non-empty list of scenario names or paths")

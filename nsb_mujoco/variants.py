@@ -18,15 +18,13 @@ that is a built-in controller, or that two variants share, is refused.
 from __future__ import annotations
 
 import json
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .core.controllers import CONTROLLERS
 from .errors import ScenarioError
-from .scenario import read_yaml, scenario_dir
+from .scenario import read_named_entries, scenario_dir
 
-NAME = re.compile(r"^[a-z0-9_]+$")
 ENTRY_KEYS = {"controller", "options", "outer", "description"}
 
 
@@ -55,23 +53,11 @@ def shipped_variants_path() -> Path:
 def read_variants(path) -> dict[str, Variant]:
     """The variants of one file, each checked (name, keys, types); ScenarioError naming file and key."""
     path = Path(path)
-    raw = read_yaml(path, unique_keys=True)
-    if raw is None:
-        return {}
-    if not isinstance(raw, dict):
-        raise ScenarioError(f"{path}: expected a mapping from variant names to entries")
     out = {}
-    for name, entry in raw.items():
-        where = f"{path}: {name}"
-        if not isinstance(name, str) or not NAME.match(name):
-            raise ScenarioError(f"{path}: variant name {name!r}: expected lower-case letters, digits and _")
+    for name, where, entry in read_named_entries(path, "variant", ENTRY_KEYS,
+                                                 "controller, options, outer, description"):
         if name in CONTROLLERS:
             raise ScenarioError(f"{where}: is a built-in controller; give the variant another name")
-        if not isinstance(entry, dict):
-            raise ScenarioError(f"{where}: expected a mapping with controller, options, outer, description")
-        unknown = sorted(set(map(str, entry)) - ENTRY_KEYS)
-        if unknown:
-            raise ScenarioError(f"{where}.{unknown[0]}: unknown key (allowed: {', '.join(sorted(ENTRY_KEYS))})")
         controller = entry.get("controller")
         if not isinstance(controller, str) or (controller not in CONTROLLERS and ":" not in controller):
             raise ScenarioError(f"{where}.controller: expected one of {', '.join(CONTROLLERS)} or module:Class, "

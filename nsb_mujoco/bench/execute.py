@@ -66,6 +66,12 @@ def run_unit(unit: RunUnit, keep_trajectory: bool = True, step_progress=None, **
     return run_units([unit], keep_trajectory, step_progress, **kw)[0]
 
 
+def runs_once(unit: RunUnit, scenario) -> bool:
+    """Whether a unit's seeds are one run: a built-in controller on a scenario that draws nothing per seed
+    (Scenario.draws_per_seed) gives the same run for every seed, bit for bit."""
+    return unit.runs in CONTROLLERS and not scenario.draws_per_seed
+
+
 def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_dir: Path | None = None,
               full_log: bool = False) -> list[UnitResult]:
     """Run units that differ only in swept PLANT_KEYS (robot masses, damping, ctrlrange) as one batch: every seed of
@@ -76,7 +82,7 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
     large to run at once runs unit by unit. Never raises."""
     try:
         scenarios = [load_scenario(u.scenario, u.overrides) for u in units]
-        once = units[0].runs in CONTROLLERS and not any(sc.draws_per_seed for sc in scenarios)
+        once = all(runs_once(u, sc) for u, sc in zip(units, scenarios))
         seeds = [u.seeds[0] for u in units] if once else [s for u in units for s in u.seeds]
         plants = scenarios if once else [sc for u, sc in zip(units, scenarios) for _ in u.seeds]
         if len(units) > 1:
@@ -389,8 +395,7 @@ def _unit_cost(unit: RunUnit) -> float:
     try:
         sc = load_scenario(unit.scenario, unit.overrides)
         duration = unit.duration or sc.duration
-        rows = len(unit.seeds) if sc.draws_per_seed or unit.runs not in CONTROLLERS else 1  # as run_units runs it
-        return duration / sc.control_dt * sc.n * rows
+        return duration / sc.control_dt * sc.n * (1 if runs_once(unit, sc) else len(unit.seeds))
     except ScenarioError:
         return 0.0
 
