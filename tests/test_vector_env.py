@@ -44,7 +44,7 @@ def test_make_vec_vector_entry_point_gives_the_batched_env(env_id, monkeypatch):
     venv = make_vec(env_id, 8)
     assert type(venv) is EscortVectorEnv and venv.num_envs == 8 and venv.core.B == 8
     assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
-    assert venv.spec.id == env_id and venv.max_episode_steps == 50
+    assert venv.spec.id == env_id and venv.max_episode_steps == int(0.05 / venv.dt + 1e-9)  # 50 (v0), 2 (v1)
     obs, info = venv.reset(seed=0)
     calls = []
     # one compiled call of the loop's stages moves all rows at once

@@ -5,8 +5,9 @@ the reward, measured state and reference for the observation); nothing here know
 
 Reward, per robot i, averaged over robots (``help(nsb_mujoco.envs.EscortEnv)``):
 
-    r_i = −(w_radius·|‖q_i − q_t‖ − R| + w_spacing·|edge ending at i − l| + w_tracking·‖q_d,i − q_i‖
-            + w_ctrl·mean_a (τ_ia/τ_max)² + w_obstacle·Σ_o max(d − ‖q_i − q_o‖, 0)) − termination_cost·terminated
+    c_i = w_radius·|‖q_i − q_t‖ − R|/L + w_spacing·|edge ending at i − l|/L + w_tracking·‖q_d,i − q_i‖/L
+          + w_ctrl·mean_a (τ_ia/τ_max)² + w_obstacle·Σ_o max(d − ‖q_i − q_o‖, 0)/L + termination_cost·terminated
+    r_i = −c_i (reward_bound 0, L = 1 m), or −b·tanh(c_i/b) (reward_bound b > 0, L = R): in [−b, 0]
 """
 
 from __future__ import annotations
@@ -38,6 +39,11 @@ ENV = record_type({
     "lower": "f8",  # ctrlrange, N
     "upper": "f8",
     "d": "f8",  # safety distance, m
+    "length_unit": "f8",  # m: the observation's lengths are in this unit (1, or R)
+    "time_unit": "f8",  # s: the observation's time is in this unit (1, or the episode's length)
+    "relative": "i8",  # 1: the observation's positions (robots, obstacles, reference) are relative to the target
+    "reward_bound": "f8",  # 0: the reward is the cost's negative; b > 0: each robot's is −b·tanh(cost/b)
+    "reward_length_unit": "f8",  # m: the reward's lengths are in this unit (1, or R with a reward_bound)
 })
 
 # per batch row: the episode's flags
@@ -64,6 +70,8 @@ def reward(errors, order, tau, depth, env, terminated, live, info, robots, spaci
     spacing_by_robot (n,) scratch."""
     n, p = tau.shape
     termination = env.termination_cost if terminated else 0.0
+    bound = env.reward_bound
+    per_length = 1.0 / env.reward_length_unit
     for i in range(n):
         spacing_by_robot[i] = 0.0
     for j in range(order.shape[0]):  # the ring edge ending at robot k_j
@@ -78,12 +86,15 @@ def reward(errors, order, tau, depth, env, terminated, live, info, robots, spaci
             effort += x * x
             if tau[i, a] < env.lower or tau[i, a] > env.upper:
                 saturated += 1.0
-        radius_cost = env.radius_cost_weight * errors.radius[i]
-        spacing_cost = env.spacing_cost_weight * spacing_by_robot[i]
-        tracking_cost = env.tracking_cost_weight * errors.tracking[i]
+        radius_cost = env.radius_cost_weight * errors.radius[i] * per_length
+        spacing_cost = env.spacing_cost_weight * spacing_by_robot[i] * per_length
+        tracking_cost = env.tracking_cost_weight * errors.tracking[i] * per_length
         ctrl_cost = env.ctrl_cost_weight / p * effort
-        obstacle_cost = env.obstacle_cost_weight * depth[i]
-        robot = (-(radius_cost + spacing_cost + tracking_cost + ctrl_cost + obstacle_cost) - termination) * live
+        obstacle_cost = env.obstacle_cost_weight * depth[i] * per_length
+        cost = radius_cost + spacing_cost + tracking_cost + ctrl_cost + obstacle_cost + termination
+        if bound > 0.0:
+            cost = bound * np.tanh(cost / bound) if cost == cost else bound
+        robot = -cost * live
         robots[i].reward_robots = robot
         radius_term += radius_cost
         spacing_term += spacing_cost
@@ -111,17 +122,29 @@ def put(obs, at, x, low, high):
 
 
 @jit
-def put_vector(obs, at, values, low, high):
+def put_vector(obs, at, values, low, high, unit=1.0):
+    """values (k,) divided by unit."""
     for i in range(values.shape[0]):
-        at = put(obs, at, values[i], low, high)
+        at = put(obs, at, values[i] / unit, low, high)
     return at
 
 
 @jit
-def put_matrix(obs, at, values, low, high):
+def put_matrix(obs, at, values, low, high, unit=1.0):
+    """values (k, p) divided by unit."""
     for i in range(values.shape[0]):
         for a in range(values.shape[1]):
-            at = put(obs, at, values[i, a], low, high)
+            at = put(obs, at, values[i, a] / unit, low, high)
+    return at
+
+
+@jit
+def put_points(obs, at, points, origin, relative, low, high, unit):
+    """points (k, p), less origin (p,) if relative, divided by unit."""
+    for i in range(points.shape[0]):
+        for a in range(points.shape[1]):
+            x = points[i, a] - origin[a] if relative else points[i, a]
+            at = put(obs, at, x / unit, low, high)
     return at
 
 
@@ -140,19 +163,22 @@ class Seen(NamedTuple):
 
 
 @jit
-def observe(obs, seen, task_errors, low, high):
+def observe(obs, seen, task_errors, env, low, high):
     """The flat observation (EscortEnv's docstring) of a Seen: time, q̂, q̂̇, target, its velocity, obstacles, q_d,
     q̇_d, q̈_d, then the NSB task errors f̃_3 (n,), f̃_2 (n,), f̃_1 (n, m) (a core.outer.TaskErrors); each value
-    kept in [low, high] (non-finite made finite)."""
-    at = put(obs, 0, seen.t, low, high)
-    at = put_matrix(obs, at, seen.q_meas, low, high)
-    at = put_matrix(obs, at, seen.qdot_meas, low, high)
-    at = put_vector(obs, at, seen.target, low, high)
-    at = put_vector(obs, at, seen.target_velocity, low, high)
-    at = put_matrix(obs, at, seen.obstacles, low, high)
-    at = put_matrix(obs, at, seen.q_ref, low, high)
-    at = put_matrix(obs, at, seen.qdot_ref, low, high)
-    at = put_matrix(obs, at, seen.qddot_ref, low, high)
-    at = put_vector(obs, at, task_errors.radius, low, high)
-    at = put_vector(obs, at, task_errors.ring, low, high)
-    put_matrix(obs, at, task_errors.obstacle, low, high)
+    kept in [low, high] (non-finite made finite). In the env's units (ENV): time in time_unit, lengths in
+    length_unit (squared lengths in its square), velocities in length_unit/s; with ``relative`` the robots',
+    obstacles' and reference positions less the target's."""
+    L, rel, target = env.length_unit, env.relative != 0, seen.target
+    at = put(obs, 0, seen.t / env.time_unit, low, high)
+    at = put_points(obs, at, seen.q_meas, target, rel, low, high, L)
+    at = put_matrix(obs, at, seen.qdot_meas, low, high, L)
+    at = put_vector(obs, at, target, low, high, L)
+    at = put_vector(obs, at, seen.target_velocity, low, high, L)
+    at = put_points(obs, at, seen.obstacles, target, rel, low, high, L)
+    at = put_points(obs, at, seen.q_ref, target, rel, low, high, L)
+    at = put_matrix(obs, at, seen.qdot_ref, low, high, L)
+    at = put_matrix(obs, at, seen.qddot_ref, low, high, L)
+    at = put_vector(obs, at, task_errors.radius, low, high, L * L)
+    at = put_vector(obs, at, task_errors.ring, low, high, L * L)
+    put_matrix(obs, at, task_errors.obstacle, low, high, L)

@@ -14,6 +14,7 @@ import copy
 import math
 from collections import OrderedDict
 from pathlib import Path
+from typing import NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -30,6 +31,7 @@ from ..sim.state import Env
 from .frames import FrameSource, positive_int, render_modes
 
 ACTION_MODES = ("force", "velocity", "residual")
+DTYPES = {"float64": np.float64, "float32": np.float32, np.float64: np.float64, np.float32: np.float32}
 
 # the defaults of the reward weights, also shown in EscortEnv's docstring
 REWARD_DEFAULTS = {
@@ -110,7 +112,8 @@ class EscortCore:
 
     def __init__(self, num_rows: int, scenario="paper_case1_2d", *, frame_skip=None, reset_noise_scale=0.0,
                  action_mode="force", inner_controller="irpd_smc", velocity_limit=5.0, normalize_action=True,
-                 residual_scale=0.2, overrides=(), terminate_on_collision=True, **weights):
+                 residual_scale=0.2, overrides=(), terminate_on_collision=True, normalize_observation=False,
+                 reward_bound=None, dtype="float64", track_metrics=False, **weights):
         unknown = set(weights) - set(REWARD_DEFAULTS)
         if unknown:
             _fail(f"{sorted(unknown)[0]}: unknown keyword (reward weights: {', '.join(REWARD_DEFAULTS)})")
@@ -119,9 +122,15 @@ class EscortCore:
             _fail(f"action_mode: expected one of {', '.join(ACTION_MODES)}, got {action_mode!r}")
         if not isinstance(inner_controller, str):
             _fail(f"inner_controller: expected a controller name or module:Class, got {inner_controller!r}")
-        for name, value in (("normalize_action", normalize_action), ("terminate_on_collision", terminate_on_collision)):
+        for name, value in (("normalize_action", normalize_action), ("terminate_on_collision", terminate_on_collision),
+                            ("normalize_observation", normalize_observation), ("track_metrics", track_metrics)):
             if not isinstance(value, (bool, np.bool_)):
                 _fail(f"{name}: expected true or false, got {value!r}")
+        if dtype not in DTYPES:
+            _fail(f"dtype: expected one of {', '.join(DTYPES)}, got {dtype!r}")
+        self.dtype = np.dtype(DTYPES[dtype] if isinstance(dtype, str) else dtype)
+        self.normalize_observation = bool(normalize_observation)
+        self.reward_bound = None if reward_bound is None else _number("reward_bound", reward_bound, positive=True)
         self.action_mode = action_mode
         self.velocity_limit = _number("velocity_limit", velocity_limit, positive=True)
         self.reset_noise_scale = _number("reset_noise_scale", reset_noise_scale)
@@ -134,13 +143,17 @@ class EscortCore:
         if not inner:
             make_controller(inner_controller)  # unused in force mode (the policy is the inner layer): checked only
         self.residual_scale = _number("residual_scale", residual_scale, positive=True)
+        # track_metrics: the loop sums the benchmark's metrics as it steps (its log reduced to one row)
         self.loop = ClosedLoop(sc, inner_controller if inner else _PolicyForces(), seeds=[sc.seed] * self.B,
-                               velocity_given=velocity, record=False)
+                               velocity_given=velocity, record=bool(track_metrics),
+                               log_every=sc.control_steps if track_metrics else None)
         if action_mode == "residual" and not self.loop.compiled_law:
             _fail(f"action_mode='residual': needs a built-in inner controller, got {inner_controller!r}")
         self.n, self.p, self.m = sc.n, sc.dim, len(sc.obstacles)
         self.dt = sc.control_dt
         self.max_episode_steps = self.loop.steps
+        self.observation_units = (ObservationUnits(sc.outer.R, self.max_episode_steps * self.dt, True)
+                                  if self.normalize_observation else ObservationUnits())
         self.inner_controller = self.loop.controller_name
         self._row = None
         self._build_spaces()
@@ -158,20 +171,37 @@ class EscortCore:
         # physical action = offset + scale · a (a in [-1, 1] when normalised, else the physical value)
         if self.normalize_action:
             self.action_scale, self.action_offset = (hi - lo) / 2.0, (hi + lo) / 2.0
-            self.action_space = spaces.Box(-1.0, 1.0, (n * p,), dtype=np.float64)
+            self.action_space = spaces.Box(-1.0, 1.0, (n * p,), dtype=self.dtype)
         else:
             self.action_scale, self.action_offset = np.ones(n * p), np.zeros(n * p)
-            self.action_space = spaces.Box(lo, hi, dtype=np.float64)
+            self.action_space = spaces.Box(lo.astype(self.dtype), hi.astype(self.dtype), dtype=self.dtype)
         self._act_lo, self._act_hi = lo.reshape(n, p), hi.reshape(n, p)
 
-        # finite bounds, far beyond the divergence bounds (values only reach them in a
-        # diverging last step, and are clipped there)
+        layout = self._normalized_layout() if self.normalize_observation else self._physical_layout()
+        self.observation_structure = OrderedDict()
+        self.observation_shapes = OrderedDict()
+        low, high, start = [], [], 0
+        for name, shape, lo_, hi_ in layout:
+            size = int(np.prod(shape))
+            self.observation_structure[name] = slice(start, start + size)
+            self.observation_shapes[name] = shape
+            low.append(np.full(size, lo_))
+            high.append(np.full(size, hi_))
+            start += size
+        self._obs_low, self._obs_high = np.concatenate(low), np.concatenate(high)
+        self.observation_space = spaces.Box(self._obs_low.astype(self.dtype), self._obs_high.astype(self.dtype),
+                                            dtype=self.dtype)
+
+    def _physical_layout(self) -> list:
+        """(name, shape, low, high) of each observation part in physical units: finite bounds, far beyond the
+        divergence bounds (values only reach them in a diverging last step, and are clipped there)."""
+        sc, n, p, m = self.scenario, self.n, self.p, self.m
         pos = 10.0 * sc.divergence_distance + sc.target.reach(sc.duration)
         vel = 10.0 * sc.velocity_bound
         acc = 2.0 * vel / self.dt
         err_lo = -2.0 * p * pos * pos
         err_hi = 0.5 * max(sc.outer.R, sc.outer.l) ** 2
-        layout = [
+        return [
             ("time", (1,), 0.0, self.max_episode_steps * self.dt),
             ("q", (n, p), -pos, pos),
             ("qdot", (n, p), -vel, vel),
@@ -185,18 +215,38 @@ class EscortCore:
             ("ring_error", (n,), err_lo, 0.5 * sc.outer.l ** 2),
             ("obstacle_error", (n, m), 0.0, sc.outer.d),
         ]
-        self.observation_structure = OrderedDict()
-        self.observation_shapes = OrderedDict()
-        low, high, start = [], [], 0
-        for name, shape, lo_, hi_ in layout:
-            size = int(np.prod(shape))
-            self.observation_structure[name] = slice(start, start + size)
-            self.observation_shapes[name] = shape
-            low.append(np.full(size, lo_))
-            high.append(np.full(size, hi_))
-            start += size
-        self._obs_low, self._obs_high = np.concatenate(low), np.concatenate(high)
-        self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float64)
+
+    def _normalized_layout(self) -> list:
+        """The parts' bounds in the normalised units (``normalize_observation``): lengths in R, positions but
+        the target's relative to the target, time in episodes. Tight: a robot's relative position is bounded by
+        P = 2 + 2·(the farthest start from the target, randomized starts included)/R, velocities by
+        V = 3·velocity_limit/R (R/s); values beyond are clipped."""
+        sc, n, p, m = self.scenario, self.n, self.p, self.m
+        R = sc.outer.R
+        start = np.asarray(sc.initial_positions, dtype=float) - sc.target.position(np.array(0.0))
+        farthest = float(np.linalg.norm(start, axis=1).max())
+        if sc.randomize is not None:
+            farthest = max(farthest + sc.randomize.jitter * math.sqrt(p),
+                           sc.randomize.annulus[1] if sc.randomize.annulus is not None else 0.0)
+        pos = 2.0 + 2.0 * farthest / R
+        vel = 3.0 * self.velocity_limit / R
+        acc = 2.0 * vel / self.dt
+        reach = sc.target.reach(sc.duration) / R + 1.0
+        err_lo = -2.0 * p * pos * pos
+        return [
+            ("time", (1,), 0.0, 1.0),
+            ("q", (n, p), -pos, pos),
+            ("qdot", (n, p), -vel, vel),
+            ("target", (p,), -reach, reach),
+            ("target_velocity", (p,), -vel, vel),
+            ("obstacles", (m, p), -pos, pos),
+            ("q_d", (n, p), -pos, pos),
+            ("qdot_d", (n, p), -vel, vel),
+            ("qddot_d", (n, p), -acc, acc),
+            ("radius_error", (n,), err_lo, 0.5),
+            ("ring_error", (n,), err_lo, 0.5 * (sc.outer.l / R) ** 2),
+            ("obstacle_error", (n, m), 0.0, sc.outer.d / R),
+        ]
 
     def _allocate(self) -> None:
         """The loop's Env arrays: the env's numbers, the episodes' flags, the observation and the info block."""
@@ -207,7 +257,10 @@ class EscortCore:
                          action_scale=self.action_scale[0], action_offset=self.action_offset[0],
                          velocity_limit=self.velocity_limit,
                          force_max=float(np.abs(sc.ctrlrange).max()), lower=sc.ctrlrange[0], upper=sc.ctrlrange[1],
-                         d=sc.outer.d)
+                         d=sc.outer.d, relative=int(self.observation_units.relative),
+                         length_unit=self.observation_units.length, time_unit=self.observation_units.time,
+                         reward_bound=self.reward_bound or 0.0,
+                         reward_length_unit=sc.outer.R if self.reward_bound else 1.0)
         collide_at = np.array([o.radius for o in sc.obstacles], dtype=float) + sc.robot_radius
         self.episodes = records(EPISODE, B)
         self.obs = np.zeros((B, len(self._obs_low)))
@@ -261,7 +314,7 @@ class EscortCore:
         self.episodes["fresh"] = 1
         j = self._next_row()
         loop.run_stages(stages.SENSE, self._sensing, info_at=j)
-        return self.obs.copy(), self._info(j)
+        return self.obs.astype(self.dtype), self._info(j)
 
     @property
     def _sensing(self) -> int:
@@ -286,7 +339,7 @@ class EscortCore:
         """
         j = self._advance(self._flat_action(action), restart)
         episodes = self.episodes
-        return (self.obs.copy(), self._reward[j], episodes["terminated"] != 0, episodes["truncated"] != 0,
+        return (self.obs.astype(self.dtype), self._reward[j], episodes["terminated"] != 0, episodes["truncated"] != 0,
                 self._info(j))
 
     def step_row(self, action):
@@ -300,7 +353,7 @@ class EscortCore:
         for key, view in self._array_views:
             info[key] = view[j, 0]
         info["diverged_reason"] = self.loop.reason(0) if diverged else ""
-        return self.obs[0].copy(), reward, terminated != 0.0, truncated != 0.0, info
+        return self.obs[0].astype(self.dtype), reward, terminated != 0.0, truncated != 0.0, info
 
     def _flat_action(self, action) -> np.ndarray:
         """The action as the compiled step takes it: float64 (B·n·p,), C-contiguous (a view where it can be)."""
@@ -356,6 +409,34 @@ def split_observation(obs, structure, shapes) -> dict:
     return {name: obs[..., sl].reshape(lead + tuple(shapes[name])) for name, sl in structure.items()}
 
 
+class ObservationUnits(NamedTuple):
+    """The observation's units (``normalize_observation``): lengths in ``length`` metres, time in ``time``
+    seconds; with ``relative`` the robots', obstacles' and reference positions are less the target's."""
+
+    length: float = 1.0
+    time: float = 1.0
+    relative: bool = False
+
+
+RELATIVE_PARTS = ("q", "obstacles", "q_d")  # positions given relative to the target when units.relative
+SQUARED_PARTS = ("radius_error", "ring_error")  # m²
+
+
+def physical_parts(parts: dict, units: ObservationUnits) -> dict:
+    """Named observation parts (``split_observation``) in physical units (s, m, m/s, m/s², m²): the inverse of
+    the normalisation, so that a classical policy reads the same numbers in every version."""
+    if units == ObservationUnits():
+        return parts
+    L = units.length
+    out = {key: value * (L * L if key in SQUARED_PARTS else L) for key, value in parts.items()}
+    out["time"] = parts["time"] * units.time
+    if units.relative:
+        target = out["target"]
+        for key in RELATIVE_PARTS:
+            out[key] = out[key] + target[..., None, :]
+    return out
+
+
 # ---------------------------------------------------------------- the env
 
 class CoreFaces:
@@ -375,6 +456,22 @@ class CoreFaces:
         self.observation_shapes = core.observation_shapes
         self.action_scale, self.action_offset = core.action_scale, core.action_offset
         self.max_episode_steps = core.max_episode_steps
+        self.observation_units = core.observation_units
+
+    def episode_metrics(self):
+        """The benchmark's metrics and verdict (``success``) of the current episode (``nsb-mujoco bench``'s keys,
+        summed by the same code as it steps; complete at the episode's end), for an env made with
+        ``track_metrics=True``: a dict (EscortEnv), a list of one per env (EscortVectorEnv). A vector env's
+        row starts over at its autoreset: read them at the step its episode ends."""
+        if not self.core.loop.keeps_metrics:
+            _fail("episode_metrics(): make the env with track_metrics=True")
+        rows = self.core.loop.metrics()
+        return rows[0] if isinstance(self, EscortEnv) else rows
+
+    def physical_observation(self, obs) -> dict:
+        """The named parts of observation(s) (..., D) in physical units (s, m, m/s, m/s², m²), whatever the
+        version's units (a v1 observation's normalisation undone): what the classical policies read."""
+        return physical_parts(self.core.split_observation(np.asarray(obs, dtype=np.float64)), self.observation_units)
 
     @property
     def dt(self) -> float:
@@ -412,16 +509,27 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
       controller's command before MuJoCo clips it (`tau_cmd` is the sum). A zero action gives the
       classical run exactly.
 
-    Registered ids: `nsb_mujoco/Escort2D-v0` (paper Case 1, scenario `paper_case1_2d`: 5 robots,
-    80 s), `nsb_mujoco/Escort3D-v0` (paper Case 2, `paper_case2_3d`: 6 robots, obstacle, position
-    noise, 200 s) and `nsb_mujoco/Escort-v0`, which takes `scenario=` (a shipped name or a YAML
-    path). One env step is one control period, `dt = timestep · frame_skip` (1 ms by default).
+    Registered ids:
+
+    | id | scenario | control period | steps | spaces | reward |
+    |---|---|---|---|---|---|
+    | `nsb_mujoco/Escort2D-v0` | `paper_case1_2d` (paper Case 1: 5 robots, 80 s) | 1 ms | 80 000 | physical, float64 | unbounded |
+    | `nsb_mujoco/Escort3D-v0` | `paper_case2_3d` (paper Case 2: 6 robots, obstacle, noise, 200 s) | 1 ms | 200 000 | physical, float64 | unbounded |
+    | `nsb_mujoco/Escort-v0` | `scenario=` (default `paper_case1_2d`) | the scenario's | its duration | physical, float64 | unbounded |
+    | `nsb_mujoco/Escort2D-v1` | `escort_2d_v1` (Case 1, 20 s, starts and disturbance drawn per seed) | 20 ms | 1 000 | normalised, float32 | in [−10, 0] |
+    | `nsb_mujoco/Escort3D-v1` | `escort_3d_v1` (Case 2, 20 s, drawn starts and disturbance, noise) | 20 ms | 1 000 | normalised, float32 | in [−10, 0] |
+    | `nsb_mujoco/Escort-v1` | `scenario=` (default `escort_obstacle_v1`: Case 1 with an obstacle drawn onto robot 0's path) | the scenario's | ≤ 1 000 (`TimeLimit`) | normalised, float32 | in [−10, 0] |
+
+    v0 is the paper's episode, for control research; v1 is the learner's (`nsb_mujoco.V1` holds its
+    keywords: `normalize_observation=True, reward_bound=10, dtype="float32", terminate_on_collision=False`,
+    on scenario files with `control_decimation: 20`, `duration: 20` and a `randomize:` section). One env
+    step is one control period, `dt = timestep · frame_skip` (the physics stays at `timestep`, 1 ms).
     Their `vector_entry_point` is the batched `nsb_mujoco.envs.EscortVectorEnv`
     (`gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")`: all envs in one
     closed loop, per-env autoreset `NEXT_STEP`, the episodes of `vectorization_mode="sync"`).
 
     ## Action Space
-    A `Box(-1, 1, (n·p,), float64)`, robot-major (index `i·p + axis`). The physical action is
+    A `Box(-1, 1, (n·p,), dtype)` (float64 in v0, float32 in v1), robot-major (index `i·p + axis`). The physical action is
     `offset + scale · a` (`env.action_offset`, `env.action_scale`):
 
     | `action_mode` | physical action | unit | range mapped to [-1, 1] |
@@ -436,7 +544,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     `scale = 1`, `offset = 0` (Gymnasium's checker then warns that the Box is not normalised).
 
     ## Observation Space
-    A flat `Box(float64)`; `env.observation_structure` maps each part's name to its slice,
+    A flat `Box(dtype)`; `env.observation_structure` maps each part's name to its slice,
     `env.observation_shapes` to its shape, and `env.split_observation(obs)` returns the parts
     shaped (works on a batch `(..., D)` too). In order (`m` obstacles):
 
@@ -461,6 +569,15 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     `divergence.distance`); only a diverging last step can reach them, and its values are
     clipped (non-finite ones set to 0).
 
+    With `normalize_observation=True` (v1) the same parts are in the task's own units: `time` as a
+    fraction of the episode; lengths in units of R (m/R; velocities R/s, accelerations R/s²; the
+    two squared errors in R²); and the positions `q`, `obstacles`, `q_d` relative to the target
+    (`target` itself stays absolute, in R). The bounds are tight: relative positions within
+    ±(2 + 2·farthest start from the target / R), the farthest start counting the scenario's
+    `randomize:` spread; velocities within ±3·`velocity_limit`/R; beyond them values are clipped.
+    `env.observation_units` gives the units and `env.physical_observation(obs)` the parts in metres
+    and seconds again (what the classical policies read, so they act the same in every version).
+
     ## Rewards
     Per step, from the true (noise-free) state reached by the action, averaged over robots:
 
@@ -475,6 +592,14 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     - *termination_cost*: paid once when the episode terminates (divergence, collision), so that
       ending an episode early never pays.
 
+    With `reward_bound=b` (v1: b = 10) the lengths are measured in units of R and each robot's
+    reward is bounded: `r_i = −b·tanh(c_i / b)` with `c_i` the robot's weighted sum above, termination
+    included, so every reward lies in [−b, 0]; the reward is their mean. It is `−c_i` to first order near
+    the formation and saturates at −b far from it; a terminating step costs about −b (`termination_cost`
+    100 ≫ b). A bounded reward cannot make termination cost more than one step: v1 therefore does not
+    terminate on a collision (the obstacle term charges the depth inside `d` at every step, and
+    `info["collision"]` reports it); only a divergence ends a v1 episode early.
+
     `info` holds each weighted term (`reward_radius`, `reward_spacing`, `reward_tracking`,
     `reward_ctrl`, `reward_obstacle`, `reward_termination`) and the per-robot rewards
     `reward_robots` (n,), whose mean is the reward.
@@ -482,6 +607,10 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     ## Starting State
     The scenario's initial positions at rest, plus `U[−reset_noise_scale, reset_noise_scale]`
     per robot and axis drawn from the env's seeded generator (default 0: the paper's positions).
+    A scenario with a `randomize:` section (every v1 scenario) draws, per episode seed, its starts
+    (`jitter` or `annulus`), masses, disturbance multiplier and obstacle placement, exactly as
+    `nsb-mujoco run --seed s` does: `reset(seed=s)` gives the episode of run seed `s`, and each
+    reset with a new seed draws again.
     `reset(options={"initial_positions": q0})` sets them explicitly ((n, p), metres). The ring
     order (`outer.ring_order: auto`) is the scenario's, from its own initial positions. The
     seed of `reset(seed=s)` is also the closed loop's seed (measurement noise, gaussian
@@ -501,7 +630,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
 
     ### Truncation
     At the scenario's `duration`: `duration / dt` steps (`env.max_episode_steps`), 80 000 for
-    Escort2D-v0 and 200 000 for Escort3D-v0 with the default `frame_skip`. The env truncates
+    Escort2D-v0 and 200 000 for Escort3D-v0 with the default `frame_skip`, 1 000 for the v1 ids. The env truncates
     itself; the registered ids also carry this number as `max_episode_steps` for Gymnasium's
     `TimeLimit` (pass `max_episode_steps=` to `gym.make` when an override makes episodes longer).
 
@@ -539,7 +668,11 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     | `ctrl_cost_weight` | **float** | `0.1` | w_ctrl |
     | `obstacle_cost_weight` | **float** | `10.0` | w_obstacle |
     | `termination_cost` | **float** | `100.0` | paid once at termination |
-    | `terminate_on_collision` | **bool** | `True` | end the episode when a robot hits an obstacle |
+    | `terminate_on_collision` | **bool** | `True` (v1: `False`) | end the episode when a robot hits an obstacle |
+    | `normalize_observation` | **bool** | `False` (v1: `True`) | observation relative to the target, in units of R and of the episode |
+    | `reward_bound` | **float** | `None` (v1: `10`) | each robot's reward `−b·tanh(c/b)`, lengths in R: rewards in [−b, 0] |
+    | `dtype` | **str** | `"float64"` (v1: `"float32"`) | the observation's and action's dtype |
+    | `track_metrics` | **bool** | `False` | sum the benchmark's metrics as the episode runs: `env.episode_metrics()` |
     | `render_mode` | **str** | `None` | `"rgb_array"`, or `"human"` where a display exists |
     | `width`, `height` | **int** | `640`, `480` | frame size (pixels) |
     | `camera_name` / `camera_id` | **str** / **int** | `None` | the renderer's camera (default `"auto"`, framing the scene) |
@@ -548,10 +681,17 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     Bad arguments raise `nsb_mujoco.ScenarioError` (one line naming what is wrong).
 
     ## Version History
-    * v0: Initial version (MuJoCo ≥ 4.0, Gymnasium ≥ 1.0). Fixes applied since: a non-finite or absurd
-      action ends the episode with a finite reward (it used to give NaN or −inf rewards for the rest of the
-      episode); a complex or string action raises; `copy.deepcopy` raises instead of giving an env that
-      was never reset.
+    * v1: Defaults a learner can use (the v0 episode, 80 000 steps of 1 ms, gave a PPO learner one
+      episode in 20 000 steps, returns to −5e7, observations to ±4e8 and identical evaluation episodes):
+      20 ms control over the same 1 ms physics, episodes of 1 000 steps (20 s), starts and disturbance
+      amplitude drawn per seed through the scenario's `randomize:` section, float32 spaces, a normalised
+      observation with tight bounds, a reward in [−10, 0] with termination included, no termination on
+      collision, `render_fps` 50. The task, the layers and the info are v0's.
+    * v0: Initial version (MuJoCo ≥ 4.0, Gymnasium ≥ 1.0). Fixes applied since, in both versions: a
+      non-finite or absurd action ends the episode with a finite reward (it used to give NaN or −inf
+      rewards for the rest of the episode); a complex or string action raises; `copy.deepcopy` raises
+      instead of giving an env that was never reset; a scenario with a `randomize:` section draws again
+      at every reset with a new seed (it used to start every episode from the scenario's own positions).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 1000}
@@ -560,16 +700,20 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
                  camera_name=None, camera_id=None, default_camera_config=None, frame_skip=None,
                  reset_noise_scale: float = 0.0, action_mode: str = "force", inner_controller: str = "irpd_smc",
                  velocity_limit: float = 5.0, normalize_action: bool = True, overrides=(),
-                 terminate_on_collision: bool = True, residual_scale: float = 0.2, **reward_weights):
+                 terminate_on_collision: bool = True, residual_scale: float = 0.2,
+                 normalize_observation: bool = False, reward_bound=None, dtype="float64", **reward_weights):
         utils.EzPickle.__init__(self, scenario, render_mode, width, height, camera_name, camera_id,
                                 default_camera_config, frame_skip, reset_noise_scale, action_mode,
                                 inner_controller, velocity_limit, normalize_action, overrides,
-                                terminate_on_collision, residual_scale, **reward_weights)
+                                terminate_on_collision, residual_scale, normalize_observation, reward_bound, dtype,
+                                **reward_weights)
         self.core = core = EscortCore(1, scenario, frame_skip=frame_skip, reset_noise_scale=reset_noise_scale,
                                       action_mode=action_mode, inner_controller=inner_controller,
                                       velocity_limit=velocity_limit, normalize_action=normalize_action,
                                       residual_scale=residual_scale, overrides=overrides,
-                                      terminate_on_collision=terminate_on_collision, **reward_weights)
+                                      terminate_on_collision=terminate_on_collision,
+                                      normalize_observation=normalize_observation, reward_bound=reward_bound,
+                                      dtype=dtype, **reward_weights)
         self.frames = FrameSource(core.scenario, core.loop.sm.model, render_mode, width, height, camera_name,
                                   camera_id, default_camera_config)
         self.render_mode = render_mode
@@ -594,7 +738,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
                       f"got shape {q0.shape}")
         run_seed = episode_seed(self.np_random, seed)
         if core.reset_noise_scale > 0:
-            base = core.scenario.initial_positions if q0 is None else q0
+            base = core.loop.starts([run_seed])[0] if q0 is None else q0
             q0 = base + self.np_random.uniform(-core.reset_noise_scale, core.reset_noise_scale, base.shape)
         obs, info = core.reset([run_seed], None if q0 is None else q0[None])
         self._started = True

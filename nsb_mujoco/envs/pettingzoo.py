@@ -2,8 +2,10 @@
 
 PettingZoo's entry points: ``parallel_env(**kwargs)`` (:class:`EscortParallelEnv`), ``env(**kwargs)`` (the AEC
 form, order enforced) and ``raw_env(**kwargs)`` (the AEC form without that wrapper). They take
-:class:`~nsb_mujoco.envs.escort.EscortEnv`'s keywords, ``shared_reward`` and ``max_cycles`` (PettingZoo's
-convention: the episode is truncated after that many steps; default: the scenario's duration). Agents
+:class:`~nsb_mujoco.envs.escort.EscortEnv`'s keywords, ``shared_reward``, ``max_cycles`` (PettingZoo's
+convention: the episode is truncated after that many steps; default: the scenario's duration) and ``env_id``
+(a registered id whose keywords and episode length are the defaults: ``parallel_env(env_id=
+"nsb_mujoco/Escort2D-v1")`` is the v1 task with its normalised float32 spaces and bounded reward). Agents
 ``robot_0 … robot_{n−1}``; robot i's action is its own ``p`` entries of the env's action
 (forces or desired velocities, in the same units). Its observation (``observation_structure``
 names the slices) holds, in order: ``time``; its own measured ``q``, ``qdot`` and reference
@@ -43,9 +45,18 @@ class EscortParallelEnv(ParallelEnv):
     metadata = {"name": "nsb_mujoco_escort_v0", "render_modes": ["rgb_array", "human"], "render_fps": 1000,
                 "is_parallelizable": True}
 
-    def __init__(self, shared_reward: bool = True, max_cycles: int | None = None, **kwargs):
+    def __init__(self, shared_reward: bool = True, max_cycles: int | None = None, env_id: str | None = None,
+                 **kwargs):
         if not isinstance(shared_reward, bool):
             raise ScenarioError(f"shared_reward: expected true or false, got {shared_reward!r}")
+        registered_steps = None
+        if env_id is not None:  # a registered version's keywords (and its episode length), overridden by kwargs
+            from gymnasium.envs.registration import registry
+
+            if env_id not in registry or not str(registry[env_id].entry_point).startswith("nsb_mujoco."):
+                raise ScenarioError(f"env_id: expected a registered nsb_mujoco id, got {env_id!r}")
+            kwargs = {**registry[env_id].kwargs, **kwargs}
+            registered_steps = registry[env_id].max_episode_steps
         self._draws_nothing = kwargs.get("render_mode") == "human" and not human_possible()
         if self._draws_nothing:  # PettingZoo's render_test asks for human first, display or not
             from gymnasium import logger
@@ -54,6 +65,8 @@ class EscortParallelEnv(ParallelEnv):
                         "draws nothing and returns None; use render_mode='rgb_array' for frames")
             kwargs = {**kwargs, "render_mode": None}
         self.env = EscortEnv(**kwargs)
+        if max_cycles is None and registered_steps is not None and registered_steps < self.env.max_episode_steps:
+            max_cycles = registered_steps
         if max_cycles is not None:  # the same env with a duration of max_cycles control periods
             if isinstance(max_cycles, bool) or not isinstance(max_cycles, (int, np.integer)) or max_cycles < 1:
                 raise ScenarioError(f"max_cycles: expected a positive number of steps, got {max_cycles!r}")
@@ -99,11 +112,11 @@ class EscortParallelEnv(ParallelEnv):
                     start += len(idx)
         self._gather = np.stack(rows)
         low, high = core.observation_space.low[self._gather], core.observation_space.high[self._gather]
-        self._observation_spaces = {agent: spaces.Box(low[i], high[i], dtype=np.float64)
+        self._observation_spaces = {agent: spaces.Box(low[i], high[i], dtype=core.dtype)
                                     for i, agent in enumerate(self.possible_agents)}
         act = core.action_space
         self._action_spaces = {agent: spaces.Box(act.low[i * p:(i + 1) * p], act.high[i * p:(i + 1) * p],
-                                                 dtype=np.float64)
+                                                 dtype=core.dtype)
                                for i, agent in enumerate(self.possible_agents)}
         self.state_space = core.observation_space
         self._state = None

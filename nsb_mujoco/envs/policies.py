@@ -22,6 +22,7 @@ import numpy as np
 from ..core.controllers import CONTROLLERS, CompiledController, ControlInput, make_scenario_controller
 from ..core.controllers.base import read_only, step_time
 from ..errors import ScenarioError
+from .escort import physical_parts, split_observation
 
 POLICIES = (*CONTROLLERS, "nsb")
 
@@ -43,7 +44,7 @@ def _env_description(env) -> dict:
             raise ScenarioError(f"policy: expected an nsb_mujoco escort env, got {type(env).__name__}")
     return {"scenario": base.scenario, "structure": base.observation_structure, "shapes": base.observation_shapes,
             "action_mode": base.action_mode, "scale": base.action_scale, "offset": base.action_offset,
-            "dt": base.dt, "n": base.n, "p": base.p}
+            "dt": base.dt, "n": base.n, "p": base.p, "units": base.observation_units}
 
 
 def make(name: str, env, **options):
@@ -68,12 +69,13 @@ class _Policy:
         self.scale, self.offset = desc["scale"], desc["offset"]
 
     def _parts(self, obs):
+        """Whether obs is a batch, its rows, and the named parts in physical units (the observation's own
+        units undone: a normalised observation gives the same numbers)."""
         obs = np.asarray(obs, dtype=np.float64)
         batched = obs.ndim == 2
         obs = obs if batched else obs[None]
-        B = obs.shape[0]
-        get = lambda key: obs[:, self.structure[key]].reshape((B,) + tuple(self.shapes[key]))  # noqa: E731
-        return batched, B, get
+        parts = physical_parts(split_observation(obs, self.structure, self.shapes), self.desc["units"])
+        return batched, obs.shape[0], parts.__getitem__
 
     def _action(self, physical, batched):
         a = (physical.reshape(physical.shape[0], -1) - self.offset) / self.scale

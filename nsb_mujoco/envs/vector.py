@@ -108,7 +108,7 @@ class EscortVectorEnv(CoreFaces, VectorEnv):
         if "initial_positions" in options:
             q0 = np.broadcast_to(np.asarray(options["initial_positions"], dtype=float), (B, core.n, core.p)).copy()
         if core.reset_noise_scale > 0:
-            base = np.broadcast_to(core.scenario.initial_positions, (B, core.n, core.p)) if q0 is None else q0
+            base = core.loop.starts(run_seeds) if q0 is None else q0
             scale = core.reset_noise_scale
             q0 = base + np.stack([rng.uniform(-scale, scale, base.shape[1:]) for rng in self._rngs])
         obs, info = core.reset(run_seeds, q0)
@@ -125,8 +125,9 @@ class EscortVectorEnv(CoreFaces, VectorEnv):
         seeds = [episode_seed(self._rngs[b], None) for b in ids]
         if core.reset_noise_scale == 0:
             return seeds, None
-        scale, base = core.reset_noise_scale, core.scenario.initial_positions
-        return seeds, np.stack([base + self._rngs[b].uniform(-scale, scale, base.shape) for b in ids])
+        scale, base = core.reset_noise_scale, core.loop.starts(seeds)
+        return seeds, np.stack([base[j] + self._rngs[b].uniform(-scale, scale, base.shape[1:])
+                                for j, b in enumerate(ids)])
 
     def step(self, actions):
         core = self.core

@@ -116,12 +116,11 @@ class ClosedLoop:
         self.compiled_law = isinstance(self.controller, CompiledController)
         self.sm = build_model(sc)
         self.draws = None if sc.randomize is None else randomize_draws(sc, self.seeds)
-        if self.draws is not None:
-            if initial_positions is None and (sc.randomize.jitter or sc.randomize.annulus is not None):
-                initial_positions = self.draws.initial_positions
+        self._unscaled_plants = list(plants or [sc] * B)  # the rows' plants before a randomized mass multiplier
+        if self.draws is not None:  # (drawn starts are reset()'s default)
             if sc.randomize.mass is not None:
                 plants = [with_mass(plant, plant.mass * scale)
-                          for plant, scale in zip(plants or [sc] * B, self.draws.mass_scale)]
+                          for plant, scale in zip(self._unscaled_plants, self.draws.mass_scale)]
         self.nthread = max(1, min(nthread or 2, B))
         self.faults = FaultSchedule(sc.faults)
         models = [self.sm.model] * B if plants is None else self._plant_models(plants)
@@ -280,12 +279,17 @@ class ClosedLoop:
                 self.errors[b] = f"{prefix}: {first_line(message)}"
 
     def reset(self, seeds=None, initial_positions=None) -> None:
-        """Back to t = 0: the keyframe (or ``initial_positions`` (B, n, p)), fresh random streams."""
+        """Back to t = 0: the keyframe (or ``initial_positions`` (B, n, p); in a scenario whose ``randomize:``
+        draws starts, the rows' drawn starts), fresh random streams. Rows given a new seed draw the
+        scenario's ``randomize:`` section again (starts, masses, disturbance multiplier, obstacle shift)."""
         B, n, p = self.B, self.n, self.p
         if seeds is not None:
             if len(seeds) != B:
                 raise ValueError(f"reset: expected {B} seeds, got {len(seeds)}")
+            self._redraw(range(B), seeds)
             self.seeds = [int(s) for s in seeds]
+        if initial_positions is None and self.draws is not None and draws_starts(self.scenario):
+            initial_positions = self.draws.initial_positions
         qpos = None if initial_positions is None else np.asarray(initial_positions, dtype=float).reshape(B, n * p)
         failed = self.plant.reset(None, qpos)
         self.inputs.reset(self.seeds)
@@ -324,6 +328,9 @@ class ClosedLoop:
         if not hasattr(self.controller, "reset_rows"):
             raise TypeError(f"controller {self.controller_name!r} has no reset_rows(ids): "
                             "it cannot restart single batch rows")
+        self._redraw(ids, seeds)
+        if initial_positions is None and self.draws is not None and draws_starts(self.scenario):
+            initial_positions = self.draws.initial_positions[ids]
         qpos = None if initial_positions is None else np.asarray(initial_positions, dtype=float).reshape(len(ids), -1)
         failed = self.plant.reset(ids, qpos)
         self.inputs.take(self.cursor)  # the window's steps so far are used; it is made again from the new clocks
@@ -337,9 +344,40 @@ class ClosedLoop:
             part[ids] = new
         self.state.rows["alive"][ids] = 1
         self.state.rows["lower"][ids], self.state.rows["upper"][ids] = self.ctrlrange[ids].T
+        if self._record:  # the rows' metric sums start over with their episodes
+            sums, robot_sums = start_sums(len(ids), self.n)
+            self.record.sums[ids], self.record.robot_sums[ids], self.record.recent[ids] = sums, robot_sums, 0.0
         for b in ids:
             self.errors.pop(int(b), None)
         self._fail(failed, "MuJoCo error at reset")
+
+    def _redraw(self, ids, seeds) -> None:
+        """Rows ids whose seed changes to ``seeds`` draw the scenario's randomize section again: their starts,
+        disturbance multiplier and obstacle shift (arrays the inputs read), and their masses (a model of their own)."""
+        if self.draws is None:
+            return
+        changed = [(int(b), int(s)) for b, s in zip(ids, seeds) if self.seeds[int(b)] != int(s)]
+        if not changed:
+            return
+        rows = np.array([b for b, _ in changed])
+        new = randomize_draws(self.scenario, [s for _, s in changed])
+        for old, drawn in zip(self.draws, new):
+            old[rows] = drawn
+        if self.scenario.randomize.mass is not None:
+            plants = [with_mass(self._unscaled_plants[b], self._unscaled_plants[b].mass * scale)
+                      for b, scale in zip(rows, new.mass_scale)]
+            models = [build_model(plant).model for plant in plants]
+            for b, model in zip(rows, models):
+                self.row_models[b] = model
+            self.plant.replace(rows, models)
+
+    def starts(self, seeds) -> np.ndarray:
+        """(len(seeds), n, p) the initial positions rows with these seeds start from when none are given: the
+        scenario's, or in a scenario whose randomize section draws starts, each seed's draw."""
+        sc = self.scenario
+        if sc.randomize is not None and draws_starts(sc):
+            return randomize_draws(sc, list(seeds)).initial_positions
+        return np.repeat(np.asarray(sc.initial_positions, dtype=float)[None], len(seeds), axis=0)
 
     # ------------------------------------------------------------ stages
 
@@ -562,6 +600,19 @@ class ClosedLoop:
                                 "dt": self.h, "duration": self.duration, "faults": self.faults.events(),
                                 "ring_changes": self.ring_changes, "compiled": compiled, "draws": self.draw_columns()})
 
+    @property
+    def keeps_metrics(self) -> bool:
+        """Whether the loop sums the metrics as it steps (made with record=True)."""
+        return self._record
+
+    def metrics(self) -> list[dict]:
+        """Each row's metrics and verdict from its sums so far (the benchmark's, complete once the row has run to
+        its end or diverged); a loop made with ``record=True`` only."""
+        if not self._record:
+            raise ValueError("metrics(): this loop keeps no metric sums (made with record=False)")
+        rec = self.record
+        return metric_values(rec.sums, rec.robot_sums, self.diverged_step >= 0, rec.metric, self.h, self.m > 0)
+
     def draw_columns(self) -> list[dict]:
         """Per row, what it drew from the scenario's randomize section (results.csv's draw_* columns)."""
         if self.draws is None:
@@ -603,6 +654,11 @@ def randomize_draws(sc, seeds):
     obstacles0 = sc.obstacle_positions(0.0) if sc.obstacles else np.zeros((0, sc.dim))
     return draw(sc.randomize, seeds, sc.initial_positions, sc.target.position(np.array(0.0)),
                 sc.target.position(np.array(at)), sc.outer.R, obstacles0)
+
+
+def draws_starts(sc) -> bool:
+    """Whether a scenario's randomize section draws the initial positions (jitter or annulus)."""
+    return sc.randomize is not None and bool(sc.randomize.jitter or sc.randomize.annulus is not None)
 
 
 def with_mass(scenario, mass):

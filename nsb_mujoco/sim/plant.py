@@ -105,14 +105,25 @@ class Plant:
         self.safe = bool(safe)
         self.datas = [mujoco.MjData(m) for m in self.models]
         self.rows = records(ROW, batch)
-        for b, (m, d) in enumerate(zip(self.models, self.datas)):
-            self.rows[b] = (m._address, d._address, *(getattr(d, f).ctypes.data for f in ROW.names[2:8]),
-                            d.warning.lastinfo.ctypes.data, m.actuator_gainprm.ctypes.data)
+        for b in range(batch):
+            self._address(b)
         stat = self.datas[0].warning
         self.nwarning = len(stat.number)
         if stat.lastinfo.strides != (8,) or stat.number.ctypes.data - stat.lastinfo.ctypes.data != 4:
             raise RuntimeError("MjData.warning is not the {int lastinfo; int number} array the loop reads")
         self.mj_step = MJ_STEP
+
+    def _address(self, b: int) -> None:
+        m, d = self.models[b], self.datas[b]
+        self.rows[b] = (m._address, d._address, *(getattr(d, f).ctypes.data for f in ROW.names[2:8]),
+                        d.warning.lastinfo.ctypes.data, m.actuator_gainprm.ctypes.data)
+
+    def replace(self, ids, models) -> None:
+        """Rows ids on models of their own from now on (each a new MjData, to be reset before it steps)."""
+        for b, m in zip(ids, models):
+            self.models[int(b)] = m
+            self.datas[int(b)] = mujoco.MjData(m)
+            self._address(int(b))
 
     @classmethod
     def own_models(cls, models, batch: int, safe: bool = False) -> "Plant":

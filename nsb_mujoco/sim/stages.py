@@ -451,7 +451,8 @@ def env_outputs(b, c, j, setup, state, window, env):
     if live or episode.fresh:
         observe(env.obs[b], Seen(t, axes.q_meas, axes.qdot_meas, target.position, target.velocity, obstacles, q_ref,
                                  v_ref, a_ref),
-                TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), env.low, env.high)
+                TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), params, env.low,
+                env.high)
     episode.live = 0 if episode.terminated or episode.truncated else 1
     episode.fresh = 0
 

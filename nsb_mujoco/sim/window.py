@@ -23,7 +23,9 @@ class Inputs:
         and obstacle shifts."""
         self.scenario, self.B = scenario, batch
         self.disturbance_scale = None if draws is None else draws.disturbance_scale
-        self.obstacle_shift = None if draws is None or not draws.obstacle_shift.any() else draws.obstacle_shift
+        # the draws' arrays, which a reset with new seeds overwrites in place
+        self.obstacle_shift = (None if draws is None or scenario.randomize.obstacle is None
+                               else draws.obstacle_shift)
         self.n, self.p = scenario.n, scenario.dim
         self.m = len(scenario.obstacles)
         self.h, self.dt, self.dec = scenario.control_dt, scenario.timestep, scenario.control_decimation

@@ -1,0 +1,152 @@
+"""A learned baseline: PPO (Stable-Baselines3) on the v1 escort envs, evaluated on held-out seeds beside the
+zero, random and classical policies (the optional extra ``rl``: ``pip install -e ".[rl]"``).
+
+Run:  python benchmarks/train_rl.py [--modes velocity force residual] [--steps 1000000] [--envs 8]
+                                    [--seed 0] [--out rl_runs] [--eval-seeds 20]
+
+Per mode, one training of ``--steps`` env steps:
+
+- ``velocity``: the policy is the outer layer on ``nsb_mujoco/Escort2D-v1`` (IRPD-SMC tracks its velocities);
+  compared with the NSB layer's velocities (``nsb``).
+- ``force``: the policy is the inner layer on ``Escort2D-v1`` (the NSB reference in its observation); compared
+  with IRPD-SMC and PD-SMC as force policies.
+- ``residual``: the policy adds at most 0.2 × 10 N to IRPD-SMC's force on ``saturated_2d_v1`` (±10 N actuators,
+  where IRPD-SMC as printed ends tens of metres off); compared with IRPD-SMC alone (the zero residual) and
+  PD-SMC.
+
+Writes, in ``--out``: ``ppo_{mode}.zip`` (the policy), ``monitor_{mode}/`` (SB3's per-episode log),
+``learning_curve_{mode}.png``, ``eval_{mode}.json`` (every evaluated episode) and ``table.md`` (the table of
+all modes run: mean return ± standard error over the held-out seeds, success rate, medians of the metrics,
+steps trained and wall time). This is a script, not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import nsb_mujoco  # noqa: F401 (registers the ids)
+from nsb_mujoco.envs.evaluate import HELD_OUT_SEEDS, TABLE_METRICS, evaluate, summarize
+
+MODES = {
+    # mode: (env id, env keywords, the policies it is compared with)
+    "velocity": ("nsb_mujoco/Escort2D-v1", {"action_mode": "velocity"}, ("nsb", "zero", "random")),
+    "force": ("nsb_mujoco/Escort2D-v1", {"action_mode": "force"}, ("irpd_smc", "pd_smc", "zero", "random")),
+    "residual": ("nsb_mujoco/Escort-v1", {"scenario": "saturated_2d_v1", "action_mode": "residual"},
+                 ("zero", "random")),
+}
+
+
+def train(mode: str, steps: int, envs: int, seed: int, out: Path):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    env_id, kwargs, _ = MODES[mode]
+    venv = make_vec_env(env_id, n_envs=envs, seed=seed, env_kwargs=kwargs, monitor_dir=str(out / f"monitor_{mode}"))
+    model = PPO("MlpPolicy", venv, seed=seed, verbose=0, n_steps=1024, batch_size=256, gamma=0.99,
+                gae_lambda=0.95, learning_rate=3e-4, ent_coef=0.0, device="cpu")
+    start = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    wall = time.perf_counter() - start
+    model.save(out / f"ppo_{mode}")
+    venv.close()
+    return model, wall
+
+
+def learning_curve(mode: str, out: Path, baselines: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    # SB3's Monitor files (a JSON comment line, then r,l,t per finished episode), read without pandas
+    episodes = []
+    for path in sorted((out / f"monitor_{mode}").glob("*.monitor.csv")):
+        with open(path) as fh:
+            fh.readline()
+            episodes += [(float(row["t"]), float(row["r"]), int(row["l"])) for row in csv.DictReader(fh)]
+    episodes.sort()
+    if not episodes:
+        return
+    returns = np.array([r for _, r, _ in episodes])
+    steps = np.cumsum([n for _, _, n in episodes])
+    window = max(1, len(returns) // 30)
+    smooth = np.convolve(returns, np.ones(window) / window, mode="valid")
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(steps, returns, ".", alpha=0.25, label="training episodes")
+    ax.plot(steps[window - 1:], smooth, label=f"moving mean of {window}")
+    for name, value in baselines.items():
+        ax.axhline(value, ls="--", lw=1, color="k" if name == "zero" else None, label=f"{name} (held-out mean)")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("episode return")
+    ax.set_title(f"PPO, {mode} mode ({MODES[mode][0].split('/')[1]}"
+                 f"{', ' + MODES[mode][1]['scenario'] if 'scenario' in MODES[mode][1] else ''})")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / f"learning_curve_{mode}.png", dpi=120)
+    plt.close(fig)
+
+
+def table(rows: list[dict]) -> str:
+    head = ["mode", "policy", "steps trained", "train wall", "return (mean ± SE)", "success", *TABLE_METRICS]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        metrics = ["—" if r[k] is None else f"{r[k]:.3g}" for k in TABLE_METRICS]
+        lines.append("| " + " | ".join([r["mode"], r["policy"], r["trained"], r["wall"],
+                                        f"{r['return_mean']:.1f} ± {r['return_se']:.1f}",
+                                        f"{r['success_rate']:.0%}", *metrics]) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--modes", nargs="+", choices=list(MODES), default=list(MODES))
+    parser.add_argument("--steps", type=int, default=1_000_000, help="env steps per training (at most 1M)")
+    parser.add_argument("--envs", type=int, default=8, help="envs per PPO rollout")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--eval-seeds", type=int, default=len(HELD_OUT_SEEDS), help="held-out episodes (seeds 1000…)")
+    parser.add_argument("--out", type=Path, default=Path("rl_runs"))
+    args = parser.parse_args(argv)
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        parser.exit(2, "train_rl.py: needs the rl extra: pip install -e \".[rl]\"\n")
+    import torch
+
+    torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+    args.out.mkdir(parents=True, exist_ok=True)
+    seeds = range(1000, 1000 + args.eval_seeds)
+    rows = []
+    for mode in args.modes:
+        env_id, kwargs, others = MODES[mode]
+        print(f"[{mode}] training PPO for {args.steps} steps on {env_id} {kwargs} ...", flush=True)
+        model, wall = train(mode, args.steps, args.envs, args.seed, args.out)
+        print(f"[{mode}] trained in {wall:.0f} s; evaluating on {len(seeds)} held-out seeds", flush=True)
+        episodes = {"ppo": evaluate(env_id, model, seeds, **kwargs)}
+        for name in others:
+            episodes[name] = evaluate(env_id, name, seeds, **kwargs)
+        if mode == "residual":  # the classical alternative on the same actuators: PD-SMC as a force policy
+            episodes["pd_smc (force)"] = evaluate(env_id, "pd_smc", seeds, scenario=kwargs["scenario"])
+        with open(args.out / f"eval_{mode}.json", "w") as fh:
+            json.dump(episodes, fh, indent=1, default=float)
+        summaries = {name: summarize(eps) for name, eps in episodes.items()}
+        learning_curve(mode, args.out, {name: s["return_mean"] for name, s in summaries.items() if name != "ppo"})
+        for name, s in summaries.items():
+            rows.append({"mode": mode, "policy": name, "trained": f"{args.steps:,}" if name == "ppo" else "—",
+                         "wall": f"{wall / 60:.1f} min" if name == "ppo" else "—", **s})
+        print(table([r for r in rows if r["mode"] == mode]), flush=True)
+    text = table(rows)
+    (args.out / "table.md").write_text(text + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,27 @@
+"""The learned-baseline script (issue 14, part 3) end to end on a few hundred steps, where the rl extra is
+installed (training itself is a benchmark, never part of the test run)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_train_rl_smoke_writes_the_policy_the_curve_and_the_table(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "rl"
+    run = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "train_rl.py"), "--modes", "velocity",
+                          "--steps", "256", "--envs", "2", "--eval-seeds", "2", "--out", str(out)],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]
+    for name in ("ppo_velocity.zip", "learning_curve_velocity.png", "eval_velocity.json", "table.md"):
+        assert (out / name).stat().st_size > 0, name
+    episodes = json.loads((out / "eval_velocity.json").read_text())
+    assert set(episodes) == {"ppo", "nsb", "zero", "random"}
+    assert [e["seed"] for e in episodes["ppo"]] == [1000, 1001]
+    assert all(e["success"] for e in episodes["nsb"]) and not any(e["success"] for e in episodes["zero"])
+    assert "| velocity | ppo | 256 |" in (out / "table.md").read_text()
