@@ -34,3 +34,13 @@ def test_python_example_runs(capsys):
     exec(compile(code, "README.md", "exec"), {})
     printed = capsys.readouterr().out.splitlines()
     assert len(printed) == 4  # one line per seed of the batch
+
+
+def test_rl_quickstart_runs_where_the_rl_extra_is_installed(capsys):
+    import pytest
+
+    pytest.importorskip("stable_baselines3")
+    code = code_block_after("### Reinforcement learning").replace(".learn(1_000_000)", ".learn(256)")
+    exec(compile(code, "README.md", "exec"), {})
+    printed = capsys.readouterr().out.splitlines()
+    assert len(printed) == 3 and all("success_rate" in line for line in printed)
