@@ -29,7 +29,6 @@ import os
 import time
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 
 import nsb_mujoco  # noqa: F401 (registers the ids)

@@ -52,6 +52,9 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--variants", metavar="FILE",
                        help="a variants file: named controllers with options and outer keys, beside the shipped ones")
     bench.add_argument("--seeds", type=int, default=1, help="runs per scenario and controller (default 1)")
+    bench.add_argument("--first-seed", type=int, default=0, metavar="N",
+                       help="run seeds N … N + seeds − 1 after each scenario's own seed (default 0; e.g. 1000 to "
+                            "evaluate on seeds that tuning never saw)")
     bench.add_argument("--duration", type=float, help="seconds to simulate (default: each scenario's)")
     bench.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                        help="override a scenario key in every scenario")
@@ -102,6 +105,28 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a scenario key, as for run")
     render.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+
+    tune = sub.add_parser("tune", help="tune a controller's gains on scenarios (Optuna, resumable; extra tune)")
+    tune.add_argument("controller", help=f"one of {', '.join(controller_names())}, or module:Class with a Gains dataclass")
+    tune.add_argument("scenarios", nargs="*", metavar="SCENARIO", help="YAML files or shipped names")
+    tune.add_argument("--suite", metavar="NAME", help="tune on a suite's scenarios (e.g. tune)")
+    tune.add_argument("--suites", metavar="FILE", help="a suites file to take --suite from instead of the shipped one")
+    tune.add_argument("--trials", type=int, default=50, help="finished trials the study should hold (default 50)")
+    tune.add_argument("--seeds", type=int, default=4, help="seeds per scenario, one batch per trial (default 4)")
+    tune.add_argument("--objective", choices=("score", "pareto"), default="score",
+                      help="score: 10 (1 - success) + c/(1 + c), TPE (default); pareto: tracking against effort, "
+                           "NSGA-II")
+    tune.add_argument("--space", metavar="FILE", help="a YAML file of gain ranges overriding the controller's own")
+    tune.add_argument("--duration", type=float, help="seconds to simulate (default: each scenario's)")
+    tune.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                      help="override a scenario key in every scenario")
+    tune.add_argument("--storage", metavar="URL",
+                      help="an Optuna RDB URL for the study (default: sqlite in --out; share one URL to tune on "
+                           "several machines)")
+    tune.add_argument("--workers", type=int, default=1, help="local worker processes (default 1: reproducible)")
+    tune.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    tune.add_argument("--out", help="output directory (default tune/CONTROLLER)")
+    tune.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
 
     listing = sub.add_parser("list", help="list shipped scenarios, controllers and variants")
     listing.add_argument("--variants", metavar="FILE", help="also list the variants of this file")
@@ -225,7 +250,7 @@ def _cmd_bench(args) -> int:
     suite_name = args.suite if args.suite is not None else (None if args.scenarios else DEFAULT_SUITE)
     scenarios = suite(suite_name, args.suites).scenarios if suite_name else args.scenarios
     units = plan(scenarios, args.controllers, args.seeds, args.duration, args.overrides, args.grid,
-                 load_variants(args.variants))
+                 load_variants(args.variants), first_seed=args.first_seed)
     _mute_mujoco_warnings()
     from .bench import prepare_output
 
@@ -434,10 +459,66 @@ def _cmd_list(args) -> int:
     return EXIT_OK
 
 
+def _cmd_tune(args) -> int:
+    from .suites import suite
+    from .tune import Cases, TuneSettings, default_space, read_space, tune
+
+    if args.suite is not None and args.scenarios:
+        raise ScenarioError("--suite: give a suite or scenarios, not both")
+    if args.suites is not None and args.suite is None:
+        raise ScenarioError("--suites: names a file to take --suite from; give --suite NAME too")
+    scenarios = suite(args.suite, args.suites).scenarios if args.suite else args.scenarios
+    if not scenarios:
+        raise ScenarioError("tune: give scenarios or --suite NAME")
+    for flag, value in (("--trials", args.trials), ("--seeds", args.seeds), ("--workers", args.workers)):
+        if value < 1:
+            raise ScenarioError(f"{flag}: expected a positive number, got {value}")
+    controller_class(args.controller)  # an unknown controller: one line
+    space = read_space(args.space, args.controller) if args.space else default_space(args.controller)
+    from .bench import plan
+
+    plan(scenarios, args.controller, 1, args.duration, args.overrides)  # every scenario and override checked first
+    out = ensure_writable_dir(args.out or f"tune/{args.controller.replace(':', '_').replace('.', '_')}")
+    settings = TuneSettings(args.controller, Cases(tuple(scenarios), args.seeds, 0, args.duration,
+                                                   tuple(args.overrides)), space, args.trials, args.objective,
+                            args.seed, args.storage, args.workers, out)
+    _mute_mujoco_warnings()
+    bar = None
+    if not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.trials, unit="trial", desc=f"tune {args.controller}", file=sys.stderr,
+                   disable=not sys.stderr.isatty())
+    started = time.perf_counter()
+
+    def progress(done, total, best):
+        if bar is not None:
+            bar.n = done
+            if best is not None:
+                bar.set_postfix_str(f"best {best:.4g}", refresh=False)
+            bar.refresh()
+
+    try:
+        study = tune(settings, progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    from .tune.output import best_variants, write_outputs
+
+    paths = write_outputs(study, settings)
+    if not args.quiet:
+        best = next(iter(best_variants(study, settings).items()))
+        print(f"{len(study.trials)} trials in the study ({time.perf_counter() - started:.1f} s this session); "
+              f"best: {best[0]} {best[1]['options']}")
+        print(f"results in {out}/ (best.yaml, trials.csv, {paths['figure'].name}, report.md)")
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"run": _cmd_run, "bench": _cmd_bench, "render": _cmd_render, "list": _cmd_list}[args.command](args)
+        return {"run": _cmd_run, "bench": _cmd_bench, "render": _cmd_render, "list": _cmd_list,
+                "tune": _cmd_tune}[args.command](args)
     except ScenarioError as err:
         print(f"nsb-mujoco: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

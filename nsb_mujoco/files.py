@@ -46,3 +46,14 @@ def ensure_writable_dir(path, flag: str = "--out") -> Path:
     except OSError as err:
         raise ScenarioError(f"{flag} {path}: not a writable directory ({err.strerror or err})") from None
     return out
+
+
+def process_alive(pid: int) -> bool:
+    """Whether a process of this machine with this id exists (a lock's or a trial's owner)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

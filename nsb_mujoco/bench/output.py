@@ -16,7 +16,7 @@ from pathlib import Path
 
 from .. import __version__
 from ..errors import ScenarioError
-from ..files import atomic_write
+from ..files import atomic_write, process_alive
 
 MANIFEST = "bench.json"
 RESULTS = "results.csv"  # with bench.json, what makes a directory a bench's
@@ -95,19 +95,9 @@ def check_unlocked(out: Path) -> None:
         pid = int((out / LOCK).read_text().strip() or 0)
     except (OSError, ValueError):
         return
-    if pid > 0 and pid != os.getpid() and _alive(pid):
+    if pid > 0 and pid != os.getpid() and process_alive(pid):
         raise ScenarioError(f"--out {out}: another bench (pid {pid}) is writing there; wait for it to end "
                             "or use another --out")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def listed_files(out: Path) -> list[str] | None:

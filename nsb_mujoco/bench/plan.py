@@ -102,11 +102,14 @@ def resolve_controllers(spec: str | None, variants: dict | None = None) -> list[
 
 
 def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, overrides=(), grid=(),
-         variants: dict | None = None) -> list[RunUnit]:
+         variants: dict | None = None, first_seed: int = 0) -> list[RunUnit]:
     """All the work of a bench, every scenario variant and controller validated first; ``variants``
-    (name → nsb_mujoco.variants.Variant) the named variants ``controllers`` may list."""
+    (name → nsb_mujoco.variants.Variant) the named variants ``controllers`` may list. Each unit runs the
+    scenario's seed plus first_seed … first_seed + seeds − 1."""
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ScenarioError(f"--seeds: expected a positive number of seeds, got {seeds}")
+    if isinstance(first_seed, bool) or not isinstance(first_seed, int) or first_seed < 0:
+        raise ScenarioError(f"--first-seed: expected a non-negative seed, got {first_seed}")
     if duration is not None and not 0 < duration < math.inf:
         raise ScenarioError(f"--duration: expected a positive number of seconds, got {duration}")
     variants = variants or {}
@@ -124,14 +127,14 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
                 if variant is None:
                     _check_controller(sc, name)
                     units.append(RunUnit(scenario, sc.name, extra, point, name,
-                                         tuple(sc.seed + i for i in range(seeds)), duration))
+                                         tuple(sc.seed + first_seed + i for i in range(seeds)), duration))
                     continue
                 keys = extra + variant.overrides()
                 try:
                     _check_controller(load_scenario(scenario, keys), variant.controller)
                 except ScenarioError as err:
                     raise ScenarioError(f"variant {name} ({variant.source}): {err}") from None
-                units.append(RunUnit(scenario, sc.name, keys, point, name, tuple(sc.seed + i for i in range(seeds)),
+                units.append(RunUnit(scenario, sc.name, keys, point, name, tuple(sc.seed + first_seed + i for i in range(seeds)),
                                      duration, variant.controller))
     labels = {}
     for u in units:

@@ -8,3 +8,6 @@ stress:
   scenarios: [saturated_case1_2d, saturated_near_bound_2d, heavy_robot_2d, heavy_all_2d, mass_uncertain_2d,
               obstacle_path_2d, obstacle_path_3d, crossing_obstacle_3d, cube_8_3d, noisy_case2_3d,
               actuator_failure_2d, robot_lost_2d]
+tune:
+  description: "nsb-mujoco tune's cases: saturation, a heavy robot, uncertain masses, noise (run with --duration 20)"
+  scenarios: [saturated_case1_2d, heavy_robot_2d, mass_uncertain_2d, noisy_case2_3d]

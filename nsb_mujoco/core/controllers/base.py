@@ -116,6 +116,22 @@ class Controller(Protocol):
     def __call__(self, x: ControlInput) -> np.ndarray: ...
 
 
+# ---------------------------------------------------------------- search ranges (nsb-mujoco tune)
+
+def tunable(default: float, range=None, log: bool = True):
+    """A gain field of a ``Gains`` dataclass with the range ``nsb-mujoco tune`` searches: ``range=(lo, hi)``
+    on a log scale (or linear with ``log=False``). Without this metadata a float gain with a positive finite
+    default is searched in [default/10, 10·default], log scale; ``fixed(default)`` keeps a gain out of the
+    search. Built-in and plug-in controllers declare their ranges this one way."""
+    return dataclasses.field(default=default, metadata={"range": None if range is None else tuple(range),
+                                                        "log": bool(log)})
+
+
+def fixed(default):
+    """A ``Gains`` field that ``nsb-mujoco tune`` leaves at its value (not searched)."""
+    return dataclasses.field(default=default, metadata={"tune": False})
+
+
 # ---------------------------------------------------------------- shared pieces of the laws
 
 @dataclass(frozen=True)
