@@ -79,10 +79,10 @@ def learning_curve(mode: str, out: Path, baselines: dict) -> None:
     window = max(1, len(returns) // 30)
     smooth = np.convolve(returns, np.ones(window) / window, mode="valid")
     fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(steps, returns, ".", alpha=0.25, label="training episodes")
-    ax.plot(steps[window - 1:], smooth, label=f"moving mean of {window}")
-    for name, value in baselines.items():
-        ax.axhline(value, ls="--", lw=1, color="k" if name == "zero" else None, label=f"{name} (held-out mean)")
+    ax.plot(steps, returns, ".", color="C0", alpha=0.25, label="training episodes")
+    ax.plot(steps[window - 1:], smooth, color="C1", label=f"moving mean of {window}")
+    for k, (name, value) in enumerate(baselines.items()):
+        ax.axhline(value, ls="--", lw=1.2, color=f"C{k + 2}", label=f"{name} (held-out mean)")
     ax.set_xlabel("env steps")
     ax.set_ylabel("episode return")
     ax.set_title(f"PPO, {mode} mode ({MODES[mode][0].split('/')[1]}"

@@ -193,8 +193,7 @@ class Renderer:
             spec.delete(spec.material(material))
             if texture and spec.texture(texture) is not None:
                 spec.delete(spec.texture(texture))
-        spec.visual.global_.offwidth = max(int(spec.visual.global_.offwidth), self.width)
-        spec.visual.global_.offheight = max(int(spec.visual.global_.offheight), self.height)
+        spec.visual.global_.offwidth, spec.visual.global_.offheight = self.width, self.height  # no bigger buffer
         spec.visual.quality.offsamples = 0  # no multisampling: software GL spends most of its time there
         spec.visual.quality.shadowsize = 0
         m = self.model = spec.compile()
