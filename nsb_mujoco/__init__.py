@@ -13,7 +13,8 @@ __all__ = ["ScenarioError", "load_scenario", "__version__"]
 # gym.make_vec(id, num_envs, vectorization_mode="vector_entry_point")
 # v1: the learner's defaults (20 ms control, 1,000-step episodes, drawn starts, normalised float32
 # observations, a reward in [-10, 0]); EscortEnv's docstring gives the version history.
-V1 = {"normalize_observation": True, "reward_bound": 10.0, "dtype": "float32", "terminate_on_collision": False}
+V1 = {"normalize_observation": True, "reward_bound": 10.0, "dtype": "float32", "terminate_on_collision": False,
+      "absorb_divergence": True}
 ENV_IDS = {
     "nsb_mujoco/Escort2D-v0": ({"scenario": "paper_case1_2d"}, 80_000),
     "nsb_mujoco/Escort3D-v0": ({"scenario": "paper_case2_3d"}, 200_000),

@@ -473,16 +473,24 @@ def _cmd_tune(args) -> int:
     for flag, value in (("--trials", args.trials), ("--seeds", args.seeds), ("--workers", args.workers)):
         if value < 1:
             raise ScenarioError(f"{flag}: expected a positive number, got {value}")
+    if not 0 <= args.seed < 2**31:  # the samplers take seed + trials (+ 1000 per worker) below 2**32
+        raise ScenarioError(f"--seed: expected a seed in [0, 2**31), got {args.seed}")
     controller_class(args.controller)  # an unknown controller: one line
     space = read_space(args.space, args.controller) if args.space else default_space(args.controller)
     from .bench import plan
 
     plan(scenarios, args.controller, 1, args.duration, args.overrides)  # every scenario and override checked first
     out = ensure_writable_dir(args.out or f"tune/{args.controller.replace(':', '_').replace('.', '_')}")
-    settings = TuneSettings(args.controller, Cases(tuple(scenarios), args.seeds, 0, args.duration,
-                                                   tuple(args.overrides)), space, args.trials, args.objective,
-                            args.seed, args.storage, args.workers, out)
+    cases = Cases(scenarios=tuple(scenarios), seeds=args.seeds, duration=args.duration,
+                  overrides=tuple(args.overrides))
+    settings = TuneSettings(controller=args.controller, cases=cases, space=space, trials=args.trials,
+                            objective=args.objective, seed=args.seed, storage=args.storage, workers=args.workers,
+                            out=out)
     _mute_mujoco_warnings()
+    from .tune.study import optuna_module
+
+    optuna = optuna_module()
+    optuna.logging.set_verbosity(optuna.logging.ERROR)  # no line per trial: trials.csv holds every trial
     bar = None
     if not args.quiet:
         from tqdm import tqdm

@@ -130,14 +130,27 @@ def test_the_bounded_reward_is_minus_b_tanh_of_the_cost_in_units_of_r():
         assert rb == pytest.approx(ib["reward_robots"].mean(), rel=1e-12) and rp == pytest.approx(-cost.mean())
 
 
-def test_a_terminating_v1_step_costs_about_the_bound_and_stays_in_range():
+def test_a_diverged_v1_episode_is_absorbing_so_ending_early_never_pays():
+    """A NaN action diverges the episode: it does not end; the frozen row pays the bound, −10, at every step
+    until the truncation at 1,000 steps, so its return is the worst a v1 episode has."""
     env = gym.make("nsb_mujoco/Escort2D-v1")
     env.reset(seed=0)
     action = np.zeros(env.action_space.shape, dtype=np.float32)
     action[0] = np.nan
     _, reward, terminated, truncated, info = env.step(action)
-    assert terminated and not truncated and "action of robot 0" in info["diverged_reason"]
-    assert -10.0 <= reward < -9.99
+    assert not terminated and not truncated and info["diverged"] and "action of robot 0" in info["diverged_reason"]
+    rewards = [reward]
+    while not truncated:
+        _, reward, terminated, truncated, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+        assert not terminated and info["diverged"]
+        rewards.append(reward)
+    assert len(rewards) == 1000 and max(rewards) < -9.99 and min(rewards) >= -10.0
+    # the same NaN in v0 ends the episode at once
+    v0 = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.1"])
+    v0.reset(seed=0)
+    bad = np.zeros(v0.action_space.shape)
+    bad[0] = np.nan
+    assert v0.step(bad)[2] is True
 
 
 def test_v1_does_not_terminate_on_collision_and_charges_the_depth():

@@ -26,7 +26,8 @@ LOCK = ".bench.lock"  # the pid of the bench writing there now
 def bench_settings(units) -> dict:
     """What a bench's rows depend on besides their seeds, for --resume to compare: per unit (scenario
     variant × controller) its scenario file's content (sha256), its overrides (the variant's and the grid's
-    included) and its duration; and the package version. A resume may add seeds and units."""
+    included), its duration and its first seed (--first-seed); and the package version. A resume may add
+    seeds (after the first) and units."""
     from ..scenario import resolve_path
 
     def digest(name):
@@ -37,7 +38,7 @@ def bench_settings(units) -> dict:
 
     return {"version": __version__,
             "units": {u.slug: {"scenario file": digest(u.scenario), "overrides": list(u.overrides),
-                               "duration": u.duration} for u in units}}
+                               "duration": u.duration, "first seed": u.seeds[0]} for u in units}}
 
 
 def check_resumable(out: Path, settings: dict) -> None:

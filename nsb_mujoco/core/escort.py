@@ -44,10 +44,11 @@ ENV = record_type({
     "relative": "i8",  # 1: the observation's positions (robots, obstacles, reference) are relative to the target
     "reward_bound": "f8",  # 0: the reward is the cost's negative; b > 0: each robot's is −b·tanh(cost/b)
     "reward_length_unit": "f8",  # m: the reward's lengths are in this unit (1, or R with a reward_bound)
+    "absorb_divergence": "i8",  # 1: a divergence does not end the episode; every later step pays the termination cost
 })
 
 # per batch row: the episode's flags
-EPISODE = record_type({"terminated": "i8", "truncated": "i8", "live": "i8", "fresh": "i8"})
+EPISODE = record_type({"terminated": "i8", "truncated": "i8", "live": "i8", "fresh": "i8", "steps": "i8"})
 
 # a step's info values of one row; per robot; per robot and axis
 INFO = record_type({key: "f8" for key in (

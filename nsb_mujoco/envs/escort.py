@@ -113,7 +113,8 @@ class EscortCore:
     def __init__(self, num_rows: int, scenario="paper_case1_2d", *, frame_skip=None, reset_noise_scale=0.0,
                  action_mode="force", inner_controller="irpd_smc", velocity_limit=5.0, normalize_action=True,
                  residual_scale=0.2, overrides=(), terminate_on_collision=True, normalize_observation=False,
-                 reward_bound=None, dtype="float64", track_metrics=False, **weights):
+                 reward_bound=None, dtype="float64", track_metrics=False, absorb_divergence=False,
+                 max_episode_steps=None, **weights):
         unknown = set(weights) - set(REWARD_DEFAULTS)
         if unknown:
             _fail(f"{sorted(unknown)[0]}: unknown keyword (reward weights: {', '.join(REWARD_DEFAULTS)})")
@@ -123,13 +124,15 @@ class EscortCore:
         if not isinstance(inner_controller, str):
             _fail(f"inner_controller: expected a controller name or module:Class, got {inner_controller!r}")
         for name, value in (("normalize_action", normalize_action), ("terminate_on_collision", terminate_on_collision),
-                            ("normalize_observation", normalize_observation), ("track_metrics", track_metrics)):
+                            ("normalize_observation", normalize_observation), ("track_metrics", track_metrics),
+                            ("absorb_divergence", absorb_divergence)):
             if not isinstance(value, (bool, np.bool_)):
                 _fail(f"{name}: expected true or false, got {value!r}")
         if dtype not in DTYPES:
-            _fail(f"dtype: expected one of {', '.join(DTYPES)}, got {dtype!r}")
+            _fail(f"dtype: expected one of {', '.join(k for k in DTYPES if isinstance(k, str))}, got {dtype!r}")
         self.dtype = np.dtype(DTYPES[dtype] if isinstance(dtype, str) else dtype)
         self.normalize_observation = bool(normalize_observation)
+        self.absorb_divergence = bool(absorb_divergence)
         self.reward_bound = None if reward_bound is None else _number("reward_bound", reward_bound, positive=True)
         self.action_mode = action_mode
         self.velocity_limit = _number("velocity_limit", velocity_limit, positive=True)
@@ -152,6 +155,11 @@ class EscortCore:
         self.n, self.p, self.m = sc.n, sc.dim, len(sc.obstacles)
         self.dt = sc.control_dt
         self.max_episode_steps = self.loop.steps
+        if max_episode_steps is not None:  # truncate earlier than the scenario's duration
+            if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
+                    or max_episode_steps < 1:
+                _fail(f"max_episode_steps: expected a positive integer, got {max_episode_steps!r}")
+            self.max_episode_steps = min(self.max_episode_steps, int(max_episode_steps))
         self.observation_units = (ObservationUnits(sc.outer.R, self.max_episode_steps * self.dt, True)
                                   if self.normalize_observation else ObservationUnits())
         self.inner_controller = self.loop.controller_name
@@ -220,7 +228,8 @@ class EscortCore:
         """The parts' bounds in the normalised units (``normalize_observation``): lengths in R, positions but
         the target's relative to the target, time in episodes. Tight: a robot's relative position is bounded by
         P = 2 + 2·(the farthest start from the target, randomized starts included)/R, velocities by
-        V = 3·velocity_limit/R (R/s); values beyond are clipped."""
+        V = 2·max(outer.max_reference_speed, velocity_limit)/R (R/s: the reference never reaches it); values
+        beyond are clipped."""
         sc, n, p, m = self.scenario, self.n, self.p, self.m
         R = sc.outer.R
         start = np.asarray(sc.initial_positions, dtype=float) - sc.target.position(np.array(0.0))
@@ -229,7 +238,7 @@ class EscortCore:
             farthest = max(farthest + sc.randomize.jitter * math.sqrt(p),
                            sc.randomize.annulus[1] if sc.randomize.annulus is not None else 0.0)
         pos = 2.0 + 2.0 * farthest / R
-        vel = 3.0 * self.velocity_limit / R
+        vel = 2.0 * min(max(sc.outer.max_reference_speed, self.velocity_limit), sc.velocity_bound) / R
         acc = 2.0 * vel / self.dt
         reach = sc.target.reach(sc.duration) / R + 1.0
         err_lo = -2.0 * p * pos * pos
@@ -260,7 +269,8 @@ class EscortCore:
                          d=sc.outer.d, relative=int(self.observation_units.relative),
                          length_unit=self.observation_units.length, time_unit=self.observation_units.time,
                          reward_bound=self.reward_bound or 0.0,
-                         reward_length_unit=sc.outer.R if self.reward_bound else 1.0)
+                         reward_length_unit=sc.outer.R if self.reward_bound else 1.0,
+                         absorb_divergence=int(self.absorb_divergence))
         collide_at = np.array([o.radius for o in sc.obstacles], dtype=float) + sc.robot_radius
         self.episodes = records(EPISODE, B)
         self.obs = np.zeros((B, len(self._obs_low)))
@@ -311,6 +321,7 @@ class EscortCore:
         loop = self.loop
         loop.reset(seeds=list(seeds), initial_positions=initial_positions)
         self.episodes["terminated"] = self.episodes["truncated"] = self.episodes["live"] = 0
+        self.episodes["steps"] = 0
         self.episodes["fresh"] = 1
         j = self._next_row()
         loop.run_stages(stages.SENSE, self._sensing, info_at=j)
@@ -384,6 +395,7 @@ class EscortCore:
         loop.reset_rows(ids, seeds, q0)
         episodes = self.episodes
         episodes["terminated"][ids] = episodes["truncated"][ids] = episodes["live"][ids] = 0
+        episodes["steps"][ids] = 0
         episodes["fresh"][ids] = 1
         loop.run_stages(stages.SENSE, self._sensing, info_at=j)
         return j
@@ -521,7 +533,8 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     | `nsb_mujoco/Escort-v1` | `scenario=` (default `escort_obstacle_v1`: Case 1 with an obstacle drawn onto robot 0's path) | the scenario's | ≤ 1 000 (`TimeLimit`) | normalised, float32 | in [−10, 0] |
 
     v0 is the paper's episode, for control research; v1 is the learner's (`nsb_mujoco.V1` holds its
-    keywords: `normalize_observation=True, reward_bound=10, dtype="float32", terminate_on_collision=False`,
+    keywords: `normalize_observation=True, reward_bound=10, dtype="float32", terminate_on_collision=False,
+    absorb_divergence=True`,
     on scenario files with `control_decimation: 20`, `duration: 20` and a `randomize:` section). One env
     step is one control period, `dt = timestep · frame_skip` (the physics stays at `timestep`, 1 ms).
     Their `vector_entry_point` is the batched `nsb_mujoco.envs.EscortVectorEnv`
@@ -576,7 +589,8 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     ±(2 + 2·farthest start from the target / R), the farthest start counting the scenario's
     `randomize:` spread; velocities within ±3·`velocity_limit`/R; beyond them values are clipped.
     `env.observation_units` gives the units and `env.physical_observation(obs)` the parts in metres
-    and seconds again (what the classical policies read, so they act the same in every version).
+    and seconds again (what the classical policies read, so they act the same in every version as long
+    as no value is clipped: the reference never is, and in the classical layers' episodes nothing is).
 
     ## Rewards
     Per step, from the true (noise-free) state reached by the action, averaged over robots:
@@ -595,10 +609,13 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     With `reward_bound=b` (v1: b = 10) the lengths are measured in units of R and each robot's
     reward is bounded: `r_i = −b·tanh(c_i / b)` with `c_i` the robot's weighted sum above, termination
     included, so every reward lies in [−b, 0]; the reward is their mean. It is `−c_i` to first order near
-    the formation and saturates at −b far from it; a terminating step costs about −b (`termination_cost`
-    100 ≫ b). A bounded reward cannot make termination cost more than one step: v1 therefore does not
-    terminate on a collision (the obstacle term charges the depth inside `d` at every step, and
-    `info["collision"]` reports it); only a divergence ends a v1 episode early.
+    the formation and saturates at −b far from it; the termination cost (100 ≫ b) makes a step of a
+    failed episode cost −b. One bounded step cannot make ending early cost more than going on, so v1
+    ends no episode early: with `absorb_divergence=True` a diverged episode stays frozen (the loop steps
+    its row no more) and every remaining step pays −b until the truncation at 1 000 steps (`info`
+    says `diverged` from then on, `terminated` stays false); with `terminate_on_collision=False` a
+    collision is charged by the obstacle term (the depth inside `d`) at every step and reported in
+    `info["collision"]`. So a v1 return is at least −b · 1 000 and ending early never pays.
 
     `info` holds each weighted term (`reward_radius`, `reward_spacing`, `reward_tracking`,
     `reward_ctrl`, `reward_obstacle`, `reward_termination`) and the per-robot rewards
@@ -641,7 +658,8 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     `obstacle_clearance` (min centre distance, `inf` without obstacles), `safety_violation`
     (some robot inside `d`), `collision`, `diverged`, `diverged_reason`, `q`, `qdot`, `target`,
     `obstacles`; of the step's forces: `tau_cmd` (commanded), `tau_applied` (after MuJoCo's
-    clipping), `disturbance` (τ^d at the step), `saturation_fraction`; and the reward terms
+    clipping; 0 once a diverged row is stopped: nothing is applied), `disturbance` (τ^d at the step),
+    `saturation_fraction`; and the reward terms
     (zero at reset). These are the per-step quantities the benchmark's metrics sum (`nsb_mujoco.core.metrics`).
 
     ## Arguments
@@ -672,6 +690,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     | `normalize_observation` | **bool** | `False` (v1: `True`) | observation relative to the target, in units of R and of the episode |
     | `reward_bound` | **float** | `None` (v1: `10`) | each robot's reward `−b·tanh(c/b)`, lengths in R: rewards in [−b, 0] |
     | `dtype` | **str** | `"float64"` (v1: `"float32"`) | the observation's and action's dtype |
+    | `absorb_divergence` | **bool** | `False` (v1: `True`) | a divergence freezes the episode, each remaining step paying the termination cost, instead of ending it |
     | `track_metrics` | **bool** | `False` | sum the benchmark's metrics as the episode runs: `env.episode_metrics()` |
     | `render_mode` | **str** | `None` | `"rgb_array"`, or `"human"` where a display exists |
     | `width`, `height` | **int** | `640`, `480` | frame size (pixels) |
@@ -685,8 +704,9 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
       episode in 20 000 steps, returns to −5e7, observations to ±4e8 and identical evaluation episodes):
       20 ms control over the same 1 ms physics, episodes of 1 000 steps (20 s), starts and disturbance
       amplitude drawn per seed through the scenario's `randomize:` section, float32 spaces, a normalised
-      observation with tight bounds, a reward in [−10, 0] with termination included, no termination on
-      collision, `render_fps` 50. The task, the layers and the info are v0's.
+      observation with tight bounds, a reward in [−10, 0] with termination included, no early end (a
+      divergence is absorbing, a collision is charged), `render_fps` 50. The task, the layers and the
+      info are v0's.
     * v0: Initial version (MuJoCo ≥ 4.0, Gymnasium ≥ 1.0). Fixes applied since, in both versions: a
       non-finite or absurd action ends the episode with a finite reward (it used to give NaN or −inf
       rewards for the rest of the episode); a complex or string action raises; `copy.deepcopy` raises
@@ -701,19 +721,21 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
                  reset_noise_scale: float = 0.0, action_mode: str = "force", inner_controller: str = "irpd_smc",
                  velocity_limit: float = 5.0, normalize_action: bool = True, overrides=(),
                  terminate_on_collision: bool = True, residual_scale: float = 0.2,
-                 normalize_observation: bool = False, reward_bound=None, dtype="float64", **reward_weights):
+                 normalize_observation: bool = False, reward_bound=None, dtype="float64",
+                 track_metrics: bool = False, absorb_divergence: bool = False, **reward_weights):
         utils.EzPickle.__init__(self, scenario, render_mode, width, height, camera_name, camera_id,
                                 default_camera_config, frame_skip, reset_noise_scale, action_mode,
                                 inner_controller, velocity_limit, normalize_action, overrides,
                                 terminate_on_collision, residual_scale, normalize_observation, reward_bound, dtype,
-                                **reward_weights)
+                                track_metrics, absorb_divergence, **reward_weights)
         self.core = core = EscortCore(1, scenario, frame_skip=frame_skip, reset_noise_scale=reset_noise_scale,
                                       action_mode=action_mode, inner_controller=inner_controller,
                                       velocity_limit=velocity_limit, normalize_action=normalize_action,
                                       residual_scale=residual_scale, overrides=overrides,
                                       terminate_on_collision=terminate_on_collision,
                                       normalize_observation=normalize_observation, reward_bound=reward_bound,
-                                      dtype=dtype, **reward_weights)
+                                      dtype=dtype, track_metrics=track_metrics,
+                                      absorb_divergence=absorb_divergence, **reward_weights)
         self.frames = FrameSource(core.scenario, core.loop.sm.model, render_mode, width, height, camera_name,
                                   camera_id, default_camera_config)
         self.render_mode = render_mode

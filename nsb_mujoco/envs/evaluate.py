@@ -90,11 +90,12 @@ def episode(env, policy, seed: int) -> dict:
 
 
 def evaluate(env_id: str, policy, seeds=HELD_OUT_SEEDS, **env_kwargs) -> list[dict]:
-    """The episodes of ``policy`` (a name for :func:`make_policy`, a model, or a callable taking the env and
-    returning a policy) on ``env_id`` with ``env_kwargs``, one per seed."""
+    """The episodes of ``policy`` on ``env_id`` with ``env_kwargs``, one per seed: a name or a model for
+    :func:`make_policy`, or a policy itself (a callable obs → action, e.g. ``policies.make(...)`` of an env of
+    the same id and keywords)."""
     env = gym.make(env_id, track_metrics=True, **env_kwargs)
     try:
-        chosen = policy(env) if callable(policy) and not hasattr(policy, "predict") else make_policy(policy, env)
+        chosen = make_policy(policy, env) if isinstance(policy, str) or hasattr(policy, "predict") else policy
         return [episode(env, chosen, s) for s in seeds]
     finally:
         env.close()

@@ -53,7 +53,7 @@ class EscortVectorEnv(CoreFaces, VectorEnv):
     def __init__(self, num_envs: int = 1, scenario="paper_case1_2d", *, max_episode_steps=None, render_mode=None,
                  width: int = 640, height: int = 480, camera_name=None, camera_id=None, default_camera_config=None,
                  **kwargs):
-        self.core = core = EscortCore(num_envs, scenario, **kwargs)
+        self.core = core = EscortCore(num_envs, scenario, max_episode_steps=max_episode_steps, **kwargs)
         if not hasattr(core.loop.controller, "reset_rows"):
             raise ScenarioError(f"inner_controller: {core.inner_controller!r} has no reset_rows(ids), which the "
                                 "vector env's per-env autoreset needs (see nsb_mujoco.core.controllers.base)")
@@ -61,11 +61,6 @@ class EscortVectorEnv(CoreFaces, VectorEnv):
             raise ScenarioError(f"{core.scenario.source}: robot_lost faults change the ring of every batch row at "
                                 "once, so the vector env's rows cannot autoreset one by one; use "
                                 "gym.make_vec(..., vectorization_mode='sync')")
-        if max_episode_steps is not None:
-            if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
-                    or max_episode_steps < 1:
-                raise ScenarioError(f"max_episode_steps: expected a positive integer, got {max_episode_steps!r}")
-            core.max_episode_steps = min(core.max_episode_steps, int(max_episode_steps))
         if render_mode not in (None, "rgb_array"):
             raise ScenarioError(f"render_mode: the vector env renders 'rgb_array' frames only, got {render_mode!r}")
         self.frames = [FrameSource(core.scenario, core.loop.sm.model, render_mode, width, height, camera_name,

@@ -404,7 +404,8 @@ def record(b, c, setup, state, window, rec, work):
 @jit
 def env_outputs(b, c, j, setup, state, window, env):
     """The env's stage after a step (or a reset): whether the episode ends (divergence, including a state
-    out of bounds at the new step, or a collision; truncation at max_episode_steps), the reward, the info
+    out of bounds at the new step, or a collision; truncation at max_episode_steps; with absorb_divergence a
+    divergence ends nothing: the frozen row pays the termination cost at every step to the truncation), the reward, the info
     values into row j of the info block, and the observation of a running or restarted row."""
     params, loop, outer = env.params[0], setup.loop[0], setup.outer[0]
     row, axes, robots, episode = state.rows[b], state.axes[b], state.robots[b], env.episodes[b]
@@ -422,8 +423,13 @@ def env_outputs(b, c, j, setup, state, window, env):
     ring = ring_of(setup, row.ring)
     step_errors(axes.q, axes.qdot, q_ref, v_ref, target.position, ring, outer.R, errors)
     closest, _, collision = obstacle_distances(axes.q, obstacles, robots.lost, params.d, env.collide_at, env.depth)
-    ends = live and (row.diverged_step >= 0 or (collision and params.terminate_on_collision != 0))
-    cut = live and not ends and row.clock >= params.max_episode_steps
+    if live and not episode.fresh:
+        episode.steps += 1
+    diverged = row.diverged_step >= 0
+    absorb = params.absorb_divergence != 0  # v1: a diverged row stays frozen, paying the termination cost per step
+    ends = live and ((diverged and not absorb) or (collision and params.terminate_on_collision != 0))
+    absorbed = live and diverged and absorb
+    cut = live and not ends and episode.steps >= params.max_episode_steps
     if ends:
         episode.terminated = 1
     if cut:
@@ -431,8 +437,8 @@ def env_outputs(b, c, j, setup, state, window, env):
     if episode.terminated or episode.truncated:
         row.alive = 0
     info = env.info[j, b]
-    reward(errors, ring.order, axes.tau, env.depth, params, ends, 1.0 if live else 0.0, info, info_robots,
-           env.spacing)
+    reward(errors, ring.order, axes.tau, env.depth, params, ends or absorbed, 1.0 if live else 0.0, info,
+           info_robots, env.spacing)
     info.terminated, info.truncated = episode.terminated, episode.truncated
     t = row.clock * loop.h
     info.time, info.collision, info.obstacle_clearance = t, collision, closest
@@ -441,7 +447,8 @@ def env_outputs(b, c, j, setup, state, window, env):
     for i in range(n):
         for a in range(p):
             x, out = axes[i, a], env.info_axes[j, b, i, a]
-            out.tau_cmd, out.tau_applied, out.disturbance, out.q, out.qdot = (x.tau, x.tau_applied, x.disturbance,
+            applied = x.tau_applied if x.tau_applied == x.tau_applied else 0.0  # NaN: nothing applied (stopped)
+            out.tau_cmd, out.tau_applied, out.disturbance, out.q, out.qdot = (x.tau, applied, x.disturbance,
                                                                                x.q, x.qdot)
     for a in range(p):
         env.info_target[j, b, a] = target.position[a]
@@ -463,6 +470,8 @@ def take_action(b, action, state, env):
     (force mode), or the desired velocities, kept in ±velocity_limit (velocity mode)."""
     params = env.params[0]
     axes, row = state.axes[b], state.rows[b]
+    if not row.alive:  # a frozen row (a diverged v1 episode) takes no action: its state stays as it stopped
+        return
     n, p = axes.shape
     at = b * n * p
     for i in range(n):

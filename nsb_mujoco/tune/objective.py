@@ -11,7 +11,8 @@ by the default gains' mean:
 - ``pareto`` (two): ``(10·(1 − s) + tracking, 10·(1 − s) + effort)``, ``tracking`` the mean tracking_rms ratio,
   ``effort`` the mean of the torque_peak and control_variation ratios.
 
-A metric that a run does not have (it diverged) counts as FAILED_RATIO times the default's.
+A metric that a run does not have (it diverged) counts as FAILED_RATIO times the default's; where the default
+has none (it diverged, or is 0), the ratio is 1 and the success term decides.
 """
 
 from __future__ import annotations
@@ -75,10 +76,10 @@ def means(rows_by_scenario) -> list[dict]:
 def ratio(value, default) -> float:
     """value / default, at most FAILED_RATIO (also for a missing value); 1 where the default gives no scale
     (it diverged, or is 0): the success term decides there."""
-    if value is None:
-        return FAILED_RATIO
     if default is None or not default > 0:
         return 1.0
+    if value is None:
+        return FAILED_RATIO
     return min(value / default, FAILED_RATIO)
 
 

@@ -12,7 +12,7 @@ import yaml
 
 from ..files import atomic_write
 from .objective import COST_METRICS, reduce, variant
-from .study import TuneSettings, best_trials
+from .study import HELD_OUT_FIRST_SEED, TuneSettings, best_trials
 
 
 def _text(path: Path, text: str) -> None:
@@ -123,7 +123,8 @@ def report(study, settings: TuneSettings) -> str:
     lines = [f"# nsb-mujoco tune {settings.controller}", "",
              f"Objective `{settings.objective}`, {len(trials)} finished trials "
              f"({len(study.trials) - len(trials)} failed or cut off), sampler seed {settings.seed}; scenarios "
-             f"{', '.join(cases.scenarios)}; seeds {cases.first_seed}…{cases.first_seed + cases.seeds - 1}"
+             f"{', '.join(cases.scenarios)}; seeds {cases.first_seed}…{cases.first_seed + cases.seeds - 1} after each "
+             f"scenario's own"
              + (f"; duration {cases.duration:g} s" if cases.duration else "") + ".", "",
              "Searched (log scale unless marked):", ""]
     lines += [f"- `{name}`: [{r.low:g}, {r.high:g}]{'' if r.log else ' linear'} (default {r.default:g}, best "
@@ -134,8 +135,9 @@ def report(study, settings: TuneSettings) -> str:
               f"| best (trial {best.number}) | tuning | {_row(best.user_attrs)} |"]
     held = study.user_attrs.get("held_out", {}).get(str(best.number))
     if held is not None:
-        lines.append(f"| best (trial {best.number}) | held out ({1000}…{1000 + cases.seeds - 1}) | {_row(held)} |")
-        base = study.user_attrs.get("baseline_seed1000")
+        first = HELD_OUT_FIRST_SEED
+        lines.append(f"| best (trial {best.number}) | held out ({first}…{first + cases.seeds - 1}) | {_row(held)} |")
+        base = study.user_attrs.get(f"baseline_seed{first}")
         if base is not None:
             lines.append(f"| default | held out | {_row(reduce(base, base))} |")
     else:

@@ -53,17 +53,17 @@ class TuneSettings:
                 "space": {k: [v.low, v.high, v.log] for k, v in self.space.items()}}
 
 
-def _optuna():
+def optuna_module():
+    """Optuna, or a ScenarioError saying how to install it (the optional extra tune)."""
     try:
         import optuna
     except ImportError:
         raise ScenarioError("tune: needs Optuna: pip install \"nsb-mujoco[tune]\"") from None
-    optuna.logging.set_verbosity(optuna.logging.ERROR)  # its per-trial lines; trials.csv holds every trial
     return optuna
 
 
 def _sampler(settings: TuneSettings, offset: int):
-    optuna = _optuna()
+    optuna = optuna_module()
     seed = settings.seed + offset
     if settings.objective == "score":
         return optuna.samplers.TPESampler(seed=seed)
@@ -72,7 +72,7 @@ def _sampler(settings: TuneSettings, offset: int):
 
 def open_study(settings: TuneSettings, offset: int = 0):
     """The study in its storage (made if new); ScenarioError if it holds another setting's trials."""
-    optuna = _optuna()
+    optuna = optuna_module()
     try:
         storage = optuna.storages.RDBStorage(settings.storage_url)
     except Exception as err:  # a bad URL, a database that cannot be reached
@@ -141,7 +141,7 @@ def objective_function(settings: TuneSettings, base: list[dict]):
 
 def _worker(settings: TuneSettings, index: int) -> None:
     """A worker process: trials until the study holds settings.trials finished ones."""
-    optuna = _optuna()
+    optuna = optuna_module()
     study = open_study(settings, offset=1000 * (index + 1))
     base = baseline(study, settings, settings.cases)
     study.optimize(objective_function(settings, base), n_trials=settings.trials,
