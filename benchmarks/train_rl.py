@@ -112,6 +112,9 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-seeds", type=int, default=len(HELD_OUT_SEEDS), help="held-out episodes (seeds 1000…)")
     parser.add_argument("--out", type=Path, default=Path("rl_runs"))
+    parser.add_argument("--evaluate-only", action="store_true",
+                        help="no training: evaluate the policies ppo_{mode}.zip already in --out (the env may have "
+                             "changed since they were trained)")
     args = parser.parse_args(argv)
     try:
         import stable_baselines3  # noqa: F401
@@ -125,24 +128,30 @@ def main(argv=None) -> int:
     rows = []
     for mode in args.modes:
         env_id, kwargs, others = MODES[mode]
-        print(f"[{mode}] training PPO for {args.steps} steps on {env_id} {kwargs} ...", flush=True)
-        model, wall = train(mode, args.steps, args.envs, args.seed, args.out)
-        print(f"[{mode}] trained in {wall:.0f} s; evaluating on {len(seeds)} held-out seeds", flush=True)
+        if args.evaluate_only:
+            from stable_baselines3 import PPO
+
+            model, wall = PPO.load(args.out / f"ppo_{mode}", device="cpu"), float("nan")
+        else:
+            print(f"[{mode}] training PPO for {args.steps} steps on {env_id} {kwargs} ...", flush=True)
+            model, wall = train(mode, args.steps, args.envs, args.seed, args.out)
+        print(f"[{mode}] evaluating on {len(seeds)} held-out seeds", flush=True)
         episodes = {"ppo": evaluate(env_id, model, seeds, **kwargs)}
         for name in others:
             episodes[name] = evaluate(env_id, name, seeds, **kwargs)
         if mode == "residual":  # the classical alternative on the same actuators: PD-SMC as a force policy
             episodes["pd_smc (force)"] = evaluate(env_id, "pd_smc", seeds, scenario=kwargs["scenario"])
-        with open(args.out / f"eval_{mode}.json", "w") as fh:
+        with open(args.out / f"eval_{mode}{'_again' if args.evaluate_only else ''}.json", "w") as fh:
             json.dump(episodes, fh, indent=1, default=float)
         summaries = {name: summarize(eps) for name, eps in episodes.items()}
-        learning_curve(mode, args.out, {name: s["return_mean"] for name, s in summaries.items() if name != "ppo"})
+        if not args.evaluate_only:
+            learning_curve(mode, args.out, {name: s["return_mean"] for name, s in summaries.items() if name != "ppo"})
         for name, s in summaries.items():
             rows.append({"mode": mode, "policy": name, "trained": f"{args.steps:,}" if name == "ppo" else "—",
-                         "wall": f"{wall / 60:.1f} min" if name == "ppo" else "—", **s})
+                         "wall": f"{wall / 60:.1f} min" if name == "ppo" and wall == wall else "—", **s})
         print(table([r for r in rows if r["mode"] == mode]), flush=True)
     text = table(rows)
-    (args.out / "table.md").write_text(text + "\n")
+    (args.out / ("table_again.md" if args.evaluate_only else "table.md")).write_text(text + "\n")
     print(text)
     return 0
 

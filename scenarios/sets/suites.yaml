@@ -9,5 +9,5 @@ stress:
               obstacle_path_2d, obstacle_path_3d, crossing_obstacle_3d, cube_8_3d, noisy_case2_3d,
               actuator_failure_2d, robot_lost_2d]
 tune:
-  description: "nsb-mujoco tune's cases: saturation, a heavy robot, uncertain masses, noise (run with --duration 20)"
-  scenarios: [saturated_case1_2d, heavy_robot_2d, mass_uncertain_2d, noisy_case2_3d]
+  description: "nsb-mujoco tune's cases, 30 s versions: saturation, a heavy robot, uncertain masses, noise"
+  scenarios: [tune_saturated_2d, tune_heavy_robot_2d, tune_mass_uncertain_2d, tune_noisy_3d]
