@@ -123,7 +123,11 @@ def _parser() -> argparse.ArgumentParser:
     tune.add_argument("--storage", metavar="URL",
                       help="an Optuna RDB URL for the study (default: sqlite in --out; share one URL to tune on "
                            "several machines)")
-    tune.add_argument("--workers", type=int, default=1, help="local worker processes (default 1: reproducible)")
+    tune.add_argument("--workers", type=int, default=1,
+                      help="workers on the study: local processes or Ray tasks (default 1: reproducible)")
+    tune.add_argument("--executor", choices=("local", "ray"), default="local",
+                      help="local processes (default) or Ray tasks (the extra ray; every node must reach --storage)")
+    tune.add_argument("--address", help="with --executor ray: the cluster address (default: a local Ray instance)")
     tune.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
     tune.add_argument("--out", help="output directory (default tune/CONTROLLER)")
     tune.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
@@ -485,7 +489,9 @@ def _cmd_tune(args) -> int:
                   overrides=tuple(args.overrides))
     settings = TuneSettings(controller=args.controller, cases=cases, space=space, trials=args.trials,
                             objective=args.objective, seed=args.seed, storage=args.storage, workers=args.workers,
-                            out=out)
+                            out=out, executor=args.executor, address=args.address)
+    if args.address and args.executor != "ray":
+        raise ScenarioError("--address: only with --executor ray")
     _mute_mujoco_warnings()
     from .tune.study import optuna_module
 

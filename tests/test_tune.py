@@ -195,6 +195,15 @@ def test_two_local_workers_fill_one_study(tmp_path):
     assert sum(r["state"] == "COMPLETE" for r in table) >= 4
 
 
+def test_ray_tasks_fill_one_study_on_a_local_instance(tmp_path):
+    pytest.importorskip("ray")
+    assert tune(tmp_path, "pd_smc", "paper_case1_2d", "--trials", "3", "--workers", "2", "--executor", "ray",
+                *SHORT) == 0
+    table = rows(tmp_path / "study" / "trials.csv")
+    assert sum(r["state"] == "COMPLETE" for r in table) >= 3
+    assert len({(r["k_p"], r["k_d"]) for r in table}) == len(table)
+
+
 # ---------------------------------------------------------------- bad input: one line, exit 2
 
 @pytest.mark.parametrize("text,message", [

@@ -36,6 +36,8 @@ class TuneSettings:
     storage: str | None = None
     workers: int = 1
     out: Path = field(default_factory=lambda: Path("tune"))
+    executor: str = "local"  # local processes, or Ray tasks (each a worker on the same storage)
+    address: str | None = None  # the Ray cluster (None: a local instance)
 
     @property
     def study_name(self) -> str:
@@ -165,7 +167,9 @@ def tune(settings: TuneSettings, progress=None):
 
     report(study)
     remaining = settings.trials - finished(study)
-    if remaining > 0 and settings.workers <= 1:
+    if remaining > 0 and settings.executor == "ray":
+        _on_ray(settings, study, report)
+    elif remaining > 0 and settings.workers <= 1:
         study.optimize(objective_function(settings, base), n_trials=remaining, callbacks=[report])
     elif remaining > 0:
         from ..sim.loop import warm_up
@@ -192,6 +196,26 @@ def tune(settings: TuneSettings, progress=None):
                                 f"{settings.trials} finished trials; run the same command again to continue")
     held_out(study, settings)
     return study
+
+
+def _on_ray(settings: TuneSettings, study, report) -> None:
+    """settings.workers Ray tasks, each a worker on the study's storage (which every node must reach: a
+    database server's URL on a cluster, the SQLite file on one machine)."""
+    from ..bench.execute import connect_ray
+
+    ray = connect_ray(settings.address)
+    task = ray.remote(_worker)
+    pending = [task.remote(settings, k) for k in range(settings.workers)]
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+        for ref in ready:
+            try:
+                ray.get(ref)
+            except Exception as err:  # a task failed or its worker died: the others go on
+                if not pending and finished(study) < settings.trials:
+                    raise ScenarioError(f"tune: a Ray worker failed ({str(err).splitlines()[0]}); run the same "
+                                        "command again to continue") from None
+        report(study)
 
 
 def best_trials(study, settings: TuneSettings) -> list:
