@@ -11,7 +11,7 @@ unwrapped env, with a fixed action (the env alone) and with the IRPD-SMC policy
 (``--episode`` s) that the per-env autoreset runs, with a fixed action and with the batched
 IRPD-SMC policy, against ``vectorization_mode="sync"`` (one EscortEnv per env); and, with the
 ``pettingzoo`` extra, PettingZoo's ``parallel_env()`` (a dict of actions in, dicts out) with its
-ratio to ``gym.make`` in this run. This is a script, not a test.
+ratio to ``gym.make`` (each repeat's ratio to a gym.make measurement just before it; the median). This is a script, not a test.
 """
 
 from __future__ import annotations
@@ -85,12 +85,14 @@ def make_vec_rate(num_envs: int, steps: int, repeats: int, mode: str, episode: f
     return rate
 
 
-def pettingzoo_rate(steps: int, repeats: int) -> float | None:
-    """steps/s of nsb_mujoco.envs.pettingzoo.parallel_env() on Case 1 with fixed actions (None without the extra)."""
+def pettingzoo_rate(steps: int, repeats: int, wrapped=None):
+    """steps/s of nsb_mujoco.envs.pettingzoo.parallel_env() on Case 1 with fixed actions (None without the extra),
+    and the median over repeats of its ratio to ``wrapped``'s (gym.make's) rate measured right before it each
+    time, so that the VM's drift cancels."""
     try:
         from nsb_mujoco.envs.pettingzoo import parallel_env
     except ImportError:
-        return None
+        return None, None
     env = parallel_env()
 
     def make_run():
@@ -102,7 +104,13 @@ def pettingzoo_rate(steps: int, repeats: int) -> float | None:
                 env.step(actions)
         return run
 
-    return median_rate(make_run, steps, repeats)
+    rates, ratios = [], []
+    for _ in range(repeats):
+        base = env_rate(wrapped, steps, 1) if wrapped is not None else None
+        rates.append(median_rate(make_run, steps, 1))
+        if base:
+            ratios.append(rates[-1] / base)
+    return statistics.median(rates), (statistics.median(ratios) if ratios else None)
 
 
 def main(argv=None) -> None:
@@ -129,9 +137,9 @@ def main(argv=None) -> None:
         (f"make_vec sync num_envs={N}, autoreset every {episode:g} s",
          make_vec_rate(N, max(1, vec_steps // 10), repeats, "sync", episode)),
     ]
-    pz = pettingzoo_rate(steps, repeats)
+    pz, ratio = pettingzoo_rate(steps, repeats, wrapped)
     if pz is not None:
-        rows.append((f"PettingZoo parallel_env, fixed actions ({pz / rows[0][1]:.2f}x gym.make)", pz))
+        rows.append((f"PettingZoo parallel_env, fixed actions ({ratio:.2f}x gym.make, paired)", pz))
     width = max(len(label) for label, _ in rows)
     print(f"env.step() steps/s (vector envs: env-steps/s over all envs), force mode, paper Case 1 "
           f"(median of {repeats} × {steps} steps; vector envs {vec_steps}, sync {max(1, vec_steps // 10)})")

@@ -135,13 +135,19 @@ class EscortParallelEnv(ParallelEnv):
     def _split(self, obs, info):
         """Per agent: its observation (one gather) and its info: its own entries of the per-robot values (a
         float, or its own copy of a (p,) row), and the team's scalars."""
-        per_agent = obs[self._gather]
-        observations = dict(zip(self.agents, per_agent))
-        columns = {key: (value.tolist() if value.ndim == 1 else list(value.copy()))
-                   for key, value in info.items() if key in PER_ROBOT_INFO}
-        team = [(key, value) for key, value in info.items() if key not in columns]
-        infos = {agent: dict(team, **{key: column[i] for key, column in columns.items()})
-                 for i, agent in enumerate(self.agents)}
+        observations = dict(zip(self.agents, obs[self._gather]))
+        team, keys, columns = {}, [], []
+        for key, value in info.items():
+            if key in PER_ROBOT_INFO:
+                keys.append(key)
+                columns.append(value.tolist() if value.ndim == 1 else list(value.copy()))
+            else:
+                team[key] = value
+        infos = {}
+        for agent, own in zip(self.agents, zip(*columns)):  # one tuple of its own values per agent
+            entry = team.copy()
+            entry.update(zip(keys, own))
+            infos[agent] = entry
         return observations, infos
 
     def reset(self, seed=None, options=None):
@@ -165,11 +171,11 @@ class EscortParallelEnv(ParallelEnv):
         obs, reward, terminated, truncated, info = self.env.step(action.astype(np.float64, copy=False).reshape(-1))
         self._state = obs
         observations, infos = self._split(obs, info)
-        robot_rewards = info["reward_robots"]
-        rewards = {agent: (reward if self.shared_reward else float(robot_rewards[i]))
-                   for i, agent in enumerate(self.agents)}
-        terminations = {agent: terminated for agent in self.agents}
-        truncations = {agent: truncated for agent in self.agents}
+        agents = self.agents
+        rewards = (dict.fromkeys(agents, reward) if self.shared_reward
+                   else dict(zip(agents, info["reward_robots"].tolist())))
+        terminations = dict.fromkeys(agents, terminated)
+        truncations = dict.fromkeys(agents, truncated)
         if terminated or truncated:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
