@@ -237,6 +237,18 @@ def _cmd_run(args) -> int:
     return EXIT_RUN_FAILED if result.metrics["diverged"] else EXIT_OK
 
 
+def _scenarios_of(args, suite_name):
+    """The scenarios a command's SCENARIO... or --suite NAME [--suites FILE] names (suite_name: the suite to read,
+    None for the positional scenarios)."""
+    from .suites import suite
+
+    if args.suite is not None and args.scenarios:
+        raise ScenarioError("--suite: give a suite or scenarios, not both")
+    if args.suites is not None and args.suite is None:
+        raise ScenarioError("--suites: names a file to take --suite from; give --suite NAME too")
+    return suite(suite_name, args.suites).scenarios if suite_name else args.scenarios
+
+
 def _cmd_bench(args) -> int:
     from .bench import comparison_tables, format_value, header, plan, run_bench
 
@@ -244,15 +256,11 @@ def _cmd_bench(args) -> int:
         raise ScenarioError(f"--workers: expected a non-negative number of processes, got {args.workers}")
     if not 0 < args.timeout < float("inf"):
         raise ScenarioError(f"--timeout: expected a positive number of seconds, got {args.timeout}")
-    from .suites import DEFAULT_SUITE, suite
+    from .suites import DEFAULT_SUITE
     from .variants import load_variants
 
-    if args.suite is not None and args.scenarios:
-        raise ScenarioError("--suite: give a suite or scenarios, not both")
-    if args.suites is not None and args.suite is None:
-        raise ScenarioError("--suites: names a file to take --suite from; give --suite NAME too")
     suite_name = args.suite if args.suite is not None else (None if args.scenarios else DEFAULT_SUITE)
-    scenarios = suite(suite_name, args.suites).scenarios if suite_name else args.scenarios
+    scenarios = _scenarios_of(args, suite_name)
     units = plan(scenarios, args.controllers, args.seeds, args.duration, args.overrides, args.grid,
                  load_variants(args.variants), first_seed=args.first_seed)
     _mute_mujoco_warnings()
@@ -464,14 +472,9 @@ def _cmd_list(args) -> int:
 
 
 def _cmd_tune(args) -> int:
-    from .suites import suite
     from .tune import Cases, TuneSettings, default_space, read_space, tune
 
-    if args.suite is not None and args.scenarios:
-        raise ScenarioError("--suite: give a suite or scenarios, not both")
-    if args.suites is not None and args.suite is None:
-        raise ScenarioError("--suites: names a file to take --suite from; give --suite NAME too")
-    scenarios = suite(args.suite, args.suites).scenarios if args.suite else args.scenarios
+    scenarios = _scenarios_of(args, args.suite)
     if not scenarios:
         raise ScenarioError("tune: give scenarios or --suite NAME")
     for flag, value in (("--trials", args.trials), ("--seeds", args.seeds), ("--workers", args.workers)):

@@ -31,7 +31,7 @@ from ..sim.state import Env
 from .frames import FrameSource, positive_int, render_modes
 
 ACTION_MODES = ("force", "velocity", "residual")
-DTYPES = {"float64": np.float64, "float32": np.float32, np.float64: np.float64, np.float32: np.float32}
+DTYPES = ("float64", "float32")  # of the spaces (v0, v1)
 
 # the defaults of the reward weights, also shown in EscortEnv's docstring
 REWARD_DEFAULTS = {
@@ -128,9 +128,12 @@ class EscortCore:
                             ("absorb_divergence", absorb_divergence)):
             if not isinstance(value, (bool, np.bool_)):
                 _fail(f"{name}: expected true or false, got {value!r}")
-        if dtype not in DTYPES:
-            _fail(f"dtype: expected one of {', '.join(k for k in DTYPES if isinstance(k, str))}, got {dtype!r}")
-        self.dtype = np.dtype(DTYPES[dtype] if isinstance(dtype, str) else dtype)
+        try:
+            self.dtype = None if dtype is None else np.dtype(dtype)
+        except (TypeError, ValueError):
+            self.dtype = None
+        if self.dtype is None or self.dtype.name not in DTYPES:
+            _fail(f"dtype: expected one of {', '.join(DTYPES)}, got {dtype!r}")
         self.normalize_observation = bool(normalize_observation)
         self.absorb_divergence = bool(absorb_divergence)
         self.reward_bound = None if reward_bound is None else _number("reward_bound", reward_bound, positive=True)
@@ -156,10 +159,7 @@ class EscortCore:
         self.dt = sc.control_dt
         self.max_episode_steps = self.loop.steps
         if max_episode_steps is not None:  # truncate earlier than the scenario's duration
-            if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
-                    or max_episode_steps < 1:
-                _fail(f"max_episode_steps: expected a positive integer, got {max_episode_steps!r}")
-            self.max_episode_steps = min(self.max_episode_steps, int(max_episode_steps))
+            self.max_episode_steps = min(self.max_episode_steps, positive_int("max_episode_steps", max_episode_steps))
         self.observation_units = (ObservationUnits(sc.outer.R, self.max_episode_steps * self.dt, True)
                                   if self.normalize_observation else ObservationUnits())
         self.inner_controller = self.loop.controller_name
@@ -171,7 +171,7 @@ class EscortCore:
     # ------------------------------------------------------------ spaces
 
     def _build_spaces(self) -> None:
-        sc, n, p, m = self.scenario, self.n, self.p, self.m
+        sc, n, p = self.scenario, self.n, self.p
         lo, hi = {"force": tuple(sc.ctrlrange), "velocity": (-self.velocity_limit, self.velocity_limit),
                   "residual": (-self.residual_scale * float(np.abs(sc.ctrlrange).max()),
                                self.residual_scale * float(np.abs(sc.ctrlrange).max()))}[self.action_mode]
@@ -185,11 +185,12 @@ class EscortCore:
             self.action_space = spaces.Box(lo.astype(self.dtype), hi.astype(self.dtype), dtype=self.dtype)
         self._act_lo, self._act_hi = lo.reshape(n, p), hi.reshape(n, p)
 
-        layout = self._normalized_layout() if self.normalize_observation else self._physical_layout()
+        bounds = self._normalized_bounds() if self.normalize_observation else self._physical_bounds()
         self.observation_structure = OrderedDict()
         self.observation_shapes = OrderedDict()
         low, high, start = [], [], 0
-        for name, shape, lo_, hi_ in layout:
+        for name, shape in self._parts():
+            lo_, hi_ = bounds[name]
             size = int(np.prod(shape))
             self.observation_structure[name] = slice(start, start + size)
             self.observation_shapes[name] = shape
@@ -200,37 +201,38 @@ class EscortCore:
         self.observation_space = spaces.Box(self._obs_low.astype(self.dtype), self._obs_high.astype(self.dtype),
                                             dtype=self.dtype)
 
-    def _physical_layout(self) -> list:
-        """(name, shape, low, high) of each observation part in physical units: finite bounds, far beyond the
-        divergence bounds (values only reach them in a diverging last step, and are clipped there)."""
-        sc, n, p, m = self.scenario, self.n, self.p, self.m
+    def _parts(self) -> list:
+        """(name, shape) of each observation part, in order (core.escort.observe writes them so)."""
+        n, p, m = self.n, self.p, self.m
+        return [("time", (1,)), ("q", (n, p)), ("qdot", (n, p)), ("target", (p,)), ("target_velocity", (p,)),
+                ("obstacles", (m, p)), ("q_d", (n, p)), ("qdot_d", (n, p)), ("qddot_d", (n, p)),
+                ("radius_error", (n,)), ("ring_error", (n,)), ("obstacle_error", (n, m))]
+
+    @staticmethod
+    def _bounds(time, pos, vel, acc, target, err_lo, radius_hi, ring_hi, obstacle_hi) -> dict:
+        """Each part's (low, high) from the bounds of its kind: positions, velocities, accelerations, errors."""
+        return {"time": (0.0, time), "q": (-pos, pos), "qdot": (-vel, vel), "target": (-target, target),
+                "target_velocity": (-vel, vel), "obstacles": (-pos, pos), "q_d": (-pos, pos), "qdot_d": (-vel, vel),
+                "qddot_d": (-acc, acc), "radius_error": (err_lo, radius_hi), "ring_error": (err_lo, ring_hi),
+                "obstacle_error": (0.0, obstacle_hi)}
+
+    def _physical_bounds(self) -> dict:
+        """Each part's bounds in physical units: finite, far beyond the divergence bounds (values only reach them
+        in a diverging last step, and are clipped there)."""
+        sc, p = self.scenario, self.p
         pos = 10.0 * sc.divergence_distance + sc.target.reach(sc.duration)
         vel = 10.0 * sc.velocity_bound
-        acc = 2.0 * vel / self.dt
-        err_lo = -2.0 * p * pos * pos
-        err_hi = 0.5 * max(sc.outer.R, sc.outer.l) ** 2
-        return [
-            ("time", (1,), 0.0, self.max_episode_steps * self.dt),
-            ("q", (n, p), -pos, pos),
-            ("qdot", (n, p), -vel, vel),
-            ("target", (p,), -pos, pos),
-            ("target_velocity", (p,), -vel, vel),
-            ("obstacles", (m, p), -pos, pos),
-            ("q_d", (n, p), -pos, pos),
-            ("qdot_d", (n, p), -vel, vel),
-            ("qddot_d", (n, p), -acc, acc),
-            ("radius_error", (n,), err_lo, err_hi),
-            ("ring_error", (n,), err_lo, 0.5 * sc.outer.l ** 2),
-            ("obstacle_error", (n, m), 0.0, sc.outer.d),
-        ]
+        return self._bounds(time=self.max_episode_steps * self.dt, pos=pos, vel=vel, acc=2.0 * vel / self.dt,
+                            target=pos, err_lo=-2.0 * p * pos * pos, radius_hi=0.5 * max(sc.outer.R, sc.outer.l) ** 2,
+                            ring_hi=0.5 * sc.outer.l ** 2, obstacle_hi=sc.outer.d)
 
-    def _normalized_layout(self) -> list:
+    def _normalized_bounds(self) -> dict:
         """The parts' bounds in the normalised units (``normalize_observation``): lengths in R, positions but
         the target's relative to the target, time in episodes. Tight: a robot's relative position is bounded by
         P = 2 + 2·(the farthest start from the target, randomized starts included)/R, velocities by
         V = 2·max(outer.max_reference_speed, velocity_limit)/R (R/s: the reference never reaches it); values
         beyond are clipped."""
-        sc, n, p, m = self.scenario, self.n, self.p, self.m
+        sc, p = self.scenario, self.p
         R = sc.outer.R
         start = np.asarray(sc.initial_positions, dtype=float) - sc.target.position(np.array(0.0))
         farthest = float(np.linalg.norm(start, axis=1).max())
@@ -239,23 +241,9 @@ class EscortCore:
                            sc.randomize.annulus[1] if sc.randomize.annulus is not None else 0.0)
         pos = 2.0 + 2.0 * farthest / R
         vel = 2.0 * min(max(sc.outer.max_reference_speed, self.velocity_limit), sc.velocity_bound) / R
-        acc = 2.0 * vel / self.dt
-        reach = sc.target.reach(sc.duration) / R + 1.0
-        err_lo = -2.0 * p * pos * pos
-        return [
-            ("time", (1,), 0.0, 1.0),
-            ("q", (n, p), -pos, pos),
-            ("qdot", (n, p), -vel, vel),
-            ("target", (p,), -reach, reach),
-            ("target_velocity", (p,), -vel, vel),
-            ("obstacles", (m, p), -pos, pos),
-            ("q_d", (n, p), -pos, pos),
-            ("qdot_d", (n, p), -vel, vel),
-            ("qddot_d", (n, p), -acc, acc),
-            ("radius_error", (n,), err_lo, 0.5),
-            ("ring_error", (n,), err_lo, 0.5 * (sc.outer.l / R) ** 2),
-            ("obstacle_error", (n, m), 0.0, sc.outer.d / R),
-        ]
+        return self._bounds(time=1.0, pos=pos, vel=vel, acc=2.0 * vel / self.dt,
+                            target=sc.target.reach(sc.duration) / R + 1.0, err_lo=-2.0 * p * pos * pos,
+                            radius_hi=0.5, ring_hi=0.5 * (sc.outer.l / R) ** 2, obstacle_hi=sc.outer.d / R)
 
     def _allocate(self) -> None:
         """The loop's Env arrays: the env's numbers, the episodes' flags, the observation and the info block."""
@@ -471,14 +459,13 @@ class CoreFaces:
         self.observation_units = core.observation_units
 
     def episode_metrics(self):
-        """The benchmark's metrics and verdict (``success``) of the current episode (``nsb-mujoco bench``'s keys,
-        summed by the same code as it steps; complete at the episode's end), for an env made with
-        ``track_metrics=True``: a dict (EscortEnv), a list of one per env (EscortVectorEnv). A vector env's
-        row starts over at its autoreset: read them at the step its episode ends."""
+        """The benchmark's metrics and verdict (``success``) of the current episodes (``nsb-mujoco bench``'s keys,
+        summed by the same code as it steps; complete at an episode's end), one dict per env, for an env made
+        with ``track_metrics=True`` (EscortEnv gives its one dict). A vector env's row starts over at its
+        autoreset: read them at the step its episode ends."""
         if not self.core.loop.keeps_metrics:
             _fail("episode_metrics(): make the env with track_metrics=True")
-        rows = self.core.loop.metrics()
-        return rows[0] if isinstance(self, EscortEnv) else rows
+        return self.core.loop.metrics()
 
     def physical_observation(self, obs) -> dict:
         """The named parts of observation(s) (..., D) in physical units (s, m, m/s, m/s², m²), whatever the
@@ -587,7 +574,8 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     two squared errors in R²); and the positions `q`, `obstacles`, `q_d` relative to the target
     (`target` itself stays absolute, in R). The bounds are tight: relative positions within
     ±(2 + 2·farthest start from the target / R), the farthest start counting the scenario's
-    `randomize:` spread; velocities within ±3·`velocity_limit`/R; beyond them values are clipped.
+    `randomize:` spread; velocities within ±2·max(`outer.max_reference_speed`, `velocity_limit`)/R,
+    a speed the reference never reaches; beyond them values are clipped.
     `env.observation_units` gives the units and `env.physical_observation(obs)` the parts in metres
     and seconds again (what the classical policies read, so they act the same in every version as long
     as no value is clipped: the reference never is, and in the classical layers' episodes nothing is).
@@ -768,6 +756,9 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
         if self.render_mode == "human":
             self.render()
         return obs[0], _row(info, 0)
+
+    def episode_metrics(self) -> dict:
+        return super().episode_metrics()[0]
 
     def step(self, action):
         out = self.core.step_row(action)

@@ -288,7 +288,7 @@ class ClosedLoop:
                 raise ValueError(f"reset: expected {B} seeds, got {len(seeds)}")
             self._redraw(range(B), seeds)
             self.seeds = [int(s) for s in seeds]
-        if initial_positions is None and self.draws is not None and draws_starts(self.scenario):
+        if initial_positions is None and draws_starts(self.scenario):
             initial_positions = self.draws.initial_positions
         qpos = None if initial_positions is None else np.asarray(initial_positions, dtype=float).reshape(B, n * p)
         failed = self.plant.reset(None, qpos)
@@ -329,7 +329,7 @@ class ClosedLoop:
             raise TypeError(f"controller {self.controller_name!r} has no reset_rows(ids): "
                             "it cannot restart single batch rows")
         self._redraw(ids, seeds)
-        if initial_positions is None and self.draws is not None and draws_starts(self.scenario):
+        if initial_positions is None and draws_starts(self.scenario):
             initial_positions = self.draws.initial_positions[ids]
         qpos = None if initial_positions is None else np.asarray(initial_positions, dtype=float).reshape(len(ids), -1)
         failed = self.plant.reset(ids, qpos)
@@ -375,7 +375,7 @@ class ClosedLoop:
         """(len(seeds), n, p) the initial positions rows with these seeds start from when none are given: the
         scenario's, or in a scenario whose randomize section draws starts, each seed's draw."""
         sc = self.scenario
-        if sc.randomize is not None and draws_starts(sc):
+        if draws_starts(sc):
             return randomize_draws(sc, list(seeds)).initial_positions
         return np.repeat(np.asarray(sc.initial_positions, dtype=float)[None], len(seeds), axis=0)
 

@@ -12,17 +12,11 @@ import yaml
 
 from ..files import atomic_write
 from .objective import COST_METRICS, reduce, variant
-from .study import HELD_OUT_FIRST_SEED, TuneSettings, best_trials
+from .study import HELD_OUT_FIRST_SEED, TuneSettings, best_trials, completed
 
 
 def _text(path: Path, text: str) -> None:
     atomic_write(path, lambda fh: fh.write(text.encode()))
-
-
-def completed(study):
-    from optuna.trial import TrialState
-
-    return study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
 
 
 def best_variants(study, settings: TuneSettings) -> dict:

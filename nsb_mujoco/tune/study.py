@@ -113,10 +113,15 @@ def fail_orphans(study, storage) -> None:
                                            TrialState.FAIL)
 
 
-def finished(study) -> int:
+def completed(study) -> list:
+    """The study's finished trials (those --trials counts)."""
     from optuna.trial import TrialState
 
-    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+    return study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+
+
+def finished(study) -> int:
+    return len(completed(study))
 
 
 def baseline(study, settings: TuneSettings, cases: Cases) -> list[dict]:
