@@ -62,8 +62,8 @@ def _parser() -> argparse.ArgumentParser:
                        help="sweep a scenario key (repeatable: the Cartesian product runs)")
     bench.add_argument("--workers", type=int, default=0, help="local worker processes (default: one per core)")
     bench.add_argument("--timeout", type=float, default=1800.0, metavar="SECONDS",
-                       help="stop a unit (a controller's seeds on a scenario) that runs longer in a worker "
-                            "process, recording it as error rows (default: 1800)")
+                       help="stop a unit (a controller's seeds on a scenario) that runs longer, recording it as "
+                            "error rows (default: 1800)")
     bench.add_argument("--executor", choices=("local", "ray"), default="local",
                        help="local processes (default) or a Ray cluster (the optional extra ray)")
     bench.add_argument("--address", help="with --executor ray: the cluster address (default: a local Ray instance)")

@@ -492,6 +492,39 @@ def test_pettingzoo_agents_see_their_own_part():
     assert len(set(rewards.values())) == 6 and np.mean(list(rewards.values())) == pytest.approx(team)
 
 
+def test_pettingzoo_infos_are_the_envs_info_split_per_robot():
+    """Each agent's info is the team's entries and its own entries of the env's info, step for step (past an
+    info block's end), and what a step returned stays as it was after later steps."""
+    pytest.importorskip("pettingzoo")
+    from nsb_mujoco.envs.escort import INFO_BLOCK, PER_ROBOT_INFO, EscortEnv
+    from nsb_mujoco.envs.pettingzoo import EscortParallelEnv
+
+    pz = EscortParallelEnv(scenario="paper_case2_3d", overrides=["duration=1"])
+    twin = EscortEnv(scenario="paper_case2_3d", overrides=["duration=1"])
+    _, pz_infos = pz.reset(seed=3)
+    _, info = twin.reset(seed=3)
+    rng = np.random.default_rng(0)
+    held = []
+    for step in range(INFO_BLOCK + 5):
+        if step:
+            action = rng.uniform(-1, 1, (6, 3))
+            *_, pz_infos = pz.step(dict(zip(pz.agents, action)))
+            *_, info = twin.step(action.reshape(-1))
+        for i, agent in enumerate(pz.possible_agents):
+            own = pz_infos[agent]
+            assert set(own) == set(info)
+            for key, value in info.items():
+                expected = value[i] if key in PER_ROBOT_INFO else value
+                np.testing.assert_array_equal(own[key], expected, err_msg=f"{agent} {key} at step {step}")
+        if step in (1, INFO_BLOCK - 1):
+            held.append(({agent: {k: np.copy(v) for k, v in own.items()} for agent, own in pz_infos.items()},
+                         pz_infos))
+    for copied, returned in held:  # later steps (and a new info block) left the returned values alone
+        for agent, own in returned.items():
+            for key, value in own.items():
+                np.testing.assert_array_equal(value, copied[agent][key])
+
+
 # ---------------------------------------------------------------- rendering
 
 def test_rgb_array_frames_change_between_steps():

@@ -3,6 +3,7 @@ KeyboardInterrupt inside a worker or GeneratorExit, in its constructor or its st
 error rows; the other units run and are recorded; the bench's exit status says some failed."""
 
 import csv
+import os
 from pathlib import Path
 import json
 import textwrap
@@ -377,6 +378,67 @@ def test_a_hanging_unit_is_stopped_at_its_timeout_and_the_others_finish(tmp_path
     assert rows["pd_smc"]["status"] == rows["asmc"]["status"] == "ok"
     assert rows["hang_ctrl:Hangs"]["status"] == "error"
     assert rows["hang_ctrl:Hangs"]["message"].startswith("TimeoutError: the unit ran longer than --timeout 3 s")
+
+
+STUBBORN = HANGING.replace("""        while True:
+            time.sleep(0.05)""", """        while True:
+            try:
+                time.sleep(0.05)
+            except Exception:
+                pass""")
+
+
+def _bench_with_hanging_unit(tmp_path, source, *args, wait=180):
+    """`nsb-mujoco bench` in a process of its own (so that a bench that never stops fails the test instead of
+    hanging it), with the controller module ``source`` importable as hang_ctrl: (exit status, seconds, rows)."""
+    import subprocess
+    import sys
+    import time
+
+    (tmp_path / "hang_ctrl.py").write_text(source)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    out = tmp_path / "b"
+    began = time.monotonic()
+    proc = subprocess.run([sys.executable, "-m", "nsb_mujoco.cli", "bench", "paper_case2_3d", *args,
+                           "--out", str(out), *SHORT], env=env, capture_output=True, text=True, timeout=wait)
+    return proc.returncode, time.monotonic() - began, rows_of(out)
+
+
+@pytest.mark.parametrize("source", [HANGING, STUBBORN], ids=["sleeps", "catches-exception"])
+def test_a_hanging_unit_in_the_benchs_own_process_is_stopped_at_its_timeout(source, tmp_path):
+    rc, took, rows = _bench_with_hanging_unit(tmp_path, source, "--controllers", "pd_smc,hang_ctrl:Hangs,asmc",
+                                              "--workers", "1", "--timeout", "2")
+    assert rc == 1 and took < 90, (rc, took)
+    assert rows["pd_smc"]["status"] == rows["asmc"]["status"] == "ok"
+    assert rows["hang_ctrl:Hangs"]["status"] == "error"
+    assert rows["hang_ctrl:Hangs"]["message"].startswith("TimeoutError: the unit ran longer than --timeout 2 s")
+
+
+def test_the_deadline_interrupts_python_and_leaves_no_alarm_behind():
+    import signal
+    import time
+
+    from nsb_mujoco.bench.execute import UnitTimeout, deadline
+
+    began = time.monotonic()
+    with pytest.raises(UnitTimeout):
+        with deadline(0.2):
+            time.sleep(10)
+    assert time.monotonic() - began < 5
+    with deadline(5):
+        pass
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+    assert signal.getsignal(signal.SIGALRM) is signal.SIG_DFL
+
+
+def test_a_hanging_ray_task_is_cancelled_at_its_timeout(tmp_path):
+    pytest.importorskip("ray")
+    rc, took, rows = _bench_with_hanging_unit(tmp_path, HANGING, "--controllers", "hang_ctrl:Hangs,pd_smc,asmc",
+                                              "--executor", "ray", "--timeout", "20")
+    assert rc == 1 and took < 150, (rc, took)
+    assert rows["pd_smc"]["status"] == rows["asmc"]["status"] == "ok"
+    assert rows["hang_ctrl:Hangs"]["status"] == "error"
+    assert rows["hang_ctrl:Hangs"]["message"].startswith("TimeoutError: the unit ran longer than --timeout 20 s")
 
 
 def test_sigint_to_the_bench_alone_stops_it_at_once_and_keeps_what_finished(tmp_path):

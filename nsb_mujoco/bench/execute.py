@@ -10,10 +10,13 @@ worker that ran it; the figures that compare controllers, once all have run.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import multiprocessing
+import signal
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, CancelledError, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -94,6 +97,8 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
         traj = simulate(scenarios[0], units[0].runs, seeds=seeds, duration=units[0].duration,
                         progress=step_progress, plants=plants if len(units) > 1 else None)
         metrics = trajectory_metrics(traj, scenarios[0])
+    except UnitTimeout as err:
+        return [UnitResult(_error_rows(u, timeout_message(err.args[0]))) for u in units]
     except BaseException as err:  # recorded in the results, the others go on: even a controller's sys.exit()
         if isinstance(err, KeyboardInterrupt) and not _in_worker:
             raise  # Ctrl-C in the bench's own process stops the bench (its finished rows are written)
@@ -150,7 +155,39 @@ def plant_groups(units) -> list[list[RunUnit]]:
 
 
 EXECUTORS = ("local", "ray")
-DEFAULT_TIMEOUT = 1800.0  # s a unit may run in a worker process before the bench stops it (--timeout)
+DEFAULT_TIMEOUT = 1800.0  # s a unit may run before the bench stops it (--timeout)
+
+
+def timeout_message(timeout: float) -> str:
+    return (f"TimeoutError: the unit ran longer than --timeout {timeout:g} s and was stopped; --resume (with a "
+            "larger --timeout) reruns it")
+
+
+class UnitTimeout(BaseException):
+    """Raised in the bench's own process when a unit outlives --timeout (a BaseException, so that a controller's
+    ``except Exception`` does not swallow it); the unit becomes error rows."""
+
+
+@contextlib.contextmanager
+def deadline(timeout: float | None):
+    """Raise UnitTimeout in this (main) thread once ``timeout`` s have passed (SIGALRM): Python code, a sleep or
+    a compiled chunk is stopped at its next bytecode. Nothing where there is no SIGALRM or off the main thread."""
+    usable = (timeout and hasattr(signal, "setitimer")
+              and threading.current_thread() is threading.main_thread())
+    if not usable:
+        yield
+        return
+
+    def expire(signum, frame):
+        raise UnitTimeout(timeout)
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, timeout)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def run_bench(units, out_dir, **options) -> BenchResult:
@@ -162,8 +199,9 @@ def run_bench(units, out_dir, **options) -> BenchResult:
     scenario variant (a tile per controller) into ``videos/``. ``save_trajectories``: keep each unit's
     full first-seed log in ``trajectories/`` (default: the figures' envelopes and a strided copy).
     ``notify(text)`` says what the bench does after the runs (drawing figures, rendering videos). ``timeout``
-    (s, default DEFAULT_TIMEOUT; None: none): a unit in a worker process that runs longer is stopped and
-    recorded as error rows (units run in the bench's own process, ``workers`` 1, are not timed). An
+    (s, default DEFAULT_TIMEOUT; None: none): a unit that runs longer is stopped and recorded as error rows:
+    its worker process is stopped, its Ray task cancelled; in the bench's own process (``workers`` 1) it is
+    interrupted (SIGALRM) at its next Python bytecode, which a unit hung inside native code never reaches. An
     ``out_dir`` holding another bench's files is refused unless ``resume`` (finish it, if it ran with the same
     settings: output.bench_settings) or ``overwrite`` (remove the files its bench.json lists); one that another
     live bench is writing to is refused.
@@ -217,11 +255,16 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     order = sorted(todo, key=lambda u: -_unit_cost(u))
     workers = workers or min(len(todo), os.cpu_count() or 1)
     if executor == "ray":
-        _run_on_ray(order, address, finished, keep, save_trajectories)
+        _run_on_ray(order, address, finished, keep, save_trajectories, timeout)
     elif workers <= 1 or len(todo) <= 1:
         for group in plant_groups(todo):
-            for u, result in zip(group, run_units(group, keep, step_progress if len(todo) == 1 else None, fig_dir,
-                                                  save_trajectories)):
+            try:
+                with deadline(timeout):
+                    results = run_units(group, keep, step_progress if len(todo) == 1 else None, fig_dir,
+                                        save_trajectories)
+            except UnitTimeout:  # expired outside the unit's own run (its figure data, its figure)
+                results = [UnitResult(_error_rows(u, timeout_message(timeout))) for u in group]
+            for u, result in zip(group, results):
                 finished(u, result)
     else:
         warm_up({u.runs for u in todo})  # compiled (or loaded) once here, inherited by the forked workers
@@ -235,8 +278,7 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
                                                       "memory or crashed) before this unit finished; run the bench "
                                                       "again with --resume to rerun it")))
         for u in (u for g in timed_out for u in g):
-            finished(u, UnitResult(_error_rows(u, f"TimeoutError: the unit ran longer than --timeout {timeout:g} s and "
-                                                  "was stopped; --resume (with a larger --timeout) reruns it")))
+            finished(u, UnitResult(_error_rows(u, timeout_message(timeout))))
     rows = _ordered(rows, units, grid_keys)
     write_results(out / "results.csv", rows, grid_keys)
     summary = summarize(rows, grid_keys)
@@ -304,15 +346,28 @@ def connect_ray(address: str | None):
     return ray
 
 
-def _run_on_ray(order, address, finished, keep: bool, save_trajectories: bool) -> None:
+def _run_on_ray(order, address, finished, keep: bool, save_trajectories: bool, timeout: float | None) -> None:
     """Each batch (plant_groups) a Ray task; rows are written as the tasks complete. A task whose
-    worker dies becomes error rows (the others go on)."""
+    worker dies becomes error rows (the others go on). No more tasks are in flight than the cluster has CPUs
+    (each takes one), so that a task runs from its submission: one that has not returned ``timeout`` s after it
+    is cancelled (its worker killed) and becomes timeout error rows."""
     ray = connect_ray(address)
     task = ray.remote(worker_run_units)
-    pending = {task.remote(group, keep, None, None, save_trajectories): group for group in plant_groups(order)}
-    while pending:
-        ready, _ = ray.wait(list(pending), num_returns=1)
-        group = pending.pop(ready[0])
+    slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
+    queue, pending = list(plant_groups(order)), {}
+    while queue or pending:
+        while queue and len(pending) < slots:
+            group = queue.pop(0)
+            pending[task.remote(group, keep, None, None, save_trajectories)] = (group, time.monotonic())
+        ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
+        now = time.monotonic()
+        for ref in [r for r, (_, began) in pending.items() if r not in ready and timeout and now - began > timeout]:
+            ray.cancel(ref, force=True)
+            for unit in pending.pop(ref)[0]:
+                finished(unit, UnitResult(_error_rows(unit, timeout_message(timeout))))
+        if not ready:
+            continue
+        group, _ = pending.pop(ready[0])
         try:
             results = ray.get(ready[0])
         except Exception as err:  # the task's worker died or Ray failed it

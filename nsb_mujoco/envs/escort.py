@@ -46,6 +46,7 @@ REWARD_DEFAULTS = {
 # info entries that hold one value per robot (first axis n), for the PettingZoo wrapper
 PER_ROBOT_INFO = ("tracking_error", "velocity_error", "radius_error", "spacing_error", "q", "qdot",
                   "tau_cmd", "tau_applied", "disturbance", "reward_robots")
+PER_ROBOT_FIELDS = INFO_ROBOT.names + INFO_AXIS.names  # the same entries in the records' order
 INFO_BLOCK = 256  # steps whose info values share one block of arrays (a step's info holds views of its row)
 BOOL_INFO = ("collision", "safety_violation", "diverged")
 
@@ -282,13 +283,18 @@ class EscortCore:
                                            info_obstacles=obstacles)
             self.loop.attach_env(env)
         views = [(key, env.info[key]) for key in INFO.names if key not in ("reward", "terminated", "truncated")]
-        self._rows = env.info  # each step's scalars in one record: step_row reads them at once
         views += [(key, env.info_robots[key]) for key in INFO_ROBOT.names]
         views += [(key, env.info_axes[key]) for key in INFO_AXIS.names]
         self._views = views + [("target", env.info_target), ("obstacles", env.info_obstacles)]
         self._reward = env.info["reward"]
         self._scalar_keys = list(INFO.names)
         self._array_views = [(key, view) for key, view in self._views if view.ndim > 2]
+        # the records as plain float blocks (a record's fields are its last axis), which tolist() reads at C speed:
+        # the scalars (steps, B, fields), per robot (steps, B, n, fields), per robot and axis (steps, B, n, p, fields)
+        self._per_robot_slots = dict.fromkeys(PER_ROBOT_FIELDS)
+        self._scalar_values, self._robot_values, self._axis_values = (
+            block.view(np.ndarray).view(np.float64).reshape(*block.shape, -1)
+            for block in (env.info, env.info_robots, env.info_axes))
         self._row = 0
 
     def split_observation(self, obs) -> dict:
@@ -344,13 +350,38 @@ class EscortCore:
     def step_row(self, action):
         """``step`` of a single row (B = 1): obs, reward, terminated, truncated as Python values, info of the row."""
         j = self._advance(self._flat_action(action), None)
+        obs, reward, terminated, truncated, info = self._row_result(j)
+        for key, view in self._array_views:
+            info[key] = view[j, 0]
+        return obs, reward, terminated, truncated, info
+
+    def step_agents(self, action):
+        """``step_row`` with one info per robot: obs, reward, terminated, truncated and n dicts, each the team's
+        entries (the scalars, ``target``, ``obstacles``) and the robot's own per-robot values (floats, and its own
+        copies of the (p,) rows): what a per-agent face needs, without building the per-robot arrays first."""
+        j = self._advance(self._flat_action(action), None)
+        obs, reward, terminated, truncated, team = self._row_result(j)
+        env = self._env
+        team["target"], team["obstacles"] = env.info_target[j, 0], env.info_obstacles[j, 0]
+        robot_values = self._robot_values[j, 0].tolist()  # n lists, one float per INFO_ROBOT field
+        fields = len(INFO_AXIS.names)
+        axis_rows = list(self._axis_values[j, 0].transpose(0, 2, 1).reshape(-1, self.p))  # a copy: n·fields rows
+        team.update(self._per_robot_slots)  # every key in place, so that each robot's update only overwrites
+        infos = []
+        for i, values in enumerate(robot_values):
+            values += axis_rows[i * fields:(i + 1) * fields]
+            info = team.copy()
+            info.update(zip(PER_ROBOT_FIELDS, values))
+            infos.append(info)
+        return obs, reward, terminated, truncated, infos
+
+    def _row_result(self, j: int):
+        """Row 0 of step j: obs, reward, the two flags and the info's scalars as Python values."""
         (time, collision, saturation, clearance, safety, diverged, reward, *terms, terminated,
-         truncated) = self._rows[j, 0].tolist()
+         truncated) = self._scalar_values[j, 0].tolist()
         info = {"time": time, "collision": collision != 0.0, "saturation_fraction": saturation,
                 "obstacle_clearance": clearance, "safety_violation": safety != 0.0, "diverged": diverged != 0.0}
         info.update(zip(REWARD_TERMS, terms))
-        for key, view in self._array_views:
-            info[key] = view[j, 0]
         info["diverged_reason"] = self.loop.reason(0) if diverged else ""
         return self.obs[0].astype(self.dtype), reward, terminated != 0.0, truncated != 0.0, info
 
@@ -762,11 +793,21 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
 
     def step(self, action):
         out = self.core.step_row(action)
+        self._show_step()
+        return out
+
+    def step_agents(self, action):
+        """``step`` with one info per robot (``EscortCore.step_agents``): obs, reward, terminated, truncated and a
+        list of n infos, each the team's entries and the robot's own; what the PettingZoo face hands its agents."""
+        out = self.core.step_agents(action)
+        self._show_step()
+        return out
+
+    def _show_step(self) -> None:
         if self.render_mode is not None:
             self.frames.record(self.core.scene()[0][0])
             if self.render_mode == "human":
                 self.render()
-        return out
 
     def render(self):
         if self.render_mode is None:

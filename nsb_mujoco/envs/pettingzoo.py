@@ -132,30 +132,15 @@ class EscortParallelEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         return self._state.copy()
 
-    def _split(self, obs, info):
-        """Per agent: its observation (one gather) and its info: its own entries of the per-robot values (a
-        float, or its own copy of a (p,) row), and the team's scalars."""
-        observations = dict(zip(self.agents, obs[self._gather]))
-        team, keys, columns = {}, [], []
-        for key, value in info.items():
-            if key in PER_ROBOT_INFO:
-                keys.append(key)
-                columns.append(value.tolist() if value.ndim == 1 else list(value.copy()))
-            else:
-                team[key] = value
-        infos = {}
-        for agent, own in zip(self.agents, zip(*columns)):  # one tuple of its own values per agent
-            entry = team.copy()
-            entry.update(zip(keys, own))
-            infos[agent] = entry
-        return observations, infos
-
     def reset(self, seed=None, options=None):
         known = {k: v for k, v in (options or {}).items() if k == "initial_positions"}
         obs, info = self.env.reset(seed=seed, options=known)
         self.agents = list(self.possible_agents)
         self._state = obs
-        return self._split(obs, info)
+        team = {key: value for key, value in info.items() if key not in PER_ROBOT_INFO}
+        infos = [{**team, **{key: (info[key][i].item() if info[key].ndim == 1 else info[key][i].copy())
+                             for key in PER_ROBOT_INFO}} for i in range(self.core.n)]
+        return dict(zip(self.agents, obs[self._gather])), dict(zip(self.agents, infos))
 
     def step(self, actions):
         core = self.core
@@ -168,12 +153,12 @@ class EscortParallelEnv(ParallelEnv):
         if (action is None or len(actions) != len(self.agents) or action.dtype.kind not in "fiub"
                 or action.size != core.n * core.p):
             self._refuse(actions)
-        obs, reward, terminated, truncated, info = self.env.step(action.astype(np.float64, copy=False).reshape(-1))
+        obs, reward, terminated, truncated, own_infos = self.env.step_agents(action)
         self._state = obs
-        observations, infos = self._split(obs, info)
         agents = self.agents
+        observations, infos = dict(zip(agents, obs[self._gather])), dict(zip(agents, own_infos))
         rewards = (dict.fromkeys(agents, reward) if self.shared_reward
-                   else dict(zip(agents, info["reward_robots"].tolist())))
+                   else {agent: info["reward_robots"] for agent, info in zip(agents, own_infos)})
         terminations = dict.fromkeys(agents, terminated)
         truncations = dict.fromkeys(agents, truncated)
         if terminated or truncated:
