@@ -75,6 +75,9 @@ class SuccessTolerances:
     # with robot avoidance: two robots closer than this fail the task (d_r − success.separation_margin, default
     # 0.25 d_r); 0 without it
     minimum_separation: float = 0.0
+    # two robots closer than this at some step of the final window fail the task (success.final_separation, m);
+    # 0 (the default): not judged
+    final_separation: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -602,7 +605,8 @@ def _randomize(ck: _Checker, raw, n: int, m: int) -> RandomizeConfig | None:
 
 
 def _success(ck: _Checker, raw, outer: OuterConfig) -> SuccessTolerances:
-    section = ck.mapping("success", raw, {"tracking", "radius", "spacing", "clearance_margin", "separation_margin"})
+    section = ck.mapping("success", raw, {"tracking", "radius", "spacing", "clearance_margin", "separation_margin",
+                                         "final_separation"})
     defaults = {"tracking": 0.02 * outer.R, "radius": 0.05 * outer.R, "spacing": 0.05 * outer.l,
                 "clearance_margin": 0.25 * outer.d}
     values = {key: ck.number(f"success.{key}", section.get(key, default), nonnegative=True)
@@ -614,7 +618,9 @@ def _success(ck: _Checker, raw, outer: OuterConfig) -> SuccessTolerances:
     if outer.robot_distance and margin >= outer.robot_distance:
         ck.fail("success.separation_margin", f"must be below outer.robot_avoidance.distance ({outer.robot_distance})"
                 f", got {margin}")
-    return SuccessTolerances(**values, minimum_separation=max(outer.robot_distance - margin, 0.0))
+    return SuccessTolerances(**values, minimum_separation=max(outer.robot_distance - margin, 0.0),
+                             final_separation=ck.number("success.final_separation",
+                                                        section.get("final_separation", 0.0), nonnegative=True))
 
 
 # ---------------------------------------------------------------- overrides and loading

@@ -1,6 +1,8 @@
 """The metrics (core.metrics: the sums of every step, log_metrics over a log) on hand-made trajectories,
 and against the oracle's numpy forms."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from oracle.metrics import compute_metrics as oracle_metrics
@@ -29,10 +31,10 @@ def run_dict(T=200, **over):
     return run
 
 
-def metrics(run, duration=20.0, d=2.0):
+def metrics(run, duration=20.0, d=2.0, tolerances=TOLERANCES):
     """The package's metrics of the run, checked against the oracle's on the way."""
     kw = dict(R=R, l=L, d=d, order=np.arange(N), ctrlrange=(-10.0, 10.0), dt=DT, duration=duration, diverged=False,
-              tolerances=TOLERANCES)
+              tolerances=tolerances)
     ours, theirs = log_metrics(run, **kw), oracle_metrics(run, **kw)
     for key in METRIC_KEYS:
         if ours[key] is None or isinstance(ours[key], bool):
@@ -49,6 +51,23 @@ def test_perfect_formation_has_zero_errors():
     assert m["settling_time"] == 0.0 and m["obstacle_clearance_min"] is None and m["diverged"] is False
     assert m["success"] is True and m["failure"] is None
     assert m["robot_separation_min"] == pytest.approx(L)  # neighbours on the pentagon
+    assert m["robot_separation_final"] == pytest.approx(L)
+
+
+def test_the_final_separation_is_the_closest_pair_of_the_final_window_only():
+    run = run_dict()
+    T = len(run["t"])
+    run["q"][: T // 2, 3] = run["q"][: T // 2, 1]  # robots 1 and 3 at one point in the first half only
+    run["q"][-3, 4] = run["q"][-3, 0] + [0.2, 0.0]  # robots 0 and 4 0.2 m apart at one final-window step
+    run["q_d"] = run["q"].copy()
+    m = metrics(run)
+    assert m["robot_separation_min"] == 0.0
+    assert m["robot_separation_final"] == pytest.approx(0.2)
+    assert m["success"] is True  # not judged by default
+    strict = metrics(run, tolerances=replace(TOLERANCES, final_separation=0.5))
+    assert strict["success"] is False
+    assert strict["failure"] == "robots 0 and 4 0.2 m apart in the final window < 0.5 m (success.final_separation)"
+    assert metrics(run, tolerances=replace(TOLERANCES, final_separation=0.19))["success"] is True
 
 
 def test_tracking_and_radius_errors_by_hand():

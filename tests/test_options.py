@@ -184,7 +184,7 @@ def test_robot_avoidance_pushes_a_close_pair_apart_along_their_line():
 
 def test_separation_enters_the_verdict_only_with_robot_avoidance():
     params = {"tracking_tolerance": 1.0, "radius_tolerance": 1.0, "spacing_tolerance": 1.0, "minimum_clearance": 1.5,
-              "minimum_separation": 0.75}
+              "minimum_separation": 0.75, "final_separation": 0.0}
     worst = {key: (0.0, 0) for key in ("tracking", "radius", "spacing")}
     close = {"obstacle_clearance_min": None, "robot_separation_min": 0.5}
     assert verdict(close, worst, params, False) == {
@@ -200,6 +200,8 @@ def test_separation_enters_the_verdict_only_with_robot_avoidance():
     ("outer.robot_avoidance.distance=-1", r"outer\.robot_avoidance\.distance"),
     ("outer.centroid_task.rate=2", r"outer\.centroid_task\.rate: unknown key"),
     ("success.separation_margin=0.1", r"success\.separation_margin: applies only with outer\.robot_avoidance"),
+    ("success.final_separation=-0.5", r"success\.final_separation: "),
+    ("success.final_separation=near", r"success\.final_separation: "),
 ])
 def test_bad_outer_options_are_named(override, message):
     with pytest.raises(ScenarioError, match=message):

@@ -220,8 +220,39 @@ def test_a_complex_string_or_misshapen_action_raises_a_clear_error(action, messa
     assert str(err.value) == message or str(err.value).startswith(message)
 
 
-def test_deep_copying_an_env_is_refused_rather_than_stepping_wrong_numbers():
+@pytest.mark.parametrize("env_id, kwargs", [("nsb_mujoco/Escort2D-v1", {}),
+                                            ("nsb_mujoco/Escort-v0", {"scenario": "paper_case2_3d",
+                                                                      "action_mode": "velocity",
+                                                                      "overrides": ["duration=0.5"]})])
+def test_a_deep_copy_mid_episode_goes_on_exactly_as_the_original_and_apart_from_it(env_id, kwargs):
+    """Issue 15, case 13: the copy failed on its next step (EzPickle's copy had never been reset)."""
     import copy
+
+    import gymnasium as gym
+
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=5)
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        env.step(rng.uniform(-1, 1, env.action_space.shape).astype(env.action_space.dtype))
+    twin = copy.deepcopy(env)
+    assert twin.unwrapped.core is not env.unwrapped.core
+    for _ in range(20):
+        action = rng.uniform(-1, 1, env.action_space.shape).astype(env.action_space.dtype)
+        ours, theirs = env.step(action), twin.step(action)
+        for a, b in zip(ours[:4], theirs[:4]):
+            np.testing.assert_array_equal(a, b)
+        assert ours[4].keys() == theirs[4].keys()
+        for key in ours[4]:
+            np.testing.assert_array_equal(ours[4][key], theirs[4][key], err_msg=key)
+    before = env.unwrapped.core.scene()[0].copy()
+    twin.step(np.ones(env.action_space.shape, dtype=env.action_space.dtype))  # the copy's steps are its own
+    np.testing.assert_array_equal(env.unwrapped.core.scene()[0], before)
+    # the random generator came along: resets without a seed draw the same episode
+    np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])
+
+
+def test_a_pickled_env_is_rebuilt_from_its_arguments():
     import pickle
 
     import gymnasium as gym
@@ -229,13 +260,21 @@ def test_deep_copying_an_env_is_refused_rather_than_stepping_wrong_numbers():
     env = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.5"]).unwrapped
     env.reset(seed=0)
     env.step(np.zeros(10))
-    with pytest.raises(TypeError, match="cannot be deep-copied: make another with the same arguments"):
-        copy.deepcopy(env)
-    again = pickle.loads(pickle.dumps(env))  # EzPickle rebuilds it from its arguments
+    again = pickle.loads(pickle.dumps(env))  # EzPickle rebuilds it from its arguments: reset it
     again.reset(seed=0)
     fresh = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.5"]).unwrapped
     fresh.reset(seed=0)
     assert again.step(np.full(10, 0.1))[1] == fresh.step(np.full(10, 0.1))[1]
+
+
+def test_a_vector_env_still_refuses_a_deep_copy():
+    import copy
+
+    from nsb_mujoco.envs import EscortVectorEnv
+
+    venv = EscortVectorEnv(2, "paper_case1_2d", overrides=["duration=0.5"])
+    with pytest.raises(TypeError, match="cannot be deep-copied: make another with the same arguments"):
+        copy.deepcopy(venv)
 
 
 def test_at_the_divergence_step_the_disturbance_is_logged_and_the_applied_force_is_nan():
@@ -511,6 +550,50 @@ def test_a_robot_starting_on_the_target_is_capped_reported_and_fails_the_task(tm
                      "--duration", "0.5", "--no-figures", "--quiet"]) == 0
     (row,) = rows_of(out).values()
     assert int(row["reference_capped_steps"]) > 0 and row["success"] == "False"
+
+
+def _lost_robot(order, robot, *more):
+    return [f"outer.ring_order={order}", f"faults=[{{kind: robot_lost, robots: [{robot}], start: 30}}]", *more]
+
+
+def test_a_robot_lost_with_an_explicit_ring_order_spikes_no_reference_and_fails_the_task():
+    """Issue 15, case 5: with ring order [0, 1, 3, 2, 4], robots 1 and 2 settle 0.33 m apart (the ring leaves
+    them free to); losing robot 3 makes them ring neighbours, an edge of 0.33 m against l = 5.9 m: the ring
+    task is nearly singular there (its pseudo-inverse grows as 1/edge) and q̇_d jumps to 101 m/s (2.18e5 m/s
+    at the issue's commit). Capped, counted, failed."""
+    from nsb_mujoco.scenario import load_scenario
+    from nsb_mujoco.sim import simulate, trajectory_metrics
+
+    def reference_speed(sc):
+        tr = simulate(sc, "pd_smc", duration=32)
+        return np.linalg.norm(np.diff(tr.q_d[0], axis=0), axis=-1).max() / sc.control_dt, trajectory_metrics(tr, sc)[0]
+
+    uncapped, _ = reference_speed(load_scenario("paper_case1_2d", _lost_robot([0, 1, 3, 2, 4], 3,
+                                                                              "outer.max_reference_speed=1e9")))
+    assert uncapped > 80.0  # the singular edge, as the layer computes it
+    speed, m = reference_speed(load_scenario("paper_case1_2d", _lost_robot([0, 1, 3, 2, 4], 3)))
+    assert speed <= 50.0 + 1e-9 and m["reference_capped_steps"] > 0
+    assert m["success"] is False and m["failure"].startswith("reference speed capped on")
+
+
+def test_two_robots_at_one_point_show_in_the_final_separation_and_fail_where_it_is_judged():
+    """Issue 15, case 5: ring order [0, 1, 2, 4, 3] with robot 0 lost closes the four others' ring with the
+    pentagon's edge l: every edge is l and every robot on the circle, yet two robots stand at one point. That
+    read as a perfect formation; robot_separation_final shows it, and success.final_separation judges it."""
+    from nsb_mujoco.scenario import load_scenario
+    from nsb_mujoco.sim import simulate, trajectory_metrics
+
+    sc = load_scenario("paper_case1_2d", _lost_robot([0, 1, 2, 4, 3], 0))
+    m = trajectory_metrics(simulate(sc, "pd_smc"), sc)[0]
+    assert m["spacing_error_final"] < 0.01 and m["radius_error_final"] < 0.25
+    assert m["robot_separation_final"] < 1e-3
+    judged = load_scenario("paper_case1_2d", _lost_robot([0, 1, 2, 4, 3], 0, "success.final_separation=0.6"))
+    m = trajectory_metrics(simulate(judged, "pd_smc"), judged)[0]
+    assert m["success"] is False
+    assert m["failure"].endswith("m apart in the final window < 0.6 m (success.final_separation)")
+    healthy = load_scenario("paper_case1_2d", ["success.final_separation=0.6"])
+    m = trajectory_metrics(simulate(healthy, "pd_smc"), healthy)[0]
+    assert m["success"] is True and m["robot_separation_final"] == pytest.approx(healthy.outer.l, rel=0.01)
 
 
 def _full_disk(*args, **kwargs):

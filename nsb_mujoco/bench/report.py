@@ -15,11 +15,11 @@ from .leaderboard import leaderboard_table
 from .plan import figure_tag, grid_text, safe_name
 
 # the direction in which a metric is better, for "best" marks and "worst" values
-HIGHER_IS_BETTER = {"obstacle_clearance_min", "robot_separation_min"}
+HIGHER_IS_BETTER = {"obstacle_clearance_min", "robot_separation_min", "robot_separation_final"}
 REPORT_COLUMNS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
                   "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
                   "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
-                  "settling_time")
+                  "robot_separation_final", "settling_time")
 BOLD_MARGIN_ONE_SEED = 0.01  # with one seed, a best value must beat the second by this share of it
 
 # two-sided 95 % quantiles of Student's t, by degrees of freedom 1..30
@@ -155,8 +155,8 @@ def write_report(path: Path, summary, grid_keys, figures: dict, units, board=Non
     lines = ["# nsb-mujoco benchmark report", "",
              f"nsb-mujoco {__version__}. Each cell is the mean over seeds; `success` counts the runs that did "
              "the task (docs/metrics.md: the verdict). A value is **bold** when it is clearly the best of its "
-             "column (lowest; highest for `obstacle_clearance_min` and `robot_separation_min`): ahead of the "
-             "second by more than the larger standard deviation of the two over seeds, or with one seed by more "
+             "column (lowest; highest for `obstacle_clearance_min`, `robot_separation_min` and "
+             "`robot_separation_final`): ahead of the second by more than the larger standard deviation of the two over seeds, or with one seed by more "
              f"than {BOLD_MARGIN_ONE_SEED:.0%} of the second; ties are not bold. Standard deviations, 95 % "
              "confidence intervals and worst cases are in `summary.json`, every run in `results.csv`.", ""]
     seeds = sorted({len(u.seeds) for u in units})

@@ -14,8 +14,9 @@ is *disabled*: while it is, it counts in no metric, nor do the ring edges that e
 
 The verdict (:data:`VERDICT_KEYS`): ``success`` is whether the task was done — the final-window means
 of the tracking, radius and spacing errors within the scenario's tolerances (``success:``), and the
-closest obstacle approach no nearer than ``d − clearance_margin`` and, with robot avoidance, no two robots
-nearer than ``d_r − separation_margin``; ``failure`` names the first
+closest obstacle approach no nearer than ``d − clearance_margin``, with robot avoidance no two robots
+nearer than ``d_r − separation_margin``, and with ``final_separation`` none nearer than that in the final
+window; ``failure`` names the first
 criterion missed with its value, tolerance and robot (``None`` on success). ``settling_time`` uses the
 same tolerances on 1 s moving means.
 """
@@ -32,7 +33,7 @@ from .records import record_type, records
 METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
                "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
                "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
-               "reference_capped_steps", "settling_time", "diverged")
+               "robot_separation_final", "reference_capped_steps", "settling_time", "diverged")
 VERDICT_KEYS = ("success", "failure")
 
 # each metric's unit and one-line definition (docs/metrics.md says the same at length)
@@ -40,7 +41,8 @@ METRIC_UNITS = {
     "tracking_rms": "m", "tracking_final": "m", "velocity_error_final": "m/s", "radius_error_final": "m",
     "spacing_error_final": "m", "torque_peak": "N", "torque_applied_peak": "N", "torque_final": "N",
     "saturation_fraction": "1", "control_variation": "N", "obstacle_clearance_min": "m",
-    "safety_violation_time": "s", "robot_separation_min": "m", "reference_capped_steps": "1", "settling_time": "s",
+    "safety_violation_time": "s", "robot_separation_min": "m", "robot_separation_final": "m",
+    "reference_capped_steps": "1", "settling_time": "s",
     "diverged": "",
 }
 METRIC_GLOSSARY = {
@@ -57,6 +59,7 @@ METRIC_GLOSSARY = {
     "obstacle_clearance_min": "closest approach of a robot's centre to an obstacle's centre",
     "safety_violation_time": "time with some robot within d of an obstacle",
     "robot_separation_min": "closest approach of two robots' centres",
+    "robot_separation_final": "closest approach of two robots' centres in the final window",
     "reference_capped_steps": "control steps at which a robot's NSB reference speed was cut to "
                               "outer.max_reference_speed (a singular task: a failure of the task)",
     "settling_time": "when the 1 s moving means of every robot's errors enter the success tolerances for good",
@@ -75,6 +78,7 @@ METRIC_PARAMS = record_type({
     "spacing_tolerance": "f8",
     "minimum_clearance": "f8",  # d − the clearance margin: closer to an obstacle fails the task
     "minimum_separation": "f8",  # with robot avoidance, two robots closer than this fail the task; else 0
+    "final_separation": "f8",  # two robots closer than this in the final window fail the task (0: not judged)
     "settling_steps": "i8",  # control steps in a moving mean (SETTLING_WINDOW)
 })
 
@@ -93,6 +97,8 @@ SUMS = record_type({
     "diff_steps": "f8",  # those actuator-steps
     "clearance": "f8",  # min ‖q_i − q_o‖
     "separation": "f8",  # min ‖q_i − q_j‖ over pairs of robots
+    "separation_final": "f8",  # the same over the final window
+    "separation_pair": "f8",  # its pair's robots i < j as i·n + j (−1: none)
     "violations": "f8",  # steps with some robot inside d of an obstacle
     "last_unsettled": "f8",  # last step at which a moving mean was beyond its tolerance (−1: none)
     "capped_steps": "f8",  # steps at which some counted robot's reference speed was capped
@@ -169,12 +175,14 @@ def metric_params(R, d, dt: float, duration: float, steps: int, tolerances) -> n
     return records(METRIC_PARAMS, R=R, d=d, window_start=(steps - 1) * dt - final_window_length(duration) + 0.5 * dt,
                    tracking_tolerance=tolerances.tracking, radius_tolerance=tolerances.radius,
                    spacing_tolerance=tolerances.spacing, minimum_clearance=d - tolerances.clearance_margin,
-                   minimum_separation=tolerances.minimum_separation, settling_steps=settling_steps(dt))
+                   minimum_separation=tolerances.minimum_separation, final_separation=tolerances.final_separation,
+                   settling_steps=settling_steps(dt))
 
 
 def start_sums(batch: int, n: int):
     """Zeroed sums of a batch: SUMS (B,), ROBOT_SUMS (B, n)."""
-    sums = records(SUMS, batch, clearance=np.inf, separation=np.inf, last_unsettled=-1.0, capped_robot=-1.0)
+    sums = records(SUMS, batch, clearance=np.inf, separation=np.inf, separation_final=np.inf, separation_pair=-1.0,
+                   last_unsettled=-1.0, capped_robot=-1.0)
     return sums, records(ROBOT_SUMS, (batch, n))
 
 
@@ -264,9 +272,11 @@ def settle_step(robot_sums, recent, k, errors, spacing_by_robot, lost, params):
 
 @jit
 def closest_pair(q, lost):
-    """min ‖q_i − q_j‖ over pairs of robots that count (inf with fewer than two)."""
+    """(min ‖q_i − q_j‖ over pairs of robots that count (inf with fewer than two), its pair as i·n + j, i < j
+    (−1: none))."""
     n, p = q.shape
     closest = np.inf
+    pair = -1
     for i in range(n):
         if lost[i] != 0:
             continue
@@ -277,8 +287,9 @@ def closest_pair(q, lost):
             for a in range(p):
                 u = q[i, a] - q[j, a]
                 sq += u * u
-            closest = min(closest, np.sqrt(sq))
-    return closest
+            if np.sqrt(sq) < closest:
+                closest, pair = np.sqrt(sq), i * n + j
+    return closest, pair
 
 
 @jit
@@ -343,7 +354,10 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
     if window:
         sums.win_steps += 1.0
         sums.peak_final = max(sums.peak_final, peak)
-    sums.separation = min(sums.separation, closest_pair(q, lost))
+    closest, pair = closest_pair(q, lost)
+    sums.separation = min(sums.separation, closest)
+    if window and closest < sums.separation_final:
+        sums.separation_final, sums.separation_pair = closest, pair
     for i in range(n):
         if step.capped[i] != 0.0 and lost[i] == 0:
             sums.capped_steps += 1.0
@@ -392,12 +406,15 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, has_obstacles: 
             "obstacle_clearance_min": float(s["clearance"]) if has_obstacles else None,
             "safety_violation_time": float(s["violations"] * dt),
             "robot_separation_min": float(s["separation"]) if np.isfinite(s["separation"]) else None,
+            "robot_separation_final": float(s["separation_final"]) if np.isfinite(s["separation_final"]) else None,
             "reference_capped_steps": int(s["capped_steps"]),
             "settling_time": settle,
             "diverged": bool(diverged[b]),
         }
         if s["capped_steps"]:
             worst["reference"] = (int(s["capped_steps"]), int(s["capped_robot"]))
+        if s["separation_pair"] >= 0:
+            worst["separation"] = (float(s["separation_final"]), divmod(int(s["separation_pair"]), len(r)))
         out.append({**metrics, **verdict(metrics, worst, params[0], bool(diverged[b])),
                     "disabled_robots": np.flatnonzero(r["disabled_steps"] > 0).tolist()})
     return out
@@ -433,6 +450,11 @@ def verdict(metrics, worst, params, diverged: bool) -> dict:
     if params["minimum_separation"] > 0 and separation is not None and not separation >= params["minimum_separation"]:
         return failed(f"robot separation {separation:.3g} m < {params['minimum_separation']:.3g} m "
                       "(robot avoidance distance − separation margin)")
+    if params["final_separation"] > 0 and "separation" in worst:
+        value, (i, j) = worst["separation"]
+        if not value >= params["final_separation"]:
+            return failed(f"robots {i} and {j} {value:.3g} m apart in the final window < "
+                          f"{params['final_separation']:.3g} m (success.final_separation)")
     return {"success": True, "failure": None}
 
 

@@ -475,10 +475,10 @@ class CoreFaces:
 
     def __deepcopy__(self, memo):
         # the loop's compiled stages work on arrays that are views of one another (the info block, the
-        # observation, the bundles): a deep copy would cut those ties, and EzPickle's copy is a new env that
-        # was never reset; either would step wrong numbers silently
-        raise TypeError("an nsb_mujoco env cannot be deep-copied: make another with the same arguments "
-                        "(gym.make(...), or pickle, which rebuilds it) and reset it with the seed you need")
+        # observation, the bundles): a copy of those arrays would cut those ties, and EzPickle's copy is a new
+        # env that was never reset; either would step wrong numbers silently. EscortEnv copies by replay.
+        raise TypeError(f"an nsb_mujoco {type(self).__name__} cannot be deep-copied: make another with the same "
+                        "arguments (gym.make(...), or pickle, which rebuilds it) and reset it with the seeds you need")
 
     def adopt(self, core: EscortCore) -> None:
         self.core = core
@@ -661,8 +661,12 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
       obstacle's centre than the obstacle's radius plus the robot's radius;
     - an action that is non-finite or beyond ±1e150 (in physical units): zero is sent instead, the
       episode ends with a finite reward (its termination cost) and `diverged_reason` names the robot.
-      An action of complex numbers, strings or the wrong size raises `ScenarioError`. An env cannot be
-      deep-copied (`TypeError`): make another with the same arguments.
+      An action of complex numbers, strings or the wrong size raises `ScenarioError`.
+      `copy.deepcopy(env)` gives a working copy, also mid-episode: a new env with the same arguments
+      replays the episode (its reset and every action since, which the env keeps: n·p float64 per
+      step, 80 KB for a v1 episode, 6.4 MB for Escort2D-v0's 80 000 steps) and takes on the env's
+      random generator; the replay takes time in proportion to the steps taken. A vector env cannot be
+      deep-copied (`TypeError`).
 
     ### Truncation
     At the scenario's `duration`: `duration / dt` steps (`env.max_episode_steps`), 80 000 for
@@ -728,8 +732,8 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
       info are v0's.
     * v0: Initial version (MuJoCo ≥ 4.0, Gymnasium ≥ 1.0). Fixes applied since, in both versions: a
       non-finite or absurd action ends the episode with a finite reward (it used to give NaN or −inf
-      rewards for the rest of the episode); a complex or string action raises; `copy.deepcopy` raises
-      instead of giving an env that was never reset; a scenario with a `randomize:` section draws again
+      rewards for the rest of the episode); a complex or string action raises; `copy.deepcopy` gives a
+      copy in the same state (it gave an env that was never reset); a scenario with a `randomize:` section draws again
       at every reset with a new seed (it used to start every episode from the scenario's own positions).
     """
 
@@ -764,6 +768,26 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
         self.adopt(core)
         self.metadata = {"render_modes": render_modes(), "render_fps": int(round(1.0 / core.dt))}
         self._started = False
+        self._episode = None  # (run seed, initial positions or None) of the episode, for a copy's replay
+        self._actions = np.zeros((0, core.n * core.p))  # its actions so far, rows [0, _taken)
+        self._taken = 0
+
+    def __deepcopy__(self, memo):
+        """A working copy, also mid-episode: a new env with the same arguments that replays this episode (its
+        reset and every action since: time in proportion to the steps taken) and takes on this env's random
+        generator, so that both go on alike and apart. Exact for the built-in layers, which are deterministic; a
+        Python inner controller must be too."""
+        new = type(self)(*self._ezpickle_args, **self._ezpickle_kwargs)
+        memo[id(self)] = new
+        if self._episode is not None:
+            seed, q0 = self._episode
+            new._start(seed, q0)
+            for action in self._actions[:self._taken]:
+                new.core.step_row(action)
+                new._after_step(action, show=False)
+        new._np_random = copy.deepcopy(self._np_random, memo)
+        new._np_random_seed = self._np_random_seed
+        return new
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -781,32 +805,45 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
         if core.reset_noise_scale > 0:
             base = core.loop.starts([run_seed])[0] if q0 is None else q0
             q0 = base + self.np_random.uniform(-core.reset_noise_scale, core.reset_noise_scale, base.shape)
-        obs, info = core.reset([run_seed], None if q0 is None else q0[None])
-        self._started = True
-        self.frames.start(core.scene()[0][0], core.dt)
+        obs, info = self._start(run_seed, q0)
         if self.render_mode == "human":
             self.render()
         return obs[0], _row(info, 0)
+
+    def _start(self, run_seed: int, q0):
+        """The episode of run seed ``run_seed`` from q0 (n, p) or the scenario's (drawn) starts: core.reset's
+        obs and info."""
+        out = self.core.reset([run_seed], None if q0 is None else q0[None])
+        self._episode = (run_seed, None if q0 is None else np.array(q0, dtype=float))
+        self._taken = 0
+        self._started = True
+        self.frames.start(self.core.scene()[0][0], self.core.dt)
+        return out
 
     def episode_metrics(self) -> dict:
         return super().episode_metrics()[0]
 
     def step(self, action):
         out = self.core.step_row(action)
-        self._show_step()
+        self._after_step(action)
         return out
 
     def step_agents(self, action):
         """``step`` with one info per robot (``EscortCore.step_agents``): obs, reward, terminated, truncated and a
         list of n infos, each the team's entries and the robot's own; what the PettingZoo face hands its agents."""
         out = self.core.step_agents(action)
-        self._show_step()
+        self._after_step(action)
         return out
 
-    def _show_step(self) -> None:
+    def _after_step(self, action, show: bool = True) -> None:
+        """A step taken (its action valid): the action kept for a copy's replay; the trail, and the window."""
+        if self._taken == len(self._actions):  # room for as many steps again
+            self._actions = np.concatenate([self._actions, np.zeros((max(64, self._taken), self._actions.shape[1]))])
+        self._actions[self._taken] = np.reshape(action, -1)
+        self._taken += 1
         if self.render_mode is not None:
             self.frames.record(self.core.scene()[0][0])
-            if self.render_mode == "human":
+            if show and self.render_mode == "human":
                 self.render()
 
     def render(self):

@@ -9,7 +9,7 @@ from .tasks import obstacle_offsets, ring_edges
 METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
                "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
                "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
-               "reference_capped_steps", "settling_time", "diverged", "success")
+               "robot_separation_final", "reference_capped_steps", "settling_time", "diverged", "success")
 
 
 def final_window_length(duration: float) -> float:
@@ -72,6 +72,9 @@ def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange
     lo, hi = ctrlrange
     abs_tau = np.abs(tau)
     window = final.any()
+    n = q.shape[1]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    gaps = np.stack([np.linalg.norm(q[:, i] - q[:, j], axis=-1) for i, j in pairs], axis=1)  # (T, pairs)
 
     def final_mean(x):
         return float(x[final].mean(axis=0).max()) if window else None
@@ -89,8 +92,8 @@ def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange
         "control_variation": float(np.mean(np.abs(np.diff(tau, axis=0)))) if len(t) > 1 else 0.0,
         "obstacle_clearance_min": None,
         "safety_violation_time": 0.0,
-        "robot_separation_min": float(min(np.linalg.norm(q[:, i] - q[:, j], axis=-1).min()
-                                          for i in range(q.shape[1]) for j in range(i + 1, q.shape[1]))),
+        "robot_separation_min": float(gaps.min()),
+        "robot_separation_final": float(gaps[final].min()) if window else None,
         "reference_capped_steps": 0,  # a log does not say where the outer layer capped its reference
         "diverged": bool(diverged),
     }
@@ -109,5 +112,6 @@ def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange
                           and out["radius_error_final"] <= tolerances.radius
                           and out["spacing_error_final"] <= tolerances.spacing
                           and (out["obstacle_clearance_min"] is None
-                               or out["obstacle_clearance_min"] >= d - tolerances.clearance_margin))
+                               or out["obstacle_clearance_min"] >= d - tolerances.clearance_margin)
+                          and out["robot_separation_final"] >= getattr(tolerances, "final_separation", 0.0))
     return out
