@@ -47,6 +47,8 @@ REWARD_DEFAULTS = {
 PER_ROBOT_INFO = ("tracking_error", "velocity_error", "radius_error", "spacing_error", "q", "qdot",
                   "tau_cmd", "tau_applied", "disturbance", "reward_robots")
 PER_ROBOT_FIELDS = INFO_ROBOT.names + INFO_AXIS.names  # the same entries in the records' order
+SCALAR_INFO = ("time", "collision", "saturation_fraction", "obstacle_clearance", "safety_violation", "diverged",
+               *REWARD_TERMS)  # the info's scalars, as _row_result reads them from the INFO record
 INFO_BLOCK = 256  # steps whose info values share one block of arrays (a step's info holds views of its row)
 BOOL_INFO = ("collision", "safety_violation", "diverged")
 
@@ -287,14 +289,17 @@ class EscortCore:
         views += [(key, env.info_axes[key]) for key in INFO_AXIS.names]
         self._views = views + [("target", env.info_target), ("obstacles", env.info_obstacles)]
         self._reward = env.info["reward"]
-        self._scalar_keys = list(INFO.names)
         self._array_views = [(key, view) for key, view in self._views if view.ndim > 2]
         # the records as plain float blocks (a record's fields are its last axis), which tolist() reads at C speed:
         # the scalars (steps, B, fields), per robot (steps, B, n, fields), per robot and axis (steps, B, n, p, fields)
-        self._per_robot_slots = dict.fromkeys(PER_ROBOT_FIELDS)
         self._scalar_values, self._robot_values, self._axis_values = (
             block.view(np.ndarray).view(np.float64).reshape(*block.shape, -1)
             for block in (env.info, env.info_robots, env.info_axes))
+        # each step's info starts as a copy of one of these: step_row's, and step_agents' (each agent's)
+        self._row_template = {**dict.fromkeys(SCALAR_INFO), "diverged_reason": "",
+                              **dict.fromkeys(key for key, view in self._array_views)}
+        self._agent_template = {**dict.fromkeys(SCALAR_INFO), "diverged_reason": "", "target": None,
+                                "obstacles": None, **dict.fromkeys(PER_ROBOT_FIELDS)}
         self._row = 0
 
     def split_observation(self, obs) -> dict:
@@ -342,15 +347,15 @@ class EscortCore:
         episode instead (``ClosedLoop.reset_rows``): they return their first observation, reward 0, both
         flags false and the info of a reset; from then on the rows' clocks differ.
         """
-        j = self._advance(self._flat_action(action), restart)
+        j = self._advance(self.flat_action(action), restart)
         episodes = self.episodes
         return (self.obs.astype(self.dtype), self._reward[j], episodes["terminated"] != 0, episodes["truncated"] != 0,
                 self._info(j))
 
     def step_row(self, action):
         """``step`` of a single row (B = 1): obs, reward, terminated, truncated as Python values, info of the row."""
-        j = self._advance(self._flat_action(action), None)
-        obs, reward, terminated, truncated, info = self._row_result(j)
+        j = self._advance(self.flat_action(action), None)
+        obs, reward, terminated, truncated, info = self._row_result(j, self._row_template)
         for key, view in self._array_views:
             info[key] = view[j, 0]
         return obs, reward, terminated, truncated, info
@@ -359,14 +364,13 @@ class EscortCore:
         """``step_row`` with one info per robot: obs, reward, terminated, truncated and n dicts, each the team's
         entries (the scalars, ``target``, ``obstacles``) and the robot's own per-robot values (floats, and its own
         copies of the (p,) rows): what a per-agent face needs, without building the per-robot arrays first."""
-        j = self._advance(self._flat_action(action), None)
-        obs, reward, terminated, truncated, team = self._row_result(j)
+        j = self._advance(self.flat_action(action), None)
+        obs, reward, terminated, truncated, team = self._row_result(j, self._agent_template)
         env = self._env
         team["target"], team["obstacles"] = env.info_target[j, 0], env.info_obstacles[j, 0]
         robot_values = self._robot_values[j, 0].tolist()  # n lists, one float per INFO_ROBOT field
         fields = len(INFO_AXIS.names)
         axis_rows = list(self._axis_values[j, 0].transpose(0, 2, 1).reshape(-1, self.p))  # a copy: n·fields rows
-        team.update(self._per_robot_slots)  # every key in place, so that each robot's update only overwrites
         infos = []
         for i, values in enumerate(robot_values):
             values += axis_rows[i * fields:(i + 1) * fields]
@@ -375,18 +379,21 @@ class EscortCore:
             infos.append(info)
         return obs, reward, terminated, truncated, infos
 
-    def _row_result(self, j: int):
-        """Row 0 of step j: obs, reward, the two flags and the info's scalars as Python values."""
+    def _row_result(self, j: int, template: dict):
+        """Row 0 of step j: obs, reward, the two flags and an info with the step's scalars as Python values, a
+        copy of ``template`` (the info's keys in their order: filling it in never grows the dict)."""
         (time, collision, saturation, clearance, safety, diverged, reward, *terms, terminated,
          truncated) = self._scalar_values[j, 0].tolist()
-        info = {"time": time, "collision": collision != 0.0, "saturation_fraction": saturation,
-                "obstacle_clearance": clearance, "safety_violation": safety != 0.0, "diverged": diverged != 0.0}
-        info.update(zip(REWARD_TERMS, terms))
-        info["diverged_reason"] = self.loop.reason(0) if diverged else ""
+        info = template.copy()
+        info.update(zip(SCALAR_INFO, (time, collision != 0.0, saturation, clearance, safety != 0.0, diverged != 0.0,
+                                      *terms)))
+        if diverged:
+            info["diverged_reason"] = self.loop.reason(0)
         return self.obs[0].astype(self.dtype), reward, terminated != 0.0, truncated != 0.0, info
 
-    def _flat_action(self, action) -> np.ndarray:
-        """The action as the compiled step takes it: float64 (B·n·p,), C-contiguous (a view where it can be)."""
+    def flat_action(self, action) -> np.ndarray:
+        """The action as the compiled step takes it: float64 (B·n·p,), C-contiguous (a view where it can be);
+        the one-line error of an action of the wrong kind or size."""
         if type(action) is not np.ndarray or action.dtype != np.float64 or not action.flags.c_contiguous:
             given = np.asarray(action)
             if given.dtype.kind not in "fiub":
@@ -824,6 +831,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
         return super().episode_metrics()[0]
 
     def step(self, action):
+        action = self.core.flat_action(action)
         out = self.core.step_row(action)
         self._after_step(action)
         return out
@@ -831,15 +839,16 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     def step_agents(self, action):
         """``step`` with one info per robot (``EscortCore.step_agents``): obs, reward, terminated, truncated and a
         list of n infos, each the team's entries and the robot's own; what the PettingZoo face hands its agents."""
+        action = self.core.flat_action(action)
         out = self.core.step_agents(action)
         self._after_step(action)
         return out
 
     def _after_step(self, action, show: bool = True) -> None:
-        """A step taken (its action valid): the action kept for a copy's replay; the trail, and the window."""
+        """A step taken with ``action`` (flat_action's): kept for a copy's replay; the trail, and the window."""
         if self._taken == len(self._actions):  # room for as many steps again
             self._actions = np.concatenate([self._actions, np.zeros((max(64, self._taken), self._actions.shape[1]))])
-        self._actions[self._taken] = np.reshape(action, -1)
+        self._actions[self._taken] = action
         self._taken += 1
         if self.render_mode is not None:
             self.frames.record(self.core.scene()[0][0])
