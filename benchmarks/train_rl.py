@@ -41,22 +41,57 @@ MODES = {
     "residual": ("nsb_mujoco/Escort-v1", {"scenario": "saturated_2d_v1", "action_mode": "residual"},
                  ("zero", "random")),
 }
+# the policy's initial exploration, log σ of its Gaussian actions (SB3's default 0: σ = 1, the whole action range)
+LOG_STD_INIT = {"velocity": 0.0, "force": 0.0, "residual": 0.0}
+# whether the training normalises observation and reward (VecNormalize)
+NORMALIZE = {"velocity": False, "force": False, "residual": False}
 
 
-def train(mode: str, steps: int, envs: int, seed: int, out: Path):
+def train(mode: str, steps: int, envs: int, seed: int, out: Path, log_std_init: float, normalize: bool):
+    """One PPO training; with ``normalize``, SB3's VecNormalize (running means of the observation and of the
+    return's scale), whose statistics are saved beside the policy (``vecnormalize_{mode}.pkl``)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
 
     env_id, kwargs, _ = MODES[mode]
     venv = make_vec_env(env_id, n_envs=envs, seed=seed, env_kwargs=kwargs, monitor_dir=str(out / f"monitor_{mode}"))
+    if normalize:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=0.99)
     model = PPO("MlpPolicy", venv, seed=seed, verbose=0, n_steps=1024, batch_size=256, gamma=0.99,
-                gae_lambda=0.95, learning_rate=3e-4, ent_coef=0.0, device="cpu")
+                gae_lambda=0.95, learning_rate=3e-4, ent_coef=0.0, device="cpu",
+                policy_kwargs={"log_std_init": log_std_init})
     start = time.perf_counter()
     model.learn(total_timesteps=steps)
     wall = time.perf_counter() - start
     model.save(out / f"ppo_{mode}")
+    if normalize:
+        venv.save(str(out / f"vecnormalize_{mode}.pkl"))
     venv.close()
-    return model, wall
+    return learned_policy(model, venv if normalize else None), wall
+
+
+def learned_policy(model, normalizer=None):
+    """The trained policy as evaluate() takes it: the model, or obs → its deterministic action through the
+    training's observation statistics."""
+    if normalizer is None:
+        return model
+    normalizer.training = False
+    return lambda obs: model.predict(normalizer.normalize_obs(obs), deterministic=True)[0]
+
+
+def load_policy(mode: str, out: Path):
+    """ppo_{mode}.zip in ``out`` (and its vecnormalize_{mode}.pkl where the training normalised)."""
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    model = PPO.load(out / f"ppo_{mode}", device="cpu")
+    stats = out / f"vecnormalize_{mode}.pkl"
+    if not stats.exists():
+        return model
+    with open(stats, "rb") as fh:
+        return learned_policy(model, pickle.load(fh))
 
 
 def learning_curve(mode: str, out: Path, baselines: dict) -> None:
@@ -112,6 +147,10 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--eval-seeds", type=int, default=len(HELD_OUT_SEEDS), help="held-out episodes (seeds 1000…)")
     parser.add_argument("--out", type=Path, default=Path("rl_runs"))
+    parser.add_argument("--log-std-init", type=float, default=None,
+                        help="the policy's initial log σ (default per mode: LOG_STD_INIT)")
+    parser.add_argument("--normalize", action=argparse.BooleanOptionalAction, default=None,
+                        help="VecNormalize the observation and the reward (default per mode: NORMALIZE)")
     parser.add_argument("--evaluate-only", action="store_true",
                         help="no training: evaluate the policies ppo_{mode}.zip already in --out (the env may have "
                              "changed since they were trained)")
@@ -129,12 +168,12 @@ def main(argv=None) -> int:
     for mode in args.modes:
         env_id, kwargs, others = MODES[mode]
         if args.evaluate_only:
-            from stable_baselines3 import PPO
-
-            model, wall = PPO.load(args.out / f"ppo_{mode}", device="cpu"), float("nan")
+            model, wall = load_policy(mode, args.out), float("nan")
         else:
             print(f"[{mode}] training PPO for {args.steps} steps on {env_id} {kwargs} ...", flush=True)
-            model, wall = train(mode, args.steps, args.envs, args.seed, args.out)
+            log_std = LOG_STD_INIT[mode] if args.log_std_init is None else args.log_std_init
+            normalize = NORMALIZE[mode] if args.normalize is None else args.normalize
+            model, wall = train(mode, args.steps, args.envs, args.seed, args.out, log_std, normalize)
         print(f"[{mode}] evaluating on {len(seeds)} held-out seeds", flush=True)
         episodes = {"ppo": evaluate(env_id, model, seeds, **kwargs)}
         for name in others:

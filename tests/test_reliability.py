@@ -419,6 +419,41 @@ def test_a_hanging_unit_is_stopped_at_its_timeout_and_the_others_finish(tmp_path
     assert rows["hang_ctrl:Hangs"]["message"].startswith("TimeoutError: the unit ran longer than --timeout 3 s")
 
 
+SLOW = '''
+import time
+
+class Six:
+    name = "six"
+    wait = 6.0
+
+    def reset(self, batch, n, p, dt):  # the run's first reset takes `wait` seconds
+        if not getattr(self, "slept", False):
+            time.sleep(self.wait)
+            self.slept = True
+
+    def __call__(self, x):
+        return 9.0 * x.e + 6.0 * x.edot
+
+class SixToo(Six):
+    name = "six_too"
+
+class Three(Six):
+    name = "three"
+    wait = 3.0
+'''
+
+
+def test_a_unit_queued_behind_others_is_timed_from_its_own_start(tmp_path):
+    """Two workers, three units: the third waits ~6 s in the pool's queue, then runs 3 s. Its clock starts when
+    a worker takes it up, so 8 s is enough for each (the pool's queue used to start the clock: 9 s)."""
+    rc, took, rows = _bench_with_hanging_unit(tmp_path, SLOW, "--controllers",
+                                              "hang_ctrl:Six,hang_ctrl:SixToo,hang_ctrl:Three", "--workers", "2",
+                                              "--timeout", "8")
+    assert {name: row["status"] for name, row in rows.items()} == dict.fromkeys(
+        ["hang_ctrl:Six", "hang_ctrl:SixToo", "hang_ctrl:Three"], "ok"), rows
+    assert rc == 0 and took > 9.0
+
+
 STUBBORN = HANGING.replace("""        while True:
             time.sleep(0.05)""", """        while True:
             try:

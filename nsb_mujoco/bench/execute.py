@@ -122,14 +122,26 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
 
 
 _in_worker = False  # True in a bench's worker process (local pool or Ray): every exception of a unit is its own
+_starts = None  # in a local pool's worker: the queue on which it says when it starts a group (_run_pool's clock)
 
 
-def worker_run_units(*args) -> list[UnitResult]:
+def worker_run_units(*args, tag=None) -> list[UnitResult]:
     """run_units in a worker: there a KeyboardInterrupt or SystemExit a unit raises is that unit's error (a
-    real Ctrl-C reaches the bench's own process too, which stops the bench)."""
+    real Ctrl-C reaches the bench's own process too, which stops the bench). ``tag``: what to say on the
+    pool's start queue as the run begins."""
     global _in_worker
     _in_worker = True
+    if _starts is not None and tag is not None:
+        _starts.put((tag, time.monotonic()))
     return run_units(*args)
+
+
+def _pool_worker(starts) -> None:
+    """A local pool's worker process begins: it dies with the bench, and says on ``starts`` when each group of
+    units starts to run."""
+    global _starts
+    _starts = starts
+    die_with_parent()
 
 
 def _unit_figure(data, unit: RunUnit, figure_dir: Path | None) -> Path | None:
@@ -389,12 +401,15 @@ def _run_pool(groups, workers: int, args, finished, timeout: float | None) -> tu
     """Run groups of units on ``workers`` processes, ``finished(unit, result)`` as each ends. Returns
     (broken, timed_out): the groups to run again, alone (a worker died and the pool broke for every group
     in flight, or the pool was stopped for another group's time), and the groups that ran longer than
-    ``timeout`` s, counted from when the pool handed them to a worker. Ctrl-C stops the workers at once:
+    ``timeout`` s, counted from when their worker began them (each worker says so on a queue: a group the
+    pool has queued for a busy worker is not yet on the clock). Ctrl-C stops the workers at once:
     what finished is kept."""
     broken, timed_out = [], []
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=die_with_parent)
+    starts = multiprocessing.get_context().SimpleQueue()  # (group's index, when its worker began it)
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_pool_worker, initargs=(starts,))
     try:
-        futures = {pool.submit(worker_run_units, group, *args): group for group in groups}
+        futures = {pool.submit(worker_run_units, group, *args, tag=k): group for k, group in enumerate(groups)}
+        by_tag = dict(enumerate(futures))
         started, pending = {}, set(futures)
         while pending:
             done, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
@@ -406,11 +421,11 @@ def _run_pool(groups, workers: int, args, finished, timeout: float | None) -> tu
                     continue
                 for u, result in zip(futures[fut], results):
                     finished(u, result)
+            while not starts.empty():  # a queued group's clock starts when a worker takes it up, not before
+                tag, began = starts.get()
+                started[by_tag[tag]] = began
             now = time.monotonic()
-            for fut in pending:
-                if fut.running():
-                    started.setdefault(fut, now)
-            late = {f for f in pending if timeout and now - started.get(f, now) > timeout}
+            late = {f for f in pending if timeout and f in started and now - started[f] > timeout}
             if late:  # a unit hangs: stop the workers; the others in flight run again, alone
                 timed_out += [futures[f] for f in late]
                 broken += [futures[f] for f in pending - late]
