@@ -2,7 +2,13 @@
 zero, random and classical policies (the optional extra ``rl``: ``pip install -e ".[rl]"``).
 
 Run:  python benchmarks/train_rl.py [--modes velocity force residual] [--steps 1000000] [--envs 8]
-                                    [--seed 0] [--out rl_runs] [--eval-seeds 20]
+                                    [--seed 0] [--out rl_runs] [--eval-seeds 20] [--evaluate-only]
+                                    [--log-std-init X] [--normalize] [--action-scale S] [--gamma G]
+
+The last four change PPO's training (SB3's defaults otherwise): the initial exploration, VecNormalize of the
+observation and reward, a policy acting in a fraction S of the action range, the discount. They are saved
+with the policy (``policy_{mode}.json``, ``vecnormalize_{mode}.pkl``), so ``--evaluate-only`` evaluates it as
+trained.
 
 Per mode, one training of ``--steps`` env steps:
 
@@ -47,18 +53,38 @@ LOG_STD_INIT = {"velocity": 0.0, "force": 0.0, "residual": 0.0}
 NORMALIZE = {"velocity": False, "force": False, "residual": False}
 
 
-def train(mode: str, steps: int, envs: int, seed: int, out: Path, log_std_init: float, normalize: bool):
+class ScaledAction:
+    """The policy's action in [−1, 1] times ``scale`` before it reaches the env (a smaller action range to learn
+    in: ``--action-scale``); part of the learned policy, so its evaluation scales the same way."""
+
+    def __new__(cls, env, scale: float):
+        import gymnasium as gym
+
+        class Scaled(gym.ActionWrapper):
+            def action(self, action):
+                return (np.asarray(action) * scale).astype(env.action_space.dtype)
+
+        return Scaled(env)
+
+
+def train(mode: str, steps: int, envs: int, seed: int, out: Path, log_std_init: float, normalize: bool,
+          action_scale: float = 1.0, gamma: float = 0.99):
     """One PPO training; with ``normalize``, SB3's VecNormalize (running means of the observation and of the
-    return's scale), whose statistics are saved beside the policy (``vecnormalize_{mode}.pkl``)."""
+    return's scale), whose statistics are saved beside the policy (``vecnormalize_{mode}.pkl``); the action
+    scale is saved in ``policy_{mode}.json``."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
     env_id, kwargs, _ = MODES[mode]
-    venv = make_vec_env(env_id, n_envs=envs, seed=seed, env_kwargs=kwargs, monitor_dir=str(out / f"monitor_{mode}"))
+    venv = make_vec_env(env_id, n_envs=envs, seed=seed, env_kwargs=kwargs, monitor_dir=str(out / f"monitor_{mode}"),
+                        wrapper_class=None if action_scale == 1.0 else ScaledAction,
+                        wrapper_kwargs=None if action_scale == 1.0 else {"scale": action_scale})
+    (out / f"policy_{mode}.json").write_text(json.dumps({"action_scale": action_scale, "normalize": normalize,
+                                                          "log_std_init": log_std_init, "gamma": gamma}) + "\n")
     if normalize:
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=0.99)
-    model = PPO("MlpPolicy", venv, seed=seed, verbose=0, n_steps=1024, batch_size=256, gamma=0.99,
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=gamma)
+    model = PPO("MlpPolicy", venv, seed=seed, verbose=0, n_steps=1024, batch_size=256, gamma=gamma,
                 gae_lambda=0.95, learning_rate=3e-4, ent_coef=0.0, device="cpu",
                 policy_kwargs={"log_std_init": log_std_init})
     start = time.perf_counter()
@@ -68,16 +94,18 @@ def train(mode: str, steps: int, envs: int, seed: int, out: Path, log_std_init: 
     if normalize:
         venv.save(str(out / f"vecnormalize_{mode}.pkl"))
     venv.close()
-    return learned_policy(model, venv if normalize else None), wall
+    return learned_policy(model, venv if normalize else None, action_scale), wall
 
 
-def learned_policy(model, normalizer=None):
+def learned_policy(model, normalizer=None, action_scale: float = 1.0):
     """The trained policy as evaluate() takes it: the model, or obs → its deterministic action through the
-    training's observation statistics."""
-    if normalizer is None:
+    training's observation statistics and action scale."""
+    if normalizer is None and action_scale == 1.0:
         return model
-    normalizer.training = False
-    return lambda obs: model.predict(normalizer.normalize_obs(obs), deterministic=True)[0]
+    if normalizer is not None:
+        normalizer.training = False
+    normalize = (lambda obs: obs) if normalizer is None else normalizer.normalize_obs
+    return lambda obs: action_scale * model.predict(normalize(obs), deterministic=True)[0]
 
 
 def load_policy(mode: str, out: Path):
@@ -87,11 +115,13 @@ def load_policy(mode: str, out: Path):
     from stable_baselines3 import PPO
 
     model = PPO.load(out / f"ppo_{mode}", device="cpu")
+    settings = out / f"policy_{mode}.json"
+    scale = json.loads(settings.read_text())["action_scale"] if settings.exists() else 1.0
     stats = out / f"vecnormalize_{mode}.pkl"
     if not stats.exists():
-        return model
+        return learned_policy(model, None, scale)
     with open(stats, "rb") as fh:
-        return learned_policy(model, pickle.load(fh))
+        return learned_policy(model, pickle.load(fh), scale)
 
 
 def learning_curve(mode: str, out: Path, baselines: dict) -> None:
@@ -151,6 +181,9 @@ def main(argv=None) -> int:
                         help="the policy's initial log σ (default per mode: LOG_STD_INIT)")
     parser.add_argument("--normalize", action=argparse.BooleanOptionalAction, default=None,
                         help="VecNormalize the observation and the reward (default per mode: NORMALIZE)")
+    parser.add_argument("--action-scale", type=float, default=1.0,
+                        help="the policy acts in this fraction of the action range (default 1)")
+    parser.add_argument("--gamma", type=float, default=0.99, help="PPO's discount (default 0.99: a 2 s horizon)")
     parser.add_argument("--evaluate-only", action="store_true",
                         help="no training: evaluate the policies ppo_{mode}.zip already in --out (the env may have "
                              "changed since they were trained)")
@@ -173,7 +206,8 @@ def main(argv=None) -> int:
             print(f"[{mode}] training PPO for {args.steps} steps on {env_id} {kwargs} ...", flush=True)
             log_std = LOG_STD_INIT[mode] if args.log_std_init is None else args.log_std_init
             normalize = NORMALIZE[mode] if args.normalize is None else args.normalize
-            model, wall = train(mode, args.steps, args.envs, args.seed, args.out, log_std, normalize)
+            model, wall = train(mode, args.steps, args.envs, args.seed, args.out, log_std, normalize,
+                                args.action_scale, args.gamma)
         print(f"[{mode}] evaluating on {len(seeds)} held-out seeds", flush=True)
         episodes = {"ppo": evaluate(env_id, model, seeds, **kwargs)}
         for name in others:
@@ -186,7 +220,8 @@ def main(argv=None) -> int:
         if not args.evaluate_only:
             learning_curve(mode, args.out, {name: s["return_mean"] for name, s in summaries.items() if name != "ppo"})
         for name, s in summaries.items():
-            rows.append({"mode": mode, "policy": name, "trained": f"{args.steps:,}" if name == "ppo" else "—",
+            trained = "(loaded)" if args.evaluate_only else f"{args.steps:,}"
+            rows.append({"mode": mode, "policy": name, "trained": trained if name == "ppo" else "—",
                          "wall": f"{wall / 60:.1f} min" if name == "ppo" and wall == wall else "—", **s})
         print(table([r for r in rows if r["mode"] == mode]), flush=True)
     text = table(rows)

@@ -204,17 +204,20 @@ def _cmd_run(args) -> int:
     from .run import run_scenario
     from .scenario import load_scenario
 
+    from .bench.plan import duration_override
     from .variants import load_variants
 
     variant = load_variants(args.variants).get(args.controller)
     keys = list(args.overrides) + list(variant.overrides() if variant else ())
+    if args.duration is not None and 0 < args.duration < float("inf"):
+        keys += duration_override(args.duration)  # validated with the duration that runs
     scenario = load_scenario(args.scenario, keys)
     _mute_mujoco_warnings()
     if args.duration is not None and not 0 < args.duration < float("inf"):
         raise ScenarioError(f"--duration: expected a positive number of seconds, got {args.duration}")
     if args.seed is not None and args.seed < 0:
         raise ScenarioError(f"--seed: expected a non-negative integer, got {args.seed}")
-    if args.out:
+    if args.out is not None:
         ensure_writable_dir(args.out)
     if not args.quiet:
         _compile_notice(1)
@@ -231,7 +234,7 @@ def _cmd_run(args) -> int:
         return EXIT_RUN_FAILED
     finally:
         close()
-    paths = result.save(args.out) if args.out else ()
+    paths = result.save(args.out) if args.out is not None else ()
     if not args.quiet:
         print(_summary(result.metrics, paths))
     return EXIT_RUN_FAILED if result.metrics["diverged"] else EXIT_OK

@@ -37,6 +37,8 @@ def _atomic_write(path: Path, write) -> None:
 
 def ensure_writable_dir(path, flag: str = "--out") -> Path:
     """Create ``path`` if needed and check a file can be written there; ScenarioError naming ``flag`` if not."""
+    if not str(path).strip():
+        raise ScenarioError(f"{flag}: expected a directory, got {str(path)!r}")
     out = Path(path)
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -412,6 +412,9 @@ def _outer(ck: _Checker, raw, n: int, p: int, q0: np.ndarray, target0: np.ndarra
     d = ck.number("outer.d", raw["d"], positive=True)
     l_raw = raw.get("l", "auto")
     l = _auto_spacing(ck, R, n, p) if l_raw == "auto" else ck.number("outer.l", l_raw, positive=True)
+    if l > 2.0 * R:
+        ck.fail("outer.l", f"{l:g} m is longer than the circle's diameter 2R = {2.0 * R:g} m: no ring edge between "
+                           "two robots at distance R from the target can reach it")
     order_raw = raw.get("ring_order", "auto")
     if order_raw == "auto":
         order = _auto_ring_order(q0, target0)
@@ -475,8 +478,8 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         ck.fail("duration", f"must be at least one control period ({timestep * decimation} s), got {duration}")
     if duration / (timestep * decimation) > MAX_CONTROL_STEPS:
         ck.fail("duration", f"{duration:g} s is {duration / (timestep * decimation):.3g} control steps of "
-                f"{timestep * decimation:g} s (limit {MAX_CONTROL_STEPS:.0e}): shorten it, or raise timestep "
-                "or control_decimation")
+                f"{timestep * decimation:g} s (limit {MAX_CONTROL_STEPS:.0e}): shorten it (--duration), or raise "
+                "timestep or control_decimation")
     seed = ck.number("seed", raw.get("seed", 0), nonnegative=True, integer=True, limit=None)
     divergence_raw = raw.get("divergence")
     if isinstance(divergence_raw, dict) and "position" in divergence_raw:
@@ -494,10 +497,9 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         ck.fail("robots.initial_positions", f"expected 3 to {MAX_ROBOTS} robots, got {len(q0_raw)}")
     q0 = np.stack([ck.vector(f"robots.initial_positions[{i}]", v, p) for i, v in enumerate(q0_raw)])
     n = len(q0)
-    gaps = np.linalg.norm(q0[:, None] - q0[None], axis=-1) + np.eye(n)
-    if np.any(gaps < 1e-9):
-        i, j = np.argwhere(gaps < 1e-9)[0]
-        ck.fail("robots.initial_positions", f"robots {i} and {j} start at the same position {q0[i].tolist()}")
+    same = same_start(q0[None])
+    if same is not None:
+        ck.fail("robots.initial_positions", same[1])
     ctrl = robots.get("ctrlrange", [-100.0, 100.0])
     ctrlrange = ck.vector("robots.ctrlrange", ctrl, 2)
     if not ctrlrange[0] < ctrlrange[1]:
@@ -665,14 +667,15 @@ def _expanded_nodes(node, sizes: dict, open_: set) -> int:
     return total
 
 
-def _yaml(text: str, loader_class=None):
-    """YAML text as Python values (``_Loader`` by default), bounded: at most MAX_YAML_BYTES characters and
-    MAX_YAML_NODES nodes after alias expansion, checked before any value is built."""
+def _yaml(text: str):
+    """YAML text as Python values (``_UniqueKeyLoader``: a key given twice refused), bounded: at most
+    MAX_YAML_BYTES characters and MAX_YAML_NODES nodes after alias expansion, checked before any value is
+    built."""
     if len(text) > MAX_YAML_BYTES:
         raise ScenarioError(f"{len(text):,} characters: larger than the {MAX_YAML_BYTES:,} accepted")
     if "\0" in text:
         raise ScenarioError(f"a NUL character at line {text.count(chr(10), 0, text.index(chr(0))) + 1}: not a text file")
-    loader = (loader_class or _Loader)(text)
+    loader = _UniqueKeyLoader(text)
     try:
         node = loader.get_single_node()
         if node is None:
@@ -727,10 +730,27 @@ def apply_override(raw: dict, parts: list[str], value, text: str) -> None:
             raise ScenarioError(f"--set {text!r}: {'.'.join(parts[:depth])} is a value, not a mapping or list")
 
 
+def same_start(q0: np.ndarray):
+    """(row, message) of the first batch row of starts q0 (B, n, p) in which two robots start at one point (no
+    task could ever part them: the NSB layer's tasks are symmetric in the two), or None."""
+    n = q0.shape[1]
+    gaps = np.linalg.norm(q0[:, :, None] - q0[:, None], axis=-1) + np.eye(n)
+    close = np.argwhere(gaps < 1e-9)
+    if not len(close):
+        return None
+    b, i, j = close[0]
+    return int(b), f"robots {i} and {j} start at the same position {q0[b, i].tolist()}"
+
+
 def resolve_path(name_or_path: str) -> Path:
     """A shipped scenario name (``paper_case1_2d``) or a path to a YAML file."""
     path = Path(name_or_path)
     if path.suffix in (".yaml", ".yml") or path.exists():
+        if path.is_dir():
+            raise ScenarioError(f"{name_or_path}: is a directory; expected a scenario file (YAML) or a shipped name")
+        if path.exists() and not path.is_file():
+            raise ScenarioError(f"{name_or_path}: not a regular file (a FIFO, socket or device); expected a "
+                                "scenario file (YAML)")
         if not path.is_file():
             raise ScenarioError(f"{name_or_path}: no such scenario file")
         return path
@@ -758,14 +778,14 @@ def _unique_mapping(loader, node, deep=False):
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_mapping)
 
 
-def read_yaml(path: Path, unique_keys: bool = False):
-    """A YAML file's content (numbers as users write them: _Loader); ``unique_keys``: a key given twice in a
-    mapping is refused. A read or syntax error is a ScenarioError naming the file."""
+def read_yaml(path: Path):
+    """A YAML file's content (numbers as users write them: _Loader; a key given twice in a mapping refused:
+    YAML would keep the last silently). A read or syntax error is a ScenarioError naming the file."""
     try:
         size = path.stat().st_size
         if size > MAX_YAML_BYTES:
             raise ScenarioError(f"{size:,} bytes: larger than the {MAX_YAML_BYTES:,} accepted")
-        return _yaml(path.read_text(), _UniqueKeyLoader if unique_keys else _Loader)
+        return _yaml(path.read_text())
     except ScenarioError as err:
         raise ScenarioError(f"{path}: {err}") from None
     except yaml.YAMLError as err:
@@ -784,7 +804,7 @@ def read_named_entries(path: Path, kind: str, keys, shape: str) -> list[tuple[st
     suites file), as (name, where, entry) with ``where`` the file and name for messages; [] for an empty file.
     A wrong name, entry or key is a ScenarioError naming them; ``kind`` names the entries (variant, suite),
     ``shape`` says what an entry holds."""
-    raw = read_yaml(path, unique_keys=True)
+    raw = read_yaml(path)
     if raw is None:
         return []
     if not isinstance(raw, dict):

@@ -115,7 +115,8 @@ def run_cli(args) -> int:
 
 
 def cli_args(case: Bad, source: str) -> list[str]:
-    args = ["run", source, *RUN_ARGS]
+    # --duration replaces the file's duration (it is validated as it runs), so a bad one in the file shows without it
+    args = ["run", source, *(RUN_ARGS if case.key != "duration" else ["--quiet"])]
     for text in case.overrides:
         args += ["--set", text]
     if case.controller:

@@ -32,7 +32,7 @@ CASES = {
     "bad_fault": (["run", "paper_case1_2d", "--quiet", "--set", "faults=[{kind: robot_lost, robots: [0, 1, 2]}]"],
                   2, "faults[0].robots: leaves 2 robot(s) from the start"),
     "too_big": (["run", "paper_case1_2d", "--quiet", "--duration", "1e7"], 2,
-                "duration 1e+07 s is 1e+10 control steps of 0.001 s (limit 1e+09)"),
+                "duration: 1e+07 s is 1e+10 control steps of 0.001 s (limit 1e+09)"),
     "bad_usage": (["run"], 2, "the following arguments are required: scenario"),
     "bad_option": (["bench", "--workers", "-1"], 2, "--workers: expected a non-negative number of processes"),
     "corrupt_results": (["bench", "paper_case1_2d", "--quiet", "--resume", "--out", "{tmp}/corrupt"], 2,

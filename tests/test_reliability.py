@@ -671,3 +671,96 @@ def test_a_video_that_cannot_be_finished_is_not_reported_written(tmp_path, capsy
     assert rc == 1 and "wrote" not in captured.out
     assert captured.err.strip().startswith(f"nsb-mujoco: error: cannot write {out}: writing the video failed")
     assert not out.exists() and not list(tmp_path.glob(".*"))
+
+
+# ---------------------------------------------------------------- issue 15, cases 17 and 18: one line, exit 2
+
+def _scenario_text(**replace_lines):
+    from nsb_mujoco.scenario import scenario_dir
+
+    text = (scenario_dir() / "paper_case1_2d.yaml").read_text()
+    for old, new in replace_lines.items():
+        assert old in text
+        text = text.replace(old, new)
+    return text
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["run", "{dup}"], "line 5: 'dim' is defined twice"),  # YAML kept the last 'dim' silently
+    (["run", "paper_case1_2d", "--set", "outer.gains={ring: 1, ring: 2}"], "'ring' is defined twice"),
+    (["run", "paper_case1_2d", "--out", ""], "--out: expected a directory, got ''"),
+    (["bench", "paper_case1_2d", "--out", " "], "--out: expected a directory, got ' '"),
+    (["run", "paper_case1_2d", "--set", "outer.l=10.5"], "outer.l: 10.5 m is longer than the circle's diameter"),
+    (["bench", "paper_case1_2d", "--controllers", "pd_smc,pd_smc", "--out", "{tmp}/b"], "'pd_smc' is listed twice"),
+    (["bench", "paper_case1_2d", "--grid", "outer.R=5,6,5.0", "--out", "{tmp}/b"], "the value 5.0 is listed twice"),
+    (["run", "{tmp}"], "is a directory; expected a scenario file"),
+    (["run", "{fifo}"], "not a regular file (a FIFO, socket or device)"),
+])
+def test_what_was_accepted_silently_is_refused_in_one_line(args, fragment, tmp_path, capsys):
+    (tmp_path / "dup.yaml").write_text(_scenario_text(**{"dim: 2\n": "dim: 2\ndim: 3\n"}))
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    places = {"{tmp}": str(tmp_path), "{dup}": str(tmp_path / "dup.yaml"), "{fifo}": str(fifo)}
+    filled = [places.get(a, a.replace("{tmp}", str(tmp_path))) for a in args]
+    assert cli.main([*filled, "--duration", "0.1", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and fragment in err, err
+    assert not (tmp_path / "b").exists() or not list((tmp_path / "b").iterdir())
+
+
+def test_duration_rescues_a_scenario_too_long_to_run(tmp_path, capsys):
+    long = tmp_path / "long.yaml"
+    long.write_text(_scenario_text(**{"duration: 80.0": "duration: 1.0e+7"}))
+    assert cli.main(["run", str(long), "--quiet"]) == 2
+    assert "1e+10 control steps of 0.001 s (limit 1e+09): shorten it (--duration)" in capsys.readouterr().err
+    assert cli.main(["run", str(long), "--duration", "0.1", "--quiet"]) == 0
+    assert cli.main(["bench", str(long), "--controllers", "pd_smc", "--duration", "0.1", "--quiet", "--no-figures",
+                     "--out", str(tmp_path / "b")]) == 0
+
+
+def test_coinciding_robots_given_at_reset_are_refused():
+    import gymnasium as gym
+
+    from nsb_mujoco.envs import EscortVectorEnv
+    from nsb_mujoco.errors import ScenarioError
+
+    starts = np.array([[5, 10], [-5, 5], [-5, -5], [5, -10], [5, 0]], dtype=float)
+    env = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.1"])
+    env.reset(seed=0, options={"initial_positions": starts})
+    starts_together = starts.copy()
+    starts_together[3] = starts_together[1]
+    with pytest.raises(ScenarioError, match=r"initial_positions: robots 1 and 3 start at the same position \[-5.0, 5.0\]"):
+        env.reset(seed=0, options={"initial_positions": starts_together})
+    venv = EscortVectorEnv(2, "paper_case1_2d", overrides=["duration=0.1"])
+    with pytest.raises(ScenarioError, match=r"initial_positions \(env 1\): robots 1 and 3"):
+        venv.reset(seed=0, options={"initial_positions": np.stack([starts, starts_together])})
+
+
+@pytest.mark.parametrize("damage, fragment", [
+    ("repeat", "line 4: the same run as line 2 (paper_case1_2d, pd_smc, seed 0)"),
+    ("cut", "line 3: 7 fields where the header has"),
+])
+def test_a_repeated_or_cut_row_under_resume_is_refused(damage, fragment, tmp_path, capsys):
+    out = tmp_path / "b"
+    args = ["bench", "paper_case1_2d", "--controllers", "pd_smc,asmc", "--duration", "0.1", "--quiet", "--no-figures",
+            "--out", str(out)]
+    assert cli.main(args) == 0
+    lines = (out / "results.csv").read_text().splitlines(keepends=True)
+    lines = lines + [lines[1]] if damage == "repeat" else lines[:2] + [",".join(lines[2].split(",")[:7]) + "\n"]
+    (out / "results.csv").write_text("".join(lines))
+    capsys.readouterr()
+    assert cli.main([*args, "--resume"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and fragment in err, err
+
+
+def test_no_more_worker_processes_than_batches(tmp_path, monkeypatch):
+    import nsb_mujoco.bench.execute as execute
+
+    asked = []
+    real = execute.ProcessPoolExecutor
+    monkeypatch.setattr(execute, "ProcessPoolExecutor", lambda max_workers, **kw: asked.append(max_workers) or
+                        real(max_workers=max_workers, **kw))
+    assert cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc,asmc", "--workers", "32", "--duration", "0.1",
+                     "--quiet", "--no-figures", "--out", str(tmp_path / "b")]) == 0
+    assert asked == [2]

@@ -28,7 +28,6 @@ from .. import __version__
 from ..core.controllers import CONTROLLERS
 from ..errors import ScenarioError, one_line
 from ..files import atomic_write, ensure_writable_dir
-from ..scenario import load_scenario
 from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
 from ..sim.loop import warm_up
 from .figure_data import figure_data
@@ -83,7 +82,7 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
     run's wall time). With figure_dir, each unit's figure is drawn there (here, in the worker). A batch too
     large to run at once runs unit by unit. Never raises."""
     try:
-        scenarios = [load_scenario(u.scenario, u.overrides) for u in units]
+        scenarios = [u.load() for u in units]
         once = all(runs_once(u, sc) for u, sc in zip(units, scenarios))
         seeds = [u.seeds[0] for u in units] if once else [s for u in units for s in u.seeds]
         plants = scenarios if once else [sc for u, sc in zip(units, scenarios) for _ in u.seeds]
@@ -264,7 +263,8 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
 
     # biggest units first, so that the workers are not left waiting on one long run at the end
     order = sorted(todo, key=lambda u: -_unit_cost(u))
-    workers = workers or min(len(todo), os.cpu_count() or 1)
+    # no more processes than batches to run (a forked pool starts all its workers at once)
+    workers = min(workers or os.cpu_count() or 1, len(plant_groups(todo)) or 1)
     if executor == "ray":
         _run_on_ray(order, address, finished, keep, save_trajectories, timeout)
     elif workers <= 1 or len(todo) <= 1:
@@ -335,7 +335,7 @@ def bench_videos(out: Path, units, width: int = 480, height: int = 360) -> list[
             groups.setdefault(figure_tag(u.name, u.grid), []).append((u, f))
     paths = []
     for tag, members in groups.items():
-        runs = [(u.controller, load_scenario(u.scenario, u.overrides), dict(np.load(f))) for u, f in members]
+        runs = [(u.controller, u.load(), dict(np.load(f))) for u, f in members]
         duration = float(runs[0][2]["t"][-1])
         speed = max(1.0, duration / 30.0)  # at most 30 s of video
         paths.append((tag, render_video(runs, out / "videos" / f"{tag}.mp4", fps=30, speed=speed,
@@ -462,7 +462,7 @@ def die_with_parent() -> None:
 
 def _unit_cost(unit: RunUnit) -> float:
     try:
-        sc = load_scenario(unit.scenario, unit.overrides)
+        sc = unit.load()
         duration = unit.duration or sc.duration
         return duration / sc.control_dt * sc.n * (1 if runs_once(unit, sc) else len(unit.seeds))
     except ScenarioError:

@@ -33,6 +33,10 @@ class RunUnit:
     duration: float | None = None
     law: str = ""  # the controller that runs (a variant's controller); "" = controller
 
+    def load(self):
+        """The scenario as this unit runs it: its overrides, and its duration (validated as it runs)."""
+        return load_scenario(self.scenario, self.overrides + duration_override(self.duration))
+
     @property
     def runs(self) -> str:
         """The controller that runs: the law of a variant, else the controller itself."""
@@ -45,6 +49,12 @@ class RunUnit:
     @property
     def slug(self) -> str:
         return figure_tag(self.name, self.grid) + "__" + safe_name(self.controller)
+
+
+def duration_override(duration) -> tuple:
+    """``--duration`` as the scenario key it sets before validation (so that a file too long to run runs
+    shorter), or nothing."""
+    return () if duration is None else (f"duration={float(duration)!r}",)
 
 
 def parse_grid(texts) -> list[tuple[str, list]]:
@@ -60,6 +70,9 @@ def parse_grid(texts) -> list[tuple[str, list]]:
         parsed = [parse_override(f"{key.strip()}={v}", "--grid")[1] for v in items]
         if key.strip() in {k for k, _ in grid}:
             raise ScenarioError(f"--grid {text!r}: key {key.strip()!r} is swept twice")
+        for k, value in enumerate(parsed):  # 5 and 5.0 are one value (the same runs, counted twice)
+            if any(value == earlier and type(value) in (type(earlier), int, float) for earlier in parsed[:k]):
+                raise ScenarioError(f"--grid {text!r}: the value {items[k].strip()} is listed twice")
         grid.append((key.strip(), parsed))
     return grid
 
@@ -119,7 +132,7 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
     for scenario in scenarios or suite(DEFAULT_SUITE).scenarios:  # the default bench: the paper suite
         for point in itertools.product(*[[(k, v) for v in values] for k, values in grid]):
             extra = tuple(overrides) + tuple(f"{k}={json.dumps(v)}" for k, v in point)
-            sc = load_scenario(scenario, extra)
+            sc = load_scenario(scenario, extra + duration_override(duration))
             point = tuple((k, grid_text(v)) for k, v in point)
             check_size(sc, seeds, duration)  # seeds run as one batch: refuse one too large before any run
             for name in names:
@@ -131,7 +144,7 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
                     continue
                 keys = extra + variant.overrides()
                 try:
-                    _check_controller(load_scenario(scenario, keys), variant.controller)
+                    _check_controller(load_scenario(scenario, keys + duration_override(duration)), variant.controller)
                 except ScenarioError as err:
                     raise ScenarioError(f"variant {name} ({variant.source}): {err}") from None
                 units.append(RunUnit(scenario, sc.name, keys, point, name, tuple(sc.seed + first_seed + i for i in range(seeds)),

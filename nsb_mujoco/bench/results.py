@@ -51,7 +51,25 @@ def read_results(path: Path, grid_keys) -> list[dict]:
     if header != columns(grid_keys):
         raise ScenarioError(f"{path}: not the results of this bench (its columns differ: other scenario keys "
                             "swept, or not an nsb-mujoco results file); move it away or use another --out")
-    return [_checked(_typed(row), path, line) for line, row in enumerate(rows, start=2)]
+    kept, seen = [], {}
+    for line, row in enumerate(rows, start=2):
+        if _field_count(row) != len(header):
+            raise ScenarioError(f"{path}: line {line}: {_field_count(row)} fields where the header has {len(header)} "
+                                "(a row cut short or edited); fix or remove that row, or use another --out")
+        row = _checked(_typed(row), path, line)
+        key = _row_key(row, grid_keys)
+        if key in seen:
+            raise ScenarioError(f"{path}: line {line}: the same run as line {seen[key]} ({row['scenario']}, "
+                                f"{row['controller']}, seed {row['seed']}); remove one of them, or use another --out")
+        seen[key] = line
+        kept.append(row)
+    return kept
+
+
+def _field_count(row: dict) -> int:
+    """The fields a csv.DictReader row had: its values (None where the row was short) and the extras it keeps
+    under the key None (where it was long)."""
+    return sum(value is not None for key, value in row.items() if key is not None) + len(row.get(None) or ())
 
 
 STATUSES = ("ok", "diverged", "error")

@@ -24,7 +24,7 @@ from ..core.controllers import make_controller
 from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT, REWARD_TERMS
 from ..core.records import records
 from ..errors import ScenarioError
-from ..scenario import Scenario, load_scenario, validate_with_overrides
+from ..scenario import Scenario, load_scenario, same_start, validate_with_overrides
 from ..sim import stages
 from ..sim.loop import ClosedLoop
 from ..sim.state import Env
@@ -318,6 +318,10 @@ class EscortCore:
     def reset(self, seeds, initial_positions=None):
         """Start all rows at t = 0 with the closed loop's seeds (B,); initial positions (B, n, p) or None."""
         loop = self.loop
+        same = None if initial_positions is None else same_start(np.asarray(initial_positions, dtype=float))
+        if same is not None:
+            row, message = same
+            _fail(f"reset options: initial_positions{f' (env {row})' if self.B > 1 else ''}: {message}")
         loop.reset(seeds=list(seeds), initial_positions=initial_positions)
         self.episodes["terminated"] = self.episodes["truncated"] = self.episodes["live"] = 0
         self.episodes["steps"] = 0

@@ -82,8 +82,11 @@ def first_step_after(start: float, h: float) -> int:
     """The first control step k with k·h > start (a piece's window opens after its start)."""
     if not np.isfinite(start):
         return 0
-    k = max(0, int(np.floor(start / h)) + 1)
-    while k * h <= start:
+    ratio = start / h
+    if not ratio < 2.0 ** 52:  # past any run's steps (and past where k·h still moves with k): never within a run
+        return 2 ** 62
+    k = max(0, int(np.floor(ratio)) + 1)
+    while k * h <= start:  # floor's rounding: a step or two at most
         k += 1
     while k > 0 and (k - 1) * h > start:
         k -= 1

@@ -104,7 +104,8 @@ def check_size(scenario, batch: int, duration: float | None = None, log_every: i
     h, n, p = scenario.control_dt, scenario.n, scenario.dim
     if not duration / h <= MAX_CONTROL_STEPS:
         raise ScenarioError(f"{scenario.source}: duration {duration:g} s is {duration / h:.3g} "
-                            f"control steps of {h:g} s (limit {MAX_CONTROL_STEPS:.0e}): shorten it")
+                            f"control steps of {h:g} s (limit {MAX_CONTROL_STEPS:.0e}): shorten it (--duration), or raise "
+                            "timestep or control_decimation")
     steps = max(1, int(round(duration / h)))
     every = default_log_every(steps, batch, n, p) if log_every is None else int(log_every)
     if every < 1:

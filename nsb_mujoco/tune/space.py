@@ -66,7 +66,7 @@ def read_space(path, controller: str) -> dict[str, GainRange]:
 
     space = default_space(controller)
     gains = {f.name: f for f in dataclasses.fields(gains_class(controller))}
-    raw = read_yaml(Path(path), unique_keys=True)
+    raw = read_yaml(Path(path))
     if not isinstance(raw, dict) or not raw:
         raise ScenarioError(f"{path}: expected a mapping from gain names to {{range: [lo, hi], log: ...}} or false")
     for name, entry in raw.items():
