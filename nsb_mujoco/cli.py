@@ -398,7 +398,9 @@ def _cmd_render(args) -> int:
     else:
         if not args.scenario:
             raise ScenarioError("render: expected a SCENARIO (or --from DIR)")
-        scenario = load_scenario(args.scenario, args.overrides)
+        from .bench.plan import duration_override
+
+        scenario = load_scenario(args.scenario, [*args.overrides, *duration_override(args.duration)])
         if args.seed is not None:
             scenario = replace(scenario, seed=args.seed)
         names = [c.strip() for c in (args.controller or "irpd_smc").split(",")]
