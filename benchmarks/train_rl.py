@@ -91,8 +91,11 @@ def train(mode: str, steps: int, envs: int, seed: int, out: Path, log_std_init: 
     model.learn(total_timesteps=steps)
     wall = time.perf_counter() - start
     model.save(out / f"ppo_{mode}")
+    stats = out / f"vecnormalize_{mode}.pkl"
     if normalize:
-        venv.save(str(out / f"vecnormalize_{mode}.pkl"))
+        venv.save(str(stats))
+    elif stats.exists():  # an earlier training's, which this policy never saw
+        stats.unlink()
     venv.close()
     return learned_policy(model, venv if normalize else None, action_scale), wall
 
@@ -116,9 +119,10 @@ def load_policy(mode: str, out: Path):
 
     model = PPO.load(out / f"ppo_{mode}", device="cpu")
     settings = out / f"policy_{mode}.json"
-    scale = json.loads(settings.read_text())["action_scale"] if settings.exists() else 1.0
+    trained = json.loads(settings.read_text()) if settings.exists() else {}
+    scale = trained.get("action_scale", 1.0)
     stats = out / f"vecnormalize_{mode}.pkl"
-    if not stats.exists():
+    if not trained.get("normalize", False):
         return learned_policy(model, None, scale)
     with open(stats, "rb") as fh:
         return learned_policy(model, pickle.load(fh), scale)

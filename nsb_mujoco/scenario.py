@@ -768,8 +768,15 @@ class _UniqueKeyLoader(_Loader):
 def _unique_mapping(loader, node, deep=False):
     seen = set()
     for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":  # `<<: *anchor`: its keys may be given again here
+            continue
         key = loader.construct_object(key_node, deep=deep)
-        if key in seen:
+        try:
+            twice = key in seen
+        except TypeError:  # a list or mapping as a key
+            kind = "list" if isinstance(key, list) else "mapping" if isinstance(key, dict) else type(key).__name__
+            raise ScenarioError(f"line {key_node.start_mark.line + 1}: a key must be a plain value, got a {kind}") from None
+        if twice:
             raise ScenarioError(f"line {key_node.start_mark.line + 1}: {key!r} is defined twice")
         seen.add(key)
     return loader.construct_mapping(node, deep=deep)

@@ -245,6 +245,9 @@ def test_a_deep_copy_mid_episode_goes_on_exactly_as_the_original_and_apart_from_
         assert ours[4].keys() == theirs[4].keys()
         for key in ours[4]:
             np.testing.assert_array_equal(ours[4][key], theirs[4][key], err_msg=key)
+    env.action_space.seed(7)
+    twin.action_space.seed(7)
+    np.testing.assert_array_equal(copy.deepcopy(env).action_space.sample(), env.action_space.sample())
     before = env.unwrapped.core.scene()[0].copy()
     twin.step(np.ones(env.action_space.shape, dtype=env.action_space.dtype))  # the copy's steps are its own
     np.testing.assert_array_equal(env.unwrapped.core.scene()[0], before)
@@ -503,6 +506,35 @@ def test_the_deadline_interrupts_python_and_leaves_no_alarm_behind():
         pass
     assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
     assert signal.getsignal(signal.SIGALRM) is signal.SIG_DFL
+    with deadline(1e10):  # beyond setitimer's range (it raised OverflowError): no limit in practice, no alarm
+        assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+    signal.setitimer(signal.ITIMER_REAL, 100.0)  # the caller's own alarm is left alone
+    try:
+        with deadline(5):
+            pass
+        assert signal.getitimer(signal.ITIMER_REAL)[0] > 90.0
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+
+
+def test_a_timeout_ends_every_unit_of_a_batch_split_unit_by_unit(tmp_path, monkeypatch):
+    """A batch too large for one run goes unit by unit; the alarm is one for the batch: it used to end the
+    first unit only and leave the next one hanging with no alarm."""
+    import nsb_mujoco.bench.execute as execute
+    from nsb_mujoco.errors import ScenarioError
+
+    def too_large(sc, batch, duration=None, log_every=None):
+        if batch > 1:
+            raise ScenarioError("too large at once")
+    monkeypatch.setattr(execute, "check_size", too_large)
+    (tmp_path / "hang_ctrl.py").write_text(HANGING)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    out = tmp_path / "b"
+    assert cli.main(["bench", "paper_case1_2d", "--controllers", "hang_ctrl:Hangs", "--grid", "robots.mass=1,2",
+                     "--workers", "1", "--timeout", "2", "--out", str(out), *SHORT]) == 1
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 and all(r["message"].startswith("TimeoutError: the unit ran longer") for r in rows)
 
 
 def test_a_hanging_ray_task_is_cancelled_at_its_timeout(tmp_path):
@@ -695,12 +727,15 @@ def _scenario_text(**replace_lines):
     (["bench", "paper_case1_2d", "--grid", "outer.R=5,6,5.0", "--out", "{tmp}/b"], "the value 5.0 is listed twice"),
     (["run", "{tmp}"], "is a directory; expected a scenario file"),
     (["run", "{fifo}"], "not a regular file (a FIFO, socket or device)"),
+    (["run", "{unhashable}"], "line 2: a key must be a plain value, got a list"),
 ])
 def test_what_was_accepted_silently_is_refused_in_one_line(args, fragment, tmp_path, capsys):
     (tmp_path / "dup.yaml").write_text(_scenario_text(**{"dim: 2\n": "dim: 2\ndim: 3\n"}))
     fifo = tmp_path / "fifo.yaml"
     os.mkfifo(fifo)
-    places = {"{tmp}": str(tmp_path), "{dup}": str(tmp_path / "dup.yaml"), "{fifo}": str(fifo)}
+    (tmp_path / "unhashable.yaml").write_text("name: x\n[1, 2]: 3\n")
+    places = {"{tmp}": str(tmp_path), "{dup}": str(tmp_path / "dup.yaml"), "{fifo}": str(fifo),
+              "{unhashable}": str(tmp_path / "unhashable.yaml")}
     filled = [places.get(a, a.replace("{tmp}", str(tmp_path))) for a in args]
     assert cli.main([*filled, "--duration", "0.1", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
@@ -764,3 +799,11 @@ def test_no_more_worker_processes_than_batches(tmp_path, monkeypatch):
     assert cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc,asmc", "--workers", "32", "--duration", "0.1",
                      "--quiet", "--no-figures", "--out", str(tmp_path / "b")]) == 0
     assert asked == [2]
+
+
+def test_yaml_merge_keys_are_read_and_their_keys_may_be_given_again(tmp_path):
+    from nsb_mujoco.scenario import read_yaml
+
+    path = tmp_path / "m.yaml"
+    path.write_text("base: &base {a: 1, c: 2}\nx: {<<: *base, a: 3}\n")
+    assert read_yaml(path) == {"base": {"a": 1, "c": 2}, "x": {"a": 3, "c": 2}}

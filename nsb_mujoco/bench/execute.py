@@ -74,13 +74,14 @@ def runs_once(unit: RunUnit, scenario) -> bool:
 
 
 def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_dir: Path | None = None,
-              full_log: bool = False) -> list[UnitResult]:
+              full_log: bool = False, timeout_rows: bool = True) -> list[UnitResult]:
     """Run units that differ only in swept PLANT_KEYS (robot masses, damping, ctrlrange) as one batch: every seed of
     every unit a row, each on its unit's plant (``ClosedLoop``'s plants); run_unit's results, per unit.
     A scenario that draws nothing per seed (Scenario.draws_per_seed) under a built-in controller runs one
     row per unit: its seeds would repeat that run bit for bit, so their rows are its copies (each with the
     run's wall time). With figure_dir, each unit's figure is drawn there (here, in the worker). A batch too
-    large to run at once runs unit by unit. Never raises."""
+    large to run at once runs unit by unit (a --timeout, UnitTimeout, then ends the whole batch: ``timeout_rows``
+    False passes it up from those calls). Never raises."""
     try:
         scenarios = [u.load() for u in units]
         once = all(runs_once(u, sc) for u, sc in zip(units, scenarios))
@@ -91,11 +92,13 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
                 check_size(scenarios[0], len(seeds), units[0].duration)
             except ScenarioError:
                 return [r for u in units for r in run_units([u], keep_trajectory, step_progress, figure_dir,
-                                                            full_log)]
+                                                            full_log, timeout_rows=False)]
         traj = simulate(scenarios[0], units[0].runs, seeds=seeds, duration=units[0].duration,
                         progress=step_progress, plants=plants if len(units) > 1 else None)
         metrics = trajectory_metrics(traj, scenarios[0])
     except UnitTimeout as err:
+        if not timeout_rows:
+            raise
         return [UnitResult(_error_rows(u, timeout_message(err.args[0]))) for u in units]
     except BaseException as err:  # recorded in the results, the others go on: even a controller's sys.exit()
         if isinstance(err, KeyboardInterrupt) and not _in_worker:
@@ -178,12 +181,17 @@ class UnitTimeout(BaseException):
     ``except Exception`` does not swallow it); the unit becomes error rows."""
 
 
+MAX_ALARM = 1e8  # s: a longer --timeout (over three years) is no limit in practice, and beyond setitimer's range
+
+
 @contextlib.contextmanager
 def deadline(timeout: float | None):
     """Raise UnitTimeout in this (main) thread once ``timeout`` s have passed (SIGALRM): Python code, a sleep or
-    a compiled chunk is stopped at its next bytecode. Nothing where there is no SIGALRM or off the main thread."""
-    usable = (timeout and hasattr(signal, "setitimer")
-              and threading.current_thread() is threading.main_thread())
+    a compiled chunk is stopped at its next bytecode. Nothing where there is no SIGALRM, off the main thread,
+    for a timeout beyond MAX_ALARM, or while the caller has an alarm of its own pending (it is left alone)."""
+    usable = (timeout and timeout < MAX_ALARM and hasattr(signal, "setitimer")
+              and threading.current_thread() is threading.main_thread()
+              and signal.getitimer(signal.ITIMER_REAL)[0] == 0.0)
     if not usable:
         yield
         return
@@ -191,13 +199,16 @@ def deadline(timeout: float | None):
     def expire(signum, frame):
         raise UnitTimeout(timeout)
 
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, timeout)
+    previous = signal.getsignal(signal.SIGALRM)
     try:
+        signal.signal(signal.SIGALRM, expire)
+        signal.setitimer(signal.ITIMER_REAL, timeout)
         yield
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+        try:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+        finally:
+            signal.signal(signal.SIGALRM, previous)
 
 
 def run_bench(units, out_dir, **options) -> BenchResult:
@@ -370,22 +381,21 @@ def _run_on_ray(order, address, finished, keep: bool, save_trajectories: bool, t
         while queue and len(pending) < slots:
             group = queue.pop(0)
             pending[task.remote(group, keep, None, None, save_trajectories)] = (group, time.monotonic())
-        ready, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
+        ready, _ = ray.wait(list(pending), num_returns=len(pending), timeout=1.0)  # all that are done within 1 s
+        for ref in ready:
+            group, _ = pending.pop(ref)
+            try:
+                results = ray.get(ref)
+            except Exception as err:  # the task's worker died or Ray failed it
+                message = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
+                results = [UnitResult(_error_rows(u, message)) for u in group]
+            for unit, result in zip(group, results):
+                finished(unit, result)
         now = time.monotonic()
-        for ref in [r for r, (_, began) in pending.items() if r not in ready and timeout and now - began > timeout]:
+        for ref in [r for r, (_, began) in pending.items() if timeout and now - began > timeout]:
             ray.cancel(ref, force=True)
             for unit in pending.pop(ref)[0]:
                 finished(unit, UnitResult(_error_rows(unit, timeout_message(timeout))))
-        if not ready:
-            continue
-        group, _ = pending.pop(ready[0])
-        try:
-            results = ray.get(ready[0])
-        except Exception as err:  # the task's worker died or Ray failed it
-            message = f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
-            results = [UnitResult(_error_rows(u, message)) for u in group]
-        for unit, result in zip(group, results):
-            finished(unit, result)
 
 
 def _base_rows(unit: RunUnit) -> list[dict]:

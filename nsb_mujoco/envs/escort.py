@@ -798,6 +798,8 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
                 new._after_step(action, show=False)
         new._np_random = copy.deepcopy(self._np_random, memo)
         new._np_random_seed = self._np_random_seed
+        new.action_space = copy.deepcopy(self.action_space, memo)  # with their own random generators, as drawn
+        new.observation_space = copy.deepcopy(self.observation_space, memo)
         return new
 
     def reset(self, *, seed=None, options=None):

@@ -75,7 +75,7 @@ class EscortParallelEnv(ParallelEnv):
             self.env = EscortEnv(**{**kwargs, "overrides": [*kwargs.get("overrides", ()),
                                                             f"duration={int(max_cycles) * dt!r}"]})
         self.max_cycles = self.env.max_episode_steps
-        self.core = core = self.env.core
+        core = self.core
         self.shared_reward = shared_reward
         self.render_mode = "human" if self._draws_nothing else self.env.render_mode
         modes = [m for m in self.env.metadata["render_modes"] if m != "human" or human_possible()]
@@ -120,6 +120,11 @@ class EscortParallelEnv(ParallelEnv):
                                for i, agent in enumerate(self.possible_agents)}
         self.state_space = core.observation_space
         self._state = None
+
+    @property
+    def core(self):
+        """The env's EscortCore (the env owns it)."""
+        return self.env.core
 
     @functools.lru_cache(maxsize=None)
     def observation_space(self, agent):
