@@ -406,6 +406,13 @@ def test_the_workers_of_a_killed_bench_die_with_it(tmp_path):
     assert not alive, f"workers {alive} outlived the bench"
 
 
+def assert_only_the_hanging_unit_timed_out(rows, timeout: str) -> None:
+    """pd_smc and asmc ran, hang_ctrl:Hangs is its timeout's error rows."""
+    assert rows["pd_smc"]["status"] == rows["asmc"]["status"] == "ok"
+    assert rows["hang_ctrl:Hangs"]["status"] == "error"
+    assert rows["hang_ctrl:Hangs"]["message"].startswith(f"TimeoutError: the unit ran longer than --timeout {timeout} s")
+
+
 def test_a_hanging_unit_is_stopped_at_its_timeout_and_the_others_finish(tmp_path, capsys, monkeypatch):
     import time
 
@@ -417,9 +424,7 @@ def test_a_hanging_unit_is_stopped_at_its_timeout_and_the_others_finish(tmp_path
                    "--timeout", "3", "--out", str(out), *SHORT])
     assert rc == 1 and time.monotonic() - began < 60
     rows = rows_of(out)
-    assert rows["pd_smc"]["status"] == rows["asmc"]["status"] == "ok"
-    assert rows["hang_ctrl:Hangs"]["status"] == "error"
-    assert rows["hang_ctrl:Hangs"]["message"].startswith("TimeoutError: the unit ran longer than --timeout 3 s")
+    assert_only_the_hanging_unit_timed_out(rows, "3")
 
 
 SLOW = '''
@@ -486,9 +491,7 @@ def test_a_hanging_unit_in_the_benchs_own_process_is_stopped_at_its_timeout(sour
     rc, took, rows = _bench_with_hanging_unit(tmp_path, source, "--controllers", "pd_smc,hang_ctrl:Hangs,asmc",
                                               "--workers", "1", "--timeout", "2")
     assert rc == 1 and took < 90, (rc, took)
-    assert rows["pd_smc"]["status"] == rows["asmc"]["status"] == "ok"
-    assert rows["hang_ctrl:Hangs"]["status"] == "error"
-    assert rows["hang_ctrl:Hangs"]["message"].startswith("TimeoutError: the unit ran longer than --timeout 2 s")
+    assert_only_the_hanging_unit_timed_out(rows, "2")
 
 
 def test_the_deadline_interrupts_python_and_leaves_no_alarm_behind():
@@ -542,9 +545,7 @@ def test_a_hanging_ray_task_is_cancelled_at_its_timeout(tmp_path):
     rc, took, rows = _bench_with_hanging_unit(tmp_path, HANGING, "--controllers", "hang_ctrl:Hangs,pd_smc,asmc",
                                               "--executor", "ray", "--timeout", "20")
     assert rc == 1 and took < 150, (rc, took)
-    assert rows["pd_smc"]["status"] == rows["asmc"]["status"] == "ok"
-    assert rows["hang_ctrl:Hangs"]["status"] == "error"
-    assert rows["hang_ctrl:Hangs"]["message"].startswith("TimeoutError: the unit ran longer than --timeout 20 s")
+    assert_only_the_hanging_unit_timed_out(rows, "20")
 
 
 def test_sigint_to_the_bench_alone_stops_it_at_once_and_keeps_what_finished(tmp_path):

@@ -142,13 +142,13 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
                     units.append(RunUnit(scenario, sc.name, extra, point, name,
                                          tuple(sc.seed + first_seed + i for i in range(seeds)), duration))
                     continue
-                keys = extra + variant.overrides()
+                unit = RunUnit(scenario, sc.name, extra + variant.overrides(), point, name,
+                               tuple(sc.seed + first_seed + i for i in range(seeds)), duration, variant.controller)
                 try:
-                    _check_controller(load_scenario(scenario, keys + duration_override(duration)), variant.controller)
+                    _check_controller(unit.load(), variant.controller)
                 except ScenarioError as err:
                     raise ScenarioError(f"variant {name} ({variant.source}): {err}") from None
-                units.append(RunUnit(scenario, sc.name, keys, point, name, tuple(sc.seed + first_seed + i for i in range(seeds)),
-                                     duration, variant.controller))
+                units.append(unit)
     labels = {}
     for u in units:
         other = labels.setdefault(u.key, u.scenario)

@@ -21,7 +21,7 @@ import numpy as np
 from gymnasium import spaces, utils
 
 from ..core.controllers import make_controller
-from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT, REWARD_TERMS
+from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
 from ..core.records import records
 from ..errors import ScenarioError
 from ..scenario import Scenario, load_scenario, same_start, validate_with_overrides
@@ -43,12 +43,10 @@ REWARD_DEFAULTS = {
     "termination_cost": 100.0,
 }
 
-# info entries that hold one value per robot (first axis n), for the PettingZoo wrapper
-PER_ROBOT_INFO = ("tracking_error", "velocity_error", "radius_error", "spacing_error", "q", "qdot",
-                  "tau_cmd", "tau_applied", "disturbance", "reward_robots")
-PER_ROBOT_FIELDS = INFO_ROBOT.names + INFO_AXIS.names  # the same entries in the records' order
-SCALAR_INFO = ("time", "collision", "saturation_fraction", "obstacle_clearance", "safety_violation", "diverged",
-               *REWARD_TERMS)  # the info's scalars, as _row_result reads them from the INFO record
+# info entries that hold one value per robot (first axis n): the per-robot records' fields
+PER_ROBOT_INFO = INFO_ROBOT.names + INFO_AXIS.names
+# the info's scalars: the INFO record's fields but the step's reward and flags (step returns those itself)
+SCALAR_INFO = tuple(key for key in INFO.names if key not in ("reward", "terminated", "truncated"))
 INFO_BLOCK = 256  # steps whose info values share one block of arrays (a step's info holds views of its row)
 BOOL_INFO = ("collision", "safety_violation", "diverged")
 
@@ -284,7 +282,7 @@ class EscortCore:
             env = self._env = env._replace(info=info, info_robots=robots, info_axes=axes, info_target=target,
                                            info_obstacles=obstacles)
             self.loop.attach_env(env)
-        views = [(key, env.info[key]) for key in INFO.names if key not in ("reward", "terminated", "truncated")]
+        views = [(key, env.info[key]) for key in SCALAR_INFO]
         views += [(key, env.info_robots[key]) for key in INFO_ROBOT.names]
         views += [(key, env.info_axes[key]) for key in INFO_AXIS.names]
         self._views = views + [("target", env.info_target), ("obstacles", env.info_obstacles)]
@@ -299,7 +297,7 @@ class EscortCore:
         self._row_template = {**dict.fromkeys(SCALAR_INFO), "diverged_reason": "",
                               **dict.fromkeys(key for key, view in self._array_views)}
         self._agent_template = {**dict.fromkeys(SCALAR_INFO), "diverged_reason": "", "target": None,
-                                "obstacles": None, **dict.fromkeys(PER_ROBOT_FIELDS)}
+                                "obstacles": None, **dict.fromkeys(PER_ROBOT_INFO)}
         self._row = 0
 
     def split_observation(self, obs) -> dict:
@@ -370,6 +368,16 @@ class EscortCore:
         copies of the (p,) rows): what a per-agent face needs, without building the per-robot arrays first."""
         j = self._advance(self.flat_action(action), None)
         obs, reward, terminated, truncated, team = self._row_result(j, self._agent_template)
+        return obs, reward, terminated, truncated, self._per_agent(j, team)
+
+    def agent_infos(self) -> list[dict]:
+        """The info of the step just taken (or of the reset) as step_agents gives it, one dict per robot."""
+        j = self._row - 1
+        return self._per_agent(j, self._row_result(j, self._agent_template)[4])
+
+    def _per_agent(self, j: int, team: dict) -> list[dict]:
+        """Step j's infos per robot: each a copy of ``team`` (its scalars) with target, obstacles and the robot's
+        own values (floats, and its own copies of the (p,) rows) filled in."""
         env = self._env
         team["target"], team["obstacles"] = env.info_target[j, 0], env.info_obstacles[j, 0]
         robot_values = self._robot_values[j, 0].tolist()  # n lists, one float per INFO_ROBOT field
@@ -379,9 +387,9 @@ class EscortCore:
         for i, values in enumerate(robot_values):
             values += axis_rows[i * fields:(i + 1) * fields]
             info = team.copy()
-            info.update(zip(PER_ROBOT_FIELDS, values))
+            info.update(zip(PER_ROBOT_INFO, values))
             infos.append(info)
-        return obs, reward, terminated, truncated, infos
+        return infos
 
     def _row_result(self, j: int, template: dict):
         """Row 0 of step j: obs, reward, the two flags and an info with the step's scalars as Python values, a

@@ -32,7 +32,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from ..errors import ScenarioError
-from .escort import PER_ROBOT_INFO, EscortEnv
+from .escort import EscortEnv
 from .frames import can_open_window, display_available
 
 
@@ -139,13 +139,10 @@ class EscortParallelEnv(ParallelEnv):
 
     def reset(self, seed=None, options=None):
         known = {k: v for k, v in (options or {}).items() if k == "initial_positions"}
-        obs, info = self.env.reset(seed=seed, options=known)
+        obs, _ = self.env.reset(seed=seed, options=known)
         self.agents = list(self.possible_agents)
         self._state = obs
-        team = {key: value for key, value in info.items() if key not in PER_ROBOT_INFO}
-        infos = [{**team, **{key: (info[key][i].item() if info[key].ndim == 1 else info[key][i].copy())
-                             for key in PER_ROBOT_INFO}} for i in range(self.core.n)]
-        return dict(zip(self.agents, obs[self._gather])), dict(zip(self.agents, infos))
+        return dict(zip(self.agents, obs[self._gather])), dict(zip(self.agents, self.core.agent_infos()))
 
     def step(self, actions):
         core = self.core
