@@ -216,7 +216,7 @@ def main() -> None:
                          f"{rate:,.0f} env-steps/s", f"{rate / raw1:.2f}× raw mj_step" if num == 1 else ""))
     from env_steps import pettingzoo_rate  # benchmarks/ is the script's folder
 
-    pz = pettingzoo_rate(10 * S, R)
+    pz, _ = pettingzoo_rate(10 * S, R)  # (rate, ratio to gym.make's: not asked for here)
     if pz is not None:
         rows.append(("PettingZoo parallel_env, Case 1, 5 agents, fixed actions", f"{pz:,.0f} steps/s",
                      f"{pz / raw1:.2f}× raw mj_step"))
