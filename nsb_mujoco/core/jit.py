@@ -82,7 +82,7 @@ def jit(fn=None, **options):
 
 # ---------------------------------------------------------------- compiled-code helpers
 
-from numba import carray, types  # noqa: E402
+from numba import types  # noqa: E402
 from numba.core import cgutils  # noqa: E402
 from numba.extending import intrinsic, overload  # noqa: E402
 
@@ -131,12 +131,11 @@ def bundle(kind, spec, arrays):
         if a.ndim != ndim or a.dtype != np.dtype(dtype) or not a.flags.c_contiguous:
             raise ValueError(f"bundle: {name}: expected a C-contiguous {ndim}-d array of {np.dtype(dtype)}, got "
                              f"{a.ndim}-d {a.dtype} (contiguous: {a.flags.c_contiguous})")
-    out = np.zeros(1, dtype=kind)
-    for (name, _, _), a in zip(spec, arrays):
-        out[name] = a.ctypes.data
-        for d, size in enumerate(a.shape):
-            out[f"{name}_shape{d}"] = size
-    return out
+    values = []
+    for a in arrays:  # the record's fields in order: each array's address, then its shape
+        values.append(a.ctypes.data)
+        values += a.shape
+    return np.array([tuple(values)], dtype=kind)
 
 
 def unbundle(record):
@@ -144,17 +143,47 @@ def unbundle(record):
     return record
 
 
-@overload(unbundle)
-def _unbundle(record):
+@intrinsic
+def _views(typingctx, record):
+    """The arrays of a bundle record as borrowed C-contiguous views, built directly in LLVM IR (each view's data
+    pointer, shape and strides from the record's fields): far less code to compile than a carray call per array."""
     spec = _BUNDLES.get(record)
     if spec is None:
         return None
-    namespace = {"carray": carray, "pointer": pointer}
-    items = []
-    for name, template, ndim in spec:
-        namespace[f"_{name}"] = template
-        shape = "(" + "".join(f"record.{name}_shape{d}, " for d in range(ndim)) + ")"
-        items.append(f"carray(pointer(record.{name}), {shape}, _{name}.dtype)")
-    source = "def impl(record):\n    return (" + ", ".join(items) + ",)\n"
-    exec(source, namespace)  # noqa: S102 (a fixed template: one view per array of the bundle's spec)
-    return namespace["impl"]
+    import numpy as np
+
+    kinds = [types.Array(numba.from_dtype(template.dtype), ndim, "C") for _, template, ndim in spec]
+
+    def codegen(context, builder, signature, args):
+        from llvmlite import ir
+        from numba.np.arrayobj import make_array, populate_array
+
+        i64 = ir.IntType(64)
+        base = builder.ptrtoint(args[0], i64)
+
+        def field(name):
+            at = builder.add(base, i64(record.offset(name)))
+            return builder.load(builder.inttoptr(at, i64.as_pointer()))
+
+        views = []
+        for (name, template, ndim), kind in zip(spec, kinds):
+            itemsize = np.dtype(template.dtype).itemsize
+            shape = [field(f"{name}_shape{d}") for d in range(ndim)]
+            strides, step = [], i64(itemsize)
+            for size in reversed(shape):
+                strides.insert(0, step)
+                step = builder.mul(step, size)
+            view = make_array(kind)(context, builder)
+            data = builder.inttoptr(field(name), view.data.type)
+            populate_array(view, data=data, shape=shape, strides=strides, itemsize=i64(itemsize), meminfo=None)
+            views.append(view._getvalue())
+        return context.make_tuple(builder, signature.return_type, views)
+
+    return types.Tuple(kinds)(record), codegen
+
+
+@overload(unbundle)
+def _unbundle(record):
+    if record not in _BUNDLES:
+        return None
+    return lambda record: _views(record)
