@@ -201,3 +201,21 @@ def test_a_robot_beyond_the_distance_from_the_target_diverges_with_the_reason():
     d = np.linalg.norm(traj.q[0, :, 0] - traj.target, axis=-1)
     assert d[k] > 10.5 and np.all(d[:k] <= 10.5)  # stopped at the first step beyond
     assert loop.reason(0) == "distance from the target of robot 0 beyond 10.5"
+
+
+@pytest.mark.parametrize("log_every", [1, 3])
+def test_the_log_past_the_step_a_run_stopped_is_nan_and_every_entry_before_it_is_written(log_every):
+    """The log is not filled before a run: the record stage writes each entry a row reaches, and the entries past
+    the step it stopped at are NaN (q, the other per-robot keys, the target, the obstacles)."""
+    sc = load_scenario("paper_case1_2d", ["controller.k_a=1e6", "divergence.velocity=5"])
+    traj = ClosedLoop(sc, "irpd_smc", duration=1, log_every=log_every).run()
+    k = int(traj.diverged_step[0])
+    reached = k // log_every + 1  # entries 0, K, 2K, … up to step k
+    assert 0 < k and reached < len(traj.arrays["t"])
+    for key in ("q", "qdot", "q_d", "tau_cmd"):
+        values = traj.arrays[key][0]
+        assert np.isfinite(values[:reached]).all(), key
+        assert np.isnan(values[reached:]).all(), key
+    assert np.isfinite(traj.arrays["target"][:reached]).all() and np.isnan(traj.arrays["target"][reached:]).all()
+    healthy = ClosedLoop(load_scenario("paper_case1_2d"), "irpd_smc", duration=0.05, log_every=log_every).run()
+    assert np.isfinite(healthy.arrays["q"]).all() and np.isfinite(healthy.arrays["target"]).all()
