@@ -80,27 +80,15 @@ def jit(fn=None, **options):
         numba.config.CACHE_DIR = saved
 
 
-# ---------------------------------------------------------------- compiled-code helpers
+# ---------------------------------------------------------------- bundles: many arrays as one argument
 
 from numba import types  # noqa: E402
-from numba.core import cgutils  # noqa: E402
 from numba.extending import intrinsic, overload  # noqa: E402
-
-
-@intrinsic
-def pointer(typingctx, address):
-    """An int64 address as a void pointer (for numba.carray)."""
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], cgutils.voidptr_t)
-    return types.voidptr(types.int64), codegen
-
-
-# ---------------------------------------------------------------- bundles: many arrays as one argument
 
 _BUNDLES = {}  # numba record type of a bundle → its spec
 
 
-def bundle_type(spec) -> "np.dtype":
+def bundle_type(spec):
     """The record type of a bundle of arrays ``spec`` [(name, dtype, ndim), ...]: each array's address and
     shape as integer fields. Handing compiled code one such record instead of the arrays costs one
     argument's dispatch instead of one per array, and the arrays it unpacks are borrowed."""
