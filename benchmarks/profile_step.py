@@ -6,7 +6,9 @@ The run (ClosedLoop.run: chunks of steps in one compiled call each): µs per con
 whole run, of the compiled calls in it, and of MuJoCo's physics alone (mj_step on the same per-row
 MjData, called the same way from compiled code). Then each stage of sim/stages.py, one compiled call
 per stage (the stepping API: sense, reference (stages 2-3), command, check, actuate (stages 6-7)),
-median µs per call with perf_counter over many steps. A script, not a test.
+median µs per call with perf_counter over many steps. Last, each stage timed inside compiled code: a
+compiled loop calls one stage N times on row 0 of a loop 500 steps into its run (no dispatch, no Python;
+actuate steps the physics each time, record puts the clock back each time). A script, not a test.
 """
 
 from __future__ import annotations
@@ -91,6 +93,48 @@ def profile_run(scenario: str, controller: str, batch: int, steps: int, repeats:
             "physics alone (1 thread)": statistics.median(physics) * per}
 
 
+IN_COMPILED = ("sense", "outer_layer", "advance_reference", "command", "check", "actuate", "record")
+
+
+@jit
+def _one_stage(which, count, gains, bundle):
+    setup, control, state, window, plant, rec, work, scratch, env = stages.unpack(gains, bundle)
+    for _ in range(count):
+        if which == 0:
+            stages.sense(0, 0, setup, state, window, plant)
+        elif which == 1:
+            stages.outer_layer(0, 0, setup, state, window, work)
+        elif which == 2:
+            stages.advance_reference(0, setup, state)
+        elif which == 3:
+            stages.command(0, 0, control, state, window, scratch)
+        elif which == 4:
+            stages.check(0, 0, setup, state, window)
+        elif which == 5:
+            stages.actuate(0, 0, setup, state, window, plant)
+        else:
+            stages.record(0, 0, setup, state, window, rec, work)
+            state.rows[0].clock -= 1
+
+
+def profile_in_compiled(scenario: str, controller: str, count: int, repeats: int = 5) -> dict:
+    """Median µs per call of each stage inside compiled code (row 0, 500 steps into a run)."""
+    sc = load_scenario(scenario)
+    out = {}
+    for which, name in enumerate(IN_COMPILED):
+        times = []
+        for _ in range(repeats):
+            loop = ClosedLoop(sc, controller, duration=20.0)
+            loop.reset()
+            loop.run_stages(stages.SENSE, 500 * stages.STAGES)
+            _one_stage(which, 1, loop.control.gains, loop._bundles[0])
+            start = time.perf_counter()
+            _one_stage(which, count, loop.control.gains, loop._bundles[0])
+            times.append((time.perf_counter() - start) / count)
+        out[name] = statistics.median(times) * 1e6
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default="paper_case1_2d")
@@ -107,6 +151,11 @@ def main() -> None:
     for s in STAGES:
         print(f"{s:<10} {result[s]:>10.1f}")
     print(f"{'total':<10} {sum(result.values()):>10.1f}")
+    inside = profile_in_compiled(args.scenario, args.controller, 2000)
+    print(f"{args.scenario}, {args.controller}, row 0, each stage inside compiled code: median µs per call")
+    for name, value in inside.items():
+        print(f"{name:<18} {value:>8.2f}")
+    print(f"{'total':<18} {sum(inside.values()):>8.2f}")
 
 
 if __name__ == "__main__":
