@@ -8,7 +8,8 @@ MjData, called the same way from compiled code). Then each stage of sim/stages.p
 per stage (the stepping API: sense, reference (stages 2-3), command, check, actuate (stages 6-7)),
 median µs per call with perf_counter over many steps. Last, each stage timed inside compiled code: a
 compiled loop calls one stage N times on row 0 of a loop 500 steps into its run (no dispatch, no Python;
-actuate steps the physics each time, record puts the clock back each time). A script, not a test.
+actuate steps the physics each time, record puts the clock back each time), against N whole steps from
+there in one call of the driver. A script, not a test.
 """
 
 from __future__ import annotations
@@ -117,22 +118,30 @@ def _one_stage(which, count, gains, bundle):
             state.rows[0].clock -= 1
 
 
-def profile_in_compiled(scenario: str, controller: str, count: int, repeats: int = 5) -> dict:
-    """Median µs per call of each stage inside compiled code (row 0, 500 steps into a run)."""
+def profile_in_compiled(scenario: str, controller: str, count: int, repeats: int = 7) -> dict:
+    """Median µs per call of each stage inside compiled code (row 0, 500 steps into a run), and of a whole step
+    as the driver runs it (``count`` steps in one call from there), interleaved in each repeat so that the
+    machine's drift reaches both alike."""
     sc = load_scenario(scenario)
-    out = {}
-    for which, name in enumerate(IN_COMPILED):
-        times = []
-        for _ in range(repeats):
-            loop = ClosedLoop(sc, controller, duration=20.0)
-            loop.reset()
-            loop.run_stages(stages.SENSE, 500 * stages.STAGES)
+
+    def fresh():
+        loop = ClosedLoop(sc, controller, duration=20.0)
+        loop.reset()
+        loop.run_stages(stages.SENSE, 500 * stages.STAGES)
+        return loop
+    times = {name: [] for name in IN_COMPILED + ("the driver, a whole step",)}
+    for _ in range(repeats):
+        loop = fresh()
+        start = time.perf_counter()
+        loop.run_stages(stages.SENSE, count * stages.STAGES)
+        times["the driver, a whole step"].append((time.perf_counter() - start) / count)
+        for which, name in enumerate(IN_COMPILED):
+            loop = fresh()
             _one_stage(which, 1, loop.control.gains, loop._bundles[0])
             start = time.perf_counter()
             _one_stage(which, count, loop.control.gains, loop._bundles[0])
-            times.append((time.perf_counter() - start) / count)
-        out[name] = statistics.median(times) * 1e6
-    return out
+            times[name].append((time.perf_counter() - start) / count)
+    return {name: statistics.median(v) * 1e6 for name, v in times.items()}
 
 
 def main() -> None:
@@ -151,11 +160,13 @@ def main() -> None:
     for s in STAGES:
         print(f"{s:<10} {result[s]:>10.1f}")
     print(f"{'total':<10} {sum(result.values()):>10.1f}")
-    inside = profile_in_compiled(args.scenario, args.controller, 2000)
+    inside = profile_in_compiled(args.scenario, args.controller, 400)
+    driver = inside.pop("the driver, a whole step")
     print(f"{args.scenario}, {args.controller}, row 0, each stage inside compiled code: median µs per call")
     for name, value in inside.items():
-        print(f"{name:<18} {value:>8.2f}")
-    print(f"{'total':<18} {sum(inside.values()):>8.2f}")
+        print(f"{name:<26} {value:>8.2f}")
+    print(f"{'the stages in all':<26} {sum(inside.values()):>8.2f}")
+    print(f"{'the driver, a whole step':<26} {driver:>8.2f}")
 
 
 if __name__ == "__main__":
