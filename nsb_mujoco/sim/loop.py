@@ -138,6 +138,7 @@ class ClosedLoop:
         self.window_steps = window_steps(B, n, p)
         self._all_rows = np.arange(B, dtype=np.int64)
         self._no_action = np.zeros(0)
+        self._env_attached = False  # attach_env: the driver's calls take the env's stages
         self.velocity_given = bool(velocity_given)
         self._record = bool(record)
         self.env = no_env(n, p, m)  # an env (nsb_mujoco.envs) sets its own
@@ -396,8 +397,10 @@ class ClosedLoop:
                                  *self.record, *work, *self.env)) for work in self.work]
 
     def attach_env(self, env) -> None:
-        """The env's arrays (state.Env) for the env stage (nsb_mujoco.envs)."""
+        """The env's arrays (state.Env) for the env stage (nsb_mujoco.envs); from now on every call of the driver
+        is the env's kind (see run_stages)."""
         self.env = env
+        self._env_attached = True
         self._bind()
 
     def _ensure_window(self, steps: int = 1) -> None:
@@ -417,8 +420,11 @@ class ClosedLoop:
         ids = self._all_rows if rows is None else rows
         if self.window is None or self.cursor + (begin + count - 1) // stages.STAGES >= len(self.window.target):
             self._ensure_window((begin + count - 1) // stages.STAGES + 1)
-        stages.advance(ids, self.cursor, begin, count, info_at, self.control.gains, self._bundles[0],
-                       self._no_action if action is None else action)
+        if self._env_attached or action is not None or info_at >= 0:  # the driver with the env's stages
+            stages.advance(ids, self.cursor, begin, count, info_at, self.control.gains, self._bundles[0],
+                           self._no_action if action is None else action)
+        else:  # the driver compiled without them (a run, the stepping API)
+            stages.advance(ids, self.cursor, begin, count, None, self.control.gains, self._bundles[0], None)
         done = (begin + count) // stages.STAGES
         self.cursor += done
         self.k += done
@@ -537,11 +543,11 @@ class ClosedLoop:
                 rows = np.flatnonzero(self.state.rows["alive"]).astype(np.int64)
                 gains = self.control.gains
                 if pool is None or len(rows) < 2:
-                    stages.advance(rows, self.cursor, stages.SENSE, C * stages.STAGES, -1, gains, self._bundles[0],
-                                   self._no_action)
+                    stages.advance(rows, self.cursor, stages.SENSE, C * stages.STAGES, None, gains, self._bundles[0],
+                                   None)
                 else:
-                    jobs = [pool.submit(stages.advance, part, self.cursor, stages.SENSE, C * stages.STAGES, -1, gains,
-                                        self._bundles[t], self._no_action)
+                    jobs = [pool.submit(stages.advance, part, self.cursor, stages.SENSE, C * stages.STAGES, None, gains,
+                                        self._bundles[t], None)
                             for t, part in enumerate(np.array_split(rows, threads))]
                     for job in jobs:
                         job.result()

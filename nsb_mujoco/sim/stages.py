@@ -495,9 +495,12 @@ def advance(rows, c0, begin, count, info_at, gains, bundle, action):
     (diverged, or finished) is skipped from its next step on. With ``info_at`` ≥ 0 (an env), then
     env_outputs at the step reached, into row info_at of the info block. ``gains`` is the controller's gains
     record (1,), ``bundle`` the rest of the loop's arrays (LOOP_BUNDLE: one argument instead of 56). A non-empty
-    ``action`` (B·n·p,) is an env's action for each row first (take_action)."""
+    ``action`` (B·n·p,) is an env's action for each row first (take_action).
+
+    A loop that is not an env passes None for both ``info_at`` and ``action``: numba then compiles a driver
+    without the env's stages (its ``is None`` branches are pruned by type), so a run does not compile them."""
     setup, control, state, window, plant, rec, work, scratch, env = unpack(gains, bundle)
-    if action.shape[0]:
+    if action is not None and action.shape[0]:
         for r in range(rows.shape[0]):
             take_action(rows[r], action, state, env)
     for r in range(rows.shape[0]):
@@ -529,7 +532,8 @@ def advance(rows, c0, begin, count, info_at, gains, bundle, action):
             if stage == STAGES:
                 stage = 0
                 c += 1
-    if info_at >= 0:
-        c = c0 + (begin + count) // STAGES
-        for r in range(rows.shape[0]):
-            env_outputs(rows[r], c, info_at, setup, state, window, env)
+    if info_at is not None:
+        if info_at >= 0:
+            c = c0 + (begin + count) // STAGES
+            for r in range(rows.shape[0]):
+                env_outputs(rows[r], c, info_at, setup, state, window, env)
