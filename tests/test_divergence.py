@@ -205,8 +205,8 @@ def test_a_robot_beyond_the_distance_from_the_target_diverges_with_the_reason():
 
 @pytest.mark.parametrize("log_every", [1, 3])
 def test_the_log_past_the_step_a_run_stopped_is_nan_and_every_entry_before_it_is_written(log_every):
-    """The log is not filled before a run: the record stage writes each entry a row reaches, and the entries past
-    the step it stopped at are NaN (q, the other per-robot keys, the target, the obstacles)."""
+    """The record stage writes each log entry a row reaches (every log_every-th step up to the one it stopped
+    at); the entries past it stay NaN (q, qdot, q_d, tau_cmd and the target)."""
     sc = load_scenario("paper_case1_2d", ["controller.k_a=1e6", "divergence.velocity=5"])
     traj = ClosedLoop(sc, "irpd_smc", duration=1, log_every=log_every).run()
     k = int(traj.diverged_step[0])
