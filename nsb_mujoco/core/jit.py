@@ -104,6 +104,13 @@ def bundle_type(spec):
     return kind
 
 
+def view_types(spec):
+    """The numba types of a bundle's arrays as compiled code unbundles them: writable, C-contiguous."""
+    import numpy as np
+
+    return [types.Array(numba.from_dtype(np.dtype(dtype)), ndim, "C") for _, dtype, ndim in spec]
+
+
 def bundle(kind, spec, arrays):
     """The bundle record (1,) of ``arrays`` (in spec order; each C-contiguous, of its spec's dtype and ndim),
     or, under NUMBA_DISABLE_JIT, [the tuple of arrays]. The caller keeps the arrays alive, unchanged in
@@ -140,7 +147,7 @@ def _views(typingctx, record):
         return None
     import numpy as np
 
-    kinds = [types.Array(numba.from_dtype(template.dtype), ndim, "C") for _, template, ndim in spec]
+    kinds = view_types([(name, template.dtype, ndim) for name, template, ndim in spec])
 
     def codegen(context, builder, signature, args):
         from llvmlite import ir

@@ -40,7 +40,7 @@ from ..core.records import as_records, records
 from ..scenario import validate_with_overrides
 from ..schedules.faults import FAULT_KINDS, FaultSchedule
 from ..schedules.randomize import draw, draw_columns
-from . import stages
+from . import precompile, stages
 from .model import build_model
 from .plant import Plant
 from .state import (ACTION, ACTION_LIMIT, COMMAND, ERROR, FAULT, LOG, LOOP, POSITION, REASONS, RING, UNSENT, VELOCITY,
@@ -139,6 +139,7 @@ class ClosedLoop:
         self._all_rows = np.arange(B, dtype=np.int64)
         self._no_action = np.zeros(0)
         self._env_attached = False  # attach_env: the driver's calls take the env's stages
+        self._drivers_ready = set()  # the driver kinds (env: True) this loop has called: compiled or cached
         self.velocity_given = bool(velocity_given)
         self._record = bool(record)
         self.env = no_env(n, p, m)  # an env (nsb_mujoco.envs) sets its own
@@ -420,14 +421,39 @@ class ClosedLoop:
         ids = self._all_rows if rows is None else rows
         if self.window is None or self.cursor + (begin + count - 1) // stages.STAGES >= len(self.window.target):
             self._ensure_window((begin + count - 1) // stages.STAGES + 1)
-        if self._env_attached or action is not None or info_at >= 0:  # the driver with the env's stages
-            stages.advance(ids, self.cursor, begin, count, info_at, self.control.gains, self._bundles[0],
-                           self._no_action if action is None else action)
-        else:  # the driver compiled without them (a run, the stepping API)
-            stages.advance(ids, self.cursor, begin, count, None, self.control.gains, self._bundles[0], None)
+        env = self._env_attached or action is not None or info_at >= 0
+        args = self.driver_arguments(ids, begin, count, env, info_at, action)
+        if env not in self._drivers_ready:
+            self._prepare_driver(env, args)
+        stages.advance(*args)
         done = (begin + count) // stages.STAGES
         self.cursor += done
         self.k += done
+
+    def driver_arguments(self, rows, begin: int, count: int, env: bool, info_at: int = -1, action=None,
+                         bundle: int = 0) -> tuple:
+        """stages.advance's arguments for ``count`` stages from ``begin`` of the window's current entry for
+        ``rows`` (int64): the driver with the env's stages (``env``: an index into the info block and an
+        action array, empty for none) or the one compiled without them (None for both)."""
+        if env:
+            return (rows, self.cursor, begin, count, info_at, self.control.gains, self._bundles[bundle],
+                    self._no_action if action is None else action)
+        return rows, self.cursor, begin, count, None, self.control.gains, self._bundles[bundle], None
+
+    def step_arguments(self, env: bool = False) -> tuple:
+        """driver_arguments for one whole step of every row from the current one (what a run calls first)."""
+        self._ensure_window()
+        return self.driver_arguments(self._all_rows, stages.SENSE, stages.STAGES, env)
+
+    def _prepare_driver(self, env: bool, args) -> None:
+        """Before the first call of a driver kind: if neither this process nor the disk cache holds it, its
+        stages are compiled on the machine's cores (sim.precompile), then the driver."""
+        precompile.prepare([(args, self.law_modules())])
+        self._drivers_ready.add(env)
+
+    def law_modules(self) -> list[str]:
+        """The modules a fresh process imports to compile this loop's law (where its row function is registered)."""
+        return [type(self.controller).__module__]
 
     def _input(self, s=None) -> ControlInput:
         axes = self.state.axes
@@ -541,13 +567,14 @@ class ClosedLoop:
                 C = min(self.window_steps, T - self.k)
                 self._ensure_window(C)
                 rows = np.flatnonzero(self.state.rows["alive"]).astype(np.int64)
-                gains = self.control.gains
+                args = self.driver_arguments(rows, stages.SENSE, C * stages.STAGES, False)
+                if False not in self._drivers_ready:
+                    self._prepare_driver(False, args)
                 if pool is None or len(rows) < 2:
-                    stages.advance(rows, self.cursor, stages.SENSE, C * stages.STAGES, None, gains, self._bundles[0],
-                                   None)
+                    stages.advance(*args)
                 else:
-                    jobs = [pool.submit(stages.advance, part, self.cursor, stages.SENSE, C * stages.STAGES, None, gains,
-                                        self._bundles[t], None)
+                    jobs = [pool.submit(stages.advance,
+                                        *self.driver_arguments(part, stages.SENSE, C * stages.STAGES, False, bundle=t))
                             for t, part in enumerate(np.array_split(rows, threads))]
                     for job in jobs:
                         job.result()
@@ -677,15 +704,17 @@ def with_mass(scenario, mass):
 
 
 def warm_up(controllers=("irpd_smc",)) -> None:
-    """Compile the loop for each built-in controller in this process (or load it from the disk cache) by a run
-    of two control steps. Call it before forking workers: they inherit the compiled code."""
+    """Compile the loop for each built-in controller in this process (or load it from the disk cache): the
+    drivers' stages first, on the machine's cores (sim.precompile), then a run of two control steps each.
+    Call it before forking workers: they inherit the compiled code."""
     from ..core.controllers import CONTROLLERS
     from ..scenario import load_scenario
 
     sc = load_scenario("paper_case1_2d")
-    for name in controllers:
-        if name in CONTROLLERS:
-            ClosedLoop(sc, name, duration=2 * sc.control_dt).run()
+    loops = [ClosedLoop(sc, name, duration=2 * sc.control_dt) for name in controllers if name in CONTROLLERS]
+    precompile.prepare([(loop.step_arguments(), loop.law_modules()) for loop in loops])
+    for loop in loops:
+        loop.run()
 
 
 def simulate(scenario, controller="irpd_smc", seeds=None, duration=None, progress=None, **kw) -> Trajectory:

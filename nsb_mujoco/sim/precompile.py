@@ -1,0 +1,172 @@
+"""The first compile of the loop's driver, shared among the machine's cores.
+
+numba compiles the callees of a function one after another, in the process that first calls it: the
+driver (:func:`nsb_mujoco.sim.stages.advance`) spends nearly all of its first compile (~50 s on a slow
+2-core machine) in its stage functions, of which the NSB layer alone takes ~40 %. Every stage is a
+cached function of its own: compiled in any process, numba's disk cache hands it to every later one,
+the driver's own compile included. So the first time a loop needs a driver that neither this process
+nor the disk cache holds, :func:`prepare` compiles the driver's stages by their signatures, shared
+among worker processes (fresh interpreters running ``python -m nsb_mujoco.sim.precompile``) and this
+one by their measured compile times, and then the driver, which loads its stages from the cache.
+
+Each function's signatures are compiled in one process only (numba's cache index of a function is
+safe against two processes saving the same signature, not two different ones). A worker that fails
+or is missing costs only time: the driver compiles whatever it does not find. A marker file per
+driver signature in the package's cache directory records a driver compiled, so a later process
+goes straight to numba's cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numba
+from numba import types
+
+from ..core.jit import CACHE_DIR, DISABLED, view_types
+from . import stages
+from .state import Control, Env, Record, Setup, State, Window
+from ..core.outer import Workspace
+
+# unpack's tuples, in bundle order: (namedtuple class, or None for a lone array; arrays of the bundle it takes).
+# Control's first field, the controller's gains, is the driver's own argument.
+LOOP_TUPLES = ((Setup, 8), (Control, 2), (State, 4), (Window, 5), (None, 1), (Record, 7), (Workspace, 15), (None, 1),
+               (Env, 13))
+
+# seconds each stage took to compile (callees included) in a cold first run on a 2-core AMD EPYC machine
+# (numba's compile events): only used to share the stages among the processes
+COMPILE_SECONDS = {"outer_layer": 19.5, "record": 7.4, "unpack": 6.1, "actuate": 4.2, "command": 3.9, "sense": 3.1,
+                   "check": 2.9, "advance_reference": 0.5, "env_outputs": 7.8, "take_action": 0.9}
+MAX_PROCESSES = 4
+LAW_STAGES = {"command"}  # the stages whose types hold the controller's gains
+
+
+def loop_types(gains):
+    """The numba types of the tuples ``unpack`` returns for a controller's ``gains`` type: Setup, Control, State,
+    Window, the plant's rows, Record, Workspace, the law's scratch, Env."""
+    views = view_types(stages.LOOP_SPEC)
+    out, at = [], 0
+    for kind, count in LOOP_TUPLES:
+        members = views[at:at + count]
+        at += count
+        if kind is Control:
+            members = [gains, *members]
+        out.append(members[0] if kind is None else types.BaseTuple.from_types(members, kind))
+    assert at == len(views), "LOOP_TUPLES does not cover the loop's bundle"
+    return tuple(out)
+
+
+def stage_signatures(driver):
+    """{stage function name: its signature} as the driver of signature ``driver`` (the types of advance's
+    arguments) calls them; the env's stages only in a driver that takes an action."""
+    gains, bundle, action = driver[5], driver[6], driver[7]
+    setup, control, state, window, plant, rec, work, scratch, env = loop_types(gains)
+    i8 = types.int64
+    calls = {"unpack": (gains, bundle), "sense": (i8, i8, setup, state, window, plant),
+             "outer_layer": (i8, i8, setup, state, window, work), "advance_reference": (i8, setup, state),
+             "command": (i8, i8, control, state, window, scratch), "check": (i8, i8, setup, state, window),
+             "actuate": (i8, i8, setup, state, window, plant), "record": (i8, i8, setup, state, window, rec, work)}
+    if not isinstance(action, types.NoneType):
+        calls["take_action"] = (i8, action, state, env)
+        calls["env_outputs"] = (i8, i8, i8, setup, state, window, env)
+    return calls
+
+
+def _marker(driver) -> Path:
+    digest = hashlib.sha256(str(driver).encode()).hexdigest()[:24]
+    return Path(CACHE_DIR) / "drivers" / digest
+
+
+def prepare(drivers) -> None:
+    """Have each driver of ``drivers`` [(advance's arguments, the modules its controller's law is registered in),
+    ...] compiled in this process or cached on disk: those that are neither have their stages compiled on the
+    machine's cores (share), then the drivers here, one after another."""
+    if DISABLED:
+        return
+    todo, calls, modules = [], [], set()
+    for args, law_modules in drivers:
+        driver = tuple(numba.typeof(a) for a in args)
+        if driver in stages.advance.signatures or driver in todo or _marker(driver).exists():
+            continue
+        todo.append(driver)
+        calls += [call for call in stage_signatures(driver).items() if call not in calls]
+        modules.update(law_modules)
+    if not todo:
+        return
+    share(calls, sorted(modules))
+    for driver in todo:
+        stages.advance.compile(driver)
+        marker = _marker(driver)
+        try:
+            marker.parent.mkdir(parents=True, exist_ok=True)
+            marker.touch()
+        except OSError:
+            pass  # no marker: a later process only looks into numba's cache again
+
+
+def share(calls, modules=(), processes: int | None = None) -> None:
+    """Compile stages.<name> for each signature of ``calls`` [(name, signature), ...], shared among up to
+    ``processes`` processes (default: the machine's cores, at most MAX_PROCESSES), this one among them; a
+    worker first imports ``modules`` (where the controllers' laws are registered). The stages whose types
+    hold a controller's gains stay in this process if a law's module is this process's ``__main__``."""
+    by_name = {}
+    for name, sig in calls:
+        by_name.setdefault(name, []).append(sig)
+    importable = "__main__" not in modules
+    count = min(processes or os.cpu_count() or 1, MAX_PROCESSES, len(by_name))
+    bins = [[] for _ in range(max(count, 1))]
+    loads = [0.0] * len(bins)
+    for name in sorted(by_name, key=lambda n: -COMPILE_SECONDS.get(n, 1.0) * len(by_name[n])):
+        # the longest first, into the least loaded process
+        at = loads.index(min(loads)) if importable or name not in LAW_STAGES else 0
+        bins[at] += [(name, sig) for sig in by_name[name]]
+        loads[at] += COMPILE_SECONDS.get(name, 1.0) * len(by_name[name])
+    workers = [_spawn(part, modules) for part in bins[1:] if part]
+    try:
+        _compile(bins[0])
+    finally:
+        for worker in workers:
+            worker.wait()
+
+
+def _spawn(calls, modules) -> subprocess.Popen:
+    worker = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    try:
+        worker.stdin.write(pickle.dumps((list(sys.path), list(modules), calls)))
+        worker.stdin.close()
+    except OSError:
+        pass  # the worker died at its start: the driver compiles its share
+    return worker
+
+
+def _compile(calls) -> None:
+    for name, sig in calls:
+        getattr(stages, name).compile(sig)
+
+
+def _work() -> None:
+    """A worker: (sys.path, modules, [(name, signature), ...]) pickled on stdin."""
+    import importlib
+
+    path, modules, calls = pickle.loads(sys.stdin.buffer.read())
+    sys.path[:] = path
+    for module in modules:
+        try:
+            importlib.import_module(module)
+        except Exception:  # noqa: BLE001 (a worker's failure costs time only: the driver compiles what is missing)
+            pass
+    for call in calls:
+        try:
+            _compile([call])
+        except Exception:  # noqa: BLE001
+            pass
+
+
+if __name__ == "__main__":
+    _work()
