@@ -77,7 +77,8 @@ def stage_signatures(driver):
     return calls
 
 
-def _marker(driver) -> Path:
+def marker(driver) -> Path:
+    """The file that records the driver of signature ``driver`` compiled into the package's cache directory."""
     digest = hashlib.sha256(str(driver).encode()).hexdigest()[:24]
     return Path(CACHE_DIR) / "drivers" / digest
 
@@ -91,7 +92,7 @@ def prepare(drivers) -> None:
     todo, calls, modules = [], [], set()
     for args, law_modules in drivers:
         driver = tuple(numba.typeof(a) for a in args)
-        if driver in stages.advance.signatures or driver in todo or _marker(driver).exists():
+        if driver in stages.advance.signatures or driver in todo or marker(driver).exists():
             continue
         todo.append(driver)
         calls += [call for call in stage_signatures(driver).items() if call not in calls]
@@ -101,37 +102,45 @@ def prepare(drivers) -> None:
     share(calls, sorted(modules))
     for driver in todo:
         stages.advance.compile(driver)
-        marker = _marker(driver)
+        done = marker(driver)
         try:
-            marker.parent.mkdir(parents=True, exist_ok=True)
-            marker.touch()
+            done.parent.mkdir(parents=True, exist_ok=True)
+            done.touch()
         except OSError:
             pass  # no marker: a later process only looks into numba's cache again
 
 
 def share(calls, modules=(), processes: int | None = None) -> None:
     """Compile stages.<name> for each signature of ``calls`` [(name, signature), ...], shared among up to
-    ``processes`` processes (default: the machine's cores, at most MAX_PROCESSES), this one among them; a
-    worker first imports ``modules`` (where the controllers' laws are registered). The stages whose types
-    hold a controller's gains stay in this process if a law's module is this process's ``__main__``."""
-    by_name = {}
-    for name, sig in calls:
-        by_name.setdefault(name, []).append(sig)
-    importable = "__main__" not in modules
-    count = min(processes or os.cpu_count() or 1, MAX_PROCESSES, len(by_name))
-    bins = [[] for _ in range(max(count, 1))]
-    loads = [0.0] * len(bins)
-    for name in sorted(by_name, key=lambda n: -COMPILE_SECONDS.get(n, 1.0) * len(by_name[n])):
-        # the longest first, into the least loaded process
-        at = loads.index(min(loads)) if importable or name not in LAW_STAGES else 0
-        bins[at] += [(name, sig) for sig in by_name[name]]
-        loads[at] += COMPILE_SECONDS.get(name, 1.0) * len(by_name[name])
-    workers = [_spawn(part, modules) for part in bins[1:] if part]
+    ``processes`` processes (default: the machine's cores, at most MAX_PROCESSES), this one among them (the
+    first share of :func:`partition`); a worker first imports ``modules`` (where the controllers' laws are
+    registered)."""
+    parts = partition(calls, min(processes or os.cpu_count() or 1, MAX_PROCESSES), "__main__" not in modules)
+    if not parts:
+        return
+    workers = [_spawn(part, modules) for part in parts[1:]]
     try:
-        _compile(bins[0])
+        _compile(parts[0])
     finally:
         for worker in workers:
             worker.wait()
+
+
+def partition(calls, processes: int, importable: bool = True) -> list[list]:
+    """``calls`` [(name, signature), ...] in at most ``processes`` non-empty shares of about equal compile time
+    (COMPILE_SECONDS; the longest first, each into the least loaded share), every signature of one function in
+    one share; the stages whose types hold the controller's gains in the first share (this process's) unless
+    the law's module is ``importable`` in a fresh process."""
+    by_name = {}
+    for name, sig in calls:
+        by_name.setdefault(name, []).append(sig)
+    parts = [[] for _ in range(max(1, min(processes, len(by_name))))]
+    loads = [0.0] * len(parts)
+    for name in sorted(by_name, key=lambda n: -COMPILE_SECONDS.get(n, 1.0) * len(by_name[n])):
+        at = loads.index(min(loads)) if importable or name not in LAW_STAGES else 0
+        parts[at] += [(name, sig) for sig in by_name[name]]
+        loads[at] += COMPILE_SECONDS.get(name, 1.0) * len(by_name[name])
+    return [part for part in parts if part]
 
 
 def _spawn(calls, modules) -> subprocess.Popen:
