@@ -99,7 +99,8 @@ IN_COMPILED = ("sense", "outer_layer", "advance_reference", "command", "check", 
 
 @jit
 def _one_stage(which, count, gains, bundle):
-    setup, control, state, window, plant, rec, work, scratch, env = stages.unpack(gains, bundle)
+    setup, table, memory, state, window, plant, rec, work, scratch, env = stages.unpack(bundle)
+    control = stages.Control(gains, table, memory)
     for _ in range(count):
         if which == 0:
             stages.sense(0, 0, setup, state, window, plant)

@@ -72,6 +72,23 @@ def test_a_worker_process_compiles_its_share_into_the_disk_cache(tmp_path):
     assert counts == {"diverge": (0, 1), "advance_reference": (1, 0)}, out.stdout
 
 
+def test_no_worker_compiles_code_that_holds_a_controllers_gains():
+    """numba names compiled code by process-local counters, so a law compiled in a worker could later be loaded
+    under the name of another controller's law: every signature with a gains type stays in this process."""
+    for name in ("irpd_smc", "apd_smc"):
+        sc = load_scenario("paper_case1_2d")
+        loop = ClosedLoop(sc, name, duration=2 * sc.control_dt)
+        gains = numba.typeof(loop.control.gains)
+        for env in (False, True):
+            driver = tuple(numba.typeof(a) for a in loop.step_arguments(env=env))
+            for processes in (2, 4):
+                shares = precompile.partition(list(precompile.stage_signatures(driver).items()), processes)
+                assert len(shares) == processes
+                for share in shares[1:]:
+                    for function, sig in share:
+                        assert str(gains.dtype) not in str(sig), function
+
+
 def test_the_shares_keep_each_function_in_one_process_and_balance_the_compile_time():
     names = list(precompile.COMPILE_SECONDS)
     calls = [(name, (k,)) for name in names for k in range(2 if name == "command" else 1)]
@@ -85,8 +102,8 @@ def test_the_shares_keep_each_function_in_one_process_and_balance_the_compile_ti
     loads = [sum(precompile.COMPILE_SECONDS[n] for n, _ in part) for part in two]
     assert abs(loads[0] - loads[1]) <= max(precompile.COMPILE_SECONDS.values())
     assert [n for n, _ in two[0]][0] == "outer_layer"  # the longest first, into this process
-    # a law this process defines in __main__ cannot be imported by a worker: its stage stays here
-    assert {n for n, _ in precompile.partition(calls, 2, importable=False)[0]} >= {"command"}
+    for processes in (2, 3, 8):  # a controller's law compiles in this process only
+        assert {n for n, _ in precompile.partition(calls, processes)[0]} >= precompile.LAW_STAGES
 
 
 class Recorder:
@@ -107,19 +124,18 @@ def test_prepare_compiles_a_missing_driver_once_and_marks_it(tmp_path, monkeypat
     driver = tuple(numba.typeof(a) for a in args)
     shared = []
     monkeypatch.setattr(precompile, "CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(precompile, "share", lambda calls, modules=(): shared.append((calls, modules)))
+    monkeypatch.setattr(precompile, "share", lambda calls: shared.append(calls))
     monkeypatch.setattr(precompile.stages, "advance", Recorder())
-    precompile.prepare([(args, loop.law_modules()), (args, loop.law_modules())])  # the same driver twice
+    precompile.prepare([args, args])  # the same driver twice
     assert stages.advance.compiled == [driver]
-    (calls, modules), = shared
+    calls, = shared
     assert dict(calls) == precompile.stage_signatures(driver)
-    assert modules == ["nsb_mujoco.core.controllers.irpd_smc"]
     assert precompile.marker(driver).exists() and str(tmp_path) in str(precompile.marker(driver))
-    precompile.prepare([(args, loop.law_modules())])  # marked: a later process goes straight to numba's cache
+    precompile.prepare([args])  # marked: a later process goes straight to numba's cache
     assert len(shared) == 1 and stages.advance.compiled == [driver]
     monkeypatch.setattr(precompile.stages, "advance", Recorder([driver]))
     monkeypatch.setattr(precompile, "CACHE_DIR", str(tmp_path / "empty"))
-    precompile.prepare([(args, loop.law_modules())])  # compiled in this process: nothing to do
+    precompile.prepare([args])  # compiled in this process: nothing to do
     assert len(shared) == 1 and stages.advance.compiled == []
 
 
@@ -138,6 +154,7 @@ def test_a_loop_prepares_each_driver_kind_once_before_its_first_call(monkeypatch
     action = np.zeros(loop.B * loop.n * loop.p)  # an action: the driver with the env's stages
     loop.run_stages(stages.SENSE, stages.STAGES, action=action)
     loop.run_stages(stages.SENSE, stages.STAGES, action=action)
-    kinds = [drivers[0][0][4] is not None for drivers in prepared]
+    kinds = [drivers[0][4] is not None for drivers in prepared]
     assert kinds == [False, True], kinds
-    assert all(len(drivers) == 1 and drivers[0][1] == loop.law_modules() for drivers in prepared)
+    assert all(len(drivers) == 1 for drivers in prepared)
+

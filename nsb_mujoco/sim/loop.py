@@ -448,12 +448,8 @@ class ClosedLoop:
     def _prepare_driver(self, env: bool, args) -> None:
         """Before the first call of a driver kind: if neither this process nor the disk cache holds it, its
         stages are compiled on the machine's cores (sim.precompile), then the driver."""
-        precompile.prepare([(args, self.law_modules())])
+        precompile.prepare([args])
         self._drivers_ready.add(env)
-
-    def law_modules(self) -> list[str]:
-        """The modules a fresh process imports to compile this loop's law (where its row function is registered)."""
-        return [type(self.controller).__module__]
 
     def _input(self, s=None) -> ControlInput:
         axes = self.state.axes
@@ -517,12 +513,12 @@ class ClosedLoop:
     def _actuate_safely(self) -> None:
         """Stage 6 with the physics through the bindings (a model that may raise a MuJoCo error)."""
         self._ensure_window(1)
-        ids, gains, bundle_ = self._all_rows, self.control.gains, self._bundles[0]
+        ids, bundle_ = self._all_rows, self._bundles[0]
         for j in range(self.scenario.control_decimation):
-            stages.safe_substep(ids, self.cursor, j, gains, bundle_)
+            stages.safe_substep(ids, self.cursor, j, bundle_)
             live = np.flatnonzero(self.state.rows["alive"])
             self._fail(self.plant.step_safely(live), "MuJoCo error")
-        stages.safe_outputs(ids, self.cursor, gains, bundle_)
+        stages.safe_outputs(ids, self.cursor, bundle_)
 
     # ------------------------------------------------------------ a whole run
 
@@ -712,7 +708,7 @@ def warm_up(controllers=("irpd_smc",)) -> None:
 
     sc = load_scenario("paper_case1_2d")
     loops = [ClosedLoop(sc, name, duration=2 * sc.control_dt) for name in controllers if name in CONTROLLERS]
-    precompile.prepare([(loop.step_arguments(), loop.law_modules()) for loop in loops])
+    precompile.prepare([loop.step_arguments() for loop in loops])
     for loop in loops:
         loop.run()
 

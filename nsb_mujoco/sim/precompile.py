@@ -9,11 +9,15 @@ nor the disk cache holds, :func:`prepare` compiles the driver's stages by their 
 among worker processes (fresh interpreters running ``python -m nsb_mujoco.sim.precompile``) and this
 one by their measured compile times, and then the driver, which loads its stages from the cache.
 
-Each function's signatures are compiled in one process only (numba's cache index of a function is
-safe against two processes saving the same signature, not two different ones). A worker that fails
-or is missing costs only time: the driver compiles whatever it does not find. A marker file per
-driver signature in the package's cache directory records a driver compiled, so a later process
-goes straight to numba's cache.
+Only the stages that are the same for every controller compile in workers; those whose types hold a
+controller's gains (``command``) and the drivers compile in the calling process.
+numba names compiled code by process-local counters (a function's compile number, a record type's
+code), so code compiled in different processes can carry one name for two different functions, and a
+process that loads both runs one of them for the other (numba issue #10486). Code that is the same for
+every controller is the same under either name; a law compiled in a worker could be taken for another
+controller's. A marker file per driver signature in the package's cache directory records a driver
+compiled, so that a later process goes straight to numba's cache. A worker that fails or is missing
+costs only time: the driver compiles what it does not find.
 """
 
 from __future__ import annotations
@@ -33,32 +37,30 @@ from . import stages
 from .state import Control, Env, Record, Setup, State, Window
 from ..core.outer import Workspace
 
-# unpack's tuples, in bundle order: (namedtuple class, or None for a lone array; arrays of the bundle it takes).
-# Control's first field, the controller's gains, is the driver's own argument.
-LOOP_TUPLES = ((Setup, 8), (Control, 2), (State, 4), (Window, 5), (None, 1), (Record, 7), (Workspace, 15), (None, 1),
-               (Env, 13))
+# unpack's tuples, in bundle order: (namedtuple class, or None for a lone array; arrays of the bundle it takes)
+LOOP_TUPLES = ((Setup, 8), (None, 1), (None, 1), (State, 4), (Window, 5), (None, 1), (Record, 7), (Workspace, 15),
+               (None, 1), (Env, 13))
 
 # seconds each stage took to compile (callees included) in a cold first run on a 2-core AMD EPYC machine
 # (numba's compile events): only used to share the stages among the processes
 COMPILE_SECONDS = {"outer_layer": 19.5, "record": 7.4, "unpack": 6.1, "actuate": 4.2, "command": 3.9, "sense": 3.1,
                    "check": 2.9, "advance_reference": 0.5, "env_outputs": 7.8, "take_action": 0.9}
 MAX_PROCESSES = 4
-LAW_STAGES = {"command"}  # the stages whose types hold the controller's gains
+LAW_STAGES = {"command"}  # the stages whose types hold a controller's gains: compiled in the calling process only
 
 
 def loop_types(gains):
-    """The numba types of the tuples ``unpack`` returns for a controller's ``gains`` type: Setup, Control, State,
-    Window, the plant's rows, Record, Workspace, the law's scratch, Env."""
+    """The numba types of the tuples the driver takes from its bundle (``unpack``) and the controller's ``gains``
+    type: Setup, Control, State, Window, the plant's rows, Record, Workspace, the law's scratch, Env."""
     views = view_types(stages.LOOP_SPEC)
     out, at = [], 0
     for kind, count in LOOP_TUPLES:
         members = views[at:at + count]
         at += count
-        if kind is Control:
-            members = [gains, *members]
         out.append(members[0] if kind is None else types.BaseTuple.from_types(members, kind))
     assert at == len(views), "LOOP_TUPLES does not cover the loop's bundle"
-    return tuple(out)
+    setup, table, memory, *rest = out
+    return (setup, types.BaseTuple.from_types([gains, table, memory], Control), *rest)
 
 
 def stage_signatures(driver):
@@ -67,7 +69,7 @@ def stage_signatures(driver):
     gains, bundle, action = driver[5], driver[6], driver[7]
     setup, control, state, window, plant, rec, work, scratch, env = loop_types(gains)
     i8 = types.int64
-    calls = {"unpack": (gains, bundle), "sense": (i8, i8, setup, state, window, plant),
+    calls = {"unpack": (bundle,), "sense": (i8, i8, setup, state, window, plant),
              "outer_layer": (i8, i8, setup, state, window, work), "advance_reference": (i8, setup, state),
              "command": (i8, i8, control, state, window, scratch), "check": (i8, i8, setup, state, window),
              "actuate": (i8, i8, setup, state, window, plant), "record": (i8, i8, setup, state, window, rec, work)}
@@ -84,22 +86,21 @@ def marker(driver) -> Path:
 
 
 def prepare(drivers) -> None:
-    """Have each driver of ``drivers`` [(advance's arguments, the modules its controller's law is registered in),
-    ...] compiled in this process or cached on disk: those that are neither have their stages compiled on the
-    machine's cores (share), then the drivers here, one after another."""
+    """Have the driver for each of ``drivers`` (advance's arguments, one tuple per driver) compiled in this
+    process or cached on disk: those that are neither have their stages compiled on the machine's cores (share),
+    then the drivers here, one after another."""
     if DISABLED:
         return
-    todo, calls, modules = [], [], set()
-    for args, law_modules in drivers:
+    todo, calls = [], []
+    for args in drivers:
         driver = tuple(numba.typeof(a) for a in args)
         if driver in stages.advance.signatures or driver in todo or marker(driver).exists():
             continue
         todo.append(driver)
         calls += [call for call in stage_signatures(driver).items() if call not in calls]
-        modules.update(law_modules)
     if not todo:
         return
-    share(calls, sorted(modules))
+    share(calls)
     for driver in todo:
         stages.advance.compile(driver)
         done = marker(driver)
@@ -110,44 +111,48 @@ def prepare(drivers) -> None:
             pass  # no marker: a later process only looks into numba's cache again
 
 
-def share(calls, modules=(), processes: int | None = None) -> None:
+def share(calls, processes: int | None = None) -> None:
     """Compile stages.<name> for each signature of ``calls`` [(name, signature), ...], shared among up to
     ``processes`` processes (default: the machine's cores, at most MAX_PROCESSES), this one among them (the
-    first share of :func:`partition`); a worker first imports ``modules`` (where the controllers' laws are
-    registered)."""
-    parts = partition(calls, min(processes or os.cpu_count() or 1, MAX_PROCESSES), "__main__" not in modules)
+    first share of :func:`partition`)."""
+    parts = partition(calls, min(processes or os.cpu_count() or 1, MAX_PROCESSES))
     if not parts:
         return
-    workers = [_spawn(part, modules) for part in parts[1:]]
+    workers = [_spawn(part) for part in parts[1:]]
     try:
         _compile(parts[0])
     finally:
         for worker in workers:
-            worker.wait()
+            if worker is not None:
+                worker.wait()
 
 
-def partition(calls, processes: int, importable: bool = True) -> list[list]:
+def partition(calls, processes: int) -> list[list]:
     """``calls`` [(name, signature), ...] in at most ``processes`` non-empty shares of about equal compile time
     (COMPILE_SECONDS; the longest first, each into the least loaded share), every signature of one function in
-    one share; the stages whose types hold the controller's gains in the first share (this process's) unless
-    the law's module is ``importable`` in a fresh process."""
+    one share, the LAW_STAGES in the first one (this process's)."""
     by_name = {}
     for name, sig in calls:
         by_name.setdefault(name, []).append(sig)
     parts = [[] for _ in range(max(1, min(processes, len(by_name))))]
     loads = [0.0] * len(parts)
     for name in sorted(by_name, key=lambda n: -COMPILE_SECONDS.get(n, 1.0) * len(by_name[n])):
-        at = loads.index(min(loads)) if importable or name not in LAW_STAGES else 0
+        at = 0 if name in LAW_STAGES else loads.index(min(loads))
         parts[at] += [(name, sig) for sig in by_name[name]]
         loads[at] += COMPILE_SECONDS.get(name, 1.0) * len(by_name[name])
     return [part for part in parts if part]
 
 
-def _spawn(calls, modules) -> subprocess.Popen:
-    worker = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+def _spawn(calls):
+    """A worker process compiling ``calls`` (None if none could be started: this process compiles them)."""
     try:
-        worker.stdin.write(pickle.dumps((list(sys.path), list(modules), calls)))
+        worker = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        _compile(calls)
+        return None
+    try:
+        worker.stdin.write(pickle.dumps((list(sys.path), calls)))
         worker.stdin.close()
     except OSError:
         pass  # the worker died at its start: the driver compiles its share
@@ -160,20 +165,13 @@ def _compile(calls) -> None:
 
 
 def _work() -> None:
-    """A worker: (sys.path, modules, [(name, signature), ...]) pickled on stdin."""
-    import importlib
-
-    path, modules, calls = pickle.loads(sys.stdin.buffer.read())
+    """A worker: (sys.path, [(name, signature), ...]) pickled on stdin."""
+    path, calls = pickle.loads(sys.stdin.buffer.read())
     sys.path[:] = path
-    for module in modules:
-        try:
-            importlib.import_module(module)
-        except Exception:  # noqa: BLE001 (a worker's failure costs time only: the driver compiles what is missing)
-            pass
     for call in calls:
         try:
             _compile([call])
-        except Exception:  # noqa: BLE001
+        except Exception:  # noqa: BLE001 (a worker's failure costs time only: the driver compiles what is missing)
             pass
 
 

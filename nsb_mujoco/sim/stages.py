@@ -339,18 +339,19 @@ def actuate(b, c, setup, state, window, plant):
 
 
 @jit
-def unpack(gains, bundle):
-    """The loop's tuples from the controller's gains (1,) and the loop's bundle (LOOP_SPEC): Setup, Control,
-    State, Window, the plant's rows, Record, Workspace, the law's scratch, Env."""
+def unpack(bundle):
+    """The loop's tuples from its bundle (LOOP_SPEC): Setup, the law's table and memory, State, Window, the
+    plant's rows, Record, Workspace, the law's scratch, Env. The same for every controller (the driver adds the
+    controller's gains: Control), so it compiles once."""
     arrays = unbundle(bundle[0])
-    return (Setup(*arrays[0:8]), Control(gains, arrays[8], arrays[9]), State(*arrays[10:14]), Window(*arrays[14:19]),
-            arrays[19], Record(*arrays[20:27]), Workspace(*arrays[27:42]), arrays[42], Env(*arrays[43:56]))
+    return (Setup(*arrays[0:8]), arrays[8], arrays[9], State(*arrays[10:14]), Window(*arrays[14:19]), arrays[19],
+            Record(*arrays[20:27]), Workspace(*arrays[27:42]), arrays[42], Env(*arrays[43:56]))
 
 
 @jit
-def safe_substep(rows, c, j, gains, bundle):
+def safe_substep(rows, c, j, bundle):
     """Stage 6 up to physics step j of the rows (Python then steps the physics: Plant.step_safely)."""
-    setup, _, state, window, plant, _, _, _, _ = unpack(gains, bundle)
+    setup, _, _, state, window, plant, _, _, _, _ = unpack(bundle)
     for r in range(rows.shape[0]):
         b = rows[r]
         if j == 0 and not actuate_start(b, c, state, window):
@@ -360,9 +361,9 @@ def safe_substep(rows, c, j, gains, bundle):
 
 
 @jit
-def safe_outputs(rows, c, gains, bundle):
+def safe_outputs(rows, c, bundle):
     """Stage 6's end for the rows the physics stepped (see safe_substep)."""
-    setup, _, state, window, plant, _, _, _, _ = unpack(gains, bundle)
+    setup, _, _, state, window, plant, _, _, _, _ = unpack(bundle)
     for r in range(rows.shape[0]):
         b = rows[r]
         if state.rows[b].alive:
@@ -499,7 +500,8 @@ def advance(rows, c0, begin, count, info_at, gains, bundle, action):
 
     A loop that is not an env passes None for both ``info_at`` and ``action``: numba then compiles a driver
     without the env's stages (its ``is None`` branches are pruned by type), so a run does not compile them."""
-    setup, control, state, window, plant, rec, work, scratch, env = unpack(gains, bundle)
+    setup, table, memory, state, window, plant, rec, work, scratch, env = unpack(bundle)
+    control = Control(gains, table, memory)
     if action is not None and action.shape[0]:
         for r in range(rows.shape[0]):
             take_action(rows[r], action, state, env)
