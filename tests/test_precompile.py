@@ -133,10 +133,14 @@ def test_prepare_compiles_a_missing_driver_once_and_marks_it(tmp_path, monkeypat
     assert precompile.marker(driver).exists() and str(tmp_path) in str(precompile.marker(driver))
     precompile.prepare([args])  # marked: a later process goes straight to numba's cache
     assert len(shared) == 1 and stages.advance.compiled == [driver]
+    # numba files its cache by the sources' absolute path: another checkout of the same sources is not marked
+    monkeypatch.setattr(stages, "__file__", str(tmp_path / "elsewhere" / "nsb_mujoco" / "sim" / "stages.py"))
+    precompile.prepare([args])
+    assert len(shared) == 2 and stages.advance.compiled == [driver, driver]
     monkeypatch.setattr(precompile.stages, "advance", Recorder([driver]))
     monkeypatch.setattr(precompile, "CACHE_DIR", str(tmp_path / "empty"))
     precompile.prepare([args])  # compiled in this process: nothing to do
-    assert len(shared) == 1 and stages.advance.compiled == []
+    assert len(shared) == 2 and stages.advance.compiled == []
 
 
 def test_a_loop_prepares_each_driver_kind_once_before_its_first_call(monkeypatch):

@@ -80,9 +80,11 @@ def stage_signatures(driver):
 
 
 def marker(driver) -> Path:
-    """The file that records the driver of signature ``driver`` compiled into the package's cache directory."""
-    digest = hashlib.sha256(str(driver).encode()).hexdigest()[:24]
-    return Path(CACHE_DIR) / "drivers" / digest
+    """The file that records the driver of signature ``driver`` compiled into the package's cache directory, for
+    the package at its path (numba files its cache by the absolute path of each source folder, so another checkout
+    or install of the same sources compiles its own)."""
+    key = f"{Path(stages.__file__).resolve()}\n{driver}"
+    return Path(CACHE_DIR) / "drivers" / hashlib.sha256(key.encode()).hexdigest()[:24]
 
 
 def prepare(drivers) -> None:
