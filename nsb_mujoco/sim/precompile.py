@@ -6,7 +6,7 @@ driver (:func:`nsb_mujoco.sim.stages.advance`) spends nearly all of its first co
 cached function of its own: compiled in any process, numba's disk cache hands it to every later one,
 the driver's own compile included. So the first time a loop needs a driver that neither this process
 nor the disk cache holds, :func:`prepare` compiles the driver's stages by their signatures, shared
-among worker processes (fresh interpreters running ``python -m nsb_mujoco.sim.precompile``) and this
+among worker processes (fresh interpreters of this package, :func:`_work`) and this
 one by their measured compile times, and then the driver, which loads its stages from the cache.
 
 Only the stages that are the same for every controller compile in workers; those whose types hold a
@@ -146,15 +146,20 @@ def partition(calls, processes: int) -> list[list]:
 
 
 def _spawn(calls):
-    """A worker process compiling ``calls`` (None if none could be started: this process compiles them)."""
+    """A worker process compiling ``calls`` (None if none could be started: this process compiles them). It
+    imports this very package (its folder put first on sys.path unless there already), whose cache numba files
+    by its path."""
+    root = str(Path(stages.__file__).resolve().parents[2])
+    code = (f"import sys; root = {root!r}; sys.path[:0] = [] if root in sys.path else [root]; "
+            f"from {__name__} import _work; _work()")
     try:
-        worker = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE,
-                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        worker = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL)
     except OSError:
         _compile(calls)
         return None
     try:
-        worker.stdin.write(pickle.dumps((list(sys.path), calls)))
+        worker.stdin.write(pickle.dumps(calls))
         worker.stdin.close()
     except OSError:
         pass  # the worker died at its start: the driver compiles its share
@@ -167,15 +172,10 @@ def _compile(calls) -> None:
 
 
 def _work() -> None:
-    """A worker: (sys.path, [(name, signature), ...]) pickled on stdin."""
-    path, calls = pickle.loads(sys.stdin.buffer.read())
-    sys.path[:] = path
-    for call in calls:
+    """A worker: [(name, signature), ...] pickled on stdin."""
+    for call in pickle.loads(sys.stdin.buffer.read()):
         try:
             _compile([call])
         except Exception:  # noqa: BLE001 (a worker's failure costs time only: the driver compiles what is missing)
             pass
 
-
-if __name__ == "__main__":
-    _work()
