@@ -101,7 +101,10 @@ def test_the_shares_keep_each_function_in_one_process_and_balance_the_compile_ti
     two = precompile.partition(calls, 2)
     loads = [sum(precompile.COMPILE_SECONDS[n] for n, _ in part) for part in two]
     assert abs(loads[0] - loads[1]) <= max(precompile.COMPILE_SECONDS.values())
-    assert [n for n, _ in two[0]][0] == "outer_layer"  # the longest first, into this process
+    assert [n for n, _ in two[1]][0] == "outer_layer"  # the law first into this process, then the longest
+    five = [(n, sig) for n, sig in calls if n != "command"] + [("command", (k,)) for k in range(5)]
+    first, second = ({n for n, _ in part} for part in precompile.partition(five, 2))  # warm_up's five laws
+    assert "command" in first and "outer_layer" in second  # the two longest apart
     for processes in (2, 3, 8):  # a controller's law compiles in this process only
         assert {n for n, _ in precompile.partition(calls, processes)[0]} >= precompile.LAW_STAGES
 

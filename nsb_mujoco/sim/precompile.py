@@ -131,14 +131,15 @@ def share(calls, processes: int | None = None) -> None:
 
 def partition(calls, processes: int) -> list[list]:
     """``calls`` [(name, signature), ...] in at most ``processes`` non-empty shares of about equal compile time
-    (COMPILE_SECONDS; the longest first, each into the least loaded share), every signature of one function in
-    one share, the LAW_STAGES in the first one (this process's)."""
+    (COMPILE_SECONDS; the LAW_STAGES into the first share, this process's, then the longest first, each into
+    the least loaded share), every signature of one function in one share."""
     by_name = {}
     for name, sig in calls:
         by_name.setdefault(name, []).append(sig)
     parts = [[] for _ in range(max(1, min(processes, len(by_name))))]
     loads = [0.0] * len(parts)
-    for name in sorted(by_name, key=lambda n: -COMPILE_SECONDS.get(n, 1.0) * len(by_name[n])):
+    # the law stages first (they must go to this process), then the longest first
+    for name in sorted(by_name, key=lambda n: (n not in LAW_STAGES, -COMPILE_SECONDS.get(n, 1.0) * len(by_name[n]))):
         at = 0 if name in LAW_STAGES else loads.index(min(loads))
         parts[at] += [(name, sig) for sig in by_name[name]]
         loads[at] += COMPILE_SECONDS.get(name, 1.0) * len(by_name[name])
