@@ -66,16 +66,25 @@ def cache_directory() -> Path:
 CACHE_DIR = None if DISABLED else str(cache_directory())
 
 
-def jit(fn=None, **options):
-    """``numba.njit(cache=True, nogil=True)`` with the cache in CACHE_DIR; ``@jit`` or ``@jit(inline=...)``."""
+def jit(fn=None, nrt: bool = False, **options):
+    """``numba.njit(cache=True, nogil=True)`` with the cache in CACHE_DIR; ``@jit``, ``@jit(inline=...)``.
+
+    The function borrows every array it is given and compiles without numba's reference counting (NRT):
+    with it, numba calls out of line to count a reference at every view taken and every tuple of arrays
+    passed on, even for views that carry no count (all the loop's arrays are borrowed views), and those
+    calls also keep LLVM from optimising across them. A function that allocates (np.empty, ...) says
+    ``@jit(nrt=True)``; numba refuses an allocation in the others at compile time, and refuses a borrowing
+    function that returns an array it did not take as an argument (return a tuple, or a view made by
+    :func:`matrix_at`). A counting function must not take arrays back from a borrowing one: it would
+    release a reference it was never given."""
     if fn is None:
-        return lambda f: jit(f, **options)
+        return lambda f: jit(f, nrt=nrt, **options)
     if DISABLED:
         return fn
     saved = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = CACHE_DIR  # read when the dispatcher makes its cache locator, right here
     try:
-        return numba.njit(cache=True, nogil=True, error_model="numpy", **options)(fn)
+        return numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=nrt, **options)(fn)
     finally:
         numba.config.CACHE_DIR = saved
 
@@ -138,6 +147,40 @@ def unbundle(record):
     return record
 
 
+def _borrowed_view(context, builder, kind, address, shape, itemsize):
+    """LLVM IR of a C-contiguous array of numba type ``kind`` at the i64 ``address``, of ``shape`` (i64 values),
+    borrowed: no reference count (meminfo null), its memory owned elsewhere."""
+    from llvmlite import ir
+    from numba.np.arrayobj import make_array, populate_array
+
+    i64 = ir.IntType(64)
+    strides, step = [], i64(itemsize)
+    for size in reversed(shape):
+        strides.insert(0, step)
+        step = builder.mul(step, size)
+    view = make_array(kind)(context, builder)
+    populate_array(view, data=builder.inttoptr(address, view.data.type), shape=shape, strides=strides,
+                   itemsize=i64(itemsize), meminfo=None)
+    return view._getvalue()
+
+
+def matrix_at(dtype):
+    """An intrinsic (address, rows, cols) → the borrowed (rows, cols) C-contiguous array of ``dtype`` at the int64
+    address (memory that the caller keeps alive, such as an MjData field)."""
+    import numpy as np
+
+    element = numba.from_dtype(np.dtype(dtype))
+    kind = types.Array(element, 2, "C")
+
+    @intrinsic
+    def view(typingctx, address, rows, cols):
+        def codegen(context, builder, signature, args):
+            shape = [context.cast(builder, v, t, types.int64) for v, t in zip(args[1:], signature.args[1:])]
+            return _borrowed_view(context, builder, kind, args[0], shape, np.dtype(dtype).itemsize)
+        return kind(types.int64, rows, cols), codegen
+    return view
+
+
 @intrinsic
 def _views(typingctx, record):
     """The arrays of a bundle record as borrowed C-contiguous views, built directly in LLVM IR (each view's data
@@ -151,7 +194,6 @@ def _views(typingctx, record):
 
     def codegen(context, builder, signature, args):
         from llvmlite import ir
-        from numba.np.arrayobj import make_array, populate_array
 
         i64 = ir.IntType(64)
         base = builder.ptrtoint(args[0], i64)
@@ -160,18 +202,9 @@ def _views(typingctx, record):
             at = builder.add(base, i64(record.offset(name)))
             return builder.load(builder.inttoptr(at, i64.as_pointer()))
 
-        views = []
-        for (name, template, ndim), kind in zip(spec, kinds):
-            itemsize = np.dtype(template.dtype).itemsize
-            shape = [field(f"{name}_shape{d}") for d in range(ndim)]
-            strides, step = [], i64(itemsize)
-            for size in reversed(shape):
-                strides.insert(0, step)
-                step = builder.mul(step, size)
-            view = make_array(kind)(context, builder)
-            data = builder.inttoptr(field(name), view.data.type)
-            populate_array(view, data=data, shape=shape, strides=strides, itemsize=i64(itemsize), meminfo=None)
-            views.append(view._getvalue())
+        views = [_borrowed_view(context, builder, kind, field(name),
+                                [field(f"{name}_shape{d}") for d in range(ndim)], np.dtype(template.dtype).itemsize)
+                 for (name, template, ndim), kind in zip(spec, kinds)]
         return context.make_tuple(builder, signature.return_type, views)
 
     return types.Tuple(kinds)(record), codegen

@@ -458,7 +458,7 @@ def verdict(metrics, worst, params, diverged: bool) -> dict:
     return {"success": True, "failure": None}
 
 
-@jit
+@jit(nrt=True)
 def _fold_log(sums, robot_sums, tau_last, recent, t, tau, tau_applied, motion, lost, ctrlrange, ring, params, errors):
     """Every logged step of a run (Motion; t (T,), tau and tau_applied (T, n, p); ctrlrange (2,)) into its sums."""
     scratch, no_cap = np.empty(motion.q.shape[1]), np.zeros(motion.q.shape[1])  # a log holds no capping
@@ -469,7 +469,7 @@ def _fold_log(sums, robot_sums, tau_last, recent, t, tau, tau_applied, motion, l
                    params[0], errors, scratch)
 
 
-@jit
+@jit(nrt=True)
 def _series(motion, ring, R, series, clearance):
     """The per-step errors of a run (Motion) into series (StepErrors of (T, n) arrays) and clearance (T,)."""
     n = motion.q.shape[1]

@@ -120,7 +120,7 @@ class Workspace(NamedTuple):
     active: np.ndarray  # (2k,) int64: the active obstacles of one robot; with robot avoidance each row's blocks
 
 
-@jit
+@jit(nrt=True)
 def workspace(n, p, m, pairs=False):
     """The scratch arrays of task_velocity (allocated once per caller, reused every step); ``pairs``: room for
     robot avoidance's rows (k = n m + n(n − 1)/2 rows in task 1, else k = m)."""

@@ -3,7 +3,8 @@
 ``Plant(models)`` holds the rows' MjModel (the same one, or each row's own: other masses, or a
 faulty actuator's gain) and one MjData each, and :data:`ROW` records of the addresses of each
 row's model, data and fields (qpos, qvel, ctrl, qfrc_applied, mocap_pos, actuator_force, the
-warning counters, actuator_gainprm), which :func:`fields` turns into arrays inside compiled code.
+warning counters, actuator_gainprm), which :func:`matrix` and :func:`counters` turn into borrowed arrays inside
+compiled code.
 :func:`step_physics` calls MuJoCo's ``mj_step`` through its C address.
 
 MuJoCo reports trouble two ways. A warning (a huge acceleration makes it reset the simulation, a
@@ -22,11 +23,10 @@ import os
 import mujoco
 import numpy as np
 from llvmlite import ir
-from numba import carray, types
-from numba.core import cgutils
+from numba import types
 from numba.extending import intrinsic
 
-from ..core.jit import DISABLED, jit
+from ..core.jit import DISABLED, jit, matrix_at
 from ..core.records import record_type, records
 
 # addresses of one row's model, data and fields
@@ -49,14 +49,6 @@ MJ_STEP = ctypes.cast(_libmujoco().mj_step, ctypes.c_void_p).value
 
 
 @intrinsic
-def _pointer(typingctx, address):
-    """The int64 address as a void pointer (for numba.carray)."""
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], cgutils.voidptr_t)
-    return types.voidptr(types.int64), codegen
-
-
-@intrinsic
 def _call(typingctx, function, model, data):
     """function(model, data) for the address of a MuJoCo function of that signature (mj_step)."""
     def codegen(context, builder, signature, args):
@@ -72,21 +64,14 @@ if DISABLED:  # plain Python (NUMBA_DISABLE_JIT=1): the same views and calls thr
     def matrix(address, rows, cols):
         return np.ctypeslib.as_array(ctypes.cast(int(address), ctypes.POINTER(ctypes.c_double)), (rows, cols))
 
-    def warnings(row, count):
-        return np.ctypeslib.as_array(ctypes.cast(int(row.warning), ctypes.POINTER(ctypes.c_int32)), (count, 2))
+    def counters(address, rows, cols):
+        return np.ctypeslib.as_array(ctypes.cast(int(address), ctypes.POINTER(ctypes.c_int32)), (rows, cols))
 
     def step_physics(row, function):
         ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(int(function))(int(row.mj_model), int(row.mj_data))
 else:
-    @jit
-    def matrix(address, rows, cols):
-        """The (rows, cols) float64 array at ``address``."""
-        return carray(_pointer(address), (rows, cols), np.float64)
-
-    @jit
-    def warnings(row, count):
-        """The (count, 2) int32 warning counters (mjWarningStat: lastinfo, number) of a ROW."""
-        return carray(_pointer(row.warning), (count, 2), np.int32)
+    matrix = matrix_at(np.float64)  # (address, rows, cols): the float64 array there
+    counters = matrix_at(np.int32)  # (address, rows, cols): MjData.warning's int32 (lastinfo, number) rows
 
     @jit
     def step_physics(row, function):

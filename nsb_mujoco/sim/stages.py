@@ -31,7 +31,7 @@ from ..core.jit import bundle_type, jit, unbundle
 from ..core.escort import Seen, observe, reward
 from ..core.metrics import Step, StepErrors, accumulate, obstacle_distances, step_errors
 from ..core.outer import Ring, Scene, TaskErrors, Workspace, bound_reference_speed, task_velocity
-from .plant import GAINPRM_WIDTH, matrix, step_physics, warnings
+from .plant import GAINPRM_WIDTH, counters, matrix, step_physics
 from .state import (ACTION, ACTION_LIMIT, COMMAND, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup,
                     State, Window, loop_spec)
 
@@ -297,9 +297,9 @@ def read_outputs(b, c, setup, state, window, plant):
         for a in range(p):
             axes[i, a].tau_applied = force[i, a]
             axes[i, a].disturbance = disturbance[i, a]
-    counters = warnings(plant[b], setup.loop[0].nwarning)
-    for w in range(counters.shape[0]):
-        if counters[w, 1] > 0 and state.rows[b].alive:
+    stat = counters(plant[b].warning, setup.loop[0].nwarning, 2)  # mjWarningStat rows: lastinfo, number
+    for w in range(stat.shape[0]):
+        if stat[w, 1] > 0 and state.rows[b].alive:
             diverge(state.rows[b], WARNING, w, 0)
 
 

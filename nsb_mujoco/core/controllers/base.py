@@ -275,7 +275,7 @@ def given_forces_law(gains, table, memory, x, tau, scratch):
 register_law(GIVEN_FORCES, given_forces_law)
 
 
-@jit
+@jit(nrt=True)
 def apply_law(gains, table, memory, e, edot, q_d, qdot_d, qddot_d, target, target_velocity, ctrlrange, tau):
     """control_law for every batch row: gains (1,) records, memory (B, n, k, p), the target (B, p), the actuator
     ranges (B, 2), the rest (B, n, p)."""
