@@ -138,9 +138,10 @@ def profile_in_compiled(scenario: str, controller: str, count: int, repeats: int
         times["the driver, a whole step"].append((time.perf_counter() - start) / count)
         for which, name in enumerate(IN_COMPILED):
             loop = fresh()
-            _one_stage(which, 1, loop.control.gains, loop._bundles[0])
+            *_, gains, bundle, _ = loop.step_arguments()  # the driver's: the controller's gains, the loop's bundle
+            _one_stage(which, 1, gains, bundle)
             start = time.perf_counter()
-            _one_stage(which, count, loop.control.gains, loop._bundles[0])
+            _one_stage(which, count, gains, bundle)
             times[name].append((time.perf_counter() - start) / count)
     return {name: statistics.median(v) * 1e6 for name, v in times.items()}
 

@@ -129,8 +129,10 @@ def test_prepare_compiles_a_missing_driver_once_and_marks_it(tmp_path, monkeypat
     monkeypatch.setattr(precompile, "CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(precompile, "share", lambda calls: shared.append(calls))
     monkeypatch.setattr(precompile.stages, "advance", Recorder())
+    assert not precompile.any_driver()
     precompile.prepare([args, args])  # the same driver twice
     assert stages.advance.compiled == [driver]
+    assert precompile.any_driver() and precompile.any_driver(str(tmp_path))  # what the CLI's first-use notice reads
     calls, = shared
     assert dict(calls) == precompile.stage_signatures(driver)
     assert precompile.marker(driver).exists() and str(tmp_path) in str(precompile.marker(driver))
@@ -138,6 +140,7 @@ def test_prepare_compiles_a_missing_driver_once_and_marks_it(tmp_path, monkeypat
     assert len(shared) == 1 and stages.advance.compiled == [driver]
     # numba files its cache by the sources' absolute path: another checkout of the same sources is not marked
     monkeypatch.setattr(stages, "__file__", str(tmp_path / "elsewhere" / "nsb_mujoco" / "sim" / "stages.py"))
+    assert not precompile.any_driver()
     precompile.prepare([args])
     assert len(shared) == 2 and stages.advance.compiled == [driver, driver]
     monkeypatch.setattr(precompile.stages, "advance", Recorder([driver]))

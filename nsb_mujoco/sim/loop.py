@@ -25,7 +25,6 @@ import copy
 import json
 import time
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 from typing import NamedTuple
 
 import mujoco
@@ -674,9 +673,9 @@ def warning_reason(warning, p: int) -> str:
 def loop_cached() -> bool:
     """Whether the package's numba cache already holds a compiled loop driver (False: the first run in this
     installation compiles it, which takes a while). Always True under NUMBA_DISABLE_JIT."""
-    from ..core.jit import CACHE_DIR
+    from ..core import jit
 
-    return CACHE_DIR is None or any(Path(CACHE_DIR).rglob("stages.advance-*.nbi"))  # numba's index of the driver
+    return jit.CACHE_DIR is None or precompile.any_driver(jit.CACHE_DIR)  # read now: a test empties it
 
 
 def randomize_draws(sc, seeds):

@@ -42,9 +42,9 @@ LOOP_TUPLES = ((Setup, 8), (None, 1), (None, 1), (State, 4), (Window, 5), (None,
                (None, 1), (Env, 13))
 
 # seconds each stage took to compile (callees included) in a cold first run on a 2-core AMD EPYC machine
-# (numba's compile events): only used to share the stages among the processes
-COMPILE_SECONDS = {"outer_layer": 19.5, "record": 7.4, "unpack": 6.1, "actuate": 4.2, "command": 3.9, "sense": 3.1,
-                   "check": 2.9, "advance_reference": 0.5, "env_outputs": 7.8, "take_action": 0.9}
+# (numba's compile events, without reference counting: 2026-12-22): only used to share the stages among the processes
+COMPILE_SECONDS = {"outer_layer": 15.6, "record": 5.6, "unpack": 4.0, "actuate": 3.1, "command": 3.1, "sense": 1.9,
+                   "check": 2.4, "advance_reference": 0.3, "env_outputs": 6.9, "take_action": 0.7}
 MAX_PROCESSES = 4
 LAW_STAGES = {"command"}  # the stages whose types hold a controller's gains: compiled in the calling process only
 
@@ -79,12 +79,23 @@ def stage_signatures(driver):
     return calls
 
 
-def marker(driver) -> Path:
-    """The file that records the driver of signature ``driver`` compiled into the package's cache directory, for
-    the package at its path (numba files its cache by the absolute path of each source folder, so another checkout
-    or install of the same sources compiles its own)."""
-    key = f"{Path(stages.__file__).resolve()}\n{driver}"
-    return Path(CACHE_DIR) / "drivers" / hashlib.sha256(key.encode()).hexdigest()[:24]
+def _markers(cache_dir) -> Path:
+    """The folder of this package's driver markers in ``cache_dir``: one per package path (numba files its cache by
+    the absolute path of each source folder, so another checkout or install of the same sources compiles its own)."""
+    package = hashlib.sha256(str(Path(stages.__file__).resolve()).encode()).hexdigest()[:24]
+    return Path(cache_dir or CACHE_DIR) / "drivers" / package
+
+
+def marker(driver, cache_dir=None) -> Path:
+    """The file that records the driver of signature ``driver`` compiled into the package's cache directory
+    (``cache_dir``, default CACHE_DIR)."""
+    return _markers(cache_dir) / hashlib.sha256(str(driver).encode()).hexdigest()[:24]
+
+
+def any_driver(cache_dir=None) -> bool:
+    """Whether this package (at its path) has compiled a loop driver into ``cache_dir`` (default CACHE_DIR)."""
+    folder = _markers(cache_dir)
+    return folder.is_dir() and any(folder.iterdir())
 
 
 def prepare(drivers) -> None:
