@@ -244,3 +244,34 @@ def test_a_space_file_narrows_the_search(tmp_path):
     assert "k" not in table[0] or all(r["k"] == "" for r in table)
     assert all(2.0 <= float(r["k_p"]) <= 3.0 for r in table)
 
+
+
+def test_an_interrupt_while_optuna_stores_a_trial_waits_for_the_trial_to_be_stored():
+    """Ctrl-C lands at once inside a trial's runs; outside them (optuna writing to its storage, which an
+    interrupt there leaves broken: a RUNNING trial and UnboundLocalError from optuna) it is held until the
+    trial is stored, the next trial starts, or the study ends; the previous handler comes back after."""
+    from nsb_mujoco.tune.study import TrialInterrupts
+
+    before = signal.getsignal(signal.SIGINT)
+    with TrialInterrupts() as interrupts:
+        with pytest.raises(KeyboardInterrupt):
+            with interrupts.trial():
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(1.0)  # the handler runs here
+        os.kill(os.getpid(), signal.SIGINT)  # between trials: held
+        time.sleep(0.05)
+        assert interrupts.pending
+        with pytest.raises(KeyboardInterrupt):
+            interrupts.after_trial()  # optuna's callback once the trial is stored
+        interrupts.after_trial()  # raised once
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        with pytest.raises(KeyboardInterrupt):
+            with interrupts.trial():  # or at the next trial's start
+                pytest.fail("a held interrupt lets no trial start")
+    assert signal.getsignal(signal.SIGINT) is before
+    with pytest.raises(KeyboardInterrupt):
+        with TrialInterrupts():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # held to the end of the study
+    assert signal.getsignal(signal.SIGINT) is before

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import socket
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -134,12 +136,62 @@ def baseline(study, settings: TuneSettings, cases: Cases) -> list[dict]:
     return held
 
 
-def objective_function(settings: TuneSettings, base: list[dict]):
+class TrialInterrupts:
+    """Ctrl-C (SIGINT) during ``study.optimize``, let through only while a trial's runs go (``with
+    interrupts.trial():``): one that lands while optuna writes a trial to its storage breaks optuna's
+    bookkeeping (its _run_trial then raises UnboundLocalError in place of the interrupt, and the trial stays
+    RUNNING), so one that arrives there is held and raised after the trial is stored (``after_trial``, an
+    optuna callback), at the next trial's start, or at the end of the ``with`` block. In a thread other than
+    the main one signals are left alone."""
+
+    def __init__(self):
+        self.in_trial = False
+        self.pending = False
+        self._previous = None
+
+    def __enter__(self):
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        except ValueError:  # not the main thread
+            self._previous = None
+        return self
+
+    def __exit__(self, kind, value, traceback):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+        if self.pending and kind is None:
+            raise KeyboardInterrupt
+
+    def _handler(self, signum, frame):
+        if self.in_trial:
+            raise KeyboardInterrupt
+        self.pending = True
+
+    @contextmanager
+    def trial(self):
+        self.after_trial()
+        self.in_trial = True
+        try:
+            yield
+        finally:
+            self.in_trial = False
+
+    def after_trial(self, study=None, trial=None):
+        if self.pending:
+            self.pending = False
+            raise KeyboardInterrupt
+
+
+def objective_function(settings: TuneSettings, base: list[dict], interrupts: TrialInterrupts | None = None):
     def objective(trial):
         trial.set_user_attr("host", socket.gethostname())
         trial.set_user_attr("pid", os.getpid())
         params = {name: trial.suggest_float(name, r.low, r.high, log=r.log) for name, r in settings.space.items()}
-        reduced = reduce(means(run_cases(settings.controller, params, settings.cases)), base)
+        if interrupts is None:
+            reduced = reduce(means(run_cases(settings.controller, params, settings.cases)), base)
+        else:
+            with interrupts.trial():
+                reduced = reduce(means(run_cases(settings.controller, params, settings.cases)), base)
         for key, value in reduced.items():
             trial.set_user_attr(key, value)
         return objective_values(reduced, settings.objective)
@@ -151,8 +203,9 @@ def _worker(settings: TuneSettings, index: int) -> None:
     optuna = optuna_module()
     study = open_study(settings, offset=1000 * (index + 1))
     base = baseline(study, settings, settings.cases)
-    study.optimize(objective_function(settings, base), n_trials=settings.trials,
-                   callbacks=[optuna.study.MaxTrialsCallback(settings.trials)])
+    with TrialInterrupts() as interrupts:
+        study.optimize(objective_function(settings, base, interrupts), n_trials=settings.trials,
+                       callbacks=[optuna.study.MaxTrialsCallback(settings.trials), interrupts.after_trial])
 
 
 def tune(settings: TuneSettings, progress=None):
@@ -175,7 +228,9 @@ def tune(settings: TuneSettings, progress=None):
     if remaining > 0 and settings.executor == "ray":
         _on_ray(settings, study, report)
     elif remaining > 0 and settings.workers <= 1:
-        study.optimize(objective_function(settings, base), n_trials=remaining, callbacks=[report])
+        with TrialInterrupts() as interrupts:
+            study.optimize(objective_function(settings, base, interrupts), n_trials=remaining,
+                           callbacks=[report, interrupts.after_trial])
     elif remaining > 0:
         from ..sim.loop import warm_up
 
