@@ -18,6 +18,7 @@ that attribute access (``outer.R``) works the same way.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import tempfile
@@ -137,9 +138,21 @@ def bundle(kind, spec, arrays):
                              f"{a.ndim}-d {a.dtype} (contiguous: {a.flags.c_contiguous})")
     values = []
     for a in arrays:  # the record's fields in order: each array's address, then its shape
-        values.append(a.ctypes.data)
+        values.append(_address(a))
         values += a.shape
     return np.array([tuple(values)], dtype=kind)
+
+
+def _address(a) -> int:
+    """The address of an array's data (0 for an empty array: it has no byte to point at) through ctypes' view of
+    its writable buffer, about twice as fast as numpy's ``a.ctypes.data`` (which makes a helper object each
+    time, and is used for a read-only array)."""
+    if a.size == 0:
+        return 0
+    try:
+        return ctypes.addressof(ctypes.c_char.from_buffer(a))
+    except TypeError:  # read-only
+        return a.ctypes.data
 
 
 def unbundle(record):

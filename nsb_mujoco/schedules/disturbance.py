@@ -164,7 +164,7 @@ class Disturbance:
                 force = force + piece.std * normal
                 if out.shape[1] != force.shape[1]:
                     out = np.broadcast_to(out, force.shape).copy()
-            out = out + np.where(active[:, :, None, None], mask * force, 0.0)
+            out = out + (mask * force if active.all() else np.where(active[:, :, None, None], mask * force, 0.0))
         if out.shape[1] != self.batch:
             out = np.broadcast_to(out, (T, self.batch, self.n, self.p))
         return np.ascontiguousarray(out)

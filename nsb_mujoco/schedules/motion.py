@@ -58,7 +58,10 @@ class Motion:
             times, pos = self.waypoint_times, self.waypoint_positions
             return np.stack([np.interp(t, times, pos[:, a]) for a in range(pos.shape[1])], axis=-1)
         t = t[..., None]
-        return self.start + self.velocity * t + self.amplitude * np.sin(self.omega * t + self.phase)
+        position = self.start + self.velocity * t
+        if np.any(self.amplitude):  # the periodic part (a linear motion skips its sin)
+            position = position + self.amplitude * np.sin(self.omega * t + self.phase)
+        return position
 
     def velocity_at(self, t) -> np.ndarray:
         """Velocities at times t: (p,) at a scalar time, (*t.shape, p) at an array of times."""
@@ -73,4 +76,6 @@ class Motion:
                 out = np.where(inside[..., None], slope, 0.0)
             return out
         t = t[..., None]
+        if not np.any(self.amplitude * self.omega):  # no periodic part: the constant velocity at every time
+            return self.velocity + np.zeros_like(t)
         return self.velocity + self.amplitude * self.omega * np.cos(self.omega * t + self.phase)
