@@ -182,16 +182,13 @@ class TrialInterrupts:
             raise KeyboardInterrupt
 
 
-def objective_function(settings: TuneSettings, base: list[dict], interrupts: TrialInterrupts | None = None):
+def objective_function(settings: TuneSettings, base: list[dict], interrupts: TrialInterrupts):
     def objective(trial):
         trial.set_user_attr("host", socket.gethostname())
         trial.set_user_attr("pid", os.getpid())
         params = {name: trial.suggest_float(name, r.low, r.high, log=r.log) for name, r in settings.space.items()}
-        if interrupts is None:
+        with interrupts.trial():
             reduced = reduce(means(run_cases(settings.controller, params, settings.cases)), base)
-        else:
-            with interrupts.trial():
-                reduced = reduce(means(run_cases(settings.controller, params, settings.cases)), base)
         for key, value in reduced.items():
             trial.set_user_attr(key, value)
         return objective_values(reduced, settings.objective)
