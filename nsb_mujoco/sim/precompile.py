@@ -13,7 +13,7 @@ Only the stages that are the same for every controller compile in workers; those
 controller's gains (``command``) and the drivers compile in the calling process.
 numba names compiled code by process-local counters (a function's compile number, a record type's
 code), so code compiled in different processes can carry one name for two different functions, and a
-process that loads both runs one of them for the other (numba issue #10486). Code that is the same for
+process that loads both runs one of them for the other. Code that is the same for
 every controller is the same under either name; a law compiled in a worker could be taken for another
 controller's. A marker file per driver signature in the package's cache directory records a driver
 compiled, so that a later process goes straight to numba's cache. A worker that fails or is missing
