@@ -63,23 +63,25 @@ def profile_run(scenario: str, controller: str, batch: int, steps: int, repeats:
     sc = load_scenario(scenario)
     loop = ClosedLoop(sc, controller, seeds=list(range(batch)), duration=steps * sc.control_dt)
     loop.run()  # compiles (or loads) the driver
-    inner, calls = stages.advance, []
+    driver, calls = loop.driver, []
 
-    def timed(*args):
-        start = time.perf_counter()
-        inner(*args)
-        calls.append(time.perf_counter() - start)
-    totals, compiled = [], []
-    stages.advance = timed
-    try:
-        for _ in range(repeats):
-            calls.clear()
+    def timed_driver(env, args):
+        advance = driver(env, args)
+
+        def timed(*args):
             start = time.perf_counter()
-            loop.run()
-            totals.append(time.perf_counter() - start)
-            compiled.append(sum(calls))
-    finally:
-        stages.advance = inner
+            advance(*args)
+            calls.append(time.perf_counter() - start)
+        return timed
+    totals, compiled = [], []
+    loop.driver = timed_driver
+    for _ in range(repeats):
+        calls.clear()
+        start = time.perf_counter()
+        loop.run()
+        totals.append(time.perf_counter() - start)
+        compiled.append(sum(calls))
+    del loop.driver
     plant = Plant(loop.sm.model, batch)
     plant.reset()
     _physics_only(plant.rows, plant.mj_step, 2)

@@ -9,7 +9,6 @@ from gymnasium.vector import AutoresetMode
 import nsb_mujoco
 from nsb_mujoco import ScenarioError
 from nsb_mujoco.envs import policies
-from nsb_mujoco.sim import stages
 from nsb_mujoco.envs.escort import EscortEnv
 from nsb_mujoco.envs.vector import EscortVectorEnv
 
@@ -48,16 +47,16 @@ def test_make_vec_vector_entry_point_gives_the_batched_env(env_id, monkeypatch):
     obs, info = venv.reset(seed=0)
     calls = []
     # one compiled call of the loop's stages moves all rows at once
-    owner, name = stages, "advance"
-    step = getattr(owner, name)
+    loop = venv.core.loop
+    driver = loop.driver
 
-    def counted(*args):
-        calls.append(1)
-        return step(*args)
+    def counted(env, args):
+        advance = driver(env, args)
+        return lambda *a: (calls.append(a[0].tolist()), advance(*a))[1]
 
-    monkeypatch.setattr(owner, name, counted)
+    monkeypatch.setattr(loop, "driver", counted)
     obs, reward, terminated, truncated, info = venv.step(venv.action_space.sample())
-    assert len(calls) == 1  # all 8 envs in one batched call
+    assert calls == [list(range(8))]  # all 8 envs in one batched call
     assert obs.shape == (8,) + venv.single_observation_space.shape and reward.shape == (8,)
     # make_vec's default mode for these ids is the batched env too
     assert type(gym.make_vec(env_id, num_envs=2, overrides=SHORT,

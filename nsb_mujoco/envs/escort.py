@@ -26,7 +26,7 @@ from ..core.records import records
 from ..errors import ScenarioError
 from ..scenario import Scenario, load_scenario, same_start, validate_with_overrides
 from ..sim import stages
-from ..sim.loop import ClosedLoop
+from ..sim.loop import FLOAT64, ClosedLoop
 from ..sim.state import Env
 from .frames import FrameSource, positive_int, render_modes
 
@@ -165,6 +165,9 @@ class EscortCore:
                                   if self.normalize_observation else ObservationUnits())
         self.inner_controller = self.loop.controller_name
         self._row = None
+        # an env step's stages: from the action's stage (velocity mode: the reference) to the next observation
+        self._sensing = 2 if velocity else 3  # sense, NSB layer (and, in force mode, the reference)
+        self._first_stage = stages.ADVANCE if velocity else stages.COMMAND_STAGE
         self._build_spaces()
         self._action_size = self.B * self.n * self.p
         self._allocate()
@@ -293,11 +296,6 @@ class EscortCore:
         self._scalar_values, self._robot_values, self._axis_values = (
             block.view(np.ndarray).view(np.float64).reshape(*block.shape, -1)
             for block in (env.info, env.info_robots, env.info_axes))
-        # each step's info starts as a copy of one of these: step_row's, and step_agents' (each agent's)
-        self._row_template = {**dict.fromkeys(SCALAR_INFO), "diverged_reason": "",
-                              **dict.fromkeys(key for key, view in self._array_views)}
-        self._agent_template = {**dict.fromkeys(SCALAR_INFO), "diverged_reason": "", "target": None,
-                                "obstacles": None, **dict.fromkeys(PER_ROBOT_INFO)}
         self._row = 0
 
     def split_observation(self, obs) -> dict:
@@ -328,11 +326,6 @@ class EscortCore:
         loop.run_stages(stages.SENSE, self._sensing, info_at=j)
         return self.obs.astype(self.dtype), self._info(j)
 
-    @property
-    def _sensing(self) -> int:
-        """Stages from the sense to the observation: sense, NSB layer (and, in force mode, the reference)."""
-        return 2 if self.action_mode == "velocity" else 3
-
     def physical_action(self, action) -> np.ndarray:
         """Actions (B, n·p) in the action space's units → forces (N) or velocities (m/s), (B, n, p)."""
         a = np.asarray(action, dtype=np.float64)
@@ -355,9 +348,10 @@ class EscortCore:
                 self._info(j))
 
     def step_row(self, action):
-        """``step`` of a single row (B = 1): obs, reward, terminated, truncated as Python values, info of the row."""
-        j = self._advance(self.flat_action(action), None)
-        obs, reward, terminated, truncated, info = self._row_result(j, self._row_template)
+        """``step`` of a single row (B = 1) for flat_action's ``action``: obs, reward, terminated, truncated as
+        Python values, info of the row."""
+        j = self._advance(action, None)
+        obs, reward, terminated, truncated, info = self._row_result(j)
         for key, view in self._array_views:
             info[key] = view[j, 0]
         return obs, reward, terminated, truncated, info
@@ -366,14 +360,14 @@ class EscortCore:
         """``step_row`` with one info per robot: obs, reward, terminated, truncated and n dicts, each the team's
         entries (the scalars, ``target``, ``obstacles``) and the robot's own per-robot values (floats, and its own
         copies of the (p,) rows): what a per-agent face needs, without building the per-robot arrays first."""
-        j = self._advance(self.flat_action(action), None)
-        obs, reward, terminated, truncated, team = self._row_result(j, self._agent_template)
+        j = self._advance(action, None)
+        obs, reward, terminated, truncated, team = self._row_result(j)
         return obs, reward, terminated, truncated, self._per_agent(j, team)
 
     def agent_infos(self) -> list[dict]:
         """The info of the step just taken (or of the reset) as step_agents gives it, one dict per robot."""
         j = self._row - 1
-        return self._per_agent(j, self._row_result(j, self._agent_template)[4])
+        return self._per_agent(j, self._row_result(j)[4])
 
     def _per_agent(self, j: int, team: dict) -> list[dict]:
         """Step j's infos per robot: each a copy of ``team`` (its scalars) with target, obstacles and the robot's
@@ -391,22 +385,20 @@ class EscortCore:
             infos.append(info)
         return infos
 
-    def _row_result(self, j: int, template: dict):
-        """Row 0 of step j: obs, reward, the two flags and an info with the step's scalars as Python values, a
-        copy of ``template`` (the info's keys in their order: filling it in never grows the dict)."""
-        (time, collision, saturation, clearance, safety, diverged, reward, *terms, terminated,
-         truncated) = self._scalar_values[j, 0].tolist()
-        info = template.copy()
-        info.update(zip(SCALAR_INFO, (time, collision != 0.0, saturation, clearance, safety != 0.0, diverged != 0.0,
-                                      *terms)))
-        if diverged:
-            info["diverged_reason"] = self.loop.reason(0)
+    def _row_result(self, j: int):
+        """Row 0 of step j: obs, reward, the two flags and an info with the step's scalars as Python values (in
+        SCALAR_INFO's order, then ``diverged_reason``)."""
+        info = dict(zip(INFO.names, self._scalar_values[j, 0].tolist()))
+        reward, terminated, truncated = info.pop("reward"), info.pop("terminated"), info.pop("truncated")
+        for key in BOOL_INFO:
+            info[key] = info[key] != 0.0
+        info["diverged_reason"] = self.loop.reason(0) if info["diverged"] else ""
         return self.obs[0].astype(self.dtype), reward, terminated != 0.0, truncated != 0.0, info
 
     def flat_action(self, action) -> np.ndarray:
         """The action as the compiled step takes it: float64 (B·n·p,), C-contiguous (a view where it can be);
         the one-line error of an action of the wrong kind or size."""
-        if type(action) is not np.ndarray or action.dtype != np.float64 or not action.flags.c_contiguous:
+        if type(action) is not np.ndarray or action.dtype != FLOAT64 or not action.flags.c_contiguous:
             given = np.asarray(action)
             if given.dtype.kind not in "fiub":
                 _fail(f"action: expected real numbers, got an array of {given.dtype} (shape {given.shape})")
@@ -418,8 +410,7 @@ class EscortCore:
     def _advance(self, action, restart) -> int:
         """The step's stages from the policy's action to the next observation (the compiled step maps the action
         to physical units); returns the row of the info block written."""
-        loop = self.loop
-        first = stages.ADVANCE if self.action_mode == "velocity" else stages.COMMAND_STAGE
+        loop, first = self.loop, self._first_stage
         if first == stages.ADVANCE and not loop.compiled_law:  # an inner controller in Python: its forces between
             loop.run_stages(stages.ADVANCE, 1, action=action)   # two calls
             loop.python_command()

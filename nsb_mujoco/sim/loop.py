@@ -47,6 +47,8 @@ from .state import (ACTION, ACTION_LIMIT, COMMAND, ERROR, FAULT, LOG, LOOP, POSI
 from .trajectory import PER_RUN_KEYS, PLANT_KEYS, Trajectory, check_size, window_steps, without_plant_keys
 from .window import Inputs
 
+FLOAT64 = np.dtype(np.float64)
+
 
 class Sensed(NamedTuple):
     """What the loop knows at control step k (copies, each with the batch axis)."""
@@ -138,7 +140,7 @@ class ClosedLoop:
         self._all_rows = np.arange(B, dtype=np.int64)
         self._no_action = np.zeros(0)
         self._env_attached = False  # attach_env: the driver's calls take the env's stages
-        self._drivers_ready = set()  # the driver kinds (env: True) this loop has called: compiled or cached
+        self._drivers = {}  # the compiled driver of each kind (env: True) this loop has called (see driver())
         self.velocity_given = bool(velocity_given)
         self._record = bool(record)
         self.env = no_env(n, p, m)  # an env (nsb_mujoco.envs) sets its own
@@ -417,17 +419,31 @@ class ClosedLoop:
         """``count`` stages from stage ``begin`` (stages.SENSE …) of the current step for ``rows`` (default
         all), in one compiled call, after an env's ``action`` (B·n·p,) and then (``info_at`` ≥ 0) the env's
         stage into that row of its info block; the window's cursor moves past the steps completed."""
-        ids = self._all_rows if rows is None else rows
-        if self.window is None or self.cursor + (begin + count - 1) // stages.STAGES >= len(self.window.target):
-            self._ensure_window((begin + count - 1) // stages.STAGES + 1)
+        ids = self._all_rows if rows is None else np.ascontiguousarray(rows, dtype=np.int64)
+        ahead = (begin + count - 1) // stages.STAGES
+        if self.window is None or self.cursor + ahead >= len(self.window.target):
+            self._ensure_window(ahead + 1)
         env = self._env_attached or action is not None or info_at >= 0
+        if action is not None and (type(action) is not np.ndarray or action.dtype != FLOAT64 or action.ndim != 1
+                                   or not action.flags.c_contiguous):
+            action = np.ascontiguousarray(action, dtype=np.float64).reshape(-1)
         args = self.driver_arguments(ids, begin, count, env, info_at, action)
-        if env not in self._drivers_ready:
-            self._prepare_driver(env, args)
-        stages.advance(*args)
+        self.driver(env, args)(*args)
         done = (begin + count) // stages.STAGES
         self.cursor += done
         self.k += done
+
+    def driver(self, env: bool, args):
+        """The driver (stages.advance) of kind ``env`` for arguments ``args`` (driver_arguments'), compiled, as
+        its entry point: called without numba's dispatch, since a kind's argument types never change in a loop
+        (its own arrays and gains record; rows int64 and the action float64, each a C-contiguous vector; the
+        integers). Its first call prepares it (sim.precompile: compiled on the machine's cores, or found in the
+        disk cache) and loads it."""
+        entry = self._drivers.get(env)
+        if entry is None:
+            precompile.prepare([args])
+            entry = self._drivers[env] = precompile.entry_point(args)
+        return entry
 
     def driver_arguments(self, rows, begin: int, count: int, env: bool, info_at: int = -1, action=None,
                          bundle: int = 0) -> tuple:
@@ -443,12 +459,6 @@ class ClosedLoop:
         """driver_arguments for one whole step of every row from the current one (what a run calls first)."""
         self._ensure_window()
         return self.driver_arguments(self._all_rows, stages.SENSE, stages.STAGES, env)
-
-    def _prepare_driver(self, env: bool, args) -> None:
-        """Before the first call of a driver kind: if neither this process nor the disk cache holds it, its
-        stages are compiled on the machine's cores (sim.precompile), then the driver."""
-        precompile.prepare([args])
-        self._drivers_ready.add(env)
 
     def _input(self, s=None) -> ControlInput:
         axes = self.state.axes
@@ -563,12 +573,11 @@ class ClosedLoop:
                 self._ensure_window(C)
                 rows = np.flatnonzero(self.state.rows["alive"]).astype(np.int64)
                 args = self.driver_arguments(rows, stages.SENSE, C * stages.STAGES, False)
-                if False not in self._drivers_ready:
-                    self._prepare_driver(False, args)
+                advance = self.driver(False, args)
                 if pool is None or len(rows) < 2:
-                    stages.advance(*args)
+                    advance(*args)
                 else:
-                    jobs = [pool.submit(stages.advance,
+                    jobs = [pool.submit(advance,
                                         *self.driver_arguments(part, stages.SENSE, C * stages.STAGES, False, bundle=t))
                             for t, part in enumerate(np.array_split(rows, threads))]
                     for job in jobs:

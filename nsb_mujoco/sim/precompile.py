@@ -98,6 +98,20 @@ def any_driver(cache_dir=None) -> bool:
     return folder.is_dir() and any(folder.iterdir())
 
 
+def signature(args) -> tuple:
+    """The driver's signature for advance's arguments ``args``: their numba types."""
+    return tuple(numba.typeof(a) for a in args)
+
+
+def entry_point(args):
+    """The driver for advance's arguments ``args``, compiled (loaded from the disk cache, or compiled here if
+    prepare did not), as its compiled function's entry point: a call of it skips numba's dispatch (the types of
+    the arguments it is given must be those of ``args``). stages.advance itself under NUMBA_DISABLE_JIT."""
+    if DISABLED:
+        return stages.advance
+    return stages.advance.compile(signature(args))
+
+
 def prepare(drivers) -> None:
     """Have the driver for each of ``drivers`` (advance's arguments, one tuple per driver) compiled in this
     process or cached on disk: those that are neither have their stages compiled on the machine's cores (share),
@@ -106,7 +120,7 @@ def prepare(drivers) -> None:
         return
     todo, calls = [], []
     for args in drivers:
-        driver = tuple(numba.typeof(a) for a in args)
+        driver = signature(args)
         if driver in stages.advance.signatures or driver in todo or marker(driver).exists():
             continue
         todo.append(driver)
