@@ -639,3 +639,27 @@ def test_residual_mode_adds_the_scaled_action_to_the_classical_force():
     assert env.action_space.shape == (10,) and env.core.physical_action(np.ones(10)).max() == 20.0
     with pytest.raises(ScenarioError, match="residual_scale"):
         gym.make("nsb_mujoco/Escort2D-v0", action_mode="residual", residual_scale=0)
+
+
+def test_run_stages_gives_the_drivers_entry_point_its_own_types_whatever_it_is_given():
+    """A loop calls its driver's compiled entry point without numba's dispatch (ClosedLoop.driver), which would
+    misread an action or rows of another dtype or layout: run_stages converts them first. An env's loop, where
+    the action is the step's forces: each kind of input commands the same forces as the float64 vector."""
+    from nsb_mujoco.sim import stages
+
+    env = make(overrides=SHORT).unwrapped
+    core = env.core
+    size = core.n * core.p
+    action = (np.arange(size) - size // 2) / 16.0  # exact in float32 too
+
+    def commanded(rows, given):
+        env.reset(seed=0)
+        core.loop.run_stages(stages.COMMAND_STAGE, stages.STAGES - stages.COMMAND_STAGE, rows=rows, action=given)
+        return core.loop.state.axes["tau"][0].copy()
+
+    expected = core.physical_action(action)[0]
+    assert np.abs(expected).max() > 0 and np.allclose(commanded(None, action), expected)
+    for rows, given in [(None, action.astype(np.float32)), (None, list(action)), (None, np.repeat(action, 2)[::2]),
+                        (None, action.reshape(1, size)), ([0], action), (np.zeros(1, dtype=np.int32), action),
+                        (np.zeros(2, dtype=np.int64)[::2], action)]:
+        assert np.array_equal(commanded(rows, given), commanded(None, action)), (rows, type(given))
