@@ -23,6 +23,7 @@ same tolerances on 1 s moving means.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -373,50 +374,60 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
 
 def metric_values(sums, robot_sums, diverged, params, dt: float, has_obstacles: bool) -> list[dict]:
     """Each row's metrics and verdict from its sums (SUMS (B,), ROBOT_SUMS (B, n)), ``diverged`` (B,) bool,
-    the run's METRIC_PARAMS (1,)."""
-    out = []
-    for b in range(len(sums)):
-        s, r = sums[b], robot_sums[b]
-        T, W = int(s["steps"]), int(s["win_steps"])
-        if T == 0:  # stopped before its first step: nothing to measure
-            out.append({**dict.fromkeys(METRIC_KEYS), "diverged": bool(diverged[b]),
-                        **verdict(None, {}, params[0], bool(diverged[b])), "disabled_robots": []})
-            continue
-        count = r["count"]
-        counted = np.flatnonzero(count > 0)
-        worst = {}  # final-window mean: (max over robots, the robot)
+    the run's METRIC_PARAMS (1,). The ratios and the final-window means are taken for all rows at once."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tracking_rms = np.sqrt(sums["sum_e2"] / sums["robot_steps"]).tolist()
+        saturation = (sums["saturated"] / sums["actuator_steps"]).tolist()
+        variation = (sums["variation"] / sums["diff_steps"]).tolist()
+        count = robot_sums["count"]
+        counted = count > 0
+        # the final-window means of each robot that has one: the largest per row (NaN as the largest), and its robot
+        worst_means = {}
         for key in ("tracking", "velocity", "radius", "spacing"):
-            if W and len(counted):
-                means = r[key][counted] / count[counted]
-                at = int(np.argmax(np.where(np.isnan(means), np.inf, means)))
-                worst[key] = (float(means[at]), int(counted[at]))
+            means = robot_sums[key] / np.where(counted, count, 1.0)
+            at = np.argmax(np.where(counted, np.where(np.isnan(means), np.inf, means), -np.inf), axis=1)
+            worst_means[key] = (np.take_along_axis(means, at[:, None], axis=1)[:, 0].tolist(), at.tolist())
+    rows = [dict(zip(SUMS.names, values)) for values in sums.tolist()]
+    any_counted = counted.any(axis=1).tolist()
+    disabled = robot_sums["disabled_steps"] > 0
+    n = robot_sums.shape[1]
+    out = []
+    for b, s in enumerate(rows):
+        T, W = int(s["steps"]), int(s["win_steps"])
+        gone = bool(diverged[b])
+        if T == 0:  # stopped before its first step: nothing to measure
+            out.append({**dict.fromkeys(METRIC_KEYS), "diverged": gone, **verdict(None, {}, params[0], gone),
+                        "disabled_robots": []})
+            continue
+        worst = ({key: (values[b], robots[b]) for key, (values, robots) in worst_means.items()}
+                 if W and any_counted[b] else {})  # final-window mean: (max over robots, the robot)
         last = int(s["last_unsettled"])
         settle = 0.0 if last < 0 else (None if last == T - 1 else (last + 1) * dt)
         metrics = {
-            "tracking_rms": float(np.sqrt(s["sum_e2"] / s["robot_steps"])),
+            "tracking_rms": tracking_rms[b],
             "tracking_final": worst["tracking"][0] if worst else None,
             "velocity_error_final": worst["velocity"][0] if worst else None,
             "radius_error_final": worst["radius"][0] if worst else None,
             "spacing_error_final": worst["spacing"][0] if worst else None,
-            "torque_peak": float(s["peak"]),
-            "torque_applied_peak": float(s["applied_peak"]),
-            "torque_final": float(s["peak_final"]) if W else None,
-            "saturation_fraction": float(s["saturated"] / s["actuator_steps"]),
-            "control_variation": float(s["variation"] / s["diff_steps"]) if T > 1 else 0.0,
-            "obstacle_clearance_min": float(s["clearance"]) if has_obstacles else None,
-            "safety_violation_time": float(s["violations"] * dt),
-            "robot_separation_min": float(s["separation"]) if np.isfinite(s["separation"]) else None,
-            "robot_separation_final": float(s["separation_final"]) if np.isfinite(s["separation_final"]) else None,
+            "torque_peak": s["peak"],
+            "torque_applied_peak": s["applied_peak"],
+            "torque_final": s["peak_final"] if W else None,
+            "saturation_fraction": saturation[b],
+            "control_variation": variation[b] if T > 1 else 0.0,
+            "obstacle_clearance_min": s["clearance"] if has_obstacles else None,
+            "safety_violation_time": s["violations"] * dt,
+            "robot_separation_min": s["separation"] if math.isfinite(s["separation"]) else None,
+            "robot_separation_final": s["separation_final"] if math.isfinite(s["separation_final"]) else None,
             "reference_capped_steps": int(s["capped_steps"]),
             "settling_time": settle,
-            "diverged": bool(diverged[b]),
+            "diverged": gone,
         }
         if s["capped_steps"]:
             worst["reference"] = (int(s["capped_steps"]), int(s["capped_robot"]))
         if s["separation_pair"] >= 0:
-            worst["separation"] = (float(s["separation_final"]), divmod(int(s["separation_pair"]), len(r)))
-        out.append({**metrics, **verdict(metrics, worst, params[0], bool(diverged[b])),
-                    "disabled_robots": np.flatnonzero(r["disabled_steps"] > 0).tolist()})
+            worst["separation"] = (s["separation_final"], divmod(int(s["separation_pair"]), n))
+        out.append({**metrics, **verdict(metrics, worst, params[0], gone),
+                    "disabled_robots": np.flatnonzero(disabled[b]).tolist()})
     return out
 
 
