@@ -14,6 +14,7 @@ from nsb_mujoco.errors import ScenarioError
 from nsb_mujoco.run import run_scenario
 from nsb_mujoco.scenario import load_scenario
 from nsb_mujoco.sim import ClosedLoop
+from nsb_mujoco.sim.trajectory import PER_RUN_KEYS
 
 BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 BADCTRL = int(mujoco.mjtWarning.mjWARN_BADCTRL)
@@ -206,7 +207,7 @@ def test_a_robot_beyond_the_distance_from_the_target_diverges_with_the_reason():
 @pytest.mark.parametrize("log_every", [1, 3])
 def test_the_log_past_the_step_a_run_stopped_is_nan_and_every_entry_before_it_is_written(log_every):
     """The record stage writes each log entry a row reaches (every log_every-th step up to the one it stopped
-    at); the entries past it stay NaN (q, qdot, q_d, tau_cmd and the target)."""
+    at); the entries past it are NaN (every field, and the target)."""
     sc = load_scenario("paper_case1_2d", ["controller.k_a=1e6", "divergence.velocity=5"])
     traj = ClosedLoop(sc, "irpd_smc", duration=1, log_every=log_every).run()
     k = int(traj.diverged_step[0])
@@ -215,7 +216,8 @@ def test_the_log_past_the_step_a_run_stopped_is_nan_and_every_entry_before_it_is
     for key in ("q", "qdot", "q_d", "tau_cmd"):
         values = traj.arrays[key][0]
         assert np.isfinite(values[:reached]).all(), key
-        assert np.isnan(values[reached:]).all(), key
+    for key in PER_RUN_KEYS:  # every field of the entries never reached (the log is not filled before the run)
+        assert np.isnan(traj.arrays[key][0][reached:]).all(), key
     assert np.isfinite(traj.arrays["target"][:reached]).all() and np.isnan(traj.arrays["target"][reached:]).all()
     healthy = ClosedLoop(load_scenario("paper_case1_2d"), "irpd_smc", duration=0.05, log_every=log_every).run()
     assert np.isfinite(healthy.arrays["q"]).all() and np.isfinite(healthy.arrays["target"]).all()
