@@ -316,11 +316,13 @@ class ClosedLoop:
     def _allocate_record(self) -> Record:
         B, n, p, m = self.B, self.n, self.p, self.m
         L = -(-self.steps // self.log_every)
-        # the log's entries are written by the record stage as the rows reach them (the others: _trajectory)
-        log = as_records(np.empty((B, L, n, p), dtype=LOG))
+        log = np.empty((B, L, n, p), dtype=LOG)
+        log.view(np.float64).fill(np.nan)  # every field a float64: one fill (NaN: not reached)
+        log = as_records(log)
         sums, robot_sums = start_sums(B, n)
         recent = np.zeros((B, settling_steps(self.h), n, RECENT))
-        return Record(self.metric, sums, robot_sums, recent, log, np.empty((B, L, p)), np.empty((B, L, m, p)))
+        return Record(self.metric, sums, robot_sums, recent, log, np.full((B, L, p), np.nan),
+                      np.full((B, L, m, p), np.nan))
 
     def reset_rows(self, ids, seeds, initial_positions=None) -> None:
         """Restart batch rows ids at t = 0 (a per-env reset) while the others go on: their physics, random
@@ -622,12 +624,6 @@ class ClosedLoop:
     def _trajectory(self, wall: float, compiled: bool) -> Trajectory:
         rec, K = self.record, self.log_every
         L = rec.log.shape[1]
-        # NaN for the log entries a row never reached (it stopped first): its record stage wrote the steps before
-        # its clock, so entries 0 … ⌈clock/K⌉ − 1 (every field a float64: the entries as one float block)
-        reached = -(-self.state.rows["clock"] // K)
-        log = rec.log.view(np.ndarray).view(np.float64)
-        for b in np.flatnonzero(reached < L):
-            log[b, reached[b]:] = rec.target[b, reached[b]:] = rec.obstacles[b, reached[b]:] = np.nan
         arrays = {"t": np.arange(L) * (K * self.h)}
         for key in PER_RUN_KEYS:
             arrays[key] = rec.log[key]
