@@ -130,3 +130,23 @@ def test_controller_reset_rows(name):
     np.testing.assert_allclose(c(x)[0], fresh(x)[0])
     if name not in ("pd_smc",):
         assert not np.allclose(c(x)[1], fresh(x)[1])
+
+
+def test_forces_over_many_times_equal_the_force_at_each_time_in_any_order():
+    """Disturbance.forces takes a piece's force only over the range of times it is active at (ascending times
+    of one clock): the same numbers as one time at a time, for times in order, shuffled (pieces active on
+    scattered times) and one clock per row; a gaussian piece adds the draws of its own times."""
+    sc = load_scenario("paper_case1_2d", ["disturbance.1.kind=step", "disturbance.1.at=40.5",
+                                          "disturbance.1.robots=[1, 3]"])
+    pieces = sc.disturbance + (DisturbancePiece("gaussian", robots=None, std=0.3, start=39.0, until=41.0),)
+    times = np.linspace(38.0, 42.0, 41)
+    one_by_one = np.stack([Disturbance(pieces, 2, 5, 2, [4, 5]).forces(times[:k + 1])[k] for k in range(len(times))])
+    np.testing.assert_array_equal(Disturbance(pieces, 2, 5, 2, [4, 5]).forces(times), one_by_one)
+    assert one_by_one[:, :, 1].any() and one_by_one[times <= 39.0, :, :, :].any()
+    shuffled = np.random.default_rng(0).permutation(len(times))
+    deterministic = Disturbance(sc.disturbance, 1, 5, 2, [0])
+    np.testing.assert_array_equal(deterministic.forces(times[shuffled]), deterministic.forces(times)[shuffled])
+    per_row = np.stack([times, times[::-1]], axis=1)  # (T, 2): one clock per row
+    both = Disturbance(sc.disturbance, 2, 5, 2, [0, 1]).forces(per_row)
+    np.testing.assert_array_equal(both[:, 0], deterministic.forces(times)[:, 0])
+    np.testing.assert_array_equal(both[:, 1], deterministic.forces(times[::-1])[:, 0])

@@ -152,19 +152,29 @@ class Disturbance:
         normal = None
         if self._gauss is not None:
             normal = self._gauss.peek(T) if peek else self._gauss.draw_many(T)
-        out = np.zeros((T, times.shape[1], self.n, self.p))
+        out = np.zeros((T, self.batch if normal is not None else times.shape[1], self.n, self.p))
         for piece, mask in zip(self.pieces, self._masks):
             active = piece.active(times)
             if not active.any():
                 continue
+            # one clock (a window's ascending times) or active throughout: the piece acts on one range of the
+            # times, and its force is taken there only
+            at = np.flatnonzero(active.any(axis=1)) if times.shape[1] == 1 or active.all() else None
+            if at is not None and at[-1] - at[0] + 1 == len(at):
+                span = slice(at[0], at[-1] + 1)
+                force = piece.deterministic_force(times[span])
+                if force.ndim > 1:  # (T, B or 1, p): one value per time
+                    force = force[:, :, None, :]
+                if piece.kind == "gaussian":
+                    force = force + piece.std * normal[span]
+                out[span] += mask * force
+                continue
             force = piece.deterministic_force(times)
-            if force.ndim > 1:  # (T, B or 1, p): one value per time
+            if force.ndim > 1:
                 force = force[:, :, None, :]
             if piece.kind == "gaussian":
                 force = force + piece.std * normal
-                if out.shape[1] != force.shape[1]:
-                    out = np.broadcast_to(out, force.shape).copy()
-            out = out + (mask * force if active.all() else np.where(active[:, :, None, None], mask * force, 0.0))
+            out += np.where(active[:, :, None, None], mask * force, 0.0)
         if out.shape[1] != self.batch:
             out = np.broadcast_to(out, (T, self.batch, self.n, self.p))
         return np.ascontiguousarray(out)

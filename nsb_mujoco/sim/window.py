@@ -71,20 +71,18 @@ class Inputs:
         obstacles = np.broadcast_to(obstacles, (steps, B) + obstacles.shape[2:])
         if self.obstacle_shift is not None:
             obstacles = obstacles + self.obstacle_shift
+        # each physics step's time (W, dec, B or 1): the mocap bodies (target, moving obstacles) at every one
+        substeps = times[:, None, :] + np.arange(dec)[None, :, None] * self.dt
         mocap = np.empty((steps, dec, B) + self.mocap_base.shape)
         mocap[...] = self.mocap_base
-        for j in range(dec):
-            tj = times if j == 0 else times + j * self.dt
-            if j == 0:
-                at_j, obstacles_j = position, obstacles
-            else:
-                at_j, _, obstacles_j = self.scene(tj)
-                if self.obstacle_shift is not None:
-                    obstacles_j = obstacles_j + self.obstacle_shift
-            mocap[:, j, :, self.target_mocap, :p] = at_j
+        mocap[:, :, :, self.target_mocap, :p] = position[:, None] if dec == 1 else self.scenario.target.position(substeps)
+        if self.moving:
+            at = obstacles[:, None] if dec == 1 else self.scenario.obstacle_positions(substeps)
+            if dec > 1 and self.obstacle_shift is not None:
+                at = at + self.obstacle_shift
             for k, idx in self.moving:
-                mocap[:, j, :, idx, :p] = obstacles_j[..., k, :]
-        physics_times = (times[:, None, :] + np.arange(dec)[None, :, None] * self.dt).reshape(steps * dec, -1)
+                mocap[:, :, :, idx, :p] = at[..., k, :]
+        physics_times = substeps.reshape(steps * dec, -1)
         disturbance = self.disturbance.forces(physics_times, peek=True).reshape(steps, dec, B, n, p)
         if self.disturbance_scale is not None:
             disturbance = disturbance * self.disturbance_scale[:, None, None]
