@@ -156,7 +156,8 @@ def test_a_loop_prepares_each_driver_kind_once_before_its_first_call(monkeypatch
     real = precompile.prepare
     monkeypatch.setattr(precompile, "prepare", lambda drivers: (prepared.append(drivers), real(drivers)))
     sc = load_scenario("paper_case1_2d")
-    loop = ClosedLoop(sc, "irpd_smc", duration=3000 * sc.control_dt)  # more than one window of steps
+    loop = ClosedLoop(sc, "irpd_smc", duration=5000 * sc.control_dt)
+    assert loop.steps > loop.window_steps  # more than one window of steps
     loop.run()
     loop.reset()
     for _ in range(3):

@@ -48,6 +48,7 @@ from .trajectory import PER_RUN_KEYS, PLANT_KEYS, Trajectory, check_size, window
 from .window import Inputs
 
 FLOAT64 = np.dtype(np.float64)
+FIRST_WINDOW = 1024  # steps of inputs at most in the first window after a reset that asks for fewer (an env's)
 
 
 class Sensed(NamedTuple):
@@ -406,12 +407,19 @@ class ClosedLoop:
         self._bind()
 
     def _ensure_window(self, steps: int = 1) -> None:
-        """A window that holds the current step and the next ``steps − 1``."""
+        """A window that holds the current step and the next ``steps − 1``: window_steps of them (the first
+        after a reset at most FIRST_WINDOW, unless ``steps`` asks for more: a reset stays cheap), or as many as
+        the run has left (the least advanced row's; at least 16), if that is fewer."""
         if self.window is not None and self.cursor + steps <= len(self.window.target):
             return
+        size = self.window_steps
         if self.window is not None:
             self.inputs.take(self.cursor)
-        self.window = self.inputs.window(self.state.rows["clock"], max(self.window_steps, steps))
+        else:
+            size = min(size, FIRST_WINDOW)
+        clocks = self.state.rows["clock"]
+        left = max(self.steps - int(clocks.min()), 16)
+        self.window = self.inputs.window(clocks, max(min(size, left), steps))
         self.cursor = 0
         self._bind()
 

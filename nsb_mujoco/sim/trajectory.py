@@ -122,9 +122,10 @@ def check_size(scenario, batch: int, duration: float | None = None, log_every: i
 
 
 def window_steps(batch: int, n: int, p: int) -> int:
-    """Control steps per window of inputs (and per compiled call of a run): a power of two, 16 to 1024, so
-    that a window's per-step arrays of (B, n, p) stay near 8 MB each."""
-    steps = 1024
+    """Control steps per window of inputs (and per compiled call of a run): a power of two, 16 to 4096, so
+    that a window's per-step arrays of (B, n, p) stay near 8 MB each (a window of a run is no longer than
+    the steps left in it: ClosedLoop._ensure_window)."""
+    steps = 4096
     while steps > 16 and steps * batch * n * p > 2 ** 20:
         steps //= 2
     return steps
@@ -134,9 +135,10 @@ def working_bytes(batch: int, n: int, p: int, obstacles: int = 0, decimation: in
     """Bytes a run holds besides its log, an upper estimate: the window of inputs (noise, disturbance and
     mocap per physics step, scene), the random streams' buffers, the state records, MuJoCo's data."""
     per_step = batch * n * p * 8
-    window = window_steps(batch, n, p) * (per_step * (2 + 2 * decimation) + batch * (obstacles + 2) * (p + 3) * 8
-                                          * decimation)
-    return window + 1024 * per_step * 3 + batch * (n * p * 40 + 64 * (obstacles + 2)) * 8
+    steps = window_steps(batch, n, p)
+    window = steps * (per_step * (2 + 2 * decimation) + batch * (obstacles + 2) * (p + 3) * 8 * decimation)
+    streams = max(steps, 1024) * per_step * 3  # the random streams read a window ahead, in chunks of 1024 draws
+    return window + streams + batch * (n * p * 40 + 64 * (obstacles + 2)) * 8
 
 
 def default_log_every(steps: int, batch: int, n: int, p: int) -> int:
