@@ -216,7 +216,7 @@ def test_the_log_past_the_step_a_run_stopped_is_nan_and_every_entry_before_it_is
     for key in ("q", "qdot", "q_d", "tau_cmd"):
         values = traj.arrays[key][0]
         assert np.isfinite(values[:reached]).all(), key
-    for key in PER_RUN_KEYS:  # every field of the entries never reached (the log is not filled before the run)
+    for key in PER_RUN_KEYS:  # every field of the entries never reached
         assert np.isnan(traj.arrays[key][0][reached:]).all(), key
     assert np.isfinite(traj.arrays["target"][:reached]).all() and np.isnan(traj.arrays["target"][reached:]).all()
     healthy = ClosedLoop(load_scenario("paper_case1_2d"), "irpd_smc", duration=0.05, log_every=log_every).run()

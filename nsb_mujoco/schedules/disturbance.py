@@ -158,23 +158,16 @@ class Disturbance:
             if not active.any():
                 continue
             # one clock (a window's ascending times) or active throughout: the piece acts on one range of the
-            # times, and its force is taken there only
+            # times, and its force is taken there only; else on all of them, masked
             at = np.flatnonzero(active.any(axis=1)) if times.shape[1] == 1 or active.all() else None
-            if at is not None and at[-1] - at[0] + 1 == len(at):
-                span = slice(at[0], at[-1] + 1)
-                force = piece.deterministic_force(times[span])
-                if force.ndim > 1:  # (T, B or 1, p): one value per time
-                    force = force[:, :, None, :]
-                if piece.kind == "gaussian":
-                    force = force + piece.std * normal[span]
-                out[span] += mask * force
-                continue
-            force = piece.deterministic_force(times)
-            if force.ndim > 1:
+            one_range = at is not None and at[-1] - at[0] + 1 == len(at)
+            span = slice(at[0], at[-1] + 1) if one_range else slice(None)
+            force = piece.deterministic_force(times[span])
+            if force.ndim > 1:  # (T, B or 1, p): one value per time
                 force = force[:, :, None, :]
             if piece.kind == "gaussian":
-                force = force + piece.std * normal
-            out += np.where(active[:, :, None, None], mask * force, 0.0)
+                force = force + piece.std * normal[span]
+            out[span] += mask * force if one_range else np.where(active[:, :, None, None], mask * force, 0.0)
         if out.shape[1] != self.batch:
             out = np.broadcast_to(out, (T, self.batch, self.n, self.p))
         return np.ascontiguousarray(out)
