@@ -26,7 +26,7 @@ from ..core.records import records
 from ..errors import ScenarioError
 from ..scenario import Scenario, load_scenario, same_start, validate_with_overrides
 from ..sim import stages
-from ..sim.loop import FLOAT64, ClosedLoop
+from ..sim.loop import FLOAT64, ClosedLoop, action_vector
 from ..sim.state import Env
 from .frames import FrameSource, positive_int, render_modes
 
@@ -398,14 +398,14 @@ class EscortCore:
     def flat_action(self, action) -> np.ndarray:
         """The action as the compiled step takes it: float64 (B·n·p,), C-contiguous (a view where it can be);
         the one-line error of an action of the wrong kind or size."""
-        if type(action) is not np.ndarray or action.dtype != FLOAT64 or not action.flags.c_contiguous:
-            given = np.asarray(action)
-            if given.dtype.kind not in "fiub":
-                _fail(f"action: expected real numbers, got an array of {given.dtype} (shape {given.shape})")
-            action = np.ascontiguousarray(given, dtype=np.float64)
+        if type(action) is not np.ndarray or action.dtype != FLOAT64:
+            action = np.asarray(action)
+            if action.dtype.kind not in "fiub":
+                _fail(f"action: expected real numbers, got an array of {action.dtype} (shape {action.shape})")
+        action = action_vector(action)
         if action.size != self._action_size:
             self.physical_action(action)  # raises the one-line error
-        return action.reshape(-1)
+        return action
 
     def _advance(self, action, restart) -> int:
         """The step's stages from the policy's action to the next observation (the compiled step maps the action

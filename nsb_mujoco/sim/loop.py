@@ -51,6 +51,15 @@ FLOAT64 = np.dtype(np.float64)
 FIRST_WINDOW = 1024  # steps of inputs at most in the first window after a reset that asks for fewer (an env's)
 
 
+def action_vector(action) -> np.ndarray:
+    """An env's action as the compiled driver takes it: float64, C-contiguous, one axis (B·n·p,); the array
+    itself (or a view of it) where it already is one, else a converted copy. The driver's entry point checks
+    no types, so every action reaches it through here."""
+    if type(action) is not np.ndarray or action.dtype != FLOAT64 or not action.flags.c_contiguous:
+        action = np.ascontiguousarray(action, dtype=np.float64)
+    return action if action.ndim == 1 else action.reshape(-1)
+
+
 class Sensed(NamedTuple):
     """What the loop knows at control step k (copies, each with the batch axis)."""
 
@@ -432,9 +441,8 @@ class ClosedLoop:
         if self.window is None or self.cursor + ahead >= len(self.window.target):
             self._ensure_window(ahead + 1)
         env = self._env_attached or action is not None or info_at >= 0
-        if action is not None and (type(action) is not np.ndarray or action.dtype != FLOAT64 or action.ndim != 1
-                                   or not action.flags.c_contiguous):
-            action = np.ascontiguousarray(action, dtype=np.float64).reshape(-1)
+        if action is not None:
+            action = action_vector(action)
         args = self.driver_arguments(ids, begin, count, env, info_at, action)
         self.driver(env, args)(*args)
         done = (begin + count) // stages.STAGES
