@@ -6,7 +6,7 @@ together; every per-step quantity is a ``(B, n, p)`` array. :class:`ClosedLoop` 
 compiled entry point:
 
 * ``run()`` with a built-in controller: a chunk of control steps of every row per call (the rows
-  split over threads);
+  shared among threads in parts, see ``_share``);
 * with a controller in Python: per step, the stages up to the reference in one call, the
   controller, then the rest in a second call;
 * ``run(compiled=False)`` and the stepping API (``sense``, ``reference``, ``command``, ``check``,
@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import json
+import queue
 import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
@@ -49,6 +50,7 @@ from .window import Inputs
 
 FLOAT64 = np.dtype(np.float64)
 FIRST_WINDOW = 1024  # steps of inputs at most in the first window after a reset that asks for fewer (an env's)
+PARTS_PER_THREAD = 4  # a chunk's rows are shared among the threads in this many parts per thread (see _run_chunks)
 
 
 def action_vector(action) -> np.ndarray:
@@ -593,11 +595,7 @@ class ClosedLoop:
                 if pool is None or len(rows) < 2:
                     advance(*args)
                 else:
-                    jobs = [pool.submit(advance,
-                                        *self.driver_arguments(part, stages.SENSE, C * stages.STAGES, False, bundle=t))
-                            for t, part in enumerate(np.array_split(rows, threads))]
-                    for job in jobs:
-                        job.result()
+                    self._share(pool, threads, advance, rows, C)
                 self.cursor += C
                 self.k += C
                 if progress is not None:
@@ -606,6 +604,25 @@ class ClosedLoop:
             if pool is not None:
                 pool.shutdown()
         self._stop_where_the_rows_stopped()
+
+    def _share(self, pool, threads: int, advance, rows, steps: int) -> None:
+        """One chunk of ``steps`` control steps of ``rows`` on the pool's threads: the rows in up to
+        PARTS_PER_THREAD parts per thread, each part run by the first thread free, with whichever of the
+        per-thread scratch sets (bundles) is free. A thread slowed by the machine then takes fewer parts instead
+        of holding the others at the chunk's end; the rows are independent, so the numbers are the same."""
+        free = queue.SimpleQueue()
+        for t in range(threads):
+            free.put(t)
+
+        def run(part):
+            t = free.get()  # never waits: at most `threads` parts run at once
+            try:
+                advance(*self.driver_arguments(part, stages.SENSE, steps * stages.STAGES, False, bundle=t))
+            finally:
+                free.put(t)
+        jobs = [pool.submit(run, part) for part in np.array_split(rows, min(threads * PARTS_PER_THREAD, len(rows)))]
+        for job in jobs:
+            job.result()
 
     def _python_controller_step(self) -> None:
         """One control step around a controller in Python: stages 1-3, its command, stages 4-7."""
