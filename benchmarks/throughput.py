@@ -161,9 +161,14 @@ def env_step(mode: str, num_envs: int, steps: int, repeats: int):
     env.reset(seed=0)
     action = env.action_space.sample() * 0
 
-    def go():
+    def go():  # a single env starts over at an episode's end (a vector env autoresets)
         for _ in range(steps):
-            env.step(action)
+            if num_envs == 1:
+                _, _, terminated, truncated, _ = env.step(action)
+                if terminated or truncated:
+                    env.reset()
+            else:
+                env.step(action)
     rate = median_rate(go, steps * num_envs, repeats)
     env.close()
     return rate
