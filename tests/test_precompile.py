@@ -44,6 +44,26 @@ def test_the_driver_calls_each_stage_with_the_signature_predicted_for_it():
     assert precompile.stage_signatures(run) == {k: v for k, v in predicted.items() if k not in ENV_STAGES}
 
 
+def test_a_driver_for_the_papers_tasks_holds_no_optional_task():
+    """A loop whose NSB layer has only the paper's three tasks calls the NSB stage with None for its optional
+    tasks, and that stage, compiled for the signature predicted for it, holds neither the centroid task nor robot
+    avoidance (pruned by type: less to compile); a loop with one of them on gets the stage that holds both."""
+    def stage_code(overrides):
+        loop = ClosedLoop(load_scenario("paper_case2_3d", overrides), "irpd_smc", duration=0.01)
+        driver = precompile.signature(loop.step_arguments())
+        copy = numba.njit(stages.outer_layer.py_func, _nrt=False, error_model="numpy")  # not cached
+        sig = precompile.stage_signatures(driver)["outer_layer"]
+        copy.compile(sig)
+        return driver[8], copy.inspect_llvm(sig)
+
+    kind, code = stage_code([])
+    assert kind == numba.types.none
+    assert "obstacle_task" in code and "avoidance_task" not in code and "centroid_task" not in code
+    for option in ("outer.robot_avoidance.distance=1.0", "outer.centroid_task.gain=2.0"):
+        kind, code = stage_code([option])
+        assert kind != numba.types.none and "avoidance_task" in code and "centroid_task" in code, option
+
+
 WORKER = textwrap.dedent("""
     import numba, numpy as np
     from numba import types

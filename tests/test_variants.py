@@ -41,6 +41,27 @@ def test_a_variants_keys_reach_the_scenario():
     assert aw.overrides[-1] == 'controller.irpd_smc.anti_windup="conditional"'  # wins over the flat key
 
 
+def test_a_parallel_bench_compiles_the_formation_driver_before_its_workers_fork(tmp_path, monkeypatch):
+    """The formation variant turns on NSB tasks beyond the paper's, which its loop's driver then holds (another
+    driver than its controller's): the bench's warm-up compiles both before the workers fork, not each worker."""
+    from nsb_mujoco.bench import execute
+    from nsb_mujoco.sim import loop as sim_loop, precompile
+
+    prepared = []
+    real = precompile.prepare
+    monkeypatch.setattr(precompile, "prepare", lambda drivers: (prepared.append(drivers), real(drivers)))
+    warmed = []
+    monkeypatch.setattr(execute, "warm_up", lambda *a: (warmed.append(a), sim_loop.warm_up(*a)))
+    units = plan(["paper_case1_2d"], "pd_smc,irpd_smc_formation", duration=0.02, variants=load_variants())
+    execute.run_bench(units, tmp_path / "out", figures=False, workers=2)
+    assert warmed == [({"pd_smc", "irpd_smc"}, {"irpd_smc"})]
+    # each driver by its law (IRPD-SMC's gains have a λ) and its optional_tasks argument (None: the paper's tasks)
+    drivers = sorted(("lam" in d[5].dtype.names, d[8] is not None) for d in prepared[0])
+    assert drivers == [(False, False), (True, False), (True, True)]
+    rows = read_csv(tmp_path / "out" / "results.csv")
+    assert {r["controller"] for r in rows} == {"pd_smc", "irpd_smc_formation"}
+
+
 def test_a_variant_runs_beside_its_controller_under_its_own_name(tmp_path):
     """±5 N against 4.5 N: the printed IRPD-SMC fails and its anti-windup variant succeeds, in one bench;
     the variant's name is in results.csv, summary.json, the report and the figure files."""

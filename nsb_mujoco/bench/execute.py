@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import __version__
 from ..core.controllers import CONTROLLERS
+from ..core.outer import optional_tasks_on, outer_params
 from ..errors import ScenarioError, one_line
 from ..files import atomic_write, ensure_writable_dir
 from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
@@ -155,6 +156,15 @@ def _unit_figure(data, unit: RunUnit, figure_dir: Path | None) -> Path | None:
         return run_figure(data, figure_tag(unit.name, unit.grid), unit.controller, unit_figure_path(figure_dir, unit))
     except Exception:  # drawn again, with its error shown, by bench_figures in the main process
         return None
+
+
+def _optional_tasks(unit) -> bool:
+    """Whether the unit's NSB layer has a task beyond the paper's (its loop compiles another driver); False for a
+    scenario that does not load (its worker reports it)."""
+    try:
+        return optional_tasks_on(outer_params(unit.load().outer)[0]) is not None
+    except ScenarioError:
+        return False
 
 
 def plant_groups(units) -> list[list[RunUnit]]:
@@ -289,7 +299,8 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
             for u, result in zip(group, results):
                 finished(u, result)
     else:
-        warm_up({u.runs for u in todo})  # compiled (or loaded) once here, inherited by the forked workers
+        # compiled (or loaded) once here, inherited by the forked workers
+        warm_up({u.runs for u in todo}, {g[0].runs for g in plant_groups(todo) if _optional_tasks(g[0])})
         args = (keep, None, fig_dir, save_trajectories)
         broken, timed_out = _run_pool(plant_groups(order), workers, args, finished, timeout)
         for group in broken:  # each again in a process of its own: only the unit that kills its worker fails

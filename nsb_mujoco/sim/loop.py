@@ -34,7 +34,7 @@ import numpy as np
 from ..core.controllers import CompiledController, ControlInput, make_scenario_controller
 from ..core.controllers.base import GIVEN_FORCES, read_only, step_time
 from ..core.metrics import RECENT, metric_params, metric_values, settling_steps, start_sums
-from ..core.outer import outer_params, workspace
+from ..core.outer import optional_tasks_on, outer_params, workspace
 from ..core.jit import bundle
 from ..core.records import as_records, records
 from ..scenario import validate_with_overrides
@@ -318,6 +318,7 @@ class ClosedLoop:
         self.errors = {}
         self._fail(failed, "MuJoCo error at reset")
         self.setup, self.control = self._setup()
+        self._optional_tasks = optional_tasks_on(self.setup.outer[0])  # the driver's: None, or True
         sc = self.scenario
         self.metric = metric_params(sc.outer.R, sc.outer.d, self.h, self.duration, self.steps,
                                     sc.success)
@@ -467,11 +468,13 @@ class ClosedLoop:
                          bundle: int = 0) -> tuple:
         """stages.advance's arguments for ``count`` stages from ``begin`` of the window's current entry for
         ``rows`` (int64): the driver with the env's stages (``env``: an index into the info block and an
-        action array, empty for none) or the one compiled without them (None for both)."""
+        action array, empty for none) or the one compiled without them (None for both); last, whether the NSB
+        layer has tasks beyond the paper's (core.outer.optional_tasks_on: None compiles a driver without them)."""
         if env:
             return (rows, self.cursor, begin, count, info_at, self.control.gains, self._bundles[bundle],
-                    self._no_action if action is None else action)
-        return rows, self.cursor, begin, count, None, self.control.gains, self._bundles[bundle], None
+                    self._no_action if action is None else action, self._optional_tasks)
+        return (rows, self.cursor, begin, count, None, self.control.gains, self._bundles[bundle], None,
+                self._optional_tasks)
 
     def step_arguments(self, env: bool = False) -> tuple:
         """driver_arguments for one whole step of every row from the current one (what a run calls first)."""
@@ -740,15 +743,18 @@ def with_mass(scenario, mass):
                                    [f"robots.mass={json.dumps([float(v) for v in mass])}"])
 
 
-def warm_up(controllers=("irpd_smc",)) -> None:
+def warm_up(controllers=("irpd_smc",), optional_tasks=()) -> None:
     """Compile the loop for each built-in controller in this process (or load it from the disk cache): the
     drivers' stages first, on the machine's cores (sim.precompile), then a run of two control steps each.
-    Call it before forking workers: they inherit the compiled code."""
+    ``optional_tasks``: the controllers whose runs also turn on an NSB task beyond the paper's (their driver is
+    another: core.outer.optional_tasks_on). Call it before forking workers: they inherit the compiled code."""
     from ..core.controllers import CONTROLLERS
     from ..scenario import load_scenario
 
-    sc = load_scenario("paper_case1_2d")
-    loops = [ClosedLoop(sc, name, duration=2 * sc.control_dt) for name in controllers if name in CONTROLLERS]
+    paper = load_scenario("paper_case1_2d")
+    beyond = load_scenario("paper_case1_2d", ["outer.robot_avoidance.distance=1.0"]) if optional_tasks else None
+    loops = [ClosedLoop(sc, name, duration=2 * sc.control_dt)
+             for sc, names in ((paper, controllers), (beyond, optional_tasks)) for name in names if name in CONTROLLERS]
     precompile.prepare([loop.step_arguments() for loop in loops])
     for loop in loops:
         loop.run()

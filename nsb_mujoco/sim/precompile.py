@@ -41,10 +41,11 @@ from ..core.outer import Workspace
 LOOP_TUPLES = ((Setup, 8), (None, 1), (None, 1), (State, 4), (Window, 5), (None, 1), (Record, 7), (Workspace, 15),
                (None, 1), (Env, 13))
 
-# seconds each stage took to compile (callees included) in a cold first run on a 2-core AMD EPYC machine
-# (numba's compile events, without reference counting: 2026-12-22): only used to share the stages among the processes
-COMPILE_SECONDS = {"outer_layer": 15.6, "record": 5.6, "unpack": 4.0, "actuate": 3.1, "command": 3.1, "sense": 1.9,
-                   "check": 2.4, "advance_reference": 0.3, "env_outputs": 6.9, "take_action": 0.7}
+# seconds each stage took to compile (callees included, compiled one after another in this order in one process,
+# an empty cache, an env's driver signature, IRPD-SMC) on a 2-core AMD EPYC machine (2026-12-22, the NSB stage
+# without the optional tasks): only used to share the stages among the processes
+COMPILE_SECONDS = {"outer_layer": 8.8, "record": 4.1, "unpack": 2.6, "actuate": 2.7, "command": 0.5, "sense": 1.5,
+                   "check": 1.2, "advance_reference": 0.2, "env_outputs": 4.7, "take_action": 0.5}
 MAX_PROCESSES = 4
 LAW_STAGES = {"command"}  # the stages whose types hold a controller's gains: compiled in the calling process only
 
@@ -66,11 +67,12 @@ def loop_types(gains):
 def stage_signatures(driver):
     """{stage function name: its signature} as the driver of signature ``driver`` (the types of advance's
     arguments) calls them; the env's stages only in a driver that takes an action."""
-    gains, bundle, action = driver[5], driver[6], driver[7]
+    gains, bundle, action, optional_tasks = driver[5], driver[6], driver[7], driver[8]
     setup, control, state, window, plant, rec, work, scratch, env = loop_types(gains)
     i8 = types.int64
     calls = {"unpack": (bundle,), "sense": (i8, i8, setup, state, window, plant),
-             "outer_layer": (i8, i8, setup, state, window, work), "advance_reference": (i8, setup, state),
+             "outer_layer": (i8, i8, setup, state, window, work, optional_tasks),
+             "advance_reference": (i8, setup, state),
              "command": (i8, i8, control, state, window, scratch), "check": (i8, i8, setup, state, window),
              "actuate": (i8, i8, setup, state, window, plant), "record": (i8, i8, setup, state, window, rec, work)}
     if not isinstance(action, types.NoneType):

@@ -129,8 +129,9 @@ def sense(b, c, setup, state, window, plant):
 
 
 @jit
-def outer_layer(b, c, setup, state, window, work):
-    """Stage 2: the NSB layer's q̇_d into qdot_nsb and the task errors, at q_d (or q̂); q_d(0) = q̂(0)."""
+def outer_layer(b, c, setup, state, window, work, optional_tasks):
+    """Stage 2: the NSB layer's q̇_d into qdot_nsb and the task errors, at q_d (or q̂); q_d(0) = q̂(0).
+    ``optional_tasks``: task_velocity's (None: the paper's tasks alone, compiled without the optional ones)."""
     row = state.rows[b]
     axes, robots = state.axes[b], state.robots[b]
     n, p = axes.shape
@@ -153,7 +154,8 @@ def outer_layer(b, c, setup, state, window, work):
     at = axes.q_d_next if outer.evaluate_on == 0 else axes.q_meas
     task_velocity(at, Scene(target.position, target.velocity, obstacles), outer, ring_of(setup, row.ring),
                   setup.radius_gain, robots.tracking_norm, robots.speed,
-                  TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), axes.qdot_nsb, work)
+                  TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), axes.qdot_nsb, work,
+                  optional_tasks)
     bound_reference_speed(axes.qdot_nsb, outer.max_reference_speed, robots.reference_capped)
     h = setup.loop[0].h
     for i in range(n):
@@ -491,7 +493,7 @@ def take_action(b, action, state, env):
 
 
 @jit
-def advance(rows, c0, begin, count, info_at, gains, bundle, action):
+def advance(rows, c0, begin, count, info_at, gains, bundle, action, optional_tasks):
     """``count`` stages from stage ``begin`` at window entry c0 for each row of ``rows``; a row that stopped
     (diverged, or finished) is skipped from its next step on. With ``info_at`` ≥ 0 (an env), then
     env_outputs at the step reached, into row info_at of the info block. ``gains`` is the controller's gains
@@ -499,7 +501,9 @@ def advance(rows, c0, begin, count, info_at, gains, bundle, action):
     ``action`` (B·n·p,) is an env's action for each row first (take_action).
 
     A loop that is not an env passes None for both ``info_at`` and ``action``: numba then compiles a driver
-    without the env's stages (its ``is None`` branches are pruned by type), so a run does not compile them."""
+    without the env's stages (its ``is None`` branches are pruned by type), so a run does not compile them.
+    ``optional_tasks`` (core.outer.optional_tasks_on of the loop's outer record) is None unless the scenario
+    turns on the centroid task or robot avoidance: a driver for the paper's tasks compiles neither."""
     setup, table, memory, state, window, plant, rec, work, scratch, env = unpack(bundle)
     control = Control(gains, table, memory)
     if action is not None and action.shape[0]:
@@ -519,7 +523,7 @@ def advance(rows, c0, begin, count, info_at, gains, bundle, action):
                 if stage == SENSE:
                     sense(b, c, setup, state, window, plant)
                 elif stage == OUTER:
-                    outer_layer(b, c, setup, state, window, work)
+                    outer_layer(b, c, setup, state, window, work, optional_tasks)
                 elif stage == ADVANCE:
                     advance_reference(b, setup, state)
                 elif stage == COMMAND_STAGE:
