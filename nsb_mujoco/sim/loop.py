@@ -50,7 +50,7 @@ from .window import Inputs
 
 FLOAT64 = np.dtype(np.float64)
 FIRST_WINDOW = 1024  # steps of inputs at most in the first window after a reset that asks for fewer (an env's)
-PARTS_PER_THREAD = 4  # a chunk's rows are shared among the threads in this many parts per thread (see _run_chunks)
+PARTS_PER_THREAD = 4  # a chunk's rows are shared among the threads in this many parts per thread (see _share)
 
 
 def action_vector(action) -> np.ndarray:
