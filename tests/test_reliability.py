@@ -207,6 +207,8 @@ def test_resume_refuses_an_edited_results_row_with_one_line(tmp_path, capsys, se
     (np.zeros(10, complex) + 1j, "action: expected real numbers, got an array of complex128"),
     ("abc", "action: expected real numbers, got an array of <U3"),
     (np.zeros(9), "action: expected 10 values (5 robots × 2 axes), got shape (9,)"),
+    (np.zeros((3, 3)), "action: expected 10 values (5 robots × 2 axes), got shape (3, 3)"),  # the shape as given
+    ([[0.0] * 4] * 3, "action: expected 10 values (5 robots × 2 axes), got shape (3, 4)"),
 ])
 def test_a_complex_string_or_misshapen_action_raises_a_clear_error(action, message):
     import gymnasium as gym

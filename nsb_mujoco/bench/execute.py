@@ -26,11 +26,10 @@ import numpy as np
 
 from .. import __version__
 from ..core.controllers import CONTROLLERS
-from ..core.outer import optional_tasks_on, outer_params
 from ..errors import ScenarioError, one_line
 from ..files import atomic_write, ensure_writable_dir
 from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
-from ..sim.loop import warm_up
+from ..sim.loop import needs_optional_tasks, warm_up
 from .figure_data import figure_data
 from .output import Manifest, bench_settings, locked
 from .leaderboard import leaderboard, success_matrix, write_leaderboard
@@ -162,7 +161,7 @@ def _optional_tasks(unit) -> bool:
     """Whether the unit's NSB layer has a task beyond the paper's (its loop compiles another driver); False for a
     scenario that does not load (its worker reports it)."""
     try:
-        return optional_tasks_on(outer_params(unit.load().outer)[0]) is not None
+        return needs_optional_tasks(unit.load())
     except ScenarioError:
         return False
 

@@ -402,10 +402,9 @@ class EscortCore:
             action = np.asarray(action)
             if action.dtype.kind not in "fiub":
                 _fail(f"action: expected real numbers, got an array of {action.dtype} (shape {action.shape})")
-        action = action_vector(action)
         if action.size != self._action_size:
-            self.physical_action(action)  # raises the one-line error
-        return action
+            self.physical_action(action)  # raises the one-line error, with the shape as given
+        return action_vector(action)
 
     def _advance(self, action, restart) -> int:
         """The step's stages from the policy's action to the next observation (the compiled step maps the action

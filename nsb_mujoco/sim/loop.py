@@ -743,6 +743,12 @@ def with_mass(scenario, mass):
                                    [f"robots.mass={json.dumps([float(v) for v in mass])}"])
 
 
+def needs_optional_tasks(scenario) -> bool:
+    """Whether the scenario's NSB layer has a task beyond the paper's (core.outer.optional_tasks_on): its loops
+    call the driver compiled with them, which warm_up compiles for the controllers given as optional_tasks."""
+    return optional_tasks_on(outer_params(scenario.outer)[0]) is not None
+
+
 def warm_up(controllers=("irpd_smc",), optional_tasks=()) -> None:
     """Compile the loop for each built-in controller in this process (or load it from the disk cache): the
     drivers' stages first, on the machine's cores (sim.precompile), then a run of two control steps each.
