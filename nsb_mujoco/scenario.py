@@ -78,6 +78,9 @@ class SuccessTolerances:
     # two robots closer than this at some step of the final window fail the task (success.final_separation, m);
     # 0 (the default): not judged
     final_separation: float = 0.0
+    # forbid (the default): two working robots' bodies that overlap, or a robot's and an obstacle's, fail the task;
+    # allow: robots are points to the verdict (success.collisions)
+    collisions: str = "forbid"
 
 
 @dataclass(frozen=True)
@@ -123,6 +126,11 @@ class Scenario:
         section. Without them every seed of a built-in controller gives the same run, bit for bit."""
         return bool(self.position_noise_std > 0 or self.velocity_noise_std > 0 or self.randomize is not None
                     or any(piece.kind == "gaussian" for piece in self.disturbance))
+
+    @property
+    def contact_distances(self) -> np.ndarray:
+        """(m,) each obstacle's radius plus the robots': centres closer than this are bodies that overlap, m."""
+        return np.array([o.radius for o in self.obstacles], dtype=float) + self.robot_radius
 
     @property
     def n(self) -> int:
@@ -525,6 +533,12 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
                                   ck.number(f"obstacles[{k}].radius", item.get("radius", 0.5), positive=True)))
 
     outer = _outer(ck, raw["outer"], n, p, q0, target.position(0.0))
+    robot_radius = ck.number("robots.radius", robots.get("radius", 0.3), positive=True)
+    for k, obstacle in enumerate(obstacles):
+        if outer.d < obstacle.radius + robot_radius:
+            ck.fail("outer.d", f"{outer.d:g} m is below obstacle {k}'s radius + robots.radius = "
+                    f"{obstacle.radius + robot_radius:g} m: the safety distance (centre to centre) would let a robot's "
+                    "body into the obstacle's")
     controller_raw = raw.get("controller")
     controller = ck.mapping("controller", controller_raw,
                             set(controller_raw) if isinstance(controller_raw, dict) else set())
@@ -544,7 +558,7 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         initial_positions=q0,
         mass=mass,
         damping=ck.per_robot("robots.damping", robots.get("damping", 0.0), n, nonnegative=True),
-        robot_radius=ck.number("robots.radius", robots.get("radius", 0.3), positive=True),
+        robot_radius=robot_radius,
         ctrlrange=ctrlrange,
         contacts=ck.boolean("physics.contacts", physics.get("contacts", False)),
         gravity=ck.boolean("physics.gravity", physics.get("gravity", False)),
@@ -606,9 +620,12 @@ def _randomize(ck: _Checker, raw, n: int, m: int) -> RandomizeConfig | None:
         obstacle=obstacle)
 
 
+COLLISION_RULES = ("forbid", "allow")
+
+
 def _success(ck: _Checker, raw, outer: OuterConfig) -> SuccessTolerances:
     section = ck.mapping("success", raw, {"tracking", "radius", "spacing", "clearance_margin", "separation_margin",
-                                         "final_separation"})
+                                         "final_separation", "collisions"})
     defaults = {"tracking": 0.02 * outer.R, "radius": 0.05 * outer.R, "spacing": 0.05 * outer.l,
                 "clearance_margin": 0.25 * outer.d}
     values = {key: ck.number(f"success.{key}", section.get(key, default), nonnegative=True)
@@ -622,7 +639,9 @@ def _success(ck: _Checker, raw, outer: OuterConfig) -> SuccessTolerances:
                 f", got {margin}")
     return SuccessTolerances(**values, minimum_separation=max(outer.robot_distance - margin, 0.0),
                              final_separation=ck.number("success.final_separation",
-                                                        section.get("final_separation", 0.0), nonnegative=True))
+                                                        section.get("final_separation", 0.0), nonnegative=True),
+                             collisions=ck.choice("success.collisions", section.get("collisions", "forbid"),
+                                                  COLLISION_RULES))
 
 
 # ---------------------------------------------------------------- overrides and loading

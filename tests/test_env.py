@@ -339,7 +339,8 @@ def test_force_mode_policy_reproduces_the_cli(scenario, controller, seed, frame_
     sc = env.unwrapped.scenario
     ours = compute_metrics(logged, R=sc.outer.R, l=sc.outer.l, d=sc.outer.d, order=sc.outer.ring_order,
                            ctrlrange=sc.ctrlrange, dt=sc.control_dt, duration=sc.duration, diverged=False,
-                           tolerances=sc.success)
+                           tolerances=sc.success, robot_radius=sc.robot_radius,
+                           obstacle_radii=[o.radius for o in sc.obstacles])
     cli_overrides = overrides + ([] if frame_skip is None else [f"control_decimation={frame_skip}"])
     result = run_scenario(load_scenario(scenario, cli_overrides), controller, seed=seed)
     assert_same_metrics(ours, result.metrics)
@@ -356,7 +357,8 @@ def test_velocity_mode_nsb_policy_reproduces_the_cli():
     sc = env.unwrapped.scenario
     ours = compute_metrics(logged, R=sc.outer.R, l=sc.outer.l, d=sc.outer.d, order=sc.outer.ring_order,
                            ctrlrange=sc.ctrlrange, dt=sc.control_dt, duration=sc.duration, diverged=False,
-                           tolerances=sc.success)
+                           tolerances=sc.success, robot_radius=sc.robot_radius,
+                           obstacle_radii=[o.radius for o in sc.obstacles])
     assert_same_metrics(ours, run_scenario(load_scenario("paper_case2_3d", overrides), "rpd_smc", seed=2).metrics)
 
 

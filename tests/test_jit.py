@@ -76,7 +76,7 @@ def test_no_counting_function_takes_an_array_from_a_borrowing_one():
     run = dict(t=np.arange(T) * 0.1, q=q, qdot=0 * q, q_d=q, qdot_d=0 * q, tau_cmd=0 * q, tau_applied=0 * q,
                target=np.zeros((T, 2)), obstacles=np.zeros((T, 0, 2)))
     log_metrics(run, R=1.0, d=0.5, l=1.0, order=np.arange(5), ctrlrange=(-1.0, 1.0), dt=0.1, duration=2.0,
-                diverged=False, tolerances=SuccessTolerances(0.1, 0.1, 0.1, 0.1))
+                diverged=False, tolerances=SuccessTolerances(0.1, 0.1, 0.1, 0.1), robot_radius=0.1)
     error_series(run, R=1.0, l=1.0, order=np.arange(5))
 
     functions = package_functions()

@@ -6,6 +6,7 @@ import csv
 import os
 from pathlib import Path
 import json
+import re
 import textwrap
 
 import numpy as np
@@ -595,7 +596,7 @@ def test_bound_reference_speed_scales_only_the_robots_beyond_the_cap():
     np.testing.assert_allclose(v[[0, 3]], [[0.6, 0.8], [30.0, 40.0]])  # at or below the cap: untouched
     np.testing.assert_allclose(v[1], [30.0, -40.0], rtol=1e-15)  # 100 m/s → 50 m/s, same direction
     assert np.isnan(v[2, 0])  # non-finite: left to the divergence check
-    assert capped.tolist() == [0.0, 1.0, 0.0, 0.0]
+    assert capped.tolist() == [0.0, 100.0, 0.0, 0.0]  # the speed before the cap, where it was capped
 
 
 def test_a_robot_starting_on_the_target_is_capped_reported_and_fails_the_task(tmp_path):
@@ -611,8 +612,10 @@ def test_a_robot_starting_on_the_target_is_capped_reported_and_fails_the_task(tm
     m = trajectory_metrics(tr, sc)[0]
     speed = np.linalg.norm(np.diff(tr.q_d[0], axis=0), axis=-1) / sc.control_dt
     assert speed.max() <= 20.0 + 1e-9 and m["reference_capped_steps"] > 0
-    assert m["success"] is False and m["failure"].startswith("reference speed capped on")
-    assert "(robot 0)" in m["failure"]
+    assert m["success"] is False
+    assert re.fullmatch(r"robot 0's reference speed \S+ m/s capped at 20 m/s \(outer.max_reference_speed\) on "
+                        r"\d+ control step\(s\)", m["failure"]), m["failure"]
+    assert "singular" not in m["failure"]  # what happened, not a guess at why
     healthy = load_scenario("paper_case1_2d")
     assert trajectory_metrics(simulate(healthy, "pd_smc", duration=0.5), healthy)[0]["reference_capped_steps"] == 0
     out = tmp_path / "b"
@@ -643,13 +646,17 @@ def test_a_robot_lost_with_an_explicit_ring_order_spikes_no_reference_and_fails_
     assert uncapped > 80.0  # the singular edge, as the layer computes it
     speed, m = reference_speed(load_scenario("paper_case1_2d", _lost_robot([0, 1, 3, 2, 4], 3)))
     assert speed <= 50.0 + 1e-9 and m["reference_capped_steps"] > 0
-    assert m["success"] is False and m["failure"].startswith("reference speed capped on")
+    assert m["success"] is False
+    found = re.fullmatch(r"robot (\d)'s reference speed (\S+) m/s capped at 50 m/s \(outer.max_reference_speed\) on "
+                         r"\d+ control step\(s\)", m["failure"])
+    assert found and float(found.group(2)) > 50.0, m["failure"]
 
 
 def test_two_robots_at_one_point_show_in_the_final_separation_and_fail_where_it_is_judged():
     """Issue 15, case 5: ring order [0, 1, 2, 4, 3] with robot 0 lost closes the four others' ring with the
     pentagon's edge l: every edge is l and every robot on the circle, yet two robots stand at one point. That
-    read as a perfect formation; robot_separation_final shows it, and success.final_separation judges it."""
+    read as a perfect formation; robot_separation_final shows it, the bodies' collision fails it (success.collisions:
+    forbid, the default), and success.final_separation judges the final window alone."""
     from nsb_mujoco.scenario import load_scenario
     from nsb_mujoco.sim import simulate, trajectory_metrics
 
@@ -657,7 +664,14 @@ def test_two_robots_at_one_point_show_in_the_final_separation_and_fail_where_it_
     m = trajectory_metrics(simulate(sc, "pd_smc"), sc)[0]
     assert m["spacing_error_final"] < 0.01 and m["radius_error_final"] < 0.25
     assert m["robot_separation_final"] < 1e-3
-    judged = load_scenario("paper_case1_2d", _lost_robot([0, 1, 2, 4, 3], 0, "success.final_separation=0.6"))
+    assert m["success"] is False and m["collision_time"] > 30.0  # after the loss
+    assert re.fullmatch(r"robots \d and \d collide from t = \S+ s: their centres come \S+ m apart < 0.6 m "
+                        r"\(success.collisions: forbid\)", m["failure"]), m["failure"]
+    point_masses = load_scenario("paper_case1_2d", _lost_robot([0, 1, 2, 4, 3], 0, "success.collisions=allow"))
+    m = trajectory_metrics(simulate(point_masses, "pd_smc"), point_masses)[0]
+    assert m["success"] is True and m["collision_pair"] is not None  # measured, not judged
+    judged = load_scenario("paper_case1_2d", _lost_robot([0, 1, 2, 4, 3], 0, "success.final_separation=0.6",
+                                                         "success.collisions=allow"))
     m = trajectory_metrics(simulate(judged, "pd_smc"), judged)[0]
     assert m["success"] is False
     assert m["failure"].endswith("m apart in the final window < 0.6 m (success.final_separation)")

@@ -13,6 +13,7 @@ def from_log(traj, sc, b):
     return compute_metrics(traj.row(b), R=sc.outer.R, l=sc.outer.l, d=sc.outer.d, order=sc.outer.ring_order,
                            ctrlrange=sc.ctrlrange, dt=traj.meta["dt"], duration=traj.meta["duration"],
                            diverged=traj.diverged_step[b] >= 0, tolerances=sc.success,
+                           robot_radius=sc.robot_radius, obstacle_radii=[o.radius for o in sc.obstacles],
                            t_end=(traj.steps - 1) * traj.meta["dt"])
 
 

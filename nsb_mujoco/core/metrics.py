@@ -34,8 +34,10 @@ from .records import record_type, records
 METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
                "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
                "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
-               "robot_separation_final", "reference_capped_steps", "settling_time", "diverged")
-VERDICT_KEYS = ("success", "failure")
+               "robot_separation_final", "collision_time", "obstacle_collision_time", "reference_capped_steps",
+               "settling_time", "diverged")
+# the verdict, and the pair of robots of the first collision ("i-j", None if none: the words of a failure, not a number)
+VERDICT_KEYS = ("success", "failure", "collision_pair")
 
 # each metric's unit and one-line definition (docs/metrics.md says the same at length)
 METRIC_UNITS = {
@@ -43,7 +45,7 @@ METRIC_UNITS = {
     "spacing_error_final": "m", "torque_peak": "N", "torque_applied_peak": "N", "torque_final": "N",
     "saturation_fraction": "1", "control_variation": "N", "obstacle_clearance_min": "m",
     "safety_violation_time": "s", "robot_separation_min": "m", "robot_separation_final": "m",
-    "reference_capped_steps": "1", "settling_time": "s",
+    "collision_time": "s", "obstacle_collision_time": "s", "reference_capped_steps": "1", "settling_time": "s",
     "diverged": "",
 }
 METRIC_GLOSSARY = {
@@ -61,8 +63,11 @@ METRIC_GLOSSARY = {
     "safety_violation_time": "time with some robot within d of an obstacle",
     "robot_separation_min": "closest approach of two robots' centres",
     "robot_separation_final": "closest approach of two robots' centres in the final window",
+    "collision_time": "first time two working robots' bodies overlapped (centres closer than 2 × robots.radius)",
+    "obstacle_collision_time": "first time a working robot's body overlapped an obstacle's (centres closer than "
+                               "the two radii)",
     "reference_capped_steps": "control steps at which a robot's NSB reference speed was cut to "
-                              "outer.max_reference_speed (a singular task: a failure of the task)",
+                              "outer.max_reference_speed (a failure of the task)",
     "settling_time": "when the 1 s moving means of every robot's errors enter the success tolerances for good",
     "diverged": "the simulation stopped early (non-finite, beyond the divergence bounds, MuJoCo warning)",
 }
@@ -80,6 +85,9 @@ METRIC_PARAMS = record_type({
     "minimum_clearance": "f8",  # d − the clearance margin: closer to an obstacle fails the task
     "minimum_separation": "f8",  # with robot avoidance, two robots closer than this fail the task; else 0
     "final_separation": "f8",  # two robots closer than this in the final window fail the task (0: not judged)
+    "collision_distance": "f8",  # 2 × robots.radius: two robots' centres closer than this are bodies that overlap
+    "forbid_collisions": "i8",  # 1: a collision (of two robots, or of a robot and an obstacle) fails the task
+    "reference_speed_cap": "f8",  # outer.max_reference_speed, m/s
     "settling_steps": "i8",  # control steps in a moving mean (SETTLING_WINDOW)
 })
 
@@ -103,7 +111,14 @@ SUMS = record_type({
     "violations": "f8",  # steps with some robot inside d of an obstacle
     "last_unsettled": "f8",  # last step at which a moving mean was beyond its tolerance (−1: none)
     "capped_steps": "f8",  # steps at which some counted robot's reference speed was capped
-    "capped_robot": "f8",  # the first such robot (−1: none)
+    "capped_robot": "f8",  # the robot whose reference was the fastest before its cap (−1: none)
+    "capped_speed": "f8",  # that speed, m/s
+    "collision_step": "f8",  # first step at which two counted robots' bodies overlapped (−1: none)
+    "collision_pair": "f8",  # its pair i < j as i·n + j
+    "collision_gap": "f8",  # the pair's closest approach from then on (centre distance, m)
+    "contact_step": "f8",  # first step at which a counted robot's body overlapped an obstacle's (−1: none)
+    "contact_pair": "f8",  # its robot and obstacle as i·m + o
+    "contact_gap": "f8",  # their closest approach from then on (centre distance, m)
 })
 
 # a row's per-robot sums over the final window
@@ -112,6 +127,7 @@ ROBOT_SUMS = record_type({
     "velocity": "f8",  # Σ ‖ė_i‖
     "radius": "f8",  # Σ |‖q_i − q_t‖ − R|
     "spacing": "f8",  # Σ |‖q_{k_j} − q_{k_{j−1}}‖ − l| of the ring edge ending at robot i
+    "edge_count": "f8",  # window steps in which that edge counted (both its ends working)
     "count": "f8",  # window steps in which the robot counted
     "disabled_steps": "f8",  # steps in which it did not (disabled)
     "recent_tracking": "f8",  # Σ over the last settling_steps steps (the moving means' sums)
@@ -147,7 +163,9 @@ class Step(NamedTuple):
     lost: np.ndarray  # (n,) nonzero for a robot that does not count (disabled: lost, or its actuators dead)
     lower: float  # the row's actuator range (ctrlrange, N): a command outside it saturates
     upper: float
-    capped: np.ndarray  # (n,) nonzero where the robot's reference speed was capped (outer.bound_reference_speed)
+    capped: np.ndarray  # (n,) the robot's reference speed before its cap where it was capped, else 0
+    #                     (outer.bound_reference_speed)
+    contact: np.ndarray  # (m,) obstacle radius + robot radius: centres closer than this are bodies that overlap
 
 
 class Motion(NamedTuple):
@@ -170,20 +188,24 @@ def settling_steps(dt: float) -> int:
     return max(1, int(round(SETTLING_WINDOW / dt)))
 
 
-def metric_params(R, d, dt: float, duration: float, steps: int, tolerances) -> np.ndarray:
+def metric_params(R, d, dt: float, duration: float, steps: int, tolerances, robot_radius: float,
+                  reference_speed_cap: float = np.inf) -> np.ndarray:
     """The METRIC_PARAMS record of a run of ``steps`` control steps of dt (its final window ends at the
-    planned last step); tolerances as the scenario's ``success`` (tracking, radius, spacing, m)."""
+    planned last step); tolerances as the scenario's ``success`` (tracking, radius, spacing, m; collisions
+    forbid | allow), robots spheres of ``robot_radius`` (m)."""
     return records(METRIC_PARAMS, R=R, d=d, window_start=(steps - 1) * dt - final_window_length(duration) + 0.5 * dt,
                    tracking_tolerance=tolerances.tracking, radius_tolerance=tolerances.radius,
                    spacing_tolerance=tolerances.spacing, minimum_clearance=d - tolerances.clearance_margin,
                    minimum_separation=tolerances.minimum_separation, final_separation=tolerances.final_separation,
-                   settling_steps=settling_steps(dt))
+                   collision_distance=2.0 * robot_radius, forbid_collisions=int(tolerances.collisions == "forbid"),
+                   reference_speed_cap=reference_speed_cap, settling_steps=settling_steps(dt))
 
 
 def start_sums(batch: int, n: int):
     """Zeroed sums of a batch: SUMS (B,), ROBOT_SUMS (B, n)."""
     sums = records(SUMS, batch, clearance=np.inf, separation=np.inf, separation_final=np.inf, separation_pair=-1.0,
-                   last_unsettled=-1.0, capped_robot=-1.0)
+                   last_unsettled=-1.0, capped_robot=-1.0, collision_step=-1.0, collision_pair=-1.0,
+                   collision_gap=np.inf, contact_step=-1.0, contact_pair=-1.0, contact_gap=np.inf)
     return sums, records(ROBOT_SUMS, (batch, n))
 
 
@@ -217,11 +239,13 @@ def step_errors(q, qdot, q_d, qdot_d, target, ring, R, out):
 @jit
 def obstacle_distances(q, obstacles, lost, d, collide_at, depth):
     """(min ‖q_i − q_o‖ over robots that count (lost[i] = 0) and obstacles, inf without; whether one is inside
-    the safety distance d; whether one is closer than collide_at[o] (m,)); depth (n,) ← Σ_o max(d − ‖q_i − q_o‖, 0)."""
+    the safety distance d; the robot and obstacle i·m + o that overlap deepest, ‖q_i − q_o‖ − collide_at[o] < 0
+    (collide_at (m,)), −1 if none); depth (n,) ← Σ_o max(d − ‖q_i − q_o‖, 0)."""
     n, p = q.shape
+    m = obstacles.shape[0]
     closest = np.inf
     inside = False
-    collision = False
+    contact, deepest = -1, 0.0
     for i in range(n):
         depth[i] = 0.0
         if lost[i] != 0:
@@ -234,9 +258,10 @@ def obstacle_distances(q, obstacles, lost, d, collide_at, depth):
             dist = np.sqrt(sq)
             closest = min(closest, dist)
             inside = inside or dist < d
-            collision = collision or dist < collide_at[o]
+            if dist - collide_at[o] < deepest:
+                contact, deepest = i * m + o, dist - collide_at[o]
             depth[i] += max(d - dist, 0.0)
-    return closest, inside, collision
+    return closest, inside, contact
 
 
 @jit
@@ -272,10 +297,20 @@ def settle_step(robot_sums, recent, k, errors, spacing_by_robot, lost, params):
 
 
 @jit
+def centre_distance(x, y):
+    """‖x − y‖ of two (p,) points."""
+    sq = 0.0
+    for a in range(x.shape[0]):
+        u = x[a] - y[a]
+        sq += u * u
+    return np.sqrt(sq)
+
+
+@jit
 def closest_pair(q, lost):
     """(min ‖q_i − q_j‖ over pairs of robots that count (inf with fewer than two), its pair as i·n + j, i < j
     (−1: none))."""
-    n, p = q.shape
+    n = q.shape[0]
     closest = np.inf
     pair = -1
     for i in range(n):
@@ -284,12 +319,9 @@ def closest_pair(q, lost):
         for j in range(i + 1, n):
             if lost[j] != 0:
                 continue
-            sq = 0.0
-            for a in range(p):
-                u = q[i, a] - q[j, a]
-                sq += u * u
-            if np.sqrt(sq) < closest:
-                closest, pair = np.sqrt(sq), i * n + j
+            dist = centre_distance(q[i], q[j])
+            if dist < closest:
+                closest, pair = dist, i * n + j
     return closest, pair
 
 
@@ -330,6 +362,7 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
         scratch[order[j]] = errors.spacing[j]
         if window:
             robot_sums[order[j]].spacing += errors.spacing[j]
+            robot_sums[order[j]].edge_count += 1.0
     if not settle_step(robot_sums, recent, step.k, errors, scratch, lost, params):
         sums.last_unsettled = step.k
     peak, applied_peak, saturated, change = 0.0, 0.0, 0.0, 0.0
@@ -359,36 +392,56 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
     sums.separation = min(sums.separation, closest)
     if window and closest < sums.separation_final:
         sums.separation_final, sums.separation_pair = closest, pair
+    if sums.collision_step < 0.0:
+        if closest < params.collision_distance:
+            sums.collision_step, sums.collision_pair, sums.collision_gap = step.k, pair, closest
+    else:  # the first collision's pair: its closest approach from then on, while both count
+        i, j = int(sums.collision_pair) // n, int(sums.collision_pair) % n
+        if lost[i] == 0 and lost[j] == 0:
+            sums.collision_gap = min(sums.collision_gap, centre_distance(q[i], q[j]))
+    capped = False
     for i in range(n):
         if step.capped[i] != 0.0 and lost[i] == 0:
-            sums.capped_steps += 1.0
-            if sums.capped_robot < 0:
-                sums.capped_robot = i
-            break
+            capped = True
+            if step.capped[i] > sums.capped_speed:
+                sums.capped_robot, sums.capped_speed = i, step.capped[i]
+    if capped:
+        sums.capped_steps += 1.0
     if m:
-        closest, inside, _ = obstacle_distances(q, obstacles, lost, params.d, obstacles[:, 0], scratch)
+        closest, inside, contact = obstacle_distances(q, obstacles, lost, params.d, step.contact, scratch)
         sums.clearance = min(sums.clearance, closest)
         if inside:
             sums.violations += 1.0
+        if sums.contact_step < 0.0:
+            if contact >= 0:
+                i, o = contact // m, contact % m
+                sums.contact_step, sums.contact_pair = step.k, contact
+                sums.contact_gap = centre_distance(q[i], obstacles[o])
+        else:
+            i, o = int(sums.contact_pair) // m, int(sums.contact_pair) % m
+            if lost[i] == 0:
+                sums.contact_gap = min(sums.contact_gap, centre_distance(q[i], obstacles[o]))
 
 
-def metric_values(sums, robot_sums, diverged, params, dt: float, has_obstacles: bool) -> list[dict]:
+def metric_values(sums, robot_sums, diverged, params, dt: float, obstacles: int) -> list[dict]:
     """Each row's metrics and verdict from its sums (SUMS (B,), ROBOT_SUMS (B, n)), ``diverged`` (B,) bool,
-    the run's METRIC_PARAMS (1,). The ratios and the final-window means are taken for all rows at once."""
+    the run's METRIC_PARAMS (1,), the scene's number of obstacles. The ratios and the final-window means are
+    taken for all rows at once."""
     with np.errstate(divide="ignore", invalid="ignore"):
         tracking_rms = np.sqrt(sums["sum_e2"] / sums["robot_steps"]).tolist()
         saturation = (sums["saturated"] / sums["actuator_steps"]).tolist()
         variation = (sums["variation"] / sums["diff_steps"]).tolist()
-        count = robot_sums["count"]
-        counted = count > 0
-        # the final-window means of each robot that has one: the largest per row (NaN as the largest), and its robot
+        # the final-window means of each robot (of each ring edge, by its end robot, for the spacing) that has one:
+        # the largest per row (NaN as the largest), and its robot
         worst_means = {}
         for key in ("tracking", "velocity", "radius", "spacing"):
+            count = robot_sums["edge_count" if key == "spacing" else "count"]
+            counted = count > 0
             means = robot_sums[key] / np.where(counted, count, 1.0)
             at = np.argmax(np.where(counted, np.where(np.isnan(means), np.inf, means), -np.inf), axis=1)
             worst_means[key] = (np.take_along_axis(means, at[:, None], axis=1)[:, 0].tolist(), at.tolist())
     rows = [dict(zip(SUMS.names, values)) for values in sums.tolist()]
-    any_counted = counted.any(axis=1).tolist()
+    any_counted = (robot_sums["count"] > 0).any(axis=1).tolist()
     disabled = robot_sums["disabled_steps"] > 0
     n = robot_sums.shape[1]
     out = []
@@ -396,8 +449,8 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, has_obstacles: 
         T, W = int(s["steps"]), int(s["win_steps"])
         gone = bool(diverged[b])
         if T == 0:  # stopped before its first step: nothing to measure
-            out.append({**dict.fromkeys(METRIC_KEYS), "diverged": gone, **verdict(None, {}, params[0], gone),
-                        "disabled_robots": []})
+            out.append({**dict.fromkeys(METRIC_KEYS), "diverged": gone, **verdict(None, {}, params[0], dt, gone),
+                        "collision_pair": None, "disabled_robots": []})
             continue
         worst = ({key: (values[b], robots[b]) for key, (values, robots) in worst_means.items()}
                  if W and any_counted[b] else {})  # final-window mean: (max over robots, the robot)
@@ -414,27 +467,38 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, has_obstacles: 
             "torque_final": s["peak_final"] if W else None,
             "saturation_fraction": saturation[b],
             "control_variation": variation[b] if T > 1 else 0.0,
-            "obstacle_clearance_min": s["clearance"] if has_obstacles else None,
+            "obstacle_clearance_min": s["clearance"] if obstacles else None,
             "safety_violation_time": s["violations"] * dt,
             "robot_separation_min": s["separation"] if math.isfinite(s["separation"]) else None,
             "robot_separation_final": s["separation_final"] if math.isfinite(s["separation_final"]) else None,
+            "collision_time": s["collision_step"] * dt if s["collision_step"] >= 0 else None,
+            "obstacle_collision_time": s["contact_step"] * dt if s["contact_step"] >= 0 else None,
             "reference_capped_steps": int(s["capped_steps"]),
             "settling_time": settle,
             "diverged": gone,
         }
         if s["capped_steps"]:
-            worst["reference"] = (int(s["capped_steps"]), int(s["capped_robot"]))
+            worst["reference"] = (int(s["capped_steps"]), int(s["capped_robot"]), s["capped_speed"])
         if s["separation_pair"] >= 0:
             worst["separation"] = (s["separation_final"], divmod(int(s["separation_pair"]), n))
-        out.append({**metrics, **verdict(metrics, worst, params[0], gone),
+        pair = None
+        if s["collision_step"] >= 0:
+            pair = divmod(int(s["collision_pair"]), n)
+            worst["collision"] = (s["collision_step"], pair, s["collision_gap"])
+        if s["contact_step"] >= 0:
+            worst["contact"] = (s["contact_step"], divmod(int(s["contact_pair"]), obstacles), s["contact_gap"])
+        out.append({**metrics, **verdict(metrics, worst, params[0], dt, gone),
+                    "collision_pair": None if pair is None else f"{pair[0]}-{pair[1]}",
                     "disabled_robots": np.flatnonzero(disabled[b]).tolist()})
     return out
 
 
-def verdict(metrics, worst, params, diverged: bool) -> dict:
+def verdict(metrics, worst, params, dt: float, diverged: bool) -> dict:
     """``success`` and ``failure`` (the first criterion missed, its value, tolerance and robot; None on success)
-    of a run's metrics; worst: each final-window mean's (value, robot), and "reference": (steps, first robot)
-    where a reference speed was capped."""
+    of a run's metrics; worst: each final-window mean's (value, robot), "reference": (steps, robot, its fastest
+    reference speed before the cap) where a reference speed was capped, "collision": (step, (i, j), closest
+    approach) of the first two robots whose bodies overlapped, "contact": (step, (robot, obstacle), closest
+    approach) of the first robot whose body overlapped an obstacle's."""
     def failed(reason):
         return {"success": False, "failure": reason}
 
@@ -443,9 +507,9 @@ def verdict(metrics, worst, params, diverged: bool) -> dict:
     if not worst:
         return failed("no step in the final window")
     if "reference" in worst:
-        steps, robot = worst["reference"]
-        return failed(f"reference speed capped on {steps} control step(s) (robot {robot}): a task was singular "
-                      "there (outer.max_reference_speed)")
+        steps, robot, speed = worst["reference"]
+        return failed(f"robot {robot}'s reference speed {speed:.3g} m/s capped at {params['reference_speed_cap']:.3g}"
+                      f" m/s (outer.max_reference_speed) on {steps} control step(s)")
     for key, name, tolerance, where in (
             ("tracking", "tracking error", params["tracking_tolerance"], "robot"),
             ("radius", "radius error", params["radius_tolerance"], "robot"),
@@ -457,6 +521,15 @@ def verdict(metrics, worst, params, diverged: bool) -> dict:
     if clearance is not None and not clearance >= params["minimum_clearance"]:
         return failed(f"obstacle clearance {clearance:.3g} m < {params['minimum_clearance']:.3g} m "
                       "(d − clearance margin)")
+    if params["forbid_collisions"]:
+        if "contact" in worst:
+            step, (robot, obstacle), gap = worst["contact"]
+            return failed(f"robot {robot} hits obstacle {obstacle} from t = {step * dt:.1f} s: their centres come "
+                          f"{gap:.3g} m apart < the sum of their radii (success.collisions: forbid)")
+        if "collision" in worst:
+            step, (i, j), gap = worst["collision"]
+            return failed(f"robots {i} and {j} collide from t = {step * dt:.1f} s: their centres come {gap:.3g} m "
+                          f"apart < {params['collision_distance']:.3g} m (success.collisions: forbid)")
     separation = metrics["robot_separation_min"]
     if params["minimum_separation"] > 0 and separation is not None and not separation >= params["minimum_separation"]:
         return failed(f"robot separation {separation:.3g} m < {params['minimum_separation']:.3g} m "
@@ -470,14 +543,16 @@ def verdict(metrics, worst, params, diverged: bool) -> dict:
 
 
 @jit(nrt=True)
-def _fold_log(sums, robot_sums, tau_last, recent, t, tau, tau_applied, motion, lost, ctrlrange, ring, params, errors):
-    """Every logged step of a run (Motion; t (T,), tau and tau_applied (T, n, p); ctrlrange (2,)) into its sums."""
+def _fold_log(sums, robot_sums, tau_last, recent, t, tau, tau_applied, motion, lost, ctrlrange, contact, ring, params,
+              errors):
+    """Every logged step of a run (Motion; t (T,), tau and tau_applied (T, n, p); ctrlrange (2,); contact (m,) the
+    centre distances at which a robot's and an obstacle's bodies touch) into its sums."""
     scratch, no_cap = np.empty(motion.q.shape[1]), np.zeros(motion.q.shape[1])  # a log holds no capping
     for k in range(t.shape[0]):
         accumulate(sums[0], robot_sums[0], tau_last, recent,
                    Step(k, t[k], motion.q[k], motion.qdot[k], motion.q_d[k], motion.qdot_d[k], tau[k], tau_applied[k],
-                        motion.target[k], motion.obstacles[k], lost, ctrlrange[0], ctrlrange[1], no_cap), ring,
-                   params[0], errors, scratch)
+                        motion.target[k], motion.obstacles[k], lost, ctrlrange[0], ctrlrange[1], no_cap, contact),
+                   ring, params[0], errors, scratch)
 
 
 @jit(nrt=True)
@@ -517,11 +592,12 @@ def error_series(run: dict, *, R, l, order) -> dict:
 
 
 def log_metrics(run: dict, *, R, d, l, order, ctrlrange, dt: float, duration: float, diverged: bool, tolerances,
-                t_end: float | None = None) -> dict:
+                robot_radius: float, obstacle_radii=(), t_end: float | None = None) -> dict:
     """The metrics of one run from its full log (every control step): ``run`` holds t, q, qdot, q_d,
     qdot_d, tau_cmd, tau_applied, target, obstacles (time-leading). The final window ends at ``t_end``
     (default: the last logged step; a diverged run's planned end, whose final-window metrics are then
-    None). tolerances: the success tolerances (tracking, radius, spacing, clearance_margin; m)."""
+    None). tolerances: the success tolerances (tracking, radius, spacing, clearance_margin; m; collisions);
+    robots are spheres of ``robot_radius``, obstacles of ``obstacle_radii`` (m,), m."""
     from .outer import Ring
 
     t = np.ascontiguousarray(run["t"], dtype=float)
@@ -529,7 +605,9 @@ def log_metrics(run: dict, *, R, d, l, order, ctrlrange, dt: float, duration: fl
     n, p = motion.q.shape[1:]
     end = t[-1] if t_end is None else t_end
     steps = int(round(end / dt)) + 1
-    params = metric_params(R, d, dt, duration, steps, tolerances)
+    params = metric_params(R, d, dt, duration, steps, tolerances, robot_radius)
+    m = motion.obstacles.shape[1]
+    contact = np.asarray(obstacle_radii, dtype=float).reshape(m) + robot_radius
     sums, robot_sums = start_sums(1, n)
     tau = np.ascontiguousarray(run["tau_cmd"], dtype=float)
     tau_applied = np.ascontiguousarray(run["tau_applied"], dtype=float)
@@ -537,5 +615,5 @@ def log_metrics(run: dict, *, R, d, l, order, ctrlrange, dt: float, duration: fl
     errors = StepErrors(np.empty(n), np.empty(n), np.empty(n), np.empty(n))
     ring = Ring(np.asarray(order, dtype=np.int64), np.ones(len(order)), float(l))
     _fold_log(sums, robot_sums, np.zeros((n, p)), recent, t, tau, tau_applied, motion, np.zeros(n),
-              np.asarray(ctrlrange, dtype=float), ring, params, errors)
-    return metric_values(sums, robot_sums, [diverged], params, dt, motion.obstacles.shape[1] > 0)[0]
+              np.asarray(ctrlrange, dtype=float), contact, ring, params, errors)
+    return metric_values(sums, robot_sums, [diverged], params, dt, m)[0]

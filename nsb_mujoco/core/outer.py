@@ -487,7 +487,8 @@ def task_velocity(q, scene, outer, ring, radius_gain, tracking_norm, speed, erro
 def bound_reference_speed(v, cap, capped):
     """Scale each robot's composed q̇_d (v (n, p), in place) down to speed ``cap`` where it is faster: a task is
     singular there (a robot on the target, two robots at one point, a ring edge of zero length) and its
-    pseudoinverse would command a spike. capped (n,) ← 1 where it was scaled, else 0; returns how many were."""
+    pseudoinverse would command a spike. capped (n,) ← the speed before scaling where it was scaled, else 0;
+    returns how many were."""
     n, p = v.shape
     count = 0
     for i in range(n):
@@ -499,6 +500,6 @@ def bound_reference_speed(v, cap, capped):
             scale = cap / np.sqrt(s2)
             for a in range(p):
                 v[i, a] *= scale
-            capped[i] = 1.0
+            capped[i] = np.sqrt(s2)
             count += 1
     return count

@@ -263,7 +263,7 @@ class EscortCore:
                          reward_bound=self.reward_bound or 0.0,
                          reward_length_unit=sc.outer.R if self.reward_bound else 1.0,
                          absorb_divergence=int(self.absorb_divergence))
-        collide_at = np.array([o.radius for o in sc.obstacles], dtype=float) + sc.robot_radius
+        collide_at = sc.contact_distances
         self.episodes = records(EPISODE, B)
         self.obs = np.zeros((B, len(self._obs_low)))
         self._env = Env(params, collide_at, self._obs_low, self._obs_high, self.obs, self.episodes,

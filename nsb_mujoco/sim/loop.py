@@ -155,7 +155,7 @@ class ClosedLoop:
         self._drivers = {}  # the compiled driver of each kind (env: True) this loop has called (see driver())
         self.velocity_given = bool(velocity_given)
         self._record = bool(record)
-        self.env = no_env(n, p, m)  # an env (nsb_mujoco.envs) sets its own
+        self.env = no_env(n, p, sc.contact_distances)  # an env (nsb_mujoco.envs) sets its own
         self.state = allocate_state(B, n, p, m)
         # scratch arrays of the compiled stages, one set per thread
         self.work = [(*workspace(n, p, m, sc.outer.robot_distance > 0.0), np.empty(max(len(getattr(self.controller, "table", ())), 1)))
@@ -321,7 +321,7 @@ class ClosedLoop:
         self._optional_tasks = optional_tasks_on(self.setup.outer[0])  # the driver's: None, or True
         sc = self.scenario
         self.metric = metric_params(sc.outer.R, sc.outer.d, self.h, self.duration, self.steps,
-                                    sc.success)
+                                    sc.success, sc.robot_radius, sc.outer.max_reference_speed)
         self.record = self._allocate_record() if self._record else empty_record(n, p, self.m, self.metric)
         self.window, self.cursor, self.k = None, 0, 0
         self._bind()
@@ -669,8 +669,7 @@ class ClosedLoop:
         sc = self.scenario
         return Trajectory(arrays=arrays, diverged_step=diverged, diverged_reason=self.diverged_reason,
                           wall_time_s=wall, steps=self.steps,
-                          metrics=metric_values(rec.sums, rec.robot_sums, diverged >= 0, rec.metric, self.h,
-                                                self.m > 0),
+                          metrics=metric_values(rec.sums, rec.robot_sums, diverged >= 0, rec.metric, self.h, self.m),
                           log_every=K,
                           meta={"scenario": sc.name, "controller": self.controller_name, "seeds": list(self.seeds),
                                 "dt": self.h, "duration": self.duration, "faults": self.faults.events(),
@@ -687,7 +686,7 @@ class ClosedLoop:
         if not self._record:
             raise ValueError("metrics(): this loop keeps no metric sums (made with record=False)")
         rec = self.record
-        return metric_values(rec.sums, rec.robot_sums, self.diverged_step >= 0, rec.metric, self.h, self.m > 0)
+        return metric_values(rec.sums, rec.robot_sums, self.diverged_step >= 0, rec.metric, self.h, self.m)
 
     def draw_columns(self) -> list[dict]:
         """Per row, what it drew from the scenario's randomize section (results.csv's draw_* columns)."""

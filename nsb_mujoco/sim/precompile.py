@@ -74,7 +74,7 @@ def stage_signatures(driver):
              "outer_layer": (i8, i8, setup, state, window, work, optional_tasks),
              "advance_reference": (i8, setup, state),
              "command": (i8, i8, control, state, window, scratch), "check": (i8, i8, setup, state, window),
-             "actuate": (i8, i8, setup, state, window, plant), "record": (i8, i8, setup, state, window, rec, work)}
+             "actuate": (i8, i8, setup, state, window, plant), "record": (i8, i8, setup, state, window, rec, work, env.types[Env._fields.index("collide_at")])}
     if not isinstance(action, types.NoneType):
         calls["take_action"] = (i8, action, state, env)
         calls["env_outputs"] = (i8, i8, i8, setup, state, window, env)

@@ -373,8 +373,9 @@ def safe_outputs(rows, c, bundle):
 
 
 @jit
-def record(b, c, setup, state, window, rec, work):
-    """Stage 7: the step into the row's metric sums and, every log_every-th step, its log; the clock moves on."""
+def record(b, c, setup, state, window, rec, work, collide_at):
+    """Stage 7: the step into the row's metric sums (collide_at (m,): each obstacle's radius + the robots') and,
+    every log_every-th step, its log; the clock moves on."""
     loop = setup.loop[0]
     row = state.rows[b]
     if loop.record:
@@ -383,7 +384,7 @@ def record(b, c, setup, state, window, rec, work):
         target, obstacles = window.target[c, b].position, window.obstacles[c, b]
         accumulate(rec.sums[b], rec.robot_sums[b], axes.tau_last, rec.recent[b],
                    Step(k, k * loop.h, axes.q, axes.qdot, axes.q_d, axes.qdot_d, axes.tau, axes.tau_applied, target,
-                        obstacles, robots.disabled, row.lower, row.upper, robots.reference_capped),
+                        obstacles, robots.disabled, row.lower, row.upper, robots.reference_capped, collide_at),
                    ring_of(setup, row.ring), rec.metric[0],
                    StepErrors(robots.tracking_error, robots.velocity_error, robots.radius_error, robots.spacing_error),
                    work.tmp)
@@ -425,7 +426,8 @@ def env_outputs(b, c, j, setup, state, window, env):
                         info_robots.spacing_error)
     ring = ring_of(setup, row.ring)
     step_errors(axes.q, axes.qdot, q_ref, v_ref, target.position, ring, outer.R, errors)
-    closest, _, collision = obstacle_distances(axes.q, obstacles, robots.lost, params.d, env.collide_at, env.depth)
+    closest, _, contact = obstacle_distances(axes.q, obstacles, robots.lost, params.d, env.collide_at, env.depth)
+    collision = contact >= 0
     if live and not episode.fresh:
         episode.steps += 1
     diverged = row.diverged_step >= 0
@@ -518,7 +520,7 @@ def advance(rows, c0, begin, count, info_at, gains, bundle, action, optional_tas
                 break
             if stage == RECORD:
                 if row.alive or row.diverged_step == row.clock:
-                    record(b, c, setup, state, window, rec, work)
+                    record(b, c, setup, state, window, rec, work, env.collide_at)
             elif row.alive:
                 if stage == SENSE:
                     sense(b, c, setup, state, window, plant)

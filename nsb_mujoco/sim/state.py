@@ -50,7 +50,7 @@ ROBOT = record_type({
     "radius_task": "f8",  # f̃_3
     "ring_task": "f8",  # f̃_2 by ring position
     "tracking_norm": "f8",  # ‖q_d − q̂‖, for the adaptive obstacle gain
-    "reference_capped": "f8",  # 1 if this step's q̇_d of the robot was scaled to outer.max_reference_speed
+    "reference_capped": "f8",  # this step's speed of q̇_d if it was scaled to outer.max_reference_speed, else 0
     "speed": "f8",  # ‖q̂̇‖
     "frozen": "f8",  # 1: measurement held (sensor dropout)
     "lost": "f8",  # 1: removed from the formation (robot_lost)
@@ -166,7 +166,7 @@ class Env(NamedTuple):
     step's info values (a block of J steps, a fresh row per step, so that a step's info stays valid)."""
 
     params: np.ndarray  # (1,) core.escort.ENV
-    collide_at: np.ndarray  # (m,) obstacle radius + robot radius, m
+    collide_at: np.ndarray  # (m,) obstacle radius + robot radius, m (the loop's metrics use it too)
     low: np.ndarray  # (D,) observation bounds
     high: np.ndarray  # (D,)
     obs: np.ndarray  # (B, D)
@@ -180,11 +180,13 @@ class Env(NamedTuple):
     spacing: np.ndarray  # (n,) scratch
 
 
-def no_env(n: int, p: int, m: int) -> Env:
-    """The Env of a loop that is not an env (nothing to compute)."""
+def no_env(n: int, p: int, collide_at: np.ndarray) -> Env:
+    """The Env of a loop that is not an env (nothing to compute but the bodies' contact distances, collide_at (m,),
+    which the metrics take)."""
     from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
 
-    return Env(records(ENV), np.zeros(m), np.zeros(0), np.zeros(0), np.zeros((0, 0)), records(EPISODE, 0),
+    m = collide_at.shape[0]
+    return Env(records(ENV), np.ascontiguousarray(collide_at, dtype=float), np.zeros(0), np.zeros(0), np.zeros((0, 0)), records(EPISODE, 0),
                records(INFO, (0, 0)), records(INFO_ROBOT, (0, 0, n)), records(INFO_AXIS, (0, 0, n, p)),
                np.zeros((0, 0, p)), np.zeros((0, 0, m, p)), np.zeros(n), np.zeros(n))
 

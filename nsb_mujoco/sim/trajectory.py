@@ -157,5 +157,6 @@ def trajectory_metrics(traj: Trajectory, scenario) -> list[dict]:
     return [log_metrics(traj.row(b), R=outer.R, l=outer.l, d=outer.d, order=outer.ring_order,
                         ctrlrange=scenario.ctrlrange, dt=traj.meta["dt"], duration=traj.meta["duration"],
                         diverged=traj.diverged_step[b] >= 0, tolerances=scenario.success,
+                        robot_radius=scenario.robot_radius, obstacle_radii=[o.radius for o in scenario.obstacles],
                         t_end=(traj.steps - 1) * traj.meta["dt"])
             for b in range(len(traj.diverged_step))]

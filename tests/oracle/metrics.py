@@ -9,7 +9,8 @@ from .tasks import obstacle_offsets, ring_edges
 METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
                "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
                "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
-               "robot_separation_final", "reference_capped_steps", "settling_time", "diverged", "success")
+               "robot_separation_final", "collision_time", "obstacle_collision_time", "reference_capped_steps",
+               "settling_time", "diverged", "success")
 
 
 def final_window_length(duration: float) -> float:
@@ -54,14 +55,23 @@ def _final_mask(t: np.ndarray, duration: float, dt: float, t_end: float | None) 
     return t >= t_end - final_window_length(duration) + 0.5 * dt
 
 
+def first_time(t: np.ndarray, hit: np.ndarray):
+    """The first t at which hit (T,) bool holds; None if never."""
+    at = np.flatnonzero(hit)
+    return float(t[at[0]]) if len(at) else None
+
+
 def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange, dt: float,
-                    duration: float, diverged: bool, tolerances, t_end: float | None = None) -> dict:
+                    duration: float, diverged: bool, tolerances, robot_radius: float, obstacle_radii=(),
+                    t_end: float | None = None) -> dict:
     """The metrics of one run from its full log (every control step).
 
     ``run`` holds t, q, qdot, q_d, qdot_d, tau_cmd, tau_applied, target, obstacles (time-leading).
     The final window ends at ``t_end`` (default: the last logged step; the planned end for a
     run that diverged, whose final-window metrics are then None if it stopped before it).
-    tolerances: tracking, radius, spacing, clearance_margin (m).
+    tolerances: tracking, radius, spacing, clearance_margin (m), collisions (forbid | allow). Robots are
+    spheres of robot_radius, obstacles of obstacle_radii: two bodies overlap where their centres are closer than
+    the sum of their radii.
     """
     t, q, tau = run["t"], run["q"], run["tau_cmd"]
     e = np.linalg.norm(run["q_d"] - q, axis=-1)  # (T, n), true position
@@ -94,6 +104,8 @@ def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange
         "safety_violation_time": 0.0,
         "robot_separation_min": float(gaps.min()),
         "robot_separation_final": float(gaps[final].min()) if window else None,
+        "collision_time": first_time(t, (gaps < 2 * robot_radius).any(axis=1)),
+        "obstacle_collision_time": None,
         "reference_capped_steps": 0,  # a log does not say where the outer layer capped its reference
         "diverged": bool(diverged),
     }
@@ -108,10 +120,14 @@ def compute_metrics(run: dict, *, R: float, l: float, d: float, order, ctrlrange
         dist = obstacle_distances(q, obstacles)
         out["obstacle_clearance_min"] = float(dist.min())
         out["safety_violation_time"] = float(np.count_nonzero((dist < d).any(axis=(1, 2))) * dt)
+        touching = dist < np.asarray(obstacle_radii, dtype=float) + robot_radius  # (T, n, m)
+        out["obstacle_collision_time"] = first_time(t, touching.any(axis=(1, 2)))
+    collided = out["collision_time"] is not None or out["obstacle_collision_time"] is not None
     out["success"] = bool(window and not diverged and out["tracking_final"] <= tolerances.tracking
                           and out["radius_error_final"] <= tolerances.radius
                           and out["spacing_error_final"] <= tolerances.spacing
                           and (out["obstacle_clearance_min"] is None
                                or out["obstacle_clearance_min"] >= d - tolerances.clearance_margin)
-                          and out["robot_separation_final"] >= getattr(tolerances, "final_separation", 0.0))
+                          and out["robot_separation_final"] >= getattr(tolerances, "final_separation", 0.0)
+                          and not (collided and tolerances.collisions == "forbid"))
     return out
