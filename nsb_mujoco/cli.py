@@ -423,7 +423,7 @@ def _cmd_render(args) -> int:
             if traj.diverged_step[0] >= 0 and not args.quiet:
                 print(f"note: {traj.meta['controller']} diverged ({traj.diverged_reason[0]}); "
                       "its tile holds the last state", file=sys.stderr)
-            runs.append((traj.meta["controller"], scenario, traj.row(0)))
+            runs.append((traj.meta["controller"], scenario, {**traj.row(0), **traj.ring_arrays(0)}))
 
     if args.from_dirs:
         span = max(float(a["t"][-1] - a["t"][0]) for _, _, a in runs)

@@ -523,6 +523,12 @@ def _check_runs(runs) -> list:
             raise ScenarioError(f"render: run {label!r}: the log is empty")
         if T > 1 and not np.all(np.diff(t) > 0):
             raise ScenarioError(f"render: run {label!r}: t is not increasing")
+        if "ring_order" in arrays:  # the run's own ring (ring_order auto: from its starts)
+            order = np.asarray(arrays["ring_order"], dtype=int)
+            if sorted(order.tolist()) != list(range(n)):
+                raise ScenarioError(f"render: run {label!r}: ring_order {order.tolist()} is not a permutation of "
+                                    f"0..{n - 1}")
+            scenario = replace(scenario, outer=replace(scenario.outer, ring_order=order))
         checked.append((str(label), scenario, t, q, target, obstacles.reshape(T, m, p)))
     return checked
 
@@ -773,8 +779,8 @@ def load_saved_run(run_dir, scenario=None):
     """``(label, scenario, arrays)`` of a directory written by ``nsb-mujoco run --out DIR``.
 
     The scenario is the one named in metrics.json unless given; the task constants
-    saved with the trajectory (R, d, l, ring_order) replace the scenario's, so the
-    picture shows what ran.
+    saved with the trajectory (R, d, l) replace the scenario's, and its ring_order is
+    drawn (see _check_runs), so the picture shows what ran.
     """
     import json
 
@@ -815,7 +821,5 @@ def load_saved_run(run_dir, scenario=None):
                             f"{scenario.name} has {len(scenario.obstacles)} obstacles")
     outer = scenario.outer
     updates = {key: float(arrays[key]) for key in ("R", "d", "l") if key in arrays}
-    if "ring_order" in arrays and sorted(np.asarray(arrays["ring_order"]).tolist()) == list(range(scenario.n)):
-        updates["ring_order"] = np.asarray(arrays["ring_order"], dtype=int)
     scenario = replace(scenario, outer=replace(outer, **updates))
     return str(controller), scenario, arrays

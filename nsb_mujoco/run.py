@@ -33,10 +33,10 @@ class RunResult:
         row = self.trajectory.row(0)
         sc = self.scenario
         arrays = {key: row[key] for key in ("t", *PER_RUN_KEYS, "target", "obstacles")}
-        arrays.update(ring_order=sc.outer.ring_order, R=np.float64(sc.outer.R), l=np.float64(sc.outer.l),
+        arrays.update(R=np.float64(sc.outer.R), l=np.float64(sc.outer.l),
                       d=np.float64(sc.outer.d), ctrlrange=sc.ctrlrange, dim=np.int64(sc.dim),
                       log_every=np.int64(self.trajectory.log_every))
-        arrays.update(self.trajectory.fault_arrays())
+        arrays.update(self.trajectory.ring_arrays(0))
         return arrays
 
 

@@ -52,7 +52,7 @@ class OuterConfig:
     R: float
     d: float
     l: float
-    ring_order: np.ndarray  # (n,) permutation
+    ring_order: np.ndarray  # (n,) permutation: the ring of the scenario's own starts (see ring_auto)
     ring_jacobian: str  # gradient (the true Jacobian of f_2) | paper
     ring_gain: np.ndarray  # (n,) diagonal of Λ_2
     radius_gain: np.ndarray  # (n,) diagonal of Λ_3
@@ -62,6 +62,7 @@ class OuterConfig:
     centroid_gain: float = 0.0  # Λ_4 of the centroid task (outer.centroid_task.gain); 0: no centroid task
     robot_distance: float = 0.0  # d_r of inter-robot avoidance (outer.robot_avoidance.distance); 0: none
     max_reference_speed: float = 50.0  # m/s: a robot's composed q̇_d is scaled down to this (a singular task)
+    ring_auto: bool = False  # ring_order: auto — each run's ring is sorted from its own starts (Scenario.rings)
 
 
 @dataclass(frozen=True)
@@ -126,6 +127,27 @@ class Scenario:
         section. Without them every seed of a built-in controller gives the same run, bit for bit."""
         return bool(self.position_noise_std > 0 or self.velocity_noise_std > 0 or self.randomize is not None
                     or any(piece.kind == "gaussian" for piece in self.disturbance))
+
+    def rings(self, starts: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
+        """The rings of runs that start at ``starts`` (B, n, p): the scenario's, then one per robot_lost piece in
+        the order listed, each as (order (B, c) int64, Λ_2 (B, c) by ring position, l). With ``ring_order: auto``
+        each run's order is taken from its own starts (2D: by angle around the target at t = 0; 3D: index order);
+        an explicit order stays as given; a robot_lost ring keeps the order without the robots lost by then, and
+        the gains of the positions kept."""
+        starts = np.asarray(starts, dtype=float)
+        B = starts.shape[0]
+        if self.outer.ring_auto:
+            order = auto_ring_order(starts, self.target.position(0.0))
+        else:
+            order = np.repeat(np.asarray(self.outer.ring_order, dtype=np.int64)[None], B, axis=0)
+        gain = np.asarray(self.outer.ring_gain, dtype=float)
+        out = [(order, np.repeat(gain[None], B, axis=0), self.outer.l)]
+        for piece in self.faults:
+            if piece.kind == "robot_lost":
+                kept = np.isin(order, piece.outer.ring_order)  # (B, n): the same count in every row
+                positions = np.nonzero(kept)[1].reshape(B, -1)
+                out.append((order[kept].reshape(B, -1), gain[positions], piece.outer.l))
+        return out
 
     @property
     def contact_distances(self) -> np.ndarray:
@@ -387,11 +409,14 @@ def _faults(ck: _Checker, raw, n: int, p: int, outer: OuterConfig, l_auto: bool)
     return tuple(pieces)
 
 
-def _auto_ring_order(q0: np.ndarray, target0: np.ndarray) -> np.ndarray:
-    if q0.shape[1] == 2:
+def auto_ring_order(q0: np.ndarray, target0: np.ndarray) -> np.ndarray:
+    """``ring_order: auto`` of starts q0 (..., n, p) around the target's start (p,): in 2D the robots sorted by
+    their angle around the target, in 3D index order; int64 (..., n)."""
+    q0 = np.asarray(q0, dtype=float)
+    if q0.shape[-1] == 2:
         rel = q0 - target0
-        return np.argsort(np.arctan2(rel[:, 1], rel[:, 0]), kind="stable")
-    return np.arange(q0.shape[0])
+        return np.argsort(np.arctan2(rel[..., 1], rel[..., 0]), axis=-1, kind="stable").astype(np.int64)
+    return np.broadcast_to(np.arange(q0.shape[-2], dtype=np.int64), q0.shape[:-1]).copy()
 
 
 def _auto_spacing(ck: _Checker, R: float, n: int, p: int) -> float:
@@ -425,7 +450,7 @@ def _outer(ck: _Checker, raw, n: int, p: int, q0: np.ndarray, target0: np.ndarra
                            "two robots at distance R from the target can reach it")
     order_raw = raw.get("ring_order", "auto")
     if order_raw == "auto":
-        order = _auto_ring_order(q0, target0)
+        order = auto_ring_order(q0, target0)
     else:
         if not isinstance(order_raw, list):
             ck.fail("outer.ring_order", f"expected 'auto' or a list of robot indices, got {_describe(order_raw)}")
@@ -457,6 +482,7 @@ def _outer(ck: _Checker, raw, n: int, p: int, q0: np.ndarray, target0: np.ndarra
         target_feedforward=_feedforward(ck, raw.get("target_feedforward", False)),
         centroid_gain=_optional_task(ck, "outer.centroid_task", raw, "gain", 2.0),
         robot_distance=_optional_task(ck, "outer.robot_avoidance", raw, "distance", None),
+        ring_auto=order_raw == "auto",
         max_reference_speed=ck.number("outer.max_reference_speed", raw.get("max_reference_speed", 50.0),
                                       positive=True),
     )

@@ -126,7 +126,7 @@ def test_a_robot_lost_mid_run_leaves_a_ring_of_the_others(tmp_path):
                        "irpd_smc", duration=20.0)
     traj, m = res.trajectory, res.metrics
     l4 = 2 * 5 * math.sin(math.pi / 4)
-    assert traj.meta["ring_changes"] == [(5001, [2, 3, 4, 0], pytest.approx(l4))]
+    assert traj.meta["ring_changes"][0][1:] == [(5001, [2, 3, 4, 0], pytest.approx(l4))]
     q = traj.q[0, -1]
     order = [2, 3, 4, 0]
     edges = np.linalg.norm(q[order] - q[np.roll(order, 1)], axis=-1)
@@ -151,9 +151,9 @@ def test_robots_lost_twice_and_in_3d():
     traj, loop, sc = run("paper_case2_3d", ["{kind: robot_lost, robots: [5], start: 0.01}",
                                            "{kind: robot_lost, robots: [4], start: 0.02}"],
                          duration=0.05, extra=["outer.l=6"])
-    assert [k for k, _, _ in traj.meta["ring_changes"]] == [11, 21]
-    assert [order for _, order, _ in traj.meta["ring_changes"]] == [[0, 1, 2, 3, 4], [0, 1, 2, 3]]
-    assert all(l == 6 for _, _, l in traj.meta["ring_changes"])  # an explicit l stays
+    assert [k for k, _, _ in traj.meta["ring_changes"][0][1:]] == [11, 21]
+    assert [order for _, order, _ in traj.meta["ring_changes"][0][1:]] == [[0, 1, 2, 3, 4], [0, 1, 2, 3]]
+    assert all(l == 6 for _, _, l in traj.meta["ring_changes"][0][1:])  # an explicit l stays
     assert np.all(traj.qdot_d[0, 22:, 4:] == 0) and traj.diverged_step[0] == -1
     sc6 = load_scenario("paper_case2_3d", [faults("{kind: robot_lost, robots: [4, 5], start: 1}")])
     assert sc6.faults[0].outer.l == pytest.approx(math.sqrt(8 / 3) * 5)  # auto: the tetrahedron's edge

@@ -56,9 +56,9 @@ def envelope(t: np.ndarray, values: np.ndarray, columns: int = COLUMNS) -> tuple
 def figure_data(traj, scenario, b: int = 0, full: bool = False) -> dict:
     """Batch row b's run (a unit's first seed) as the figures and the video need it (module docstring)."""
     row = traj.row(b)
-    constants = dict(ring_order=scenario.outer.ring_order, R=scenario.outer.R, l=scenario.outer.l,
-                     d=scenario.outer.d, ctrlrange=scenario.ctrlrange, dim=scenario.dim)
-    constants.update(traj.fault_arrays())
+    constants = dict(R=scenario.outer.R, l=scenario.outer.l, d=scenario.outer.d, ctrlrange=scenario.ctrlrange,
+                     dim=scenario.dim)
+    constants.update(traj.ring_arrays(b))
     if traj.metrics:
         constants["torque_peak"] = traj.metrics[b]["torque_peak"]
     t = row["t"]

@@ -88,8 +88,7 @@ class EscortParallelEnv(ParallelEnv):
         # per-agent observation: one gather of the global observation, index table (n, D_agent)
         st = core.observation_structure
         span = lambda key: np.arange(st[key].start, st[key].stop)  # noqa: E731
-        own_edge = np.empty(n, dtype=int)
-        own_edge[np.asarray(core.scenario.outer.ring_order)] = np.arange(n)  # ring position ending at robot i
+        own_edge = self._own_edges()
         rows, self.observation_structure = [], {}
         for i in range(n):
             others = [j for j in range(n) if j != i]
@@ -111,6 +110,7 @@ class EscortParallelEnv(ParallelEnv):
                     self.observation_structure[key] = slice(start, start + len(idx))
                     start += len(idx)
         self._gather = np.stack(rows)
+        self._ring_error_columns = span("ring_error")  # the global observation's ring_error, by ring position
         low, high = core.observation_space.low[self._gather], core.observation_space.high[self._gather]
         self._observation_spaces = {agent: spaces.Box(low[i], high[i], dtype=core.dtype)
                                     for i, agent in enumerate(self.possible_agents)}
@@ -120,6 +120,13 @@ class EscortParallelEnv(ParallelEnv):
                                for i, agent in enumerate(self.possible_agents)}
         self.state_space = core.observation_space
         self._state = None
+
+    def _own_edges(self) -> np.ndarray:
+        """(n,) the ring position of the edge ending at each robot, in the ring of the episode's starts."""
+        order = self.core.loop.ring_order(0)
+        own_edge = np.empty(len(order), dtype=int)
+        own_edge[order] = np.arange(len(order))
+        return own_edge
 
     @property
     def core(self):
@@ -140,6 +147,8 @@ class EscortParallelEnv(ParallelEnv):
     def reset(self, seed=None, options=None):
         known = {k: v for k, v in (options or {}).items() if k == "initial_positions"}
         obs, _ = self.env.reset(seed=seed, options=known)
+        # each agent sees the ring edge ending at it: the ring is taken from each episode's own starts
+        self._gather[:, self.observation_structure["ring_error"].start] = self._ring_error_columns[self._own_edges()]
         self.agents = list(self.possible_agents)
         self._state = obs
         return dict(zip(self.agents, obs[self._gather])), dict(zip(self.agents, self.core.agent_infos()))

@@ -160,8 +160,8 @@ class ClosedLoop:
         # scratch arrays of the compiled stages, one set per thread
         self.work = [(*workspace(n, p, m, sc.outer.robot_distance > 0.0), np.empty(max(len(getattr(self.controller, "table", ())), 1)))
                      for _ in range(self.nthread)]
-        self._rings, self._fault_table, self._fault_robots = self._ring_and_fault_tables()
-        self.ring_changes = self._ring_changes()
+        self._fault_table, self._fault_robots = self._fault_tables()
+        self._ring_steps = self._ring_start_steps()
         self.window = None  # the state.Window in use, and the entry of the current step in it
         self.cursor = 0
         self.errors = {}  # row → MuJoCo's error message
@@ -194,15 +194,28 @@ class ClosedLoop:
                              f"got shape {q0.shape}")
         return q0
 
-    def _ring_and_fault_tables(self):
-        sc, n = self.scenario, self.n
-        outers = [sc.outer] + [pc.outer for pc in self.faults.pieces if pc.kind == "robot_lost"]
-        rings = records(RING, len(outers))
-        order, gain = np.zeros((len(outers), n), dtype=np.int64), np.zeros((len(outers), n))
-        for k, cfg in enumerate(outers):
-            size = len(cfg.ring_order)
-            rings[k] = (size, cfg.l)
-            order[k, :size], gain[k, :size] = cfg.ring_order, cfg.ring_gain
+    def _ring_tables(self, starts: np.ndarray):
+        """The ring table of rows that start at ``starts`` (B', n, p): RING (K,) each ring's size and l, and per
+        row each ring's order (padded with −1) and Λ_2 by ring position, (B', K, n) (Scenario.rings: with
+        ring_order auto, each row's order from its own starts)."""
+        rings_of = self.scenario.rings(starts)
+        rings = records(RING, len(rings_of))
+        order = np.full((len(starts), len(rings_of), self.n), -1, dtype=np.int64)
+        gain = np.zeros((len(starts), len(rings_of), self.n))
+        for k, (ring_order, ring_gain, l) in enumerate(rings_of):
+            size = ring_order.shape[1]
+            rings[k] = (size, l)
+            order[:, k, :size], gain[:, k, :size] = ring_order, ring_gain
+        return rings, order, gain
+
+    def _row_starts(self, initial_positions, count: int) -> np.ndarray:
+        """(count, n, p) the starts of rows reset to ``initial_positions`` (None: the scenario's)."""
+        if initial_positions is None:
+            return np.repeat(np.asarray(self.scenario.initial_positions, dtype=float)[None], count, axis=0)
+        return np.asarray(initial_positions, dtype=float).reshape(count, self.n, self.p)
+
+    def _fault_tables(self):
+        n = self.n
         table = records(FAULT, len(self.faults.pieces))
         robots = np.zeros((len(self.faults.pieces), n))
         lost = 0
@@ -214,16 +227,23 @@ class ClosedLoop:
                 ring = lost
             table[f] = (FAULT_KINDS.index(pc.kind), pc.start, pc.until, *scale, *value, ring)
             robots[f, pc.robots] = 1.0
-        return (rings, order, gain), table, robots
+        return table, robots
 
-    def _ring_changes(self) -> list:
-        """(control step, ring order, l) of each robot_lost piece within the run: the ring from that step on."""
-        out = []
-        for start, cfg in self.faults.rings():
-            k = first_step_after(start, self.h)
-            if k < self.steps:
-                out.append((k, np.asarray(cfg.ring_order).tolist(), cfg.l))
-        return out
+    def _ring_start_steps(self) -> list[int]:
+        """The first control step of each ring of the ring table: 0, then each robot_lost piece's in the order
+        listed."""
+        return [0] + [first_step_after(pc.start, self.h) for pc in self.faults.pieces if pc.kind == "robot_lost"]
+
+    def ring_order(self, b: int = 0) -> np.ndarray:
+        """Row b's ring order at its start (with ring_order auto, sorted from the row's own starts)."""
+        return self.setup.ring_order[b, 0, :self.setup.rings[0]["robots"]].copy()
+
+    def ring_changes(self, b: int) -> list:
+        """Row b's rings within the run, in time order: (first control step, ring order, l), the first its start's."""
+        order, rings = self.setup.ring_order[b], self.setup.rings
+        changes = [(k, order[r, :rings[r]["robots"]].tolist(), float(rings[r]["spacing"]))
+                   for r, k in enumerate(self._ring_steps) if k < self.steps]
+        return sorted(changes, key=lambda change: change[0])
 
     def _setup(self) -> tuple[Setup, Control]:
         sc = self.scenario
@@ -310,6 +330,7 @@ class ClosedLoop:
             initial_positions = self.draws.initial_positions
         qpos = None if initial_positions is None else np.asarray(initial_positions, dtype=float).reshape(B, n * p)
         failed = self.plant.reset(None, qpos)
+        self._rings = self._ring_tables(self._row_starts(initial_positions, B))
         self.inputs.reset(self.seeds)
         self.controller.reset(B, n, p, self.h)
         self.state = allocate_state(B, n, p, self.m)
@@ -352,6 +373,8 @@ class ClosedLoop:
             initial_positions = self.draws.initial_positions[ids]
         qpos = None if initial_positions is None else np.asarray(initial_positions, dtype=float).reshape(len(ids), -1)
         failed = self.plant.reset(ids, qpos)
+        _, order, gain = self._ring_tables(self._row_starts(initial_positions, len(ids)))
+        self.setup.ring_order[ids], self.setup.ring_gain[ids] = order, gain  # in place: the bundles hold them
         self.inputs.take(self.cursor)  # the window's steps so far are used; it is made again from the new clocks
         self.window, self.cursor = None, 0
         for b, s in zip(ids, seeds):
@@ -673,7 +696,8 @@ class ClosedLoop:
                           log_every=K,
                           meta={"scenario": sc.name, "controller": self.controller_name, "seeds": list(self.seeds),
                                 "dt": self.h, "duration": self.duration, "faults": self.faults.events(),
-                                "ring_changes": self.ring_changes, "compiled": compiled, "draws": self.draw_columns()})
+                                "ring_changes": [self.ring_changes(b) for b in range(self.B)], "compiled": compiled,
+                                "draws": self.draw_columns()})
 
     @property
     def keeps_metrics(self) -> bool:

@@ -44,10 +44,10 @@ STAGE_NAMES = ("sense", "outer_layer", "advance_reference", "command", "check", 
 
 
 @jit
-def ring_of(setup, k):
-    """Ring k of the setup's ring table (0: the scenario's; later ones: robots lost)."""
+def ring_of(setup, b, k):
+    """Row b's ring k of the setup's ring table (0: the one it starts with; later ones: robots lost)."""
     count = setup.rings[k].robots
-    return Ring(setup.ring_order[k, :count], setup.ring_gain[k, :count], setup.rings[k].spacing)
+    return Ring(setup.ring_order[b, k, :count], setup.ring_gain[b, k, :count], setup.rings[k].spacing)
 
 
 @jit
@@ -152,7 +152,7 @@ def outer_layer(b, c, setup, state, window, work, optional_tasks):
             robots[i].tracking_norm, robots[i].speed = np.sqrt(se), np.sqrt(sv)
     target = window.target[c, b]
     at = axes.q_d_next if outer.evaluate_on == 0 else axes.q_meas
-    task_velocity(at, Scene(target.position, target.velocity, obstacles), outer, ring_of(setup, row.ring),
+    task_velocity(at, Scene(target.position, target.velocity, obstacles), outer, ring_of(setup, b, row.ring),
                   setup.radius_gain, robots.tracking_norm, robots.speed,
                   TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), axes.qdot_nsb, work,
                   optional_tasks)
@@ -385,7 +385,7 @@ def record(b, c, setup, state, window, rec, work, collide_at):
         accumulate(rec.sums[b], rec.robot_sums[b], axes.tau_last, rec.recent[b],
                    Step(k, k * loop.h, axes.q, axes.qdot, axes.q_d, axes.qdot_d, axes.tau, axes.tau_applied, target,
                         obstacles, robots.disabled, row.lower, row.upper, robots.reference_capped, collide_at),
-                   ring_of(setup, row.ring), rec.metric[0],
+                   ring_of(setup, b, row.ring), rec.metric[0],
                    StepErrors(robots.tracking_error, robots.velocity_error, robots.radius_error, robots.spacing_error),
                    work.tmp)
         if k % loop.log_every == 0 and k // loop.log_every < rec.log.shape[1]:
@@ -424,7 +424,7 @@ def env_outputs(b, c, j, setup, state, window, env):
     info_robots = env.info_robots[j, b]
     errors = StepErrors(info_robots.tracking_error, info_robots.velocity_error, info_robots.radius_error,
                         info_robots.spacing_error)
-    ring = ring_of(setup, row.ring)
+    ring = ring_of(setup, b, row.ring)
     step_errors(axes.q, axes.qdot, q_ref, v_ref, target.position, ring, outer.R, errors)
     closest, _, contact = obstacle_distances(axes.q, obstacles, robots.lost, params.d, env.collide_at, env.depth)
     collision = contact >= 0

@@ -117,8 +117,8 @@ class Setup(NamedTuple):
     loop: np.ndarray  # (1,) LOOP
     outer: np.ndarray  # (1,) core.outer.OUTER
     radius_gain: np.ndarray  # (n,) Λ_3
-    ring_order: np.ndarray  # (K, n) int64: each ring's robots, padded
-    ring_gain: np.ndarray  # (K, n) Λ_2 per ring row
+    ring_order: np.ndarray  # (B, K, n) int64: each row's rings' robots in ring order, padded with −1
+    ring_gain: np.ndarray  # (B, K, n) Λ_2 by ring position
     rings: np.ndarray  # (K,) RING
     faults: np.ndarray  # (P,) FAULT
     fault_robots: np.ndarray  # (P, n) 1 for the robots a piece acts on
@@ -202,7 +202,7 @@ def loop_spec():
 
     f8, i8 = np.dtype("f8"), np.dtype("i8")
     return [
-        ("loop", LOOP, 1), ("outer", OUTER, 1), ("radius_gain", f8, 1), ("ring_order", i8, 2), ("ring_gain", f8, 2),
+        ("loop", LOOP, 1), ("outer", OUTER, 1), ("radius_gain", f8, 1), ("ring_order", i8, 3), ("ring_gain", f8, 3),
         ("rings", RING, 1), ("faults", FAULT, 1), ("fault_robots", f8, 2),
         ("table", f8, 1), ("memory", f8, 4),
         ("axes", AXIS, 3), ("robots", ROBOT, 2), ("rows", ROW, 1), ("obstacle_errors", f8, 3),

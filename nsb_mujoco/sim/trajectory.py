@@ -52,18 +52,21 @@ class Trajectory:
         except KeyError:
             raise AttributeError(name) from None
 
-    def fault_arrays(self) -> dict:
-        """The faults of the run for trajectory.npz (empty without faults): ``fault_t`` (F,) start times
-        (−inf: from the start) and ``fault_label`` (F,) descriptions; ``ring_t`` (r,) times at which
-        robots were lost, ``ring_orders`` (r, n) the ring from then on (padded with −1), ``ring_l`` (r,)."""
-        faults, rings = self.meta.get("faults", []), self.meta.get("ring_changes", [])
+    def ring_arrays(self, b: int = 0) -> dict:
+        """Batch row b's ring and faults for trajectory.npz: ``ring_order`` (n,) the ring it started with (with
+        ``ring_order: auto``, from its own starts); with faults, ``fault_t`` (F,) start times (−inf: from the
+        start) and ``fault_label`` (F,) descriptions, ``ring_t`` (r,) times at which robots were lost,
+        ``ring_orders`` (r, n) the ring from then on (padded with −1), ``ring_l`` (r,)."""
+        first, *rings = self.meta["ring_changes"][b]
+        out = {"ring_order": np.asarray(first[1], dtype=np.int64)}
+        faults = self.meta.get("faults", [])
         if not faults:
-            return {}
+            return out
         n = self.arrays["q"].shape[2]
         orders = np.full((len(rings), n), -1)
         for i, (_, order, _) in enumerate(rings):
             orders[i, :len(order)] = order
-        return {"fault_t": np.array([t for t, _ in faults], dtype=float),
+        return {**out, "fault_t": np.array([t for t, _ in faults], dtype=float),
                 "fault_label": np.array([label for _, label in faults], dtype=str),
                 "ring_t": np.array([k * self.meta["dt"] for k, _, _ in rings], dtype=float),
                 "ring_orders": orders, "ring_l": np.array([l for _, _, l in rings], dtype=float)}
@@ -154,7 +157,7 @@ def trajectory_metrics(traj: Trajectory, scenario) -> list[dict]:
     if traj.metrics:
         return traj.metrics
     outer = scenario.outer
-    return [log_metrics(traj.row(b), R=outer.R, l=outer.l, d=outer.d, order=outer.ring_order,
+    return [log_metrics(traj.row(b), R=outer.R, l=outer.l, d=outer.d, order=traj.ring_arrays(b)["ring_order"],
                         ctrlrange=scenario.ctrlrange, dt=traj.meta["dt"], duration=traj.meta["duration"],
                         diverged=traj.diverged_step[b] >= 0, tolerances=scenario.success,
                         robot_radius=scenario.robot_radius, obstacle_radii=[o.radius for o in scenario.obstacles],

@@ -1,0 +1,79 @@
+"""``ring_order: auto`` per batch row: each row's ring is sorted from its own starts (after ``randomize:`` drew
+them), at every reset and per-row reset, and for ``reset(initial_positions=...)``; the rings after a robot is
+lost keep that row's order; an explicit order stays as given. A drawn start on the other side of a neighbour
+left a robot 1.4 m off the circle with the nominal order (Escort2D-v1 seeds 1006 and 1007)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from nsb_mujoco import cli
+from nsb_mujoco.scenario import auto_ring_order, load_scenario
+from nsb_mujoco.sim.loop import ClosedLoop
+
+
+def angular_order(starts, target0):
+    """The oracle: robots by their angle around the target, counter-clockwise from −π."""
+    rel = np.asarray(starts) - target0
+    return sorted(range(len(rel)), key=lambda i: np.arctan2(rel[i, 1], rel[i, 0]))
+
+
+def test_each_row_takes_its_ring_from_its_own_drawn_starts():
+    sc = load_scenario("escort_2d_v1")
+    seeds = [1005, 1006, 1007]
+    loop = ClosedLoop(sc, "irpd_smc", seeds=seeds, record=False)
+    starts = loop.starts(seeds)
+    target0 = sc.target.position(0.0)
+    orders = [loop.ring_order(b).tolist() for b in range(3)]
+    assert orders == [angular_order(starts[b], target0) for b in range(3)]
+    assert orders[1] != sc.outer.ring_order.tolist()  # seed 1006's drawn starts change the ring's order
+    # a per-row reset to other seeds takes those rows' new starts; the others keep theirs
+    loop.reset_rows([1], [1000])
+    assert loop.ring_order(1).tolist() == angular_order(loop.starts([1000])[0], target0)
+    assert loop.ring_order(2).tolist() == orders[2]
+    # explicit starts
+    mirrored = starts.copy()
+    mirrored[..., 1] *= -1.0
+    loop.reset(initial_positions=mirrored)
+    assert [loop.ring_order(b).tolist() for b in range(3)] == [angular_order(mirrored[b], target0) for b in range(3)]
+
+
+def test_an_explicit_ring_order_stays_as_given_whatever_the_starts():
+    sc = load_scenario("escort_2d_v1", ["outer.ring_order=[0, 1, 2, 3, 4]"])
+    loop = ClosedLoop(sc, "irpd_smc", seeds=[1006, 1007], record=False)
+    assert [loop.ring_order(b).tolist() for b in range(2)] == [[0, 1, 2, 3, 4]] * 2
+
+
+def test_a_lost_robots_ring_keeps_the_rows_order_without_it():
+    sc = load_scenario("escort_2d_v1", ["faults=[{kind: robot_lost, robots: [2], start: 5}]"])
+    loop = ClosedLoop(sc, "irpd_smc", seeds=[1006, 1007], record=False)
+    for b in range(2):
+        order = loop.ring_order(b).tolist()
+        (_, first, _), (_, after, _) = loop.ring_changes(b)
+        assert first == order and after == [r for r in order if r != 2]
+
+
+def test_auto_ring_order_in_3d_is_index_order_and_batches():
+    q0 = np.random.default_rng(0).normal(size=(4, 6, 3))
+    assert auto_ring_order(q0, np.zeros(3)).tolist() == [list(range(6))] * 4
+
+
+@pytest.mark.parametrize("seed", [1006, 1007])
+def test_escort2d_v1_seeds_whose_starts_cross_a_neighbour_succeed(seed):
+    from nsb_mujoco.envs.evaluate import evaluate
+
+    (episode,) = evaluate("nsb_mujoco/Escort2D-v1", "irpd_smc", seeds=(seed,))
+    sc = load_scenario("escort_2d_v1")
+    assert episode["success"] is True, episode["failure"]
+    assert episode["radius_error_final"] <= sc.success.radius  # robot 4 too: on the circle
+
+
+def test_run_saves_the_rows_ring_order_in_trajectory_npz(tmp_path):
+    out = tmp_path / "r"
+    assert cli.main(["run", "escort_2d_v1", "--seed", "1006", "--duration", "0.2", "--quiet", "--out", str(out)]) == 0
+    sc = load_scenario("escort_2d_v1")
+    starts = ClosedLoop(sc, "irpd_smc", seeds=[1006], record=False).starts([1006])[0]
+    with np.load(out / "trajectory.npz") as z:
+        assert z["ring_order"].tolist() == angular_order(starts, sc.target.position(0.0))
+    assert json.loads((out / "metrics.json").read_text())["seed"] == 1006
