@@ -352,6 +352,11 @@ CASES = [
     B("noise_std_inf", put("noise", {"position_std": math.inf}), base="3d", key="noise.position_std",
       expect=("expected a finite number",)),
     B("set_nan", overrides=("outer.d=.nan",), key="outer.d", expect=("expected a finite number",)),
+    # a safety distance that lets a robot's body (radius 0.3 m) into the obstacle's (0.5 m)
+    B("d_below_the_bodies", overrides=("outer.d=0.05",), base="3d", key="outer.d",
+      expect=("0.05 m is below obstacle 0's radius + robots.radius = 0.8 m",)),
+    B("collisions_unknown", overrides=("success.collisions=maybe",), key="success.collisions",
+      expect=("expected one of forbid, allow, got 'maybe'",)),
     B("controller_gain_nan", overrides=("controller.k_a=.nan",), stage="run", key="controller.k_a",
       expect=("finite",)),
     B("controller_gain_inf", overrides=("controller.k=.inf",), controller="pd_smc", stage="run",

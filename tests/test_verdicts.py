@@ -100,3 +100,28 @@ def test_long_work_says_what_it_does(tmp_path, capsys, monkeypatch):
     last = captured.out.strip().splitlines()[-1]
     assert re.match(rf"2 runs in \d+\.\d s: 0 did the task, 0 failed or diverged; results in {out}/ \(report.md",
                     last), last
+
+
+def test_case_2_as_printed_ends_with_two_robots_overlapping_and_fails_while_the_formation_variant_succeeds():
+    """The tasks leave Case 2's shape free: robots 1 and 5 pass 4 mm apart (bodies of radius 0.3 m) while every
+    ring edge is l. That is no formation: the printed law fails with the pair and the time; the centroid task
+    with robot avoidance (the shipped irpd_smc_formation) keeps them apart; collisions: allow reads it as before."""
+    printed = metrics_of("paper_case2_3d", "irpd_smc")
+    assert printed["spacing_error_final"] < 0.1 and printed["radius_error_final"] < 0.3  # the ring itself is met
+    assert printed["collision_pair"] == "1-5" and printed["robot_separation_min"] < 0.01
+    assert printed["success"] is False
+    assert re.fullmatch(r"robots 1 and 5 collide from t = \S+ s: their centres come 0\.00\d+ m apart < 0\.6 m "
+                        r"\(success\.collisions: forbid\)", printed["failure"]), printed["failure"]
+    points = metrics_of("paper_case2_3d", "irpd_smc", ["success.collisions=allow"])
+    assert points["success"] is True and points["collision_time"] == printed["collision_time"]
+    formation = metrics_of("paper_case2_3d", "irpd_smc", ["outer.centroid_task={gain: 2.0}",
+                                                          "outer.robot_avoidance={distance: 1.0}"])
+    assert formation["success"] is True and formation["collision_time"] is None
+
+
+def test_an_obstacle_path_run_fails_when_a_robots_body_enters_the_obstacle():
+    """outer.d = 0.8 m (the two radii) with a clearance margin that would let 0.5 m pass: the robot's body touches
+    the obstacle's and the task fails on that, whatever d and the margin say."""
+    m = metrics_of("obstacle_path_2d", "irpd_smc", ["outer.d=0.8", "success.clearance_margin=0.3", "duration=30"])
+    assert m["obstacle_collision_time"] is not None and m["obstacle_clearance_min"] < 0.8
+    assert m["success"] is False and m["failure"].startswith("robot 0 hits obstacle 0 from t = ")
