@@ -46,9 +46,10 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--suite", metavar="NAME",
                        help="run a suite of scenarios (see `nsb-mujoco list`) and end with its leaderboard")
     bench.add_argument("--suites", metavar="FILE", help="a suites file to take --suite from instead of the shipped one")
-    bench.add_argument("--controllers", default="all",
+    bench.add_argument("--controllers", default=None,
                        help="comma-separated controllers, variants (see `nsb-mujoco list`), module:Class, "
-                            "and all: the five built-in controllers (default: all)")
+                            "and all: the five built-in controllers (default: the suite's controllers, which for "
+                            "the paper suite are all and irpd_smc_formation; all for scenarios given by name)")
     bench.add_argument("--variants", metavar="FILE",
                        help="a variants file: named controllers with options and outer keys, beside the shipped ones")
     bench.add_argument("--seeds", type=int, default=1, help="runs per scenario and controller (default 1)")
@@ -259,12 +260,15 @@ def _cmd_bench(args) -> int:
         raise ScenarioError(f"--workers: expected a non-negative number of processes, got {args.workers}")
     if not 0 < args.timeout < float("inf"):
         raise ScenarioError(f"--timeout: expected a positive number of seconds, got {args.timeout}")
-    from .suites import DEFAULT_SUITE
+    from .suites import DEFAULT_SUITE, suite
     from .variants import load_variants
 
     suite_name = args.suite if args.suite is not None else (None if args.scenarios else DEFAULT_SUITE)
     scenarios = _scenarios_of(args, suite_name)
-    units = plan(scenarios, args.controllers, args.seeds, args.duration, args.overrides, args.grid,
+    controllers = args.controllers
+    if controllers is None:  # a suite's own list (the paper suite adds the variant that cures Case 2), else all
+        controllers = suite(suite_name, args.suites).controllers if suite_name else "all"
+    units = plan(scenarios, controllers, args.seeds, args.duration, args.overrides, args.grid,
                  load_variants(args.variants), first_seed=args.first_seed)
     _mute_mujoco_warnings()
     from .bench import prepare_output
@@ -331,11 +335,29 @@ def _cmd_bench(args) -> int:
             titles, cells = leaderboard_table(result.leaderboard, format_value)
             print(f"\nleaderboard, suite {suite_name} (success over scenarios × seeds; medians)")
             _print_table([titles] + cells, left=2)
+        reasons = _failure_lines(result.summary, result.grid_keys)
+        if reasons:
+            print("\nfailed the task (each distinct reason; results.csv has every run's):")
+            _print_table(reasons, left=4)
         successes = sum(r.get("success") is True for r in result.rows)
+        missed = sum(r.get("status") == "ok" and r.get("success") is not True for r in result.rows)
         print(f"\n{len(result.rows)} runs in {time.perf_counter() - started:.1f} s: {successes} did the task, "
-              f"{result.failed} failed or diverged; results in {result.out_dir}/ (report.md, results.csv, "
-              f"summary.json" + (f", {len(result.figures)} figures" if result.figures else "") + ")")
+              f"{missed} failed the task, {result.failed} diverged or errored; results in {result.out_dir}/ "
+              "(report.md, results.csv, summary.json" + (f", {len(result.figures)} figures" if result.figures else "")
+              + ")")
     return EXIT_RUN_FAILED if result.failed else EXIT_OK
+
+
+def _failure_lines(summary, grid_keys) -> list[list[str]]:
+    """[scenario (and swept values), controller, runs that failed of runs, reason] for each distinct failure of a
+    bench's summary entries."""
+    lines = []
+    for entry in summary:
+        grid = ", ".join(f"{k}={entry['grid'][k]}" for k in grid_keys)
+        for reason in entry.get("failures") or ():
+            lines.append([entry["scenario"] + (f" ({grid})" if grid else ""), entry["controller"],
+                          f"{entry['runs'] - entry['successes']}/{entry['runs']}", reason])
+    return lines
 
 
 def _print_table(table, left: int = 1) -> None:

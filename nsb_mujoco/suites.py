@@ -5,6 +5,7 @@ A suites file is YAML, a mapping from a name (``[a-z0-9_]+``) to an entry::
     stress:
       description: where the printed laws fail    # one line, shown by `nsb-mujoco list`
       scenarios: [saturated_case1_2d, heavy_robot_2d]   # shipped names or YAML paths (required)
+      controllers: [all, irpd_smc_aw]   # what the suite runs when --controllers is not given (default: all)
 
 A path (a name with ``/`` or ending in ``.yaml``/``.yml``) is relative to the suites file's folder.
 The shipped suites (``scenarios/sets/suites.yaml``) are ``paper`` (the default bench) and ``stress``;
@@ -21,7 +22,7 @@ from .errors import ScenarioError
 from .scenario import read_named_entries, scenario_dir
 
 DEFAULT_SUITE = "paper"
-ENTRY_KEYS = {"scenarios", "description"}
+ENTRY_KEYS = {"scenarios", "description", "controllers"}
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,7 @@ class Suite:
     name: str
     description: str
     scenarios: tuple[str, ...]
+    controllers: str = "all"  # --controllers' default for this suite (a comma-separated list, as --controllers)
 
 
 def shipped_suites_path() -> Path:
@@ -39,7 +41,7 @@ def load_suites(path=None) -> dict[str, Suite]:
     """The suites of a suites file (default: the shipped one), each checked; ScenarioError naming file and
     key. A scenario name is checked when the bench plans it."""
     path = Path(path) if path is not None else shipped_suites_path()
-    entries = read_named_entries(path, "suite", ENTRY_KEYS, "scenarios and description")
+    entries = read_named_entries(path, "suite", ENTRY_KEYS, "scenarios, description and controllers")
     if not entries:
         raise ScenarioError(f"{path}: expected a mapping from suite names to entries")
     out = {}
@@ -53,7 +55,11 @@ def load_suites(path=None) -> dict[str, Suite]:
         description = entry.get("description", "")
         if not isinstance(description, str):
             raise ScenarioError(f"{where}.description: expected a string")
-        out[name] = Suite(name, description, tuple(_beside(path, s) for s in scenarios))
+        controllers = entry.get("controllers", ["all"])
+        if (not isinstance(controllers, list) or not controllers
+                or not all(isinstance(c, str) and c and "," not in c for c in controllers)):
+            raise ScenarioError(f"{where}.controllers: expected a non-empty list of controller or variant names")
+        out[name] = Suite(name, description, tuple(_beside(path, s) for s in scenarios), ",".join(controllers))
     return out
 
 

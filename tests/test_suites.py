@@ -31,6 +31,23 @@ def test_the_shipped_suites_load_and_every_scenario_plans():
 
 def test_the_default_bench_is_the_paper_suite():
     assert [u.scenario for u in plan(controllers="pd_smc")] == list(suite("paper").scenarios)
+    # the five printed laws and the shipped variant that cures Case 2's collision
+    assert suite("paper").controllers == "all,irpd_smc_formation" and suite("stress").controllers == "all"
+
+
+def test_a_suite_names_the_controllers_a_bench_of_it_runs_unless_controllers_are_given(tmp_path):
+    suites = tmp_path / "suites.yaml"
+    suites.write_text("tiny:\n  scenarios: [paper_case1_2d]\n  controllers: [pd_smc, irpd_smc_formation]\n")
+
+    def ran(*more):
+        out = tmp_path / f"o{len(list(tmp_path.iterdir()))}"
+        assert cli.main(["bench", "--suite", "tiny", "--suites", str(suites), "--duration", "0.1", "--no-figures",
+                         "--quiet", "--out", str(out), *more]) == 0
+        with open(out / "results.csv", newline="") as f:
+            return [r["controller"] for r in csv.DictReader(f)]
+
+    assert ran() == ["pd_smc", "irpd_smc_formation"]
+    assert ran("--controllers", "asmc") == ["asmc"]
 
 
 def row(controller, scenario, status="ok", success=True, **metrics):
@@ -113,6 +130,8 @@ def test_a_bad_suite_argument_is_refused_with_one_line(tmp_path, capsys, argv, m
     ("s:\n  scenarios: [paper_case1_2d]\n  seeds: 3\n", r"s\.seeds: unknown key"),
     ("s:\n  scenarios: [paper_case1_2d]\ns:\n  scenarios: [paper_case2_3d]\n", r"'s' is defined twice"),
     ("s: [\n", r"not valid YAML at line"),
+    ("s:\n  scenarios: [paper_case1_2d]\n  controllers: pd_smc\n", r"s\.controllers: expected a non-empty list"),
+    ("s:\n  scenarios: [paper_case1_2d]\n  controllers: [pd_smc, 'a,b']\n", r"s\.controllers: expected a non-empty"),
 ])
 def test_a_bad_suites_file_is_refused_with_one_line(tmp_path, capsys, text, message):
     path = tmp_path / "suites.yaml"

@@ -97,9 +97,14 @@ def test_long_work_says_what_it_does(tmp_path, capsys, monkeypatch):
     assert [line[:len("bench: 1/2 done: ")] for line in done] == ["bench: 1/2 done: ", "bench: 2/2 done: "]
     assert sorted(line.rsplit(" ", 1)[1] for line in done) == ["paper_case1_2d__asmc", "paper_case1_2d__pd_smc"]
     assert "bench: drawing the figures that compare controllers…" in lines
-    last = captured.out.strip().splitlines()[-1]
-    assert re.match(rf"2 runs in \d+\.\d s: 0 did the task, 0 failed or diverged; results in {out}/ \(report.md",
-                    last), last
+    printed = captured.out.strip().splitlines()
+    assert re.match(rf"2 runs in \d+\.\d s: 0 did the task, 2 failed the task, 0 diverged or errored; results in "
+                    rf"{out}/ \(report.md", printed[-1]), printed[-1]
+    # each distinct reason under the tables: a 0.2 s run is nowhere near its formation
+    at = printed.index("failed the task (each distinct reason; results.csv has every run's):")
+    reasons = [line.split() for line in printed[at + 1:-1] if line.strip()]
+    assert [(r[0], r[1], r[2], r[3]) for r in reasons] == [("paper_case1_2d", "pd_smc", "1/1", "tracking"),
+                                                          ("paper_case1_2d", "asmc", "1/1", "tracking")]
 
 
 def test_case_2_as_printed_ends_with_two_robots_overlapping_and_fails_while_the_formation_variant_succeeds():

@@ -3,6 +3,8 @@
 paper:
   description: the paper's two cases and their obstacle-on-path variants, so that avoidance is exercised
   scenarios: [paper_case1_2d, paper_case2_3d, obstacle_path_2d, obstacle_path_3d]
+  # the five printed laws, and the shipped variant that cures Case 2's collision (centroid task + robot avoidance)
+  controllers: [all, irpd_smc_formation]
 stress:
   description: where the printed laws fail - saturation, heavy robots, uncertain masses, obstacles, many robots, noise, faults
   scenarios: [saturated_case1_2d, saturated_near_bound_2d, heavy_robot_2d, heavy_all_2d, mass_uncertain_2d,
