@@ -71,8 +71,8 @@ def test_obstacle_on_the_path_is_avoided_and_the_formation_recovers():
     assert m["safety_violation_time"] > 0  # task 1 really fires ...
     assert m["obstacle_clearance_min"] > 0.85 * d  # ... and keeps the robot near the safety distance
     assert m["spacing_error_final"] < 0.01
-    # without task 1 (a tiny d) the robot runs much closer to the obstacle
-    blind = run_scenario(load_scenario("obstacle_path_2d", ["duration=30", "outer.d=0.01"]), "irpd_smc").metrics
+    # with the least d the bodies allow (obstacle radius 0.5 + robot radius 0.3) the robot runs much closer
+    blind = run_scenario(load_scenario("obstacle_path_2d", ["duration=30", "outer.d=0.8"]), "irpd_smc").metrics
     assert blind["obstacle_clearance_min"] < 0.7 * m["obstacle_clearance_min"]
 
 
