@@ -200,8 +200,17 @@ def write_report(path: Path, summary, grid_keys, figures: dict, units, board=Non
         lines += [f"| {c.scenario} | {_cell(c.statement)} | {status} | {_cell(numbers)} |" for c, status, numbers in judged]
         lines.append("")
     lines += ["## Columns", "", "| column | unit | meaning |", "|---|---|---|",
-              "| success | runs | runs that did the task, of those run (final-window means within the scenario's "
-              "`success` tolerances, no divergence) |"]
+              "| success | runs | runs that did the task, of those run; a run does it when every criterion holds "
+              "(docs/metrics.md: the verdict): (1) it did not diverge or raise and no robot's reference speed was "
+              "capped; (2) the final-window means `tracking_final`, `radius_error_final` and `spacing_error_final` "
+              "are within the scenario's `success` tolerances (defaults 0.02 R, 0.05 R, 0.05 l); (3) with obstacles, "
+              "`obstacle_clearance_min` ≥ d − `clearance_margin` (default 0.25 d); (4) with `outer.robot_avoidance`, "
+              "`robot_separation_min` ≥ d_r − `separation_margin` (default 0.25 d_r); (5) with `success.collisions: "
+              "forbid` (the default), no two working robots' bodies ever overlap (centres closer than 2 × "
+              "`robots.radius`: `collision_time`) and no robot's body ever enters an obstacle's (centres closer than "
+              "the two radii: `obstacle_collision_time`); (6) with `success.final_separation` set, "
+              "`robot_separation_final` ≥ it. "
+              "A disabled robot takes no part |"]
     lines += [f"| {m} | {METRIC_UNITS[m]} | {_cell(METRIC_GLOSSARY[m])} |" for m in REPORT_COLUMNS]
     lines += ["| status | | `ok`, or how many runs failed (an error) or diverged |", ""]
     atomic_write(path, lambda f: f.write("\n".join(lines).encode()))
