@@ -1,54 +1,86 @@
-"""The paper's claims and the printed laws' known failure modes (nsb_mujoco.bench.claims, which the report
-judges by the same thresholds) on whole runs of their scenarios; the feed-forward, obstacle and Case 2
-geometry claims on shortened runs."""
+"""The paper's claims and the printed laws' known failure modes (nsb_mujoco.bench.claims, which the report judges by the same thresholds) on whole runs of their scenarios,
+judged on every run; the feed-forward, obstacle and Case 2 geometry claims on shortened runs.
+tests/test_claims_judge.py tests the judge itself on hand-built rows."""
 
 import copy
-import json
 
 import numpy as np
 import pytest
 
 from nsb_mujoco.bench import plan, run_bench
-from nsb_mujoco.bench.claims import CLAIMS, judge
+from nsb_mujoco.bench.claims import CLAIMS, NOT_REPRODUCED, NOT_RUN, REPRODUCED, judge
 from nsb_mujoco.run import run_scenario
 from nsb_mujoco.scenario import load_scenario
+from nsb_mujoco.variants import load_variants
 
-
-SCENARIOS = sorted({claim.scenario for claim in CLAIMS})
+# per scenario, every controller and variant a claim about it reads
+CONTROLLERS = {scenario: list(dict.fromkeys(name for claim in CLAIMS if claim.scenario == scenario
+                                            for name in claim.controllers)) for scenario in
+               dict.fromkeys(claim.scenario for claim in CLAIMS)}
+SEEDS = 2  # Case 2's noise differs per seed: every claim is judged on both (the noise-free cases run once)
 
 
 @pytest.fixture(scope="module")
-def summary(tmp_path_factory):
-    """Every scenario a claim is about, whole, with all five controllers, through the bench."""
+def bench(tmp_path_factory):
+    """Every scenario a claim is about, whole, with every controller and variant its claims read, 2 seeds."""
     out = tmp_path_factory.mktemp("claims")
-    result = run_bench(plan(SCENARIOS, "all"), out, workers=2, figures=False)
+    variants = load_variants()
+    units = [u for scenario, names in CONTROLLERS.items()
+             for u in plan([scenario], ",".join(names), seeds=SEEDS, variants=variants)]
+    result = run_bench(units, out, workers=2, figures=False)
     assert result.failed == 0
-    return json.loads((out / "summary.json").read_text())
+    return result
 
 
 @pytest.mark.parametrize("index", range(len(CLAIMS)), ids=[f"{c.scenario}-{i}" for i, c in enumerate(CLAIMS)])
-def test_the_bench_reproduces_each_claim(summary, index):
-    claim, status, numbers = judge(summary)[index]
-    assert status == "reproduced", f"{claim.scenario}: {claim.statement}: {numbers}"
+def test_the_bench_reproduces_each_claim(bench, index):
+    claim, status, numbers = judge(bench.rows)[index]
+    assert status == REPRODUCED, f"{claim.scenario}: {claim.statement}: {numbers}"
 
 
-def test_a_claim_that_fails_is_reported_so(summary):
-    """The judge can fail: Case 1 with PD-SMC made to track perfectly breaks "PD-SMC keeps an error"."""
-    doctored = copy.deepcopy(summary)
-    for entry in doctored:
-        if entry["scenario"] == "paper_case1_2d" and entry["controller"] == "pd_smc":
-            entry["metrics"]["tracking_final"]["mean"] = 1e-4
-    verdicts = {claim.statement[:20]: status for claim, status, _ in judge(doctored)}
-    assert verdicts["PD-SMC keeps a visib"] == "not reproduced"
-    assert verdicts["APD-SMC and ASMC sit"] == "not reproduced"
-    assert all(status == "not run" for claim, status, _ in judge([e for e in summary
-                                                                  if e["scenario"] != "paper_case2_3d"])
+def test_the_report_judges_every_run(bench):
+    text = (bench.out_dir / "report.md").read_text()
+    lines = [line for line in text.splitlines()
+             if line.startswith("| ") and line.split(" | ")[0][2:] in CONTROLLERS and line.count(" | ") >= 3]
+    assert len(lines) == len(CLAIMS)
+    assert "judged on **every run**" in text
+    assert all("| reproduced |" in line for line in lines)
+
+
+def _rows_of(rows, scenario, controller, seed=None):
+    return [r for r in rows if r["scenario"] == scenario and r["controller"] == controller
+            and (seed is None or r["seed"] == seed)]
+
+
+def test_a_claim_that_fails_is_reported_so(bench):
+    """The judge can fail: one run doctored, or one seed diverged, flips the claims that read it."""
+    seeds = sorted({r["seed"] for r in bench.rows})
+    doctored = copy.deepcopy(bench.rows)
+    for r in _rows_of(doctored, "paper_case1_2d", "pd_smc", seeds[-1]):
+        r["tracking_final"] = 1e-4  # PD-SMC made to track perfectly on one seed
+    verdicts = {claim.statement[:20]: (status, numbers) for claim, status, numbers in judge(doctored)}
+    assert verdicts["PD-SMC keeps a visib"][0] == NOT_REPRODUCED
+    assert verdicts["PD-SMC keeps a visib"][1].startswith(f"seed {seeds[-1]}: pd_smc tracking_final 0.0001 m")
+    assert verdicts["APD-SMC and ASMC sit"][0] == NOT_REPRODUCED
+
+    diverged = copy.deepcopy(bench.rows)
+    for r in _rows_of(diverged, "paper_case2_3d", "asmc", seeds[0]):
+        r.update(status="diverged", message="robot 2 is 1.1e+03 m from the target at t = 90 s", success=False)
+    before = {claim.statement: status for claim, status, _ in judge(bench.rows)}
+    for claim, status, numbers in judge(diverged):
+        if claim.scenario == "paper_case2_3d" and "asmc" in claim.controllers:
+            assert status == NOT_REPRODUCED and f"seed {seeds[0]}: asmc diverged: robot 2 is 1.1e+03 m" in numbers
+        else:  # a claim that does not read the diverged run keeps its verdict
+            assert status == before[claim.statement], (claim.statement, numbers)
+
+    assert all(status == NOT_RUN for claim, status, _ in judge([r for r in bench.rows
+                                                               if r["scenario"] != "paper_case2_3d"])
                if claim.scenario == "paper_case2_3d")
 
 
-def test_the_rbf_network_learns_the_constant_disturbance(summary):
-    rpd = next(e for e in summary if e["scenario"] == "paper_case1_2d" and e["controller"] == "rpd_smc")
-    assert rpd["metrics"]["tracking_final"]["mean"] < 0.005  # RPD-SMC too ends with zero error
+def test_the_rbf_network_learns_the_constant_disturbance(bench):
+    runs = _rows_of(bench.rows, "paper_case1_2d", "rpd_smc")
+    assert runs and all(r["tracking_final"] < 0.005 for r in runs)  # RPD-SMC too ends with zero error
 
 
 def test_target_feedforward_reduces_or_removes_the_radial_lag():
