@@ -144,7 +144,62 @@ def test_swept_rows_and_other_scenarios_are_not_judged():
                and any(name not in ("irpd_smc", "rpd_smc", "pd_smc") for name in c.controllers))
 
 
-def test_the_report_judges_the_rows_beside_it(tmp_path):
+def case2(scenario="paper_case2_3d", seeds=(0, 1)):
+    """The printed laws collide (as measured: robots 0.003-0.015 m apart); irpd_smc_formation keeps them apart."""
+    rows = []
+    for seed in seeds:
+        for name in ("irpd_smc", "rpd_smc", "pd_smc", "apd_smc", "asmc"):
+            rows.append(row(scenario, name, seed, success=False, collision_time=159.2, collision_pair="1-5",
+                            failure="robots 1 and 5 collide at t = 159.2 s: 0.004 m apart < 0.6 m",
+                            robot_separation_min=0.004, tracking_final=0.07, radius_error_final=0.19,
+                            spacing_error_final=0.03, obstacle_clearance_min=1.97, safety_violation_time=13.0))
+        rows.append(row(scenario, "irpd_smc_formation", seed, robot_separation_min=6.8, tracking_final=0.074,
+                        radius_error_final=0.057, spacing_error_final=0.03, obstacle_clearance_min=1.96,
+                        safety_violation_time=11.5))
+    return rows
+
+
+COLLIDE = claim_about("law as printed: two robots' bodies overlap")
+APART = claim_about("cure: irpd_smc_formation (centroid task")
+
+
+def test_the_collision_claims_read_collision_time():
+    judged = verdicts(case2(), "paper_case2_3d")
+    assert judged[COLLIDE][0] == REPRODUCED and "collision_time 159 s" in judged[COLLIDE][1]
+    assert judged[APART][0] == REPRODUCED
+    # a printed law that does not collide on one seed breaks "every printed law collides"
+    rows = case2()
+    next(r for r in rows if r["controller"] == "rpd_smc" and r["seed"] == 1).update(
+        collision_time=None, collision_pair=None, success=True, failure=None, robot_separation_min=1.2)
+    status, numbers = verdicts(rows, "paper_case2_3d")[COLLIDE]
+    assert status == NOT_REPRODUCED and "seed 1:" in numbers and "rpd_smc collision_time none" in numbers
+    # the cure collides on one seed: no cure
+    rows = case2()
+    next(r for r in rows if r["controller"] == "irpd_smc_formation" and r["seed"] == 0).update(
+        collision_time=80.0, collision_pair="2-3", success=False, failure="robots 2 and 3 collide ...")
+    assert verdicts(rows, "paper_case2_3d")[APART][0] == NOT_REPRODUCED
+
+
+def test_rows_of_a_version_without_the_collision_metric_fail_the_collision_claims():
+    rows = [{k: v for k, v in r.items() if k not in ("collision_time", "collision_pair")} for r in case2()]
+    status, numbers = verdicts(rows, "paper_case2_3d")[COLLIDE]
+    assert status == NOT_REPRODUCED and "has no column collision_time" in numbers
+
+
+def test_the_avoidance_claim_on_obstacle_path_3d():
+    avoid = claim_about("the obstacle on robot 2's path is avoided")
+    rows = case2("obstacle_path_3d")
+    assert verdicts(rows, "obstacle_path_3d")[avoid][0] == REPRODUCED
+    next(r for r in rows if r["controller"] == "asmc" and r["seed"] == 1)["obstacle_clearance_min"] = 1.4
+    status, numbers = verdicts(rows, "obstacle_path_3d")[avoid]
+    assert status == NOT_REPRODUCED and "seed 1:" in numbers and "obstacle_clearance_min 1.4 m" in numbers
+    blind = case2("obstacle_path_3d")
+    for r in blind:
+        r["safety_violation_time"] = 0.0  # task 1 never fired: nothing was avoided
+    assert verdicts(blind, "obstacle_path_3d")[avoid][0] == NOT_REPRODUCED
+
+
+def test_the_report_judges_the_rows_beside_it_and_says_what_the_claims_rest_on(tmp_path):
     rows = case1()
     next(r for r in rows if r["controller"] == "pd_smc" and r["seed"] == 1).update(
         status="diverged", message="non-finite state", success=False)
@@ -156,6 +211,8 @@ def test_the_report_judges_the_rows_beside_it(tmp_path):
     text = (tmp_path / "report.md").read_text()
     lines = {line.split(" | ")[1]: line for line in text.splitlines() if line.startswith("| paper_case1_2d | ")}
     assert "| not reproduced | seed 1: pd_smc diverged: non-finite state (fails on 1 of 3 seeds) |" in lines[PD_ERROR]
+    assert "`switch: tanh`" in lines[PD_ERROR] and "`switch: sign`" in lines[PD_ERROR]
+    assert "`switch: tanh`" in lines[BETWEEN]
     assert "| reproduced |" in lines[IRPD_NULL]
     assert "paper_case2_3d" not in text  # not run: not shown
     # rows given are judged as given

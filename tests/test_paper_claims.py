@@ -1,4 +1,5 @@
-"""The paper's claims and the printed laws' known failure modes (nsb_mujoco.bench.claims, which the report judges by the same thresholds) on whole runs of their scenarios,
+"""The paper's claims, the printed laws' known failure modes and the shipped variants that cure them
+(nsb_mujoco.bench.claims, which the report judges by the same thresholds) on whole runs of their scenarios,
 judged on every run; the feed-forward, obstacle and Case 2 geometry claims on shortened runs.
 tests/test_claims_judge.py tests the judge itself on hand-built rows."""
 
@@ -13,10 +14,13 @@ from nsb_mujoco.run import run_scenario
 from nsb_mujoco.scenario import load_scenario
 from nsb_mujoco.variants import load_variants
 
+# the shipped variants that do not cure the heavy robot (the report's note says none does)
+NO_CURE_HEAVY = ("irpd_smc_aw", "rpd_smc_aw", "irpd_smc_rel", "irpd_smc_cured", "irpd_smc_formation")
 # per scenario, every controller and variant a claim about it reads
 CONTROLLERS = {scenario: list(dict.fromkeys(name for claim in CLAIMS if claim.scenario == scenario
                                             for name in claim.controllers)) for scenario in
                dict.fromkeys(claim.scenario for claim in CLAIMS)}
+CONTROLLERS["heavy_robot_2d"] += [name for name in NO_CURE_HEAVY if name not in CONTROLLERS["heavy_robot_2d"]]
 SEEDS = 2  # Case 2's noise differs per seed: every claim is judged on both (the noise-free cases run once)
 
 
@@ -38,13 +42,16 @@ def test_the_bench_reproduces_each_claim(bench, index):
     assert status == REPRODUCED, f"{claim.scenario}: {claim.statement}: {numbers}"
 
 
-def test_the_report_judges_every_run(bench):
+def test_the_report_judges_every_run_and_says_what_a_claim_rests_on(bench):
     text = (bench.out_dir / "report.md").read_text()
     lines = [line for line in text.splitlines()
              if line.startswith("| ") and line.split(" | ")[0][2:] in CONTROLLERS and line.count(" | ") >= 3]
     assert len(lines) == len(CLAIMS)
     assert "judged on **every run**" in text
-    assert all("| reproduced |" in line for line in lines)
+    for claim, line in zip(CLAIMS, lines):
+        assert claim.note.replace("|", "\\|") in line
+        if "sit in between" in claim.statement or "keeps a visible steady-state error" in claim.statement:
+            assert "`switch: tanh`" in line  # the two claims that rest on our default say so beside them
 
 
 def _rows_of(rows, scenario, controller, seed=None):
@@ -81,6 +88,32 @@ def test_a_claim_that_fails_is_reported_so(bench):
 def test_the_rbf_network_learns_the_constant_disturbance(bench):
     runs = _rows_of(bench.rows, "paper_case1_2d", "rpd_smc")
     assert runs and all(r["tracking_final"] < 0.005 for r in runs)  # RPD-SMC too ends with zero error
+
+
+def test_no_shipped_option_cures_the_heavy_robot(bench):
+    """What the heavy-robot claim's note says: every shipped variant of the network laws fails the task."""
+    for name in NO_CURE_HEAVY:
+        runs = _rows_of(bench.rows, "heavy_robot_2d", name)
+        assert runs and all(r["status"] == "ok" and r["success"] is False for r in runs), name
+
+
+def _window_errors(controller, overrides):
+    """Case 2 without noise: the worst robot's tracking error, mean per 20 s from t = 20 s, as the formation
+    travels away from the origin."""
+    sc = load_scenario("paper_case2_3d", ["noise.position_std=0", *overrides])
+    traj = run_scenario(sc, controller, log_every=100).trajectory
+    t, e = traj.t, np.linalg.norm(traj.q_d[0] - traj.q[0], axis=-1).max(axis=1)
+    return np.array([e[(t >= lo) & (t < lo + 20)].mean() for lo in range(20, 200, 20)])
+
+
+def test_irpd_smc_accuracy_decays_away_from_the_origin_and_the_relative_input_keeps_it():
+    """The distance claims' notes: the printed network input q_d makes the error grow along Case 2's path
+    (0.010 m at 20-40 s, the target 7 m from the origin, to 0.060 m at 180-200 s, 29 m); fed q_d − q_t
+    (irpd_smc_rel) it stays at 0.008 m."""
+    printed = _window_errors("irpd_smc", [])
+    assert printed[-1] > 3 * printed[0] and np.all(np.diff(printed[2:]) > 0)
+    relative = _window_errors("irpd_smc", ["controller.irpd_smc.rbf_input=relative"])
+    assert relative.max() < 1.5 * relative.min() and relative[-1] < 0.25 * printed[-1]
 
 
 def test_target_feedforward_reduces_or_removes_the_radial_lag():

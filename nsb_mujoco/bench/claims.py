@@ -1,4 +1,5 @@
-"""The paper's claims (and the printed laws' known failure modes) as checks on a bench's runs.
+"""The paper's claims (and the printed laws' known failure modes, and the shipped variants that cure them) as
+checks on a bench's runs.
 
 Each claim names a shipped scenario and the controllers (or variants) it is about, says what holds with the
 threshold it is judged by, and is judged on **every run** the bench made of that scenario with those
@@ -10,7 +11,8 @@ controllers (results.csv's rows), never on means over seeds:
   on the runs of the same seed, which must have drawn the same (``draw_*`` columns);
 - a claim whose scenario or controllers the bench did not run is ``NOT_RUN``.
 
-The report's "Paper claims"
+A claim's ``note`` says what it rests on (a default that is ours, not the paper's) or, for a failure mode, what
+cures it or that no shipped option does; the report prints it beside the claim. The report's "Paper claims"
 section judges every claim the bench ran; ``tests/test_paper_claims.py`` asserts the same claims on the same
 thresholds.
 """
@@ -25,6 +27,7 @@ REPRODUCED = "reproduced"
 NOT_REPRODUCED = "not reproduced"
 NOT_RUN = "not run"
 DRAW_COLUMNS = ("draw_start", "draw_mass_scale", "draw_disturbance_scale", "draw_obstacle")  # bench.results'
+ROBOT_RADIUS = 0.3  # m: robots.radius of every shipped scenario a collision claim is about (0.6 m apart: bodies touch)
 
 
 class Missing(Exception):
@@ -61,6 +64,7 @@ class Claim:
     statement: str  # what holds, with the threshold
     controllers: tuple[str, ...]  # the controllers and variants (results' names) whose every run it reads
     check: Check
+    note: str = ""  # what the claim rests on, or what cures the failure (or that no shipped option does)
 
 
 def _v(value) -> str:
@@ -108,6 +112,14 @@ def _worst(metric: str, bound: float, names=ALL):
     return check
 
 
+def _every_success(names):
+    def check(m):
+        failed = [f"{name}: {m[name].optional('failure')}" for name in names if m[name]["success"] is not True]
+        return not failed, [("failed", "; ".join(failed), "")] if failed else [("success", f"{len(names)} of "
+                                                                                          f"{len(names)}", "")]
+    return check
+
+
 def _lower_peak(m):
     irpd, rpd = m["irpd_smc"]["torque_peak"], m["rpd_smc"]["torque_peak"]
     return irpd < 0.7 * rpd, [("irpd_smc torque_peak", irpd, "N"), ("rpd_smc", rpd, "N")]
@@ -120,42 +132,206 @@ def _ring_on_the_sphere(m):
                                           ("worst radius_error_final", radius, "m")]
 
 
+def _when(time) -> tuple:
+    """(value, unit) of a time that may be null (never)."""
+    return ("none", "") if time is None else (time, "s")
+
+
+def _collide(names):
+    """the printed laws' bodies overlap: collision_time set, the task failed, for each of names."""
+    def check(m):
+        numbers, holds = [], True
+        for name in names:
+            when, success = m[name].optional("collision_time"), m[name]["success"]
+            apart = m[name]["robot_separation_min"]
+            holds &= when is not None and success is False
+            numbers.append((f"{name} collision_time", *_when(when)))
+            numbers.append(("robot_separation_min", apart, "m"))
+        return holds, numbers
+    return check
+
+
+def _apart(name):
+    """no collision and the task done (success), for the variant name."""
+    def check(m):
+        run = m[name]
+        when, success, apart = run.optional("collision_time"), run["success"], run["robot_separation_min"]
+        numbers = [(f"{name} robot_separation_min", apart, "m"), ("collision_time", *_when(when))]
+        if success is not True:
+            numbers.append(("failure", run.optional("failure"), ""))
+        return when is None and success is True and apart >= 2 * ROBOT_RADIUS, numbers
+    return check
+
+
 def _adaptive_gains_grow(m):
     shares = {name: m[name]["saturation_fraction"] for name in ADAPTIVE}
     return all(value > 0.1 for value in shares.values()), [(f"{name} saturation_fraction", value, "")
                                                            for name, value in shares.items()]
 
 
-def _wind_up(m):
-    lost = {name: m[name]["tracking_final"] for name in ("irpd_smc", "rpd_smc")}
-    kept = {name: m[name]["success"] for name in ("pd_smc", "apd_smc", "asmc")}
-    holds = all(value > 1.0 for value in lost.values()) and all(value is True for value in kept.values())
-    return holds, [*((f"{name} tracking_final", v, "m") for name, v in lost.items()),
-                   *((f"{name} success", v, "") for name, v in kept.items())]
+def _leak_bounds_the_gains(names, share: float, torque: float):
+    def check(m):
+        numbers, holds = [], True
+        for name in names:
+            s, tau = m[name]["saturation_fraction"], m[name]["torque_final"]
+            holds &= s < share and tau < torque
+            numbers += [(f"{name} saturation_fraction", s, ""), ("torque_final", tau, "N")]
+        return holds, numbers
+    return check
+
+
+def _wind_up(kept=("pd_smc", "apd_smc", "asmc"), done=("pd_smc", "apd_smc", "asmc"), bound=None):
+    """IRPD-SMC and RPD-SMC lose the formation (tracking_final > 1 m); kept's errors below bound (if any) and
+    done's runs do the task."""
+    lost = ("irpd_smc", "rpd_smc")
+
+    def check(m):
+        errors = {name: m[name]["tracking_final"] for name in (*lost, *kept)}
+        success = {name: m[name]["success"] for name in done}
+        holds = (all(errors[name] > 1.0 for name in lost) and all(value is True for value in success.values())
+                 and (bound is None or all(errors[name] < bound for name in kept)))
+        return holds, [*((f"{name} tracking_final", errors[name], "m") for name in (*lost, *(kept if bound else ()))),
+                       *((f"{name} success", v, "") for name, v in success.items())]
+    return check
+
+
+def _cured(names):
+    """each of names does the task (success)."""
+    def check(m):
+        numbers, holds = [], True
+        for name in names:
+            run = m[name]
+            holds &= run["success"] is True
+            numbers.append((f"{name} tracking_final", run["tracking_final"], "m"))
+            if run["success"] is not True:
+                numbers.append(("failure", run.optional("failure"), ""))
+        return holds, numbers
+    return check
+
+
+def _avoided_and_recovered(names, d: float, margin: float, tracking: float, radius: float, spacing: float):
+    def check(m):
+        numbers, holds = [], True
+        for name in names:
+            run = m[name]
+            clear, inside = run["obstacle_clearance_min"], run["safety_violation_time"]
+            e, r, s = run["tracking_final"], run["radius_error_final"], run["spacing_error_final"]
+            if not (inside > 0 and clear >= d - margin and e <= tracking and r <= radius and s <= spacing):
+                holds = False
+                numbers.append((f"{name} misses", f"clearance {_v(clear)} m after {_v(inside)} s inside d, errors "
+                                f"{_v(e)}, {_v(r)}, {_v(s)} m", ""))
+        worst = {key: max(m[name][key] for name in names) for key in
+                 ("tracking_final", "radius_error_final", "spacing_error_final")}
+        numbers += [("least obstacle_clearance_min", min(m[name]["obstacle_clearance_min"] for name in names), "m"),
+                    ("least safety_violation_time", min(m[name]["safety_violation_time"] for name in names), "s"),
+                    *((f"worst {key}", value, "m") for key, value in worst.items())]
+        return holds, numbers
+    return check
+
+
+def _heavy(m):
+    rpd, irpd = m["rpd_smc"], m["irpd_smc"]
+    settles, e, rms = rpd.optional("settling_time"), rpd["tracking_final"], irpd["tracking_rms"]
+    holds = settles is None and e > 1.0 and rms > 2.0 and rpd["success"] is False and irpd["success"] is False
+    return holds, [("rpd_smc settling_time", *_when(settles)),
+                   ("tracking_final", e, "m"), ("irpd_smc tracking_rms", rms, "m"),
+                   ("irpd_smc failure", irpd.optional("failure"), "")]
+
+
+def _far_from_the_origin(m):
+    e = m["irpd_smc"]["tracking_final"]
+    return e > 0.05, [("irpd_smc tracking_final", e, "m")]
+
+
+def _relative_input(m):
+    rel, irpd = m["irpd_smc_rel"]["tracking_final"], m["irpd_smc"]["tracking_final"]
+    return rel < 0.03 and rel < 0.5 * irpd, [("irpd_smc_rel tracking_final", rel, "m"), ("irpd_smc", irpd, "m")]
 
 
 # ---- the claims ----------------------------------------------------------------------------------------
 
+TANH = ("rests on `switch: tanh` (SPEC §4; our default, the paper's figures'): the error is tanh's boundary layer "
+        "(5 e + 10 tanh(4 e) = 2 gives 0.0635 m); with `switch: sign` PD-SMC's k = 10 > 2 N drives it to 2.1e-4 m "
+        "(measured), chattering (control_variation 17.6 N against 7.1e-4 N)")
+BETWEEN = ("rests on `switch: tanh` (SPEC §4): the upper bound, PD-SMC's error, is tanh's boundary layer; with "
+           "`switch: sign` all four end below 1e-3 m (measured: PD-SMC 2.1e-4, APD-SMC 7.1e-4, ASMC 5.0e-4, "
+           "IRPD-SMC 2.3e-4 m) and the order does not hold")
+NO_CURE_HEAVY = ("no shipped option cures it: irpd_smc_aw, rpd_smc_aw, irpd_smc_rel, irpd_smc_cured and "
+                 "irpd_smc_formation each fail the task here too (measured; tests/test_paper_claims.py). PD-SMC and "
+                 "APD-SMC do the task")
+R, D, L3 = 5.0, 2.0, math.sqrt(2) * 5.0  # Case 2's R, d and l
 CLAIMS = (
     Claim("paper_case1_2d", "IRPD-SMC reaches near-zero error despite the constant 2 N disturbance from t = 40 s "
           "(tracking_final < 0.005 m, spacing_error_final < 0.01 m)", ("irpd_smc",), _irpd_null_error),
     Claim("paper_case1_2d", "at the end IRPD-SMC's commands settle near the 2 N disturbance (1.9 N < torque_final "
           "< 3 N)", ("irpd_smc",), _settles_on_the_disturbance("irpd_smc")),
+    Claim("paper_case1_2d", "at the end RPD-SMC's commands too settle near the 2 N disturbance (1.9 N < "
+          "torque_final < 3 N)", ("rpd_smc",), _settles_on_the_disturbance("rpd_smc")),
     Claim("paper_case1_2d", "PD-SMC keeps a visible steady-state error after t = 40 s (tracking_final > 0.01 m and "
-          "> 5 × IRPD-SMC's)", ("pd_smc", "irpd_smc"), _pd_steady_error),
+          "> 5 × IRPD-SMC's)", ("pd_smc", "irpd_smc"), _pd_steady_error, TANH),
     Claim("paper_case1_2d", "APD-SMC and ASMC sit in between (IRPD-SMC < tracking_final < PD-SMC)",
-          ("irpd_smc", "pd_smc", "apd_smc", "asmc"), _adaptive_between),
+          ("irpd_smc", "pd_smc", "apd_smc", "asmc"), _adaptive_between, BETWEEN),
     Claim("paper_case1_2d", "the robots end on the circle of radius R, with a small lag behind the moving target "
           "(radius_error_final < 0.2 m for every controller)", ALL, _worst("radius_error_final", 0.2)),
+    Claim("paper_case1_2d", "every controller does the task (success: within 0.02 R, 0.05 R and 0.05 l, no "
+          "collision)", ALL, _every_success(ALL)),
     Claim("paper_case1_2d", "IRPD-SMC's initial commanded peak is clearly lower than RPD-SMC's (arctan-bounded "
           "against linear PD terms; torque_peak < 0.7 × RPD-SMC's)", ("irpd_smc", "rpd_smc"), _lower_peak),
     Claim("paper_case2_3d", "the six robots reach a ring of equal edges √2 R on the sphere despite noise and "
           "disturbance (spacing_error_final < 0.1 m, radius_error_final < 0.3 m for every controller)", ALL,
-          _ring_on_the_sphere),
+          _ring_on_the_sphere,
+          "a ring, not the octahedron: the paper's tasks leave the shape free (SPEC §3)"),
+    Claim("paper_case2_3d", "law as printed: two robots' bodies overlap (centres closer than 2 × robots.radius = "
+          f"{2 * ROBOT_RADIUS:g} m: collision_time set) and every printed law fails the task; the paper's "
+          "\"distributed evenly\" is not reproduced", ALL, _collide(ALL),
+          "the ring task holds the edges at l, not the robots apart (SPEC §6, decision of turn 3)"),
+    Claim("paper_case2_3d", "cure: irpd_smc_formation (centroid task and robot avoidance at 1 m) keeps the bodies "
+          f"apart (no collision, robot_separation_min ≥ {2 * ROBOT_RADIUS:g} m) and does the task (success)",
+          ("irpd_smc_formation",), _apart("irpd_smc_formation")),
     Claim("paper_case2_3d", "law as printed: under noise APD-SMC's and ASMC's adaptive gains grow without bound, "
           "so their commands clip (saturation_fraction > 0.1)", ADAPTIVE, _adaptive_gains_grow),
+    Claim("paper_case2_3d", "cure: σ-modification 0.1 (apd_smc_leak, asmc_leak) bounds the gains "
+          "(saturation_fraction < 0.01, torque_final < 40 N, where the printed laws end near 270 N)",
+          ("apd_smc_leak", "asmc_leak"), _leak_bounds_the_gains(("apd_smc_leak", "asmc_leak"), 0.01, 40.0),
+          "judged on the gains only: these runs still fail the task on Case 2's collision"),
+    Claim("paper_case2_3d", "law as printed: IRPD-SMC's accuracy decays as the formation moves away from the origin "
+          "(the network's input holds q_d and its centres lie in [−3, 3]): at the end of Case 2, the target about "
+          "30 m from the origin, tracking_final > 0.05 m", ("irpd_smc",), _far_from_the_origin,
+          "the rows hold the final window only; the growth along the path (without noise 0.010 m at 20-40 s, 7 m "
+          "from the origin, to 0.060 m at 180-200 s) is measured on the logged error in tests/test_paper_claims.py"),
+    Claim("paper_case2_3d", "cure: irpd_smc_rel (`rbf_input: relative`, the network fed q_d − q_t) keeps its "
+          "accuracy far from the origin (tracking_final < 0.03 m and < 0.5 × IRPD-SMC's on the same seed)",
+          ("irpd_smc_rel", "irpd_smc"), _relative_input,
+          "without noise its error stays at 0.008 m along the whole path, where the printed input's grows to "
+          "0.060 m (measured; tests/test_paper_claims.py); under noise 0.5 (noisy_case2_3d) it halves the final "
+          "error only (0.040-0.046 against 0.080-0.094 m over 8 seeds)"),
+    Claim("obstacle_path_3d", f"the obstacle on robot 2's path is avoided and the formation recovers for every "
+          f"controller: task 1 fires (safety_violation_time > 0), obstacle_clearance_min ≥ d − 0.25 d = "
+          f"{0.75 * D:g} m, final-window errors within the success tolerances (tracking_final ≤ 0.02 R = "
+          f"{0.02 * R:g} m, radius_error_final ≤ 0.05 R = {0.05 * R:g} m, spacing_error_final ≤ 0.05 l = "
+          f"{0.05 * L3:.3g} m)", ALL,
+          _avoided_and_recovered(ALL, D, 0.25 * D, 0.02 * R, 0.05 * R, 0.05 * L3),
+          "the task's verdict still fails on the collision below (success needs both)"),
+    Claim("obstacle_path_3d", "law as printed: two robots' bodies overlap (centres closer than 2 × robots.radius = "
+          f"{2 * ROBOT_RADIUS:g} m: collision_time set) and every printed law fails the task", ALL, _collide(ALL)),
+    Claim("obstacle_path_3d", "cure: irpd_smc_formation keeps the bodies apart (no collision, robot_separation_min ≥ "
+          f"{2 * ROBOT_RADIUS:g} m) and does the task (success)", ("irpd_smc_formation",),
+          _apart("irpd_smc_formation")),
     Claim("saturated_case1_2d", "law as printed: with ±10 N actuators IRPD-SMC and RPD-SMC wind up and lose the "
-          "formation (tracking_final > 1 m) while PD-SMC, APD-SMC and ASMC do the task (success)", ALL, _wind_up),
+          "formation (tracking_final > 1 m) while PD-SMC, APD-SMC and ASMC do the task (success)", ALL, _wind_up()),
+    Claim("saturated_case1_2d", "cure: conditional anti-windup (irpd_smc_aw, rpd_smc_aw) does the task at ±10 N "
+          "(success)", ("irpd_smc_aw", "rpd_smc_aw"), _cured(("irpd_smc_aw", "rpd_smc_aw"))),
+    Claim("saturated_near_bound_2d", "law as printed: with ±5 N actuators against a 4.5 N disturbance IRPD-SMC and "
+          "RPD-SMC wind up and lose the formation (tracking_final > 1 m) while PD-SMC, APD-SMC and ASMC keep it "
+          "(tracking_final < 0.2 m) and APD-SMC and ASMC do the task (success)", ALL,
+          _wind_up(done=ADAPTIVE, bound=0.2),
+          "PD-SMC's error under the 4.5 N push (0.15 m) is tanh's boundary layer, above the 0.1 m tolerance"),
+    Claim("saturated_near_bound_2d", "cure: conditional anti-windup (irpd_smc_aw, rpd_smc_aw) does the task at ±5 N "
+          "(success)", ("irpd_smc_aw", "rpd_smc_aw"), _cured(("irpd_smc_aw", "rpd_smc_aw"))),
+    Claim("heavy_robot_2d", "law as printed: with robots of 1, 2, 0.5 and 3 kg (the laws tuned for 1 kg) RPD-SMC "
+          "never settles (settling_time null, tracking_final > 1 m) and IRPD-SMC swings out before it settles "
+          "(tracking_rms > 2 m: its 3 kg robot 40 m off its reference at t = 12 s); both fail the task",
+          ("irpd_smc", "rpd_smc"), _heavy, NO_CURE_HEAVY),
 )
 
 

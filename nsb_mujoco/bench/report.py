@@ -209,13 +209,15 @@ def write_report(path: Path, summary, grid_keys, figures: dict, units, board=Non
         runs = _bench_rows(Path(path).parent / RESULTS, grid_keys)
     judged = [j for j in judge(runs, grid_keys) if j[1] != NOT_RUN]
     if judged:
-        lines += ["## Paper claims", "", "What the paper shows and where the printed laws fail, judged on **every run** of this bench by the thresholds stated (the same as the test "
+        lines += ["## Paper claims", "", "What the paper shows, where the printed laws fail and which shipped variant "
+                  "cures it, judged on **every run** of this bench by the thresholds stated (the same as the test "
                   "suite's, `tests/test_paper_claims.py`): a claim is reproduced only if it holds on every seed; a run "
                   "that diverged or raised, or lacks a metric, fails every claim about it, with the reason; a claim "
                   "about several controllers compares the runs of one seed (the same draws) and must hold for each "
-                  "seed. `measured` gives the range over seeds, or the seeds on which the claim failed.", "",
-                  "| scenario | claim | this bench | measured |", "|---|---|---|---|"]
-        lines += [f"| {c.scenario} | {_cell(c.statement)} | {status} | {_cell(numbers)} |"
+                  "seed. `measured` gives the range over seeds, or the seeds on which the claim failed. `note` says "
+                  "what a claim rests on, or that no shipped option cures a failure.", "",
+                  "| scenario | claim | this bench | measured | note |", "|---|---|---|---|---|"]
+        lines += [f"| {c.scenario} | {_cell(c.statement)} | {status} | {_cell(numbers)} | {_cell(c.note)} |"
                   for c, status, numbers in judged]
         lines.append("")
     lines += ["## Columns", "", "| column | unit | meaning |", "|---|---|---|",
