@@ -6,7 +6,7 @@ import copy
 
 from nsb_mujoco.bench.claims import CLAIMS, NOT_REPRODUCED, NOT_RUN, REPRODUCED, judge
 from nsb_mujoco.bench.report import summarize, write_report
-from nsb_mujoco.bench.results import write_results
+from nsb_mujoco.bench.results import read_results, write_results
 
 # Case 1's numbers as measured (one seed, nsb-mujoco's default bench; docs: the claims' thresholds)
 CASE1 = {
@@ -207,7 +207,8 @@ def test_the_report_judges_the_rows_beside_it_and_says_what_the_claims_rest_on(t
 
     class Unit:
         seeds = [0, 1, 2]
-    write_report(tmp_path / "report.md", summarize(rows, []), [], {}, [Unit()])  # rows read from results.csv
+    write_report(tmp_path / "report.md", summarize(rows, []), [], {}, [Unit()], read_results(tmp_path / "results.csv",
+                                                                                          []))
     text = (tmp_path / "report.md").read_text()
     lines = {line.split(" | ")[1]: line for line in text.splitlines() if line.startswith("| paper_case1_2d | ")}
     assert "| not reproduced | seed 1: pd_smc diverged: non-finite state (fails on 1 of 3 seeds) |" in lines[PD_ERROR]
@@ -216,14 +217,14 @@ def test_the_report_judges_the_rows_beside_it_and_says_what_the_claims_rest_on(t
     assert "| reproduced |" in lines[IRPD_NULL]
     assert "paper_case2_3d" not in text  # not run: not shown
     # rows given are judged as given
-    write_report(tmp_path / "report.md", summarize(case1(), []), [], {}, [Unit()], runs=case1())
+    write_report(tmp_path / "report.md", summarize(case1(), []), [], {}, [Unit()], case1())
     assert "not reproduced" not in (tmp_path / "report.md").read_text()
 
 
 def test_the_success_legend_lists_every_criterion(tmp_path):
     class Unit:
         seeds = [0]
-    write_report(tmp_path / "report.md", summarize(case1((0,)), []), [], {}, [Unit()], runs=[])
+    write_report(tmp_path / "report.md", summarize(case1((0,)), []), [], {}, [Unit()], [])
     legend = next(line for line in (tmp_path / "report.md").read_text().splitlines() if line.startswith("| success |"))
     for criterion in ("diverge", "reference speed", "tracking_final", "radius_error_final", "spacing_error_final",
                       "clearance_margin", "collisions: forbid", "2 × `robots.radius`", "obstacle's",

@@ -55,7 +55,7 @@ def test_the_report_has_units_a_glossary_and_no_bold_tie(tmp_path):
     class Unit:
         seeds = [0]
     path = tmp_path / "report.md"
-    write_report(path, summary, [], {}, [Unit()])
+    write_report(path, summary, [], {}, [Unit()], rows)
     text = path.read_text()
     header = next(line for line in text.splitlines() if line.startswith("| controller"))
     assert "| success |" in header and "tracking_final [m]" in header and "torque_peak [N]" in header

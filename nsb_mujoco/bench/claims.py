@@ -27,7 +27,6 @@ REPRODUCED = "reproduced"
 NOT_REPRODUCED = "not reproduced"
 NOT_RUN = "not run"
 DRAW_COLUMNS = ("draw_start", "draw_mass_scale", "draw_disturbance_scale", "draw_obstacle")  # bench.results'
-ROBOT_RADIUS = 0.3  # m: robots.radius of every shipped scenario a collision claim is about (0.6 m apart: bodies touch)
 
 
 class Missing(Exception):
@@ -159,7 +158,7 @@ def _apart(name):
         numbers = [(f"{name} robot_separation_min", apart, "m"), ("collision_time", *_when(when))]
         if success is not True:
             numbers.append(("failure", run.optional("failure"), ""))
-        return when is None and success is True and apart >= 2 * ROBOT_RADIUS, numbers
+        return when is None and success is True, numbers  # collision_time null: never closer than the bodies
     return check
 
 
@@ -250,10 +249,10 @@ def _relative_input(m):
 
 # ---- the claims ----------------------------------------------------------------------------------------
 
-TANH = ("rests on `switch: tanh` (SPEC §4; our default, the paper's figures'): the error is tanh's boundary layer "
-        "(5 e + 10 tanh(4 e) = 2 gives 0.0635 m); with `switch: sign` PD-SMC's k = 10 > 2 N drives it to 2.1e-4 m "
+TANH = ("rests on `switch: tanh` (docs/math.md; our default, the paper's figures'): the error is tanh's boundary "
+        "layer (5 e + 10 tanh(4 e) = 2 gives 0.0635 m); with `switch: sign` PD-SMC's k = 10 > 2 N drives it to 2.1e-4 m "
         "(measured), chattering (control_variation 17.6 N against 7.1e-4 N)")
-BETWEEN = ("rests on `switch: tanh` (SPEC §4): the upper bound, PD-SMC's error, is tanh's boundary layer; with "
+BETWEEN = ("rests on `switch: tanh` (docs/math.md): the upper bound, PD-SMC's error, is tanh's boundary layer; with "
            "`switch: sign` all four end below 1e-3 m (measured: PD-SMC 2.1e-4, APD-SMC 7.1e-4, ASMC 5.0e-4, "
            "IRPD-SMC 2.3e-4 m) and the order does not hold")
 NO_CURE_HEAVY = ("no shipped option cures it: irpd_smc_aw, rpd_smc_aw, irpd_smc_rel, irpd_smc_cured and "
@@ -280,13 +279,13 @@ CLAIMS = (
     Claim("paper_case2_3d", "the six robots reach a ring of equal edges √2 R on the sphere despite noise and "
           "disturbance (spacing_error_final < 0.1 m, radius_error_final < 0.3 m for every controller)", ALL,
           _ring_on_the_sphere,
-          "a ring, not the octahedron: the paper's tasks leave the shape free (SPEC §3)"),
-    Claim("paper_case2_3d", "law as printed: two robots' bodies overlap (centres closer than 2 × robots.radius = "
-          f"{2 * ROBOT_RADIUS:g} m: collision_time set) and every printed law fails the task; the paper's "
+          "a ring, not the octahedron: the paper's tasks leave the shape free (docs/math.md)"),
+    Claim("paper_case2_3d", "law as printed: two robots' bodies overlap (centres closer than 2 × robots.radius: "
+          "collision_time set) and every printed law fails the task; the paper's "
           "\"distributed evenly\" is not reproduced", ALL, _collide(ALL),
-          "the ring task holds the edges at l, not the robots apart (SPEC §6, decision of turn 3)"),
+          "the ring task holds the edges at l, not the robots apart (docs/metrics.md, the verdict)"),
     Claim("paper_case2_3d", "cure: irpd_smc_formation (centroid task and robot avoidance at 1 m) keeps the bodies "
-          f"apart (no collision, robot_separation_min ≥ {2 * ROBOT_RADIUS:g} m) and does the task (success)",
+          "apart (collision_time null) and does the task (success)",
           ("irpd_smc_formation",), _apart("irpd_smc_formation")),
     Claim("paper_case2_3d", "law as printed: under noise APD-SMC's and ASMC's adaptive gains grow without bound, "
           "so their commands clip (saturation_fraction > 0.1)", ADAPTIVE, _adaptive_gains_grow),
@@ -312,10 +311,10 @@ CLAIMS = (
           f"{0.05 * L3:.3g} m)", ALL,
           _avoided_and_recovered(ALL, D, 0.25 * D, 0.02 * R, 0.05 * R, 0.05 * L3),
           "the task's verdict still fails on the collision below (success needs both)"),
-    Claim("obstacle_path_3d", "law as printed: two robots' bodies overlap (centres closer than 2 × robots.radius = "
-          f"{2 * ROBOT_RADIUS:g} m: collision_time set) and every printed law fails the task", ALL, _collide(ALL)),
-    Claim("obstacle_path_3d", "cure: irpd_smc_formation keeps the bodies apart (no collision, robot_separation_min ≥ "
-          f"{2 * ROBOT_RADIUS:g} m) and does the task (success)", ("irpd_smc_formation",),
+    Claim("obstacle_path_3d", "law as printed: two robots' bodies overlap (centres closer than 2 × robots.radius: "
+          "collision_time set) and every printed law fails the task", ALL, _collide(ALL)),
+    Claim("obstacle_path_3d", "cure: irpd_smc_formation keeps the bodies apart (collision_time null) and does the task "
+          "(success)", ("irpd_smc_formation",),
           _apart("irpd_smc_formation")),
     Claim("saturated_case1_2d", "law as printed: with ±10 N actuators IRPD-SMC and RPD-SMC wind up and lose the "
           "formation (tracking_final > 1 m) while PD-SMC, APD-SMC and ASMC do the task (success)", ALL, _wind_up()),

@@ -338,7 +338,7 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
             groups[f"leaderboard__{safe_name(suite)}"] = [leaderboard_figure(
                 *success_matrix(rows), suite, out / "figures" / f"leaderboard__{safe_name(suite)}.png")]
     figure_paths = [path for paths in groups.values() for path in paths]
-    write_report(out / "report.md", summary, grid_keys, groups, units, board, suite)
+    write_report(out / "report.md", summary, grid_keys, groups, units, rows, board, suite)
     manifest.add(out / "summary.json", out / "report.md", *figure_paths)
     failed = sum(r["status"] != "ok" for r in rows)
     return BenchResult(rows, summary, grid_keys, failed, out, figure_paths, board)

@@ -9,13 +9,10 @@ import numpy as np
 
 from .. import __version__
 from ..core.metrics import METRIC_GLOSSARY, METRIC_KEYS, METRIC_UNITS
-from ..errors import ScenarioError
 from ..files import atomic_write
 from .claims import NOT_RUN, judge
 from .leaderboard import leaderboard_table
-from .output import RESULTS
 from .plan import figure_tag, grid_text, safe_name
-from .results import read_results
 
 # the direction in which a metric is better, for "best" marks and "worst" values
 HIGHER_IS_BETTER = {"obstacle_clearance_min", "robot_separation_min", "robot_separation_final"}
@@ -152,19 +149,11 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def _bench_rows(path: Path, grid_keys) -> list[dict]:
-    """The rows of the bench's results.csv at path, for the claims; none where there is no such file."""
-    try:
-        return read_results(path, grid_keys) if path.exists() else []
-    except ScenarioError:
-        return []
-
-
-def write_report(path: Path, summary, grid_keys, figures: dict, units, board=None, suite: str | None = None,
-                 runs=None) -> None:
+def write_report(path: Path, summary, grid_keys, figures: dict, units, runs, board=None,
+                 suite: str | None = None) -> None:
     """report.md: a suite's leaderboard (``board``: bench.leaderboard's entries), then a table per scenario
     variant (figures: its tag → its figure and video files), then the paper claims judged on every run
-    (``runs``: the bench's result rows, one per run; by default those of the results.csv beside report.md)."""
+    (``runs``: the bench's result rows, one per run, as results.csv holds them)."""
     lines = ["# nsb-mujoco benchmark report", "",
              f"nsb-mujoco {__version__}. Each cell is the mean over seeds; `success` counts the runs that did "
              "the task (docs/metrics.md: the verdict). A value is **bold** when it is clearly the best of its "
@@ -205,8 +194,6 @@ def write_report(path: Path, summary, grid_keys, figures: dict, units, board=Non
     sweeps = [f for tag, files in figures.items() if tag.startswith("sweep__") for f in files]
     if sweeps:
         lines += ["## Sweeps", "", ", ".join(f"[{Path(f).stem}](figures/{Path(f).name})" for f in sweeps), ""]
-    if runs is None:
-        runs = _bench_rows(Path(path).parent / RESULTS, grid_keys)
     judged = [j for j in judge(runs, grid_keys) if j[1] != NOT_RUN]
     if judged:
         lines += ["## Paper claims", "", "What the paper shows, where the printed laws fail and which shipped variant "

@@ -89,7 +89,7 @@ def fault_state(b, t, setup, state, plant):
             for a in range(p):
                 axes[i, a].gain = 0.0
                 axes[i, a].bias = 0.0
-        failed = False  # an axis without force: the robot cannot be held to the task (SPEC §6)
+        failed = False  # an axis without force: the robot cannot be held to the task (docs/metrics.md)
         for a in range(p):
             failed = failed or axes[i, a].gain == 0.0
         robots[i].disabled = 1.0 if failed else 0.0
