@@ -67,16 +67,18 @@ class ReferenceStages:
         n = len(cfg.radius_gain)
         rings = records(RING, 1)
         rings[0] = (len(ring), cfg.l)
-        order, gain = np.zeros((1, n), dtype=np.int64), np.zeros((1, n))
-        order[0, :len(ring)], gain[0, :len(ring)] = ring, cfg.ring_gain
-        self.setup = Setup(records(LOOP, h=self.h), outer_params(cfg), np.asarray(cfg.radius_gain, dtype=float),
-                           order, gain, rings, records(FAULT, 0),
-                           np.zeros((0, n)))
-        self.state = None
+        self._order, self._gain = np.full((1, n), -1, dtype=np.int64), np.zeros((1, n))
+        self._order[0, :len(ring)], self._gain[0, :len(ring)] = ring, cfg.ring_gain
+        self._rings = rings
+        self.setup = self.state = None
 
     def reset(self, q0) -> None:
         q0 = np.asarray(q0, dtype=float)
         B, n, p = q0.shape
+        cfg = self.cfg  # every row on the configuration's ring (B, K = 1, n)
+        self.setup = Setup(records(LOOP, h=self.h), outer_params(cfg), np.asarray(cfg.radius_gain, dtype=float),
+                           np.repeat(self._order[None], B, axis=0), np.repeat(self._gain[None], B, axis=0),
+                           self._rings, records(FAULT, 0), np.zeros((0, n)))
         self.state = allocate_state(B, n, p, 0)
         self.state.rows["alive"] = 1
         self.state.axes["q_meas"] = q0

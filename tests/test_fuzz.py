@@ -74,10 +74,11 @@ KEY_NAMES = sorted(_TOP_KEYS | {"initial_positions", "mass", "damping", "radius"
                                 "velocity", "amplitude", "omega", "phase", "waypoints", "t", "pos", "R", "d", "l",
                                 "ring_order", "gains", "ring", "chi", "mode", "value", "kind", "robots", "until",
                                 "at", "mean", "std", "scale", "position_std", "velocity_std", "position", "distance",
-                                "gravity", "contacts", "k_a", "k_p", "switch", "irpd_smc", "sigma", "centres"})
+                                "gravity", "contacts", "k_a", "k_p", "switch", "irpd_smc", "sigma", "centres",
+                                "collisions"})
 WORDS = ["auto", "all", "sine", "constant", "step", "gaussian", "actuator_failure", "actuator_bias",
          "sensor_dropout", "robot_lost", "tanh", "sign", "paper", "gradient", "measured", "reference",
-         "translation", "radial", "adaptive", "none", "", "2", "1e3", ".nan"]
+         "translation", "radial", "adaptive", "none", "forbid", "allow", "", "2", "1e3", ".nan"]
 EXTREMES = [0, -1, 1, 2, 3, 4, 6, 255, 256, 257, 10 ** 6, 10 ** 9, 10 ** 12, 10 ** 400, -10 ** 400,
             0.0, -0.0, 1e-300, -1e-300, 5e-324, 1e-12, 1e10, 1e12, 1e300, -1e300, 1.7976931348623157e308,
             math.inf, -math.inf, math.nan]

@@ -119,7 +119,8 @@ def test_conditional_anti_windup_cures_irpd_smc_at_the_actuator_bound():
 def test_leakage_keeps_apd_smc_torque_bounded_under_noise():
     printed = golden("paper_case2_3d", "apd_smc")
     assert printed["torque_final"] > 100.0  # ρ̂ grows without bound under the noise
-    cured = final("paper_case2_3d", "apd_smc", ["controller.leakage=0.1"])
+    # Case 2's robots 1 and 5 still collide (the tasks leave the shape free: test_verdicts); the gains are the point
+    cured = final("paper_case2_3d", "apd_smc", ["controller.leakage=0.1", "success.collisions=allow"])
     assert cured["torque_final"] < 30.0
     assert cured["success"] is True, cured["failure"]
 
@@ -128,7 +129,7 @@ def test_the_relative_rbf_input_keeps_irpd_smc_accurate_far_from_the_origin():
     """Case 2's formation travels 28 m from the origin: with q_d in its input the network's features fade
     (centres in [−3, 3]); relative to the target they do not."""
     printed = golden("paper_case2_3d", "irpd_smc")["tracking_final"]
-    relative = final("paper_case2_3d", "irpd_smc", ["controller.rbf_input=relative"])
+    relative = final("paper_case2_3d", "irpd_smc", ["controller.rbf_input=relative", "success.collisions=allow"])
     assert relative["tracking_final"] < 0.5 * printed
     assert relative["success"] is True, relative["failure"]
 
@@ -184,12 +185,12 @@ def test_robot_avoidance_pushes_a_close_pair_apart_along_their_line():
 
 def test_separation_enters_the_verdict_only_with_robot_avoidance():
     params = {"tracking_tolerance": 1.0, "radius_tolerance": 1.0, "spacing_tolerance": 1.0, "minimum_clearance": 1.5,
-              "minimum_separation": 0.75, "final_separation": 0.0}
+              "minimum_separation": 0.75, "final_separation": 0.0, "forbid_collisions": 1}
     worst = {key: (0.0, 0) for key in ("tracking", "radius", "spacing")}
     close = {"obstacle_clearance_min": None, "robot_separation_min": 0.5}
-    assert verdict(close, worst, params, False) == {
+    assert verdict(close, worst, params, 0.001, False) == {
         "success": False, "failure": "robot separation 0.5 m < 0.75 m (robot avoidance distance − separation margin)"}
-    assert verdict(close, worst, {**params, "minimum_separation": 0.0}, False)["success"] is True
+    assert verdict(close, worst, {**params, "minimum_separation": 0.0}, 0.001, False)["success"] is True
     sc = load_scenario("paper_case2_3d", ["outer.robot_avoidance.distance=1.2"])
     assert sc.success.minimum_separation == pytest.approx(0.9)
     assert load_scenario("paper_case2_3d").success.minimum_separation == 0.0

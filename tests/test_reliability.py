@@ -613,8 +613,11 @@ def test_a_robot_starting_on_the_target_is_capped_reported_and_fails_the_task(tm
     speed = np.linalg.norm(np.diff(tr.q_d[0], axis=0), axis=-1) / sc.control_dt
     assert speed.max() <= 20.0 + 1e-9 and m["reference_capped_steps"] > 0
     assert m["success"] is False
-    assert re.fullmatch(r"robot 0's reference speed \S+ m/s capped at 20 m/s \(outer.max_reference_speed\) on "
-                        r"\d+ control step\(s\)", m["failure"]), m["failure"]
+    # the robot whose reference was fastest at the first capped step (the ring task carries robot 0's singular
+    # radius task to its neighbours), the speed it asked for, and the cap
+    found = re.fullmatch(r"robot \d's reference speed (\S+) m/s capped at 20 m/s \(outer.max_reference_speed\) on "
+                         rf"{m['reference_capped_steps']} control step\(s\)", m["failure"])
+    assert found and float(found.group(1)) > 20.0, m["failure"]
     assert "singular" not in m["failure"]  # what happened, not a guess at why
     healthy = load_scenario("paper_case1_2d")
     assert trajectory_metrics(simulate(healthy, "pd_smc", duration=0.5), healthy)[0]["reference_capped_steps"] == 0

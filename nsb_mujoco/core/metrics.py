@@ -111,7 +111,7 @@ SUMS = record_type({
     "violations": "f8",  # steps with some robot inside d of an obstacle
     "last_unsettled": "f8",  # last step at which a moving mean was beyond its tolerance (−1: none)
     "capped_steps": "f8",  # steps at which some counted robot's reference speed was capped
-    "capped_robot": "f8",  # the robot whose reference was the fastest before its cap (−1: none)
+    "capped_robot": "f8",  # at the first such step, the robot whose reference was the fastest before its cap (−1)
     "capped_speed": "f8",  # that speed, m/s
     "collision_step": "f8",  # first step at which two counted robots' bodies overlapped (−1: none)
     "collision_pair": "f8",  # its pair i < j as i·n + j
@@ -399,14 +399,16 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
         i, j = int(sums.collision_pair) // n, int(sums.collision_pair) % n
         if lost[i] == 0 and lost[j] == 0:
             sums.collision_gap = min(sums.collision_gap, centre_distance(q[i], q[j]))
-    capped = False
+    capped, fastest, speed = False, -1, 0.0
     for i in range(n):
         if step.capped[i] != 0.0 and lost[i] == 0:
             capped = True
-            if step.capped[i] > sums.capped_speed:
-                sums.capped_robot, sums.capped_speed = i, step.capped[i]
+            if step.capped[i] > speed:
+                fastest, speed = i, step.capped[i]
     if capped:
         sums.capped_steps += 1.0
+        if sums.capped_robot < 0.0:  # the first step capped: where the singular task began
+            sums.capped_robot, sums.capped_speed = fastest, speed
     if m:
         closest, inside, contact = obstacle_distances(q, obstacles, lost, params.d, step.contact, scratch)
         sums.clearance = min(sums.clearance, closest)
@@ -495,8 +497,8 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, obstacles: int)
 
 def verdict(metrics, worst, params, dt: float, diverged: bool) -> dict:
     """``success`` and ``failure`` (the first criterion missed, its value, tolerance and robot; None on success)
-    of a run's metrics; worst: each final-window mean's (value, robot), "reference": (steps, robot, its fastest
-    reference speed before the cap) where a reference speed was capped, "collision": (step, (i, j), closest
+    of a run's metrics; worst: each final-window mean's (value, robot), "reference": (steps, robot, speed): the
+    robot whose reference was fastest at the first step capped and that speed before the cap, "collision": (step, (i, j), closest
     approach) of the first two robots whose bodies overlapped, "contact": (step, (robot, obstacle), closest
     approach) of the first robot whose body overlapped an obstacle's."""
     def failed(reason):
@@ -504,7 +506,7 @@ def verdict(metrics, worst, params, dt: float, diverged: bool) -> dict:
 
     if diverged:
         return failed("the run diverged")
-    if not worst:
+    if "tracking" not in worst:
         return failed("no step in the final window")
     if "reference" in worst:
         steps, robot, speed = worst["reference"]
