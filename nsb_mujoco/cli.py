@@ -364,8 +364,8 @@ def _print_table(table, left: int = 1) -> None:
     """Rows of cells, columns aligned: the first ``left`` left-aligned, the others right-aligned."""
     widths = [max(len(str(row[j])) for row in table) for j in range(len(table[0]))]
     for row in table:
-        print("  " + "  ".join(str(c).ljust(w) if j < left else str(c).rjust(w)
-                               for j, (c, w) in enumerate(zip(row, widths))))
+        print(("  " + "  ".join(str(c).ljust(w) if j < left else str(c).rjust(w)
+                                for j, (c, w) in enumerate(zip(row, widths)))).rstrip())
 
 
 def _cmd_render(args) -> int:

@@ -51,3 +51,28 @@ def test_the_full_log_is_kept_only_with_save_trajectories(tmp_path):
     run_bench(units, tmp_path / "default", figures=True)
     with np.load(tmp_path / "default" / "trajectories" / f"{units[0].slug}.npz") as z:
         assert "tau_cmd" not in z.files and len(z["t"]) <= VIDEO_SAMPLES
+
+
+def test_the_trajectory_figure_marks_where_two_robots_collide(tmp_path, monkeypatch):
+    """Case 2 as printed: robots 1 and 5 overlap from t ≈ 65.5 s; the figure data keep where, and the trajectory
+    panel marks both robots there (a red x, labelled with the pair and the time). A run without one has none."""
+    from nsb_mujoco.bench import figures
+
+    drawn = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path: drawn.append(fig) or path)
+    sc = load_scenario("paper_case2_3d", ["duration=70"])
+    traj = simulate(sc, "irpd_smc", log_every=10)
+    data = figure_data(traj, sc)
+    assert data["collision_pair"].tolist() == [1, 5] and data["collision_t"] == traj.metrics[0]["collision_time"]
+    k = int(np.argmin(np.abs(traj.row(0)["t"] - data["collision_t"])))
+    np.testing.assert_allclose(data["collision_q"], traj.row(0)["q"][k, [1, 5]])
+    figures.run_figure(data, sc.name, "irpd_smc", tmp_path / "f.png")
+    trajectories = drawn[0].axes[0]
+    (marker,) = [line for line in trajectories.get_lines() if line.get_label().startswith("robots 1 and 5 collide")]
+    assert marker.get_marker() == "x" and marker.get_label() == f"robots 1 and 5 collide, t = {data['collision_t']:.1f} s"
+    assert any(text.get_text() == marker.get_label() for text in trajectories.get_legend().get_texts())
+    case1 = load_scenario("paper_case1_2d", ["duration=5"])
+    calm = figure_data(simulate(case1, "irpd_smc"), case1)
+    assert "collision_q" not in calm
+    figures.run_figure(calm, case1.name, "irpd_smc", tmp_path / "g.png")
+    assert not [line for line in drawn[1].axes[0].get_lines() if "collide" in line.get_label()]

@@ -59,9 +59,10 @@ def figure_data(traj, scenario, b: int = 0, full: bool = False) -> dict:
     constants = dict(R=scenario.outer.R, l=scenario.outer.l, d=scenario.outer.d, ctrlrange=scenario.ctrlrange,
                      dim=scenario.dim)
     constants.update(traj.ring_arrays(b))
+    t = row["t"]
     if traj.metrics:
         constants["torque_peak"] = traj.metrics[b]["torque_peak"]
-    t = row["t"]
+        constants.update(_collision(traj.metrics[b], t, row["q"]))
     errors = series({**row, **constants})
     tau = row["tau_cmd"]
     curves = {key: errors[key] for key in ("tracking", "velocity", "radius", "spacing")}
@@ -79,6 +80,18 @@ def figure_data(traj, scenario, b: int = 0, full: bool = False) -> dict:
         every = max(1, math.ceil(len(t) / VIDEO_SAMPLES))
         out.update({k: row[k][::every] for k in ("t", "q", "target", "obstacles")})
     return out
+
+
+def _collision(metrics: dict, t: np.ndarray, q: np.ndarray) -> dict:
+    """Where a run's first collision of two robots was, for the trajectory figure's marker: ``collision_t`` (s),
+    ``collision_pair`` (2,) and ``collision_q`` (2, p) the pair's logged positions nearest that time; nothing
+    without a collision."""
+    when, pair = metrics.get("collision_time"), metrics.get("collision_pair")
+    if when is None or not pair:
+        return {}
+    robots = np.array([int(i) for i in pair.split("-")])
+    at = min(int(np.searchsorted(t, when)), len(t) - 1)
+    return {"collision_t": float(when), "collision_pair": robots, "collision_q": q[at, robots]}
 
 
 def _nanmax(values: np.ndarray, axis: int) -> np.ndarray:

@@ -103,6 +103,11 @@ def _trajectory_axes(fig, spec, run, title):
         for o in run["obstacles"][-1] if run["obstacles"].shape[1] else []:
             ax.add_patch(plt.Circle(o, float(run["d"]), color="grey", alpha=0.25))
         ax.set_aspect("equal", adjustable="datalim")
+    if "collision_q" in run:  # the first time two robots' bodies overlapped
+        i, j = (int(k) for k in run["collision_pair"])
+        where = np.asarray(run["collision_q"])
+        ax.plot(*where.T, "x", color="red", ms=8, mew=2, ls="none",
+                label=f"robots {i} and {j} collide, t = {float(run['collision_t']):.1f} s")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(title)
