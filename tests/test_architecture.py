@@ -156,11 +156,23 @@ def test_the_cache_directory_is_keyed_to_the_compiled_sources(tmp_path):
 
     for folder in jit.COMPILED_SOURCES:
         (tmp_path / folder).mkdir()
-        (tmp_path / folder / "a.py").write_text("x = 1\n")
+        (tmp_path / folder / "a.py").write_text("@jit\ndef f(x):\n    return 1\n")
+    (tmp_path / "sim" / "plain.py").write_text("x = 1\n")
+    (tmp_path / "core" / "kinds.py").write_text("ROW = record_type({'a': 'f8'})\n")
     before = jit.source_digest(tmp_path)
-    (tmp_path / "sim" / "a.py").write_text("x = 2\n")  # a row function changed in another file
-    assert jit.source_digest(tmp_path) != before
+    (tmp_path / "sim" / "plain.py").write_text("x = 2\n")  # no compiled code: the cache stays
+    assert jit.source_digest(tmp_path) == before
+    (tmp_path / "sim" / "a.py").write_text("@jit\ndef f(x):\n    return 2\n")  # a row function changed elsewhere
+    changed = jit.source_digest(tmp_path)
+    assert changed != before
+    (tmp_path / "core" / "kinds.py").write_text("ROW = record_type({'a': 'i8'})\n")  # a record compiled code takes
+    assert jit.source_digest(tmp_path) != changed
     assert jit.source_digest() in jit.CACHE_DIR
+    # the package's own: its Python-only modules are out, every module with compiled code in
+    names = {path.relative_to(jit.PACKAGE).as_posix() for path in jit.compiled_modules()}
+    assert {"sim/stages.py", "sim/state.py", "sim/plant.py", "core/metrics.py", "core/outer.py", "core/jit.py",
+            "core/controllers/rbf.py"} <= names
+    assert not names & {"sim/loop.py", "sim/trajectory.py", "sim/window.py", "sim/model.py"}
 
 
 def test_no_record_field_is_shadowed_in_plain_python():

@@ -3,9 +3,11 @@
 Every compiled function of the package is a module-level ``@jit`` function, so numba's disk
 cache holds it and a second process loads it instead of compiling. The cache lives in
 ``$XDG_CACHE_HOME/nsb-mujoco/numba-<digest>`` (``~/.cache`` by default), the digest taken over
-the sources of every module that compiles (``core/`` and ``sim/``): numba keys a cached
-function to its own file only, so a change to a row function it inlines from another file
-would otherwise load stale code; a new digest is a new directory. The directory is given to
+the sources of every module of ``core/`` and ``sim/`` that defines compiled code or the record
+types it takes (:data:`COMPILED_MARKERS`): numba keys a cached function to its own file only, so a
+change to a row function it inlines from another file would otherwise load stale code; a new
+digest is a new directory. A module without compiled code (``sim/loop.py``, the Python side of
+the loop) is not in the digest, so editing it keeps the cache. The directory is given to
 numba through its documented setting ``numba.config.CACHE_DIR`` (``NUMBA_CACHE_DIR``) only while
 the package's functions are decorated, so a cache directory the user set for their own numba
 code is neither used nor written. Where the user's cache location cannot be written, a folder
@@ -27,18 +29,25 @@ from pathlib import Path
 import numba
 
 PACKAGE = Path(__file__).resolve().parent.parent
-# the folders whose sources compiled functions are made of
+# the folders whose sources compiled functions are made of, and what marks a module that defines compiled code
+# (a compiled function, numba's extensions) or the record types compiled code takes: the digest covers those
 COMPILED_SOURCES = ("core", "sim")
+COMPILED_MARKERS = (b"@jit", b"@intrinsic", b"@overload", b"record_type(")
 DISABLED = bool(numba.config.DISABLE_JIT)
 
 
+def compiled_modules(root: Path = PACKAGE, folders=COMPILED_SOURCES) -> list[Path]:
+    """The .py files under ``folders`` that define compiled code or record types (COMPILED_MARKERS), sorted."""
+    return [path for folder in folders for path in sorted((root / folder).rglob("*.py"))
+            if any(mark in path.read_bytes() for mark in COMPILED_MARKERS)]
+
+
 def source_digest(root: Path = PACKAGE, folders=COMPILED_SOURCES) -> str:
-    """SHA-256 (16 hex digits) over the names and contents of the .py files under ``folders``."""
+    """SHA-256 (16 hex digits) over the names and contents of the compiled modules under ``folders``."""
     digest = hashlib.sha256()
-    for folder in folders:
-        for path in sorted((root / folder).rglob("*.py")):
-            digest.update(str(path.relative_to(root)).encode())
-            digest.update(path.read_bytes())
+    for path in compiled_modules(root, folders):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
 
