@@ -210,3 +210,21 @@ def test_plain_python_runs_the_same_numbers(tmp_path):
     import numpy as np
 
     np.testing.assert_allclose(np.load(tmp_path / "python.npy"), np.load(tmp_path / "jit.npy"), rtol=1e-12, atol=1e-12)
+
+
+def test_the_codes_compiled_code_compares_with_are_the_indices_of_their_words():
+    """Compiled code compares a record's integer field with named codes; each must be its word's index in the
+    tuple the record is filled from (a fault's kind: schedules.faults.FAULT_KINDS)."""
+    from nsb_mujoco.core import outer
+    from nsb_mujoco.core.controllers import base
+    from nsb_mujoco.schedules.faults import FAULT_KINDS
+    from nsb_mujoco.sim import state
+
+    assert [state.ACTUATOR_FAILURE, state.ACTUATOR_BIAS, state.SENSOR_DROPOUT, state.ROBOT_LOST] == [
+        FAULT_KINDS.index(k) for k in ("actuator_failure", "actuator_bias", "sensor_dropout", "robot_lost")]
+    assert outer.RING_JACOBIANS[outer.PAPER_JACOBIAN] == "paper" and outer.CHI_MODES[outer.ADAPTIVE_CHI] == "adaptive"
+    assert (outer.FEEDFORWARDS[outer.RADIAL_FEEDFORWARD], outer.FEEDFORWARDS[outer.TRANSLATION_FEEDFORWARD]) == (
+        "radial", "translation")
+    assert outer.EVALUATE_ON[outer.ON_REFERENCE] == "reference"
+    assert (base.SWITCH_FUNCTIONS[base.SIGN], base.ANTI_WINDUP[base.NO_ANTI_WINDUP],
+            base.RBF_INPUTS[base.RELATIVE_INPUT]) == ("sign", "none", "relative")

@@ -42,6 +42,11 @@ RING_JACOBIANS = ("gradient", "paper")  # the true gradient of f_2 | the paper's
 FEEDFORWARDS = ("none", "radial", "translation")  # target velocity feedforward in task 3 (radius_task)
 EVALUATE_ON = ("reference", "measured")  # where the tasks are evaluated: q_d or the measured q̂
 CHI_MODES = ("constant", "adaptive")
+# the codes compiled code compares with (a record's field holds the index of its word in the tuple)
+PAPER_JACOBIAN = RING_JACOBIANS.index("paper")
+RADIAL_FEEDFORWARD, TRANSLATION_FEEDFORWARD = FEEDFORWARDS.index("radial"), FEEDFORWARDS.index("translation")
+ON_REFERENCE = EVALUATE_ON.index("reference")
+ADAPTIVE_CHI = CHI_MODES.index("adaptive")
 
 # the outer layer's numbers (a scenario's outer section); codes index the tuples above
 OUTER = record_type({
@@ -156,7 +161,7 @@ def adaptive_chi(error, tracking_norm, speed, outer):
 @jit
 def avoidance_gain(error, tracking_norm, speed, outer):
     """χ of a task-1 row with error f̃ > 0: eq. 26 (adaptive_chi) from ‖e‖ and ‖q̂̇‖, or the constant."""
-    if outer.chi_mode == 1:
+    if outer.chi_mode == ADAPTIVE_CHI:
         return adaptive_chi(error, tracking_norm, speed, outer)
     return outer.chi_value
 
@@ -180,14 +185,14 @@ def radius_task(q, scene, outer, gain, member, errors, out):
         errors.radius[i] = 0.5 * outer.R * outer.R - 0.5 * sq
         inv = 1.0 / max(sq, EPS)
         coef = gain[i] * errors.radius[i] * inv
-        if outer.feedforward == 1:
+        if outer.feedforward == RADIAL_FEEDFORWARD:
             proj = 0.0
             for a in range(p):
                 proj += (q[i, a] - target[a]) * target_velocity[a]
             coef += proj * inv
         for a in range(p):
             out[i, a] = (q[i, a] - target[a]) * coef
-            if outer.feedforward == 2:
+            if outer.feedforward == TRANSLATION_FEEDFORWARD:
                 out[i, a] += target_velocity[a]
 
 
@@ -269,7 +274,7 @@ def ring_task(q, outer, ring, errors, task3, out, work):
     n, p = q.shape
     order = ring.order
     nr = order.shape[0]
-    paper = outer.ring_jacobian == 1
+    paper = outer.ring_jacobian == PAPER_JACOBIAN
     edges, y = work.edges, work.rhs
     for j in range(nr, n):
         errors.ring[j] = 0.0

@@ -30,9 +30,10 @@ from ..core.controllers.base import TrackingRow, control_law
 from ..core.jit import bundle_type, jit, unbundle
 from ..core.escort import Seen, observe, reward
 from ..core.metrics import Step, StepErrors, accumulate, obstacle_distances, step_errors
-from ..core.outer import Ring, Scene, TaskErrors, Workspace, bound_reference_speed, task_velocity
+from ..core.outer import (ADAPTIVE_CHI, ON_REFERENCE, Ring, Scene, TaskErrors, Workspace, bound_reference_speed,
+                          task_velocity)
 from .plant import GAINPRM_WIDTH, counters, matrix, step_physics
-from .state import (ACTION, ACTION_LIMIT, COMMAND, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup,
+from .state import (ACTION, ACTION_LIMIT, ACTUATOR_BIAS, ACTUATOR_FAILURE, COMMAND, ROBOT_LOST, SENSOR_DROPOUT, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup,
                     State, Window, loop_spec)
 
 LOOP_SPEC = loop_spec()
@@ -72,16 +73,16 @@ def fault_state(b, t, setup, state, plant):
         for i in range(n):
             if setup.fault_robots[f, i] == 0.0:
                 continue
-            if piece.kind == 2:
+            if piece.kind == SENSOR_DROPOUT:
                 robots[i].frozen = 1.0
-            elif piece.kind == 3:
+            elif piece.kind == ROBOT_LOST:
                 robots[i].lost = 1.0
             for a in range(p):
-                if piece.kind == 0:
+                if piece.kind == ACTUATOR_FAILURE:
                     axes[i, a].gain *= piece.scale0 if a == 0 else (piece.scale1 if a == 1 else piece.scale2)
-                elif piece.kind == 1:
+                elif piece.kind == ACTUATOR_BIAS:
                     axes[i, a].bias += piece.value0 if a == 0 else (piece.value1 if a == 1 else piece.value2)
-        if piece.kind == 3 and (ring == 0 or piece.start >= latest):
+        if piece.kind == ROBOT_LOST and (ring == 0 or piece.start >= latest):
             ring, latest = piece.ring, piece.start
     state.rows[b].ring = ring
     for i in range(n):
@@ -141,7 +142,7 @@ def outer_layer(b, c, setup, state, window, work, optional_tasks):
         for i in range(n):
             for a in range(p):
                 axes[i, a].q_d_next = axes[i, a].q_meas
-    if outer.chi_mode == 1 and (obstacles.shape[0] > 0 or outer.robot_distance > 0.0):
+    if outer.chi_mode == ADAPTIVE_CHI and (obstacles.shape[0] > 0 or outer.robot_distance > 0.0):
         # ‖e_i‖ and ‖q̂̇_i‖ feed the adaptive gain of task 1 (eq. 26)
         for i in range(n):
             se, sv = 0.0, 0.0
@@ -151,7 +152,7 @@ def outer_layer(b, c, setup, state, window, work, optional_tasks):
                 sv += axes[i, a].qdot_meas * axes[i, a].qdot_meas
             robots[i].tracking_norm, robots[i].speed = np.sqrt(se), np.sqrt(sv)
     target = window.target[c, b]
-    at = axes.q_d_next if outer.evaluate_on == 0 else axes.q_meas
+    at = axes.q_d_next if outer.evaluate_on == ON_REFERENCE else axes.q_meas
     task_velocity(at, Scene(target.position, target.velocity, obstacles), outer, ring_of(setup, b, row.ring),
                   setup.radius_gain, robots.tracking_norm, robots.speed,
                   TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), axes.qdot_nsb, work,

@@ -93,6 +93,8 @@ LOOP = record_type({
     "nwarning": "i8",  # MuJoCo's warning kinds
 })
 
+# a fault piece's kind code: its index in schedules.faults.FAULT_KINDS (a test checks that they agree)
+ACTUATOR_FAILURE, ACTUATOR_BIAS, SENSOR_DROPOUT, ROBOT_LOST = range(4)
 FAULT = record_type({
     "kind": "i8",  # FAULT_KINDS index
     "start": "f8",

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..jit import jit
-from .base import AdaptiveController, AdaptiveGains, switch
+from .base import SIGN, AdaptiveController, AdaptiveGains, switch
 
 
 @dataclass(frozen=True)
@@ -17,7 +17,7 @@ class APDSMCGains(AdaptiveGains):
 @jit
 def apd_smc_axis(gains, rho, i, a, e, edot, s):
     """τ of one robot and axis with the adapted gain ρ̂ (rho (n, 1, p))."""
-    return gains.k_p * e + gains.k_d * edot + (gains.k + rho[i, 0, a]) * switch(s, gains.switch == 1)
+    return gains.k_p * e + gains.k_d * edot + (gains.k + rho[i, 0, a]) * switch(s, gains.switch == SIGN)
 
 
 class APDSMC(AdaptiveController):

@@ -46,6 +46,10 @@ ANTI_WINDUP = ("none", "conditional")
 RBF_INPUTS = ("absolute", "relative")  # the network sees q_d, q̇_d | q_d − q_t, q̇_d − q̇_t
 # the options whose value is a word, and their words (a record holds the word's index)
 OPTION_CHOICES = {"switch": SWITCH_FUNCTIONS, "anti_windup": ANTI_WINDUP, "rbf_input": RBF_INPUTS}
+# the codes compiled code compares with (a gains record holds the index of the option's word)
+SIGN = SWITCH_FUNCTIONS.index("sign")
+NO_ANTI_WINDUP = ANTI_WINDUP.index("none")
+RELATIVE_INPUT = RBF_INPUTS.index("relative")
 
 
 class ControlInput(NamedTuple):
@@ -180,7 +184,7 @@ def learns(gains, x, command):
     """Whether an adaptive law updates its estimate on an axis that commanded ``command`` (AdaptationOptions:
     not while the command lies outside the row's actuator range, x.lower..x.upper, under anti_windup
     conditional)."""
-    return gains.anti_windup == 0 or (x.lower <= command and command <= x.upper)
+    return gains.anti_windup == NO_ANTI_WINDUP or (x.lower <= command and command <= x.upper)
 
 
 @jit

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..jit import jit
-from .base import CompiledController, SlidingGains, switch
+from .base import SIGN, CompiledController, SlidingGains, switch
 
 
 @dataclass(frozen=True)
@@ -18,7 +18,7 @@ class PDSMCGains(SlidingGains):
 @jit
 def pd_smc_axis(gains, memory, i, a, e, edot, s):
     """τ of one robot and axis; no state."""
-    return gains.k_p * e + gains.k_d * edot + gains.k * switch(s, gains.switch == 1)
+    return gains.k_p * e + gains.k_d * edot + gains.k * switch(s, gains.switch == SIGN)
 
 
 class PDSMC(CompiledController):

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..jit import jit
-from .base import AdaptationOptions, CompiledController, SlidingGains, by_record_type, learns, sliding_surface, switch
+from .base import (RELATIVE_INPUT, SIGN, AdaptationOptions, CompiledController, SlidingGains, by_record_type, learns,
+                   sliding_surface, switch)
 
 
 @dataclass(frozen=True)
@@ -76,9 +77,9 @@ def pd_terms(gains, e, edot):
 def network_law(gains, centres, weights, x, tau, phi):
     """τ = Ŵᵀ Φ(X) + PD(e, ė) + k sw(s) for one batch row, then the weight update; weights (n, v, p)."""
     n, p = x.e.shape
-    use_sign = gains.switch == 1
+    use_sign = gains.switch == SIGN
     for i in range(n):
-        rbf_features(x, i, centres, gains.sigma, phi, gains.rbf_input == 1)
+        rbf_features(x, i, centres, gains.sigma, phi, gains.rbf_input == RELATIVE_INPUT)
         for a in range(p):
             ea, ed = x.e[i, a], x.edot[i, a]
             s = sliding_surface(ea, ed, gains.r)
