@@ -117,7 +117,7 @@ def _one_stage(which, count, gains, bundle, optional_tasks):
         elif which == 5:
             stages.actuate(0, 0, setup, state, window, plant)
         else:
-            stages.record(0, 0, setup, state, window, rec, work)
+            stages.record(0, 0, setup, state, window, rec, work, env.collide_at)
             state.rows[0].clock -= 1
 
 

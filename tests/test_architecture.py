@@ -228,3 +228,28 @@ def test_the_codes_compiled_code_compares_with_are_the_indices_of_their_words():
     assert outer.EVALUATE_ON[outer.ON_REFERENCE] == "reference"
     assert (base.SWITCH_FUNCTIONS[base.SIGN], base.ANTI_WINDUP[base.NO_ANTI_WINDUP],
             base.RBF_INPUTS[base.RELATIVE_INPUT]) == ("sign", "none", "relative")
+
+
+def test_the_loops_bundle_is_laid_out_from_its_parts_namedtuples():
+    """The bundle's arrays, in order, are the fields of its parts (state.loop_parts): the names, the part bounds
+    the compiled unpacking slices by, and the arrays a loop hands over agree; unpack gives each part back."""
+    from nsb_mujoco.scenario import load_scenario
+    from nsb_mujoco.sim import stages, state
+    from nsb_mujoco.sim.loop import ClosedLoop
+
+    names = [name for name, _, _ in stages.LOOP_SPEC]
+    expected = []
+    for name, part in state.loop_parts():
+        first, last = state.part_bounds()[name]
+        fields = part._fields if part is not None else (None,)
+        assert last - first == len(fields)
+        expected += [f"{name}_{f}" if f else name for f in fields]
+        assert names[first:last] == expected[first:last]
+    assert names == expected and len(set(names)) == len(names)
+    loop = ClosedLoop(load_scenario("paper_case1_2d", ["duration=0.01"]), "irpd_smc")
+    record = loop.step_arguments()[6][0]  # the bundle the driver gets: each array's address under its name
+    for name, array in (("setup_ring_order", loop.setup.ring_order), ("state_axes", loop.state.axes),
+                        ("record_sums", loop.record.sums), ("memory", loop.control.memory),
+                        ("work_task3", loop.work[0][0]), ("scratch", loop.work[0][-1]),
+                        ("env_collide_at", loop.env.collide_at) if len(loop.env.collide_at) else ("plant", loop.plant.rows)):
+        assert record[name] == array.ctypes.data, name

@@ -44,7 +44,7 @@ from . import precompile, stages
 from .model import build_model
 from .plant import Plant
 from .state import (ACTION, ACTION_LIMIT, COMMAND, ERROR, FAULT, LOG, LOOP, POSITION, REASONS, RING, UNSENT, VELOCITY,
-                    WARNING, Control, Record, Setup, allocate_state, empty_record, no_env)
+                    WARNING, Control, Record, Setup, allocate_state, bundle_arrays, empty_record, no_env)
 from .trajectory import PER_RUN_KEYS, PLANT_KEYS, Trajectory, check_size, window_steps, without_plant_keys
 from .window import Inputs
 
@@ -430,9 +430,10 @@ class ClosedLoop:
             self._bundles = None
             return
         control = self.control
-        self._bundles = [bundle(stages.LOOP_BUNDLE, stages.LOOP_SPEC,
-                                (*self.setup, control.table, control.memory, *self.state, *self.window, self.plant.rows,
-                                 *self.record, *work, *self.env)) for work in self.work]
+        self._bundles = [bundle(stages.LOOP_BUNDLE, stages.LOOP_SPEC, bundle_arrays(
+            {"setup": self.setup, "table": control.table, "memory": control.memory, "state": self.state,
+             "window": self.window, "plant": self.plant.rows, "record": self.record, "work": work[:-1],
+             "scratch": work[-1], "env": self.env})) for work in self.work]
 
     def attach_env(self, env) -> None:
         """The env's arrays (state.Env) for the env stage (nsb_mujoco.envs); from now on every call of the driver

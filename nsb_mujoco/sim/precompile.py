@@ -34,12 +34,10 @@ from numba import types
 
 from ..core.jit import CACHE_DIR, DISABLED, view_types
 from . import stages
-from .state import Control, Env, Record, Setup, State, Window
-from ..core.outer import Workspace
+from .state import Control, Env, loop_parts
 
 # unpack's tuples, in bundle order: (namedtuple class, or None for a lone array; arrays of the bundle it takes)
-LOOP_TUPLES = ((Setup, 8), (None, 1), (None, 1), (State, 4), (Window, 5), (None, 1), (Record, 7), (Workspace, 15),
-               (None, 1), (Env, 13))
+LOOP_TUPLES = tuple((part, len(part._fields) if part is not None else 1) for _, part in loop_parts())
 
 # seconds each stage took to compile (callees included, compiled one after another in this order in one process,
 # an empty cache, an env's driver signature, IRPD-SMC) on a 2-core AMD EPYC machine (2026-12-22, the NSB stage

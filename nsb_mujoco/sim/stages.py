@@ -34,10 +34,20 @@ from ..core.outer import (ADAPTIVE_CHI, ON_REFERENCE, Ring, Scene, TaskErrors, W
                           task_velocity)
 from .plant import GAINPRM_WIDTH, counters, matrix, step_physics
 from .state import (ACTION, ACTION_LIMIT, ACTUATOR_BIAS, ACTUATOR_FAILURE, COMMAND, ROBOT_LOST, SENSOR_DROPOUT, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup,
-                    State, Window, loop_spec)
+                    State, Window, loop_spec, part_bounds)
 
 LOOP_SPEC = loop_spec()
 LOOP_BUNDLE = bundle_type(LOOP_SPEC)  # the loop's arrays as one argument (see advance)
+# where each part's arrays lie in the bundle (state.loop_parts): constants, so that unpack's slices are static
+# (numba folds a global integer into a static slice, not an item of a global tuple: hence one name per bound)
+_AT = part_bounds()
+SETUP_FROM, SETUP_TO = _AT["setup"]
+STATE_FROM, STATE_TO = _AT["state"]
+WINDOW_FROM, WINDOW_TO = _AT["window"]
+RECORD_FROM, RECORD_TO = _AT["record"]
+WORK_FROM, WORK_TO = _AT["work"]
+ENV_FROM, ENV_TO = _AT["env"]
+TABLE_AT, MEMORY_AT, PLANT_AT, SCRATCH_AT = (_AT[k][0] for k in ("table", "memory", "plant", "scratch"))
 
 SENSE, OUTER, ADVANCE, COMMAND_STAGE, CHECK, ACTUATE, RECORD = range(7)
 STAGES = 7
@@ -347,8 +357,10 @@ def unpack(bundle):
     plant's rows, Record, Workspace, the law's scratch, Env. The same for every controller (the driver adds the
     controller's gains: Control), so it compiles once."""
     arrays = unbundle(bundle[0])
-    return (Setup(*arrays[0:8]), arrays[8], arrays[9], State(*arrays[10:14]), Window(*arrays[14:19]), arrays[19],
-            Record(*arrays[20:27]), Workspace(*arrays[27:42]), arrays[42], Env(*arrays[43:56]))
+    return (Setup(*arrays[SETUP_FROM:SETUP_TO]), arrays[TABLE_AT], arrays[MEMORY_AT],
+            State(*arrays[STATE_FROM:STATE_TO]), Window(*arrays[WINDOW_FROM:WINDOW_TO]), arrays[PLANT_AT],
+            Record(*arrays[RECORD_FROM:RECORD_TO]), Workspace(*arrays[WORK_FROM:WORK_TO]), arrays[SCRATCH_AT],
+            Env(*arrays[ENV_FROM:ENV_TO]))
 
 
 @jit

@@ -193,34 +193,88 @@ def no_env(n: int, p: int, collide_at: np.ndarray) -> Env:
                np.zeros((0, 0, p)), np.zeros((0, 0, m, p)), np.zeros(n), np.zeros(n))
 
 
-def loop_spec():
-    """The arrays of the loop's bundle (core.jit.bundle_type), in order: Setup, Control (but its gains, whose
-    type is the controller's), State, Window, the plant's rows, Record, core.outer.Workspace, the law's scratch,
-    Env: (name, dtype, ndim) each."""
+def loop_parts() -> tuple:
+    """The loop's bundle (core.jit.bundle_type) as its parts, in order: (name, the NamedTuple whose fields are
+    the part's arrays, or None for one array). Setup, Control but its gains (whose type is the controller's: the
+    driver takes them apart), State, Window, the plant's rows, Record, core.outer.Workspace, the law's scratch,
+    Env. The bundle's layout (loop_spec), the compiled unpacking (sim.stages.unpack) and the arrays a loop hands
+    over (bundle_arrays) all follow from this one list."""
+    from ..core.outer import Workspace
+
+    return (("setup", Setup), ("table", None), ("memory", None), ("state", State), ("window", Window),
+            ("plant", None), ("record", Record), ("work", Workspace), ("scratch", None), ("env", Env))
+
+
+def _array_kinds() -> dict:
+    """(dtype, ndim) of each array of the bundle, by the name loop_spec gives it (part_field, or the part's)."""
     from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
     from ..core.metrics import METRIC_PARAMS, ROBOT_SUMS, SUMS
     from ..core.outer import OUTER
     from .plant import ROW as PLANT_ROW
 
     f8, i8 = np.dtype("f8"), np.dtype("i8")
-    return [
-        ("loop", LOOP, 1), ("outer", OUTER, 1), ("radius_gain", f8, 1), ("ring_order", i8, 3), ("ring_gain", f8, 3),
-        ("rings", RING, 1), ("faults", FAULT, 1), ("fault_robots", f8, 2),
-        ("table", f8, 1), ("memory", f8, 4),
-        ("axes", AXIS, 3), ("robots", ROBOT, 2), ("rows", ROW, 1), ("obstacle_errors", f8, 3),
-        ("target", TARGET, 3), ("obstacles", f8, 4), ("mocap", f8, 5), ("disturbance", f8, 5), ("noise", NOISE, 4),
-        ("plant", PLANT_ROW, 1),
-        ("metric", METRIC_PARAMS, 1), ("sums", SUMS, 1), ("robot_sums", ROBOT_SUMS, 2), ("recent", f8, 4),
-        ("log", LOG, 4),
-        ("log_target", f8, 3), ("log_obstacles", f8, 4),
-        ("task3", f8, 2), ("edges", f8, 2), ("gram", f8, 2), ("gram_copy", f8, 2), ("eig", f8, 2), ("rhs", f8, 1),
-        ("rhs_copy", f8, 1), ("tmp", f8, 1), ("member", f8, 1), ("obstacle_rows", f8, 2), ("normal", f8, 2),
-        ("normal_eig", f8, 2), ("obstacle_rhs", f8, 1), ("obstacle_tmp", f8, 1), ("active", i8, 1),
-        ("scratch", f8, 1),
-        ("env", ENV, 1), ("collide_at", f8, 1), ("low", f8, 1), ("high", f8, 1), ("obs", f8, 2), ("episodes", EPISODE, 1),
-        ("info", INFO, 2), ("info_robots", INFO_ROBOT, 3), ("info_axes", INFO_AXIS, 4), ("info_target", f8, 3),
-        ("info_obstacles", f8, 4), ("depth", f8, 1), ("spacing", f8, 1),
-    ]
+    kinds = {
+        "setup_loop": (LOOP, 1), "setup_outer": (OUTER, 1), "setup_radius_gain": (f8, 1),
+        "setup_ring_order": (i8, 3), "setup_ring_gain": (f8, 3), "setup_rings": (RING, 1), "setup_faults": (FAULT, 1),
+        "setup_fault_robots": (f8, 2),
+        "table": (f8, 1), "memory": (f8, 4),
+        "state_axes": (AXIS, 3), "state_robots": (ROBOT, 2), "state_rows": (ROW, 1), "state_obstacle_errors": (f8, 3),
+        "window_target": (TARGET, 3), "window_obstacles": (f8, 4), "window_mocap": (f8, 5),
+        "window_disturbance": (f8, 5), "window_noise": (NOISE, 4),
+        "plant": (PLANT_ROW, 1),
+        "record_metric": (METRIC_PARAMS, 1), "record_sums": (SUMS, 1), "record_robot_sums": (ROBOT_SUMS, 2),
+        "record_recent": (f8, 4), "record_log": (LOG, 4), "record_target": (f8, 3), "record_obstacles": (f8, 4),
+        "scratch": (f8, 1),
+        "env_params": (ENV, 1), "env_collide_at": (f8, 1), "env_low": (f8, 1), "env_high": (f8, 1),
+        "env_obs": (f8, 2), "env_episodes": (EPISODE, 1), "env_info": (INFO, 2), "env_info_robots": (INFO_ROBOT, 3),
+        "env_info_axes": (INFO_AXIS, 4), "env_info_target": (f8, 3), "env_info_obstacles": (f8, 4),
+        "env_depth": (f8, 1), "env_spacing": (f8, 1),
+    }
+    kinds.update({f"work_{name}": (i8 if name == "active" else f8, 1 if name in _VECTORS else 2)
+                  for name in _workspace_fields()})
+    return kinds
+
+
+_VECTORS = {"rhs", "rhs_copy", "tmp", "member", "obstacle_rhs", "obstacle_tmp", "active"}  # Workspace's 1-d arrays
+
+
+def _workspace_fields() -> tuple:
+    from ..core.outer import Workspace
+
+    return Workspace._fields
+
+
+def array_names() -> list[str]:
+    """The bundle's arrays in order: ``part_field`` for each field of a part's NamedTuple, the part's name for a
+    lone array."""
+    return [f"{name}_{field}" if part is not None else name
+            for name, part in loop_parts() for field in (part._fields if part is not None else (None,))]
+
+
+def loop_spec():
+    """The arrays of the loop's bundle (core.jit.bundle_type), in order (loop_parts): (name, dtype, ndim) each."""
+    kinds = _array_kinds()
+    return [(name, *kinds[name]) for name in array_names()]
+
+
+def part_bounds() -> dict:
+    """{part name: (first, past the last)} of each part's arrays in the bundle (loop_parts' order)."""
+    out, at = {}, 0
+    for name, part in loop_parts():
+        size = len(part._fields) if part is not None else 1
+        out[name] = (at, at + size)
+        at += size
+    return out
+
+
+def bundle_arrays(parts: dict) -> tuple:
+    """The bundle's arrays in order from ``parts`` {part name: its NamedTuple (or any sequence of its arrays in
+    field order), or the lone array}."""
+    out = []
+    for name, part in loop_parts():
+        value = parts[name]
+        out += list(value) if part is not None else [value]
+    return tuple(out)
 
 
 def allocate_state(batch: int, n: int, p: int, m: int) -> State:
