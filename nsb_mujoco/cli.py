@@ -337,7 +337,7 @@ def _cmd_bench(args) -> int:
             _print_table([titles] + cells, left=2)
         reasons = _failure_lines(result.summary, result.grid_keys)
         if reasons:
-            print("\nfailed the task (each distinct reason; results.csv has every run's):")
+            print("\nfailed the task (the first reason of each; results.csv has every run's):")
             _print_table(reasons, left=4)
         successes = sum(r.get("success") is True for r in result.rows)
         missed = sum(r.get("status") == "ok" and r.get("success") is not True for r in result.rows)
@@ -349,14 +349,18 @@ def _cmd_bench(args) -> int:
 
 
 def _failure_lines(summary, grid_keys) -> list[list[str]]:
-    """[scenario (and swept values), controller, runs that failed of runs, reason] for each distinct failure of a
-    bench's summary entries."""
+    """[scenario (and swept values), controller, runs that failed of runs, reason] per scenario × controller with
+    a failure: its first distinct reason, and how many others its runs gave (their numbers differ by seed)."""
     lines = []
     for entry in summary:
+        reasons = entry.get("failures") or ()
+        if not reasons:
+            continue
         grid = ", ".join(f"{k}={entry['grid'][k]}" for k in grid_keys)
-        for reason in entry.get("failures") or ():
-            lines.append([entry["scenario"] + (f" ({grid})" if grid else ""), entry["controller"],
-                          f"{entry['runs'] - entry['successes']}/{entry['runs']}", reason])
+        others = len(reasons) - 1
+        more = f" (+{others} other reason{'s' if others > 1 else ''}: results.csv)" if others else ""
+        lines.append([entry["scenario"] + (f" ({grid})" if grid else ""), entry["controller"],
+                      f"{entry['runs'] - entry['successes']}/{entry['runs']}", reasons[0] + more])
     return lines
 
 

@@ -101,7 +101,7 @@ def test_long_work_says_what_it_does(tmp_path, capsys, monkeypatch):
     assert re.match(rf"2 runs in \d+\.\d s: 0 did the task, 2 failed the task, 0 diverged or errored; results in "
                     rf"{out}/ \(report.md", printed[-1]), printed[-1]
     # each distinct reason under the tables: a 0.2 s run is nowhere near its formation
-    at = printed.index("failed the task (each distinct reason; results.csv has every run's):")
+    at = printed.index("failed the task (the first reason of each; results.csv has every run's):")
     reasons = [line.split() for line in printed[at + 1:-1] if line.strip()]
     assert [(r[0], r[1], r[2], r[3]) for r in reasons] == [("paper_case1_2d", "pd_smc", "1/1", "tracking"),
                                                           ("paper_case1_2d", "asmc", "1/1", "tracking")]
@@ -130,3 +130,12 @@ def test_an_obstacle_path_run_fails_when_a_robots_body_enters_the_obstacle():
     m = metrics_of("obstacle_path_2d", "irpd_smc", ["outer.d=0.8", "success.clearance_margin=0.3", "duration=30"])
     assert m["obstacle_collision_time"] is not None and m["obstacle_clearance_min"] < 0.8
     assert m["success"] is False and m["failure"].startswith("robot 0 hits obstacle 0 from t = ")
+
+
+def test_the_bench_prints_one_failure_line_per_scenario_and_controller():
+    entry = {"scenario": "noisy_case2_3d", "controller": "asmc", "grid": {"outer.R": 5}, "runs": 8, "successes": 1,
+             "failures": ["robots 1 and 5 collide from t = 63.5 s: …", "robots 1 and 5 collide from t = 64.2 s: …"]}
+    fine = {**entry, "controller": "irpd_smc_formation", "successes": 8, "failures": []}
+    assert cli._failure_lines([entry, fine], ["outer.R"]) == [
+        ["noisy_case2_3d (outer.R=5)", "asmc", "7/8",
+         "robots 1 and 5 collide from t = 63.5 s: … (+1 other reason: results.csv)"]]
