@@ -35,18 +35,13 @@ HERE = Path(__file__).resolve().parent
 
 def eq26_classes(depth, e_norm, speed, chi):
     """The class of each eq. 26 evaluation (0 a ≈ 0, 1 negative discriminant, 2 clipped low, 3 clipped high,
-    4 interior) and χ."""
-    r, gamma = chi.r, chi.gamma
-    a = depth * depth
-    b = 2.0 * depth * (speed - 2.0 * r * e_norm)
-    c = gamma * gamma * e_norm * e_norm + 2.0 * r * e_norm * speed - speed * speed
-    disc = b * b + 4.0 * a * c
-    ok = (a > 1e-12) & (disc >= 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        raw = (b + np.sqrt(np.where(ok, disc, 0.0))) / np.where(ok, 2.0 * a, 1.0) + chi.rho
+    4 interior) and χ, from the oracle's eq. 26 (tests/oracle/nsb.py)."""
+    sys.path.insert(0, str(HERE.parent / "tests"))
+    from oracle.nsb import adaptive_chi, eq26
+
+    a, disc, raw = eq26(depth, e_norm, speed, chi)
     cls = np.where(a <= 1e-12, 0, np.where(disc < 0.0, 1, np.where(raw < chi.min, 2, np.where(raw > chi.max, 3, 4))))
-    value = np.clip(np.where(ok, raw, chi.min), chi.min, chi.max)
-    return cls, value
+    return cls, adaptive_chi(depth, e_norm, speed, chi)
 
 
 def measure(sc, controller: str, seeds, check: int) -> list[dict]:

@@ -16,8 +16,9 @@ class TaskErrors(NamedTuple):
     radius: np.ndarray  # (B, n)
 
 
-def adaptive_chi(err1, e_norm, qdot_norm, chi):
-    """χ = χ* + ϱ (eq. 26) with χ_min where undefined, kept in [χ_min, χ_max]; shapes broadcast."""
+def eq26(err1, e_norm, qdot_norm, chi):
+    """eq. 26's a = f̃², its discriminant b² + 4ac, and χ* + ϱ where it is defined (a > 1e-12, discriminant ≥ 0;
+    elsewhere 0); shapes broadcast."""
     r, gamma = chi.r, chi.gamma
     a = err1 * err1
     b = 2.0 * err1 * (qdot_norm - 2.0 * r * e_norm)
@@ -26,7 +27,13 @@ def adaptive_chi(err1, e_norm, qdot_norm, chi):
     ok = (a > 1e-12) & (disc >= 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         chi_star = (b + np.sqrt(np.where(ok, disc, 0.0))) / np.where(ok, 2.0 * a, 1.0)
-    return np.clip(np.where(ok, chi_star + chi.rho, chi.min), chi.min, chi.max)
+    return a, disc, np.where(ok, chi_star + chi.rho, 0.0)
+
+
+def adaptive_chi(err1, e_norm, qdot_norm, chi):
+    """χ = χ* + ϱ (eq. 26) with χ_min where undefined, kept in [χ_min, χ_max]; shapes broadcast."""
+    a, disc, raw = eq26(err1, e_norm, qdot_norm, chi)
+    return np.clip(np.where((a > 1e-12) & (disc >= 0.0), raw, chi.min), chi.min, chi.max)
 
 
 def obstacle_gain(err1, e_norm, qdot_norm, chi):
