@@ -77,3 +77,20 @@ def test_run_saves_the_rows_ring_order_in_trajectory_npz(tmp_path):
     with np.load(out / "trajectory.npz") as z:
         assert z["ring_order"].tolist() == angular_order(starts, sc.target.position(0.0))
     assert json.loads((out / "metrics.json").read_text())["seed"] == 1006
+
+
+def test_a_pettingzoo_agent_sees_the_ring_edge_ending_at_it_in_each_episodes_ring():
+    pytest.importorskip("pettingzoo")
+    from nsb_mujoco.envs.pettingzoo import EscortParallelEnv
+
+    env = EscortParallelEnv(scenario="escort_2d_v1", overrides=["duration=0.1"])
+    seen = set()
+    for seed in (1005, 1006):
+        obs, _ = env.reset(seed=seed)
+        order = env.core.loop.ring_order(0).tolist()
+        seen.add(tuple(order))
+        ring_error = env.env.split_observation(env.state())["ring_error"]  # by ring position
+        at = env.observation_structure["ring_error"]
+        for position, robot in enumerate(order):
+            assert obs[f"robot_{robot}"][at][0] == ring_error[position]
+    assert len(seen) == 2  # the two seeds' starts give two rings

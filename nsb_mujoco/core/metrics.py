@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .jit import jit
+from .outer import distance
 from .records import record_type, records
 
 METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
@@ -297,16 +298,6 @@ def settle_step(robot_sums, recent, k, errors, spacing_by_robot, lost, params):
 
 
 @jit
-def centre_distance(x, y):
-    """‖x − y‖ of two (p,) points."""
-    sq = 0.0
-    for a in range(x.shape[0]):
-        u = x[a] - y[a]
-        sq += u * u
-    return np.sqrt(sq)
-
-
-@jit
 def closest_pair(q, lost):
     """(min ‖q_i − q_j‖ over pairs of robots that count (inf with fewer than two), its pair as i·n + j, i < j
     (−1: none))."""
@@ -319,7 +310,7 @@ def closest_pair(q, lost):
         for j in range(i + 1, n):
             if lost[j] != 0:
                 continue
-            dist = centre_distance(q[i], q[j])
+            dist = distance(q[i], q[j])
             if dist < closest:
                 closest, pair = dist, i * n + j
     return closest, pair
@@ -398,7 +389,7 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
     else:  # the first collision's pair: its closest approach from then on, while both count
         i, j = int(sums.collision_pair) // n, int(sums.collision_pair) % n
         if lost[i] == 0 and lost[j] == 0:
-            sums.collision_gap = min(sums.collision_gap, centre_distance(q[i], q[j]))
+            sums.collision_gap = min(sums.collision_gap, distance(q[i], q[j]))
     capped, fastest, speed = False, -1, 0.0
     for i in range(n):
         if step.capped[i] != 0.0 and lost[i] == 0:
@@ -418,11 +409,11 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
             if contact >= 0:
                 i, o = contact // m, contact % m
                 sums.contact_step, sums.contact_pair = step.k, contact
-                sums.contact_gap = centre_distance(q[i], obstacles[o])
+                sums.contact_gap = distance(q[i], obstacles[o])
         else:
             i, o = int(sums.contact_pair) // m, int(sums.contact_pair) % m
             if lost[i] == 0:
-                sums.contact_gap = min(sums.contact_gap, centre_distance(q[i], obstacles[o]))
+                sums.contact_gap = min(sums.contact_gap, distance(q[i], obstacles[o]))
 
 
 def metric_values(sums, robot_sums, diverged, params, dt: float, obstacles: int) -> list[dict]:
