@@ -62,6 +62,31 @@ def action_vector(action) -> np.ndarray:
     return action if action.ndim == 1 else action.reshape(-1)
 
 
+def command_array(tau, B: int, n: int, p: int, name: str = "controller") -> np.ndarray:
+    """A Python controller's command as the loop takes it: a numpy array of real numbers (a float or integer
+    dtype) of shape (B, n, p), or (n, p) when B = 1; float64 (B, n, p). Anything else raises a ValueError (a
+    TypeError for the type) naming what it got and what was expected: a command is never broadcast (a
+    scalar, (p,), (B, n, 1), or (n, p) with B > 1 would drive every row, robot or axis with one value) nor
+    coerced (booleans, strings, complex numbers, objects)."""
+    expected = f"a numpy array of real numbers of shape ({B}, {n}, {p}) (batch rows × robots × axes)" + (
+        f" or ({n}, {p})" if B == 1 else "")
+    if not isinstance(tau, np.ndarray):
+        raise TypeError(f"controller {name!r} returned {type(tau).__name__} {_short_repr(tau)}; expected {expected}")
+    if tau.dtype.kind not in "fiu":
+        raise TypeError(f"controller {name!r} returned an array of {tau.dtype} (shape {tau.shape}); expected "
+                        f"{expected}")
+    if tau.shape == (n, p) and B == 1:
+        tau = tau[None]
+    if tau.shape != (B, n, p):
+        raise ValueError(f"controller {name!r} returned a command of shape {tau.shape}; expected {expected}")
+    return np.asarray(tau, dtype=float)
+
+
+def _short_repr(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 class Sensed(NamedTuple):
     """What the loop knows at control step k (copies, each with the batch axis)."""
 
@@ -539,8 +564,9 @@ class ClosedLoop:
         return self.state.axes["tau"].copy()
 
     def python_command(self) -> None:
-        """Stage 4 for a controller in Python: its forces (zero for a lost robot) into the state."""
-        tau = np.asarray(self.controller(read_only(self._input())), dtype=float)
+        """Stage 4 for a controller in Python: its forces (zero for a lost robot) into the state, taken exactly
+        as returned (command_array: a wrong shape or type raises, the run's error)."""
+        tau = command_array(self.controller(read_only(self._input())), self.B, self.n, self.p, self.controller_name)
         self.state.axes["tau"] = np.where(self.state.robots["lost"][..., None] != 0, 0.0, tau)
 
     def check(self, s: Sensed = None, tau=None) -> np.ndarray:

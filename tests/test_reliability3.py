@@ -1,0 +1,108 @@
+"""Issue 29, reliability's third round: no mislabelled row, no success without the robots, no hang in one
+process. Each test is one case of the issue, and fails without its fix."""
+
+import csv
+import textwrap
+
+import numpy as np
+import pytest
+
+from nsb_mujoco import cli
+from nsb_mujoco.scenario import load_scenario
+from nsb_mujoco.sim.loop import ClosedLoop, command_array
+
+PLUGINS = '''
+import numpy as np
+
+class Shaped:
+    name = "shaped"
+    kind = "good"
+
+    def reset(self, batch, n, p, dt):
+        pass
+
+    def __call__(self, x):
+        tau = 9.0 * x.e + 6.0 * x.edot  # (B, n, p)
+        B, n, p = tau.shape
+        return {
+            "good": tau,
+            "scalar": 1.0,
+            "numpy_scalar": np.float64(1.0),
+            "vector": tau[0, 0],
+            "column": tau[..., :1],
+            "no_batch": tau[0],
+            "list": tau.tolist(),
+            "bool": tau > 0,
+            "string": tau.astype(str),
+            "complex": tau.astype(complex),
+            "object": tau.astype(object),
+        }[self.kind]
+'''
+
+KINDS = ["scalar", "numpy_scalar", "vector", "column", "no_batch", "list", "bool", "string", "complex", "object"]
+
+
+@pytest.fixture
+def plugins(tmp_path, monkeypatch):
+    (tmp_path / "issue29_plugins.py").write_text(textwrap.dedent(PLUGINS))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import importlib
+
+    import issue29_plugins
+
+    return importlib.reload(issue29_plugins)
+
+
+def shaped(module, kind):
+    controller = module.Shaped()
+    controller.kind = kind
+    return controller
+
+
+# ---------------------------------------------------------------- 1. a command is what the controller returned
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_python_command_of_the_wrong_shape_or_type_is_an_error_never_broadcast(plugins, kind):
+    sc = load_scenario("paper_case1_2d")
+    loop = ClosedLoop(sc, shaped(plugins, kind), seeds=[0, 1, 2], duration=3 * sc.control_dt)
+    with pytest.raises((ValueError, TypeError)) as err:
+        loop.run()
+    message = str(err.value)
+    assert "expected a numpy array of real numbers of shape (3, 5, 2)" in message, message
+    assert "(5, 2)" not in message.split("expected")[1].replace("(3, 5, 2)", ""), message  # (n, p) only at B = 1
+
+
+def test_a_python_command_of_the_right_shape_runs_and_n_by_p_only_with_one_row(plugins):
+    sc = load_scenario("paper_case1_2d")
+    ClosedLoop(sc, shaped(plugins, "good"), seeds=[0, 1, 2], duration=3 * sc.control_dt).run()
+    one = ClosedLoop(sc, shaped(plugins, "no_batch"), seeds=[0], duration=3 * sc.control_dt).run()
+    full = ClosedLoop(sc, shaped(plugins, "good"), seeds=[0], duration=3 * sc.control_dt).run()
+    assert one.metrics == full.metrics
+
+
+def test_command_array_names_the_type_and_shape_got():
+    with pytest.raises(ValueError, match=r"returned a command of shape \(5, 2\); expected .*\(3, 5, 2\)"):
+        command_array(np.zeros((5, 2)), 3, 5, 2, "mine")
+    with pytest.raises(TypeError, match="returned an array of bool"):
+        command_array(np.zeros((3, 5, 2), dtype=bool), 3, 5, 2)
+    with pytest.raises(TypeError, match="returned float 1.0"):
+        command_array(1.0, 3, 5, 2)
+    assert command_array(np.zeros((3, 5, 2), dtype=np.float32), 3, 5, 2).dtype == np.float64
+    assert command_array(np.zeros((5, 2), dtype=int), 1, 5, 2).shape == (1, 5, 2)
+
+
+def test_a_bench_row_of_an_unbatched_command_is_an_error_not_seed_zeros_copy(plugins, tmp_path, monkeypatch):
+    (tmp_path / "issue29_nobatch.py").write_text(textwrap.dedent(PLUGINS) + textwrap.dedent('''
+        class NoBatch(Shaped):
+            kind = "no_batch"
+    '''))
+    out = tmp_path / "b"
+    rc = cli.main(["bench", "paper_case1_2d", "--controllers", "issue29_nobatch:NoBatch", "--seeds", "3",
+                   "--set", "noise.position_std=0.01", "--duration", "0.2", "--no-figures", "--quiet",
+                   "--workers", "1", "--out", str(out)])
+    with open(out / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rc == 1 and len(rows) == 3
+    for row in rows:
+        assert row["status"] == "error", row
+        assert "returned a command of shape (5, 2); expected" in row["message"], row["message"]
