@@ -10,7 +10,7 @@ from . import __version__
 from .core.controllers import CONTROLLERS, controller_class, controller_names
 from .errors import OutputError, ScenarioError, one_line
 from .files import ensure_writable_dir
-from .core.metrics import METRIC_KEYS
+from .core.metrics import METRIC_KEYS, disabled_text
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -165,6 +165,9 @@ def _fmt(value) -> str:
 
 def _summary(metrics: dict, out_paths) -> str:
     verdict = "success" if metrics["success"] else f"FAILED: {metrics['failure']}"
+    disabled = disabled_text(metrics.get("disabled_robots") or ())
+    if disabled and "disabled" not in (metrics["failure"] or ""):  # the robots the verdict did not count
+        verdict += f" ({disabled})"
     lines = [verdict, f"{metrics['scenario']} · {metrics['controller']} · seed {metrics['seed']} · "
              f"{metrics['duration']:g} s · {metrics['steps']} steps in {metrics['wall_time_s']:.1f} s "
              f"({metrics['steps_per_s']:.0f} steps/s)"]

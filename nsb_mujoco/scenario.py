@@ -20,7 +20,7 @@ import yaml
 from .schedules.disturbance import DISTURBANCE_KINDS, DisturbancePiece
 from .schedules.randomize import ObstaclePlacement, RandomizeConfig
 from .errors import ScenarioError
-from .schedules.faults import FAULT_KINDS, FaultPiece
+from .schedules.faults import FAULT_KINDS, RING_MINIMUM, FaultPiece, disabling
 from .schedules.motion import Motion
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "validate", "shipped_scenarios"]
@@ -406,6 +406,14 @@ def _faults(ck: _Checker, raw, n: int, p: int, outer: OuterConfig, l_auto: bool)
         l = _auto_spacing(ck, outer.R, remaining, p) if l_auto else outer.l
         ring = replace(outer, ring_order=outer.ring_order[keep], ring_gain=outer.ring_gain[keep], l=l)
         pieces[k] = replace(pieces[k], outer=ring)
+    # every kind of fault is held to that rule: the robots still working (neither lost nor with a dead axis) at
+    # any time must make a formation
+    for k, start, disabled in disabling(pieces, n, p):
+        if n - len(disabled) < RING_MINIMUM:
+            when = "from the start" if np.isinf(start) else f"after t = {start:g} s"
+            ck.fail(f"faults[{k}].robots", f"leaves {n - len(disabled)} working robot(s) {when} (robots "
+                    f"{', '.join(map(str, sorted(disabled)))} lost or with a dead actuator); a formation needs at "
+                    f"least {RING_MINIMUM}")
     return tuple(pieces)
 
 

@@ -17,6 +17,11 @@ from nsb_mujoco.scenario import load_scenario
 from nsb_mujoco.sim import ClosedLoop
 
 
+def disabled(traj) -> list[int]:
+    """The robots a run's metrics list as disabled."""
+    return [d["robot"] for d in traj.metrics[0]["disabled_robots"]]
+
+
 def faults(*pieces: str) -> str:
     return "faults=[" + ", ".join(pieces) + "]"
 
@@ -53,7 +58,7 @@ def test_a_dead_actuator_zeroes_the_force_and_the_robot_falls_behind():
     e = lambda tr: np.linalg.norm(tr.q_d[0, -1] - tr.q[0, -1], axis=-1)  # noqa: E731
     assert e(dead)[2] > 10 * e(healthy)[2]  # the dead robot drifts off its reference
     # a robot with every actuator dead is disabled: outside the metrics and the verdict, and reported so
-    assert dead.metrics[0]["disabled_robots"] == [2] and healthy.metrics[0]["disabled_robots"] == []
+    assert disabled(dead) == [2] and disabled(healthy) == []
     assert dead.metrics[0]["tracking_final"] == healthy.metrics[0]["tracking_final"]  # the others' references
     # (the tasks run on the integrated reference) and states are those of the healthy run
     assert dead.diverged_step[0] == -1  # a fault is not a divergence: the run goes to the end
@@ -72,7 +77,7 @@ def test_a_robot_with_one_dead_axis_is_disabled_and_the_docs_example_runs_to_the
     traj, _, _ = run("paper_case1_2d", example, duration=80.0)
     assert traj.diverged_step[0] == -1 and traj.steps == 80_000
     assert np.linalg.norm(traj.q[0, -1, 4] - traj.target[0, -1]) > 100  # robot 4 really ran away
-    assert traj.metrics[0]["disabled_robots"] == [1, 4]  # robot 0 at 30 % force still counts
+    assert disabled(traj) == [1, 4]  # robot 0 at 30 % force still counts
     # the task itself fails, honestly: robot 4 stays in the ring, so its runaway drags the references of the others
     assert traj.metrics[0]["success"] is False and traj.metrics[0]["failure"].startswith("tracking error")
 
@@ -116,7 +121,7 @@ def test_a_robot_lost_from_the_start_is_the_scenario_without_it():
     keep = [0, 2, 3, 4]
     for key in ("q", "q_d", "tau_cmd", "tau_applied"):
         np.testing.assert_array_equal(lost.arrays[key][0][:, keep], four.arrays[key][0], err_msg=key)
-    assert lost.metrics[0]["disabled_robots"] == [1] and four.metrics[0]["disabled_robots"] == []
+    assert disabled(lost) == [1] and disabled(four) == []
     assert {**lost.metrics[0], "disabled_robots": []} == four.metrics[0]
     assert np.all(lost.tau_cmd[0, :, 1] == 0) and np.all(lost.qdot_d[0, :, 1] == 0)
 
@@ -180,7 +185,7 @@ def test_a_robot_with_one_axis_failed_is_outside_the_divergence_bounds_but_a_wor
     push = ["divergence.distance=10.5", "disturbance=[{kind: constant, value: [0, -100], robots: [0], start: 0.05}]"]
     dead, _, _ = run("paper_case1_2d", ["{kind: actuator_failure, robots: [0], start: 0.05, scale: [1, 0]}"],
                      duration=0.5, extra=push)
-    assert dead.diverged_step[0] == -1 and dead.metrics[0]["disabled_robots"] == [0]
+    assert dead.diverged_step[0] == -1 and disabled(dead) == [0]
     assert np.linalg.norm(dead.q[0, -1, 0] - dead.target[0, -1]) > 10.5  # beyond the bound, and not counted
     weak, loop, _ = run("paper_case1_2d", ["{kind: actuator_failure, robots: [0], start: 0.05, scale: [1, 0.01]}"],
                         duration=0.5, extra=push)

@@ -106,3 +106,69 @@ def test_a_bench_row_of_an_unbatched_command_is_an_error_not_seed_zeros_copy(plu
     for row in rows:
         assert row["status"] == "error", row
         assert "returned a command of shape (5, 2); expected" in row["message"], row["message"]
+
+
+# ---------------------------------------------------------------- 2. the verdict counts every robot
+
+@pytest.mark.parametrize("pieces, fragment", [
+    (["{kind: actuator_failure, robots: [0, 1, 2, 3]}"],
+     "faults[0].robots: leaves 1 working robot(s) from the start (robots 0, 1, 2, 3 lost or with a dead actuator)"),
+    (["{kind: actuator_failure, robots: all, scale: [1, 0]}"], "leaves 0 working robot(s) from the start"),
+    (["{kind: robot_lost, robots: [0]}", "{kind: actuator_failure, robots: [1, 2], start: 3}"],
+     "faults[1].robots: leaves 2 working robot(s) after t = 3 s"),
+])
+def test_faults_that_leave_too_few_working_robots_are_refused_at_load(pieces, fragment, tmp_path, capsys):
+    rc = cli.main(["run", "paper_case1_2d", "--set", "faults=[" + ", ".join(pieces) + "]", "--duration", "0.2",
+                   "--quiet", "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert fragment in err and "a formation needs at least 3" in err, err
+
+
+def test_a_partial_actuator_failure_on_every_robot_is_not_refused():
+    load_scenario("paper_case1_2d", ["faults=[{kind: actuator_failure, robots: all, scale: 0.5}]"])
+
+
+def test_disabled_robots_carry_their_start_time_and_the_verdict_line_says_so(tmp_path, capsys):
+    rc = cli.main(["run", "paper_case1_2d", "--set", "faults=[{kind: actuator_failure, robots: [3]}, "
+                   "{kind: robot_lost, robots: [1], start: 0.1}]", "--duration", "0.3", "--out", str(tmp_path / "r")])
+    out = capsys.readouterr().out
+    import json
+
+    metrics = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert metrics["disabled_robots"] == [{"robot": 1, "start_time": pytest.approx(0.101)},
+                                          {"robot": 3, "start_time": 0.0}]
+    verdict = out.splitlines()[0]
+    assert verdict.endswith("(robot 1 disabled from t = 0.101 s; robot 3 disabled from t = 0 s)"), verdict
+    assert rc in (0, 1)
+
+
+def test_the_bench_report_and_results_name_the_disabled_robots(tmp_path):
+    out = tmp_path / "b"
+    cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc", "--set",
+              "faults=[{kind: actuator_failure, robots: [3]}]", "--duration", "0.3", "--no-figures", "--quiet",
+              "--workers", "1", "--out", str(out)])
+    with open(out / "results.csv", newline="") as f:
+        row = next(csv.DictReader(f))
+    assert row["disabled_robots"] == "robot 3 disabled from t = 0 s"
+    report = (out / "report.md").read_text()
+    assert "Disabled robots" in report and "pd_smc: robot 3 disabled from t = 0 s (1/1 runs)" in report
+    # resumed, the row keeps it
+    cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc", "--set",
+              "faults=[{kind: actuator_failure, robots: [3]}]", "--duration", "0.3", "--no-figures", "--quiet",
+              "--workers", "1", "--out", str(out), "--resume"])
+    assert "pd_smc: robot 3 disabled from t = 0 s (1/1 runs)" in (out / "report.md").read_text()
+
+
+def test_a_run_with_every_robot_disabled_says_so_not_no_step_in_the_final_window():
+    from nsb_mujoco.core.metrics import metric_params, metric_values, start_sums
+
+    n, dt = 3, 0.01
+    params = metric_params(5.0, 1.0, dt, 1.0, 100, load_scenario("paper_case1_2d").success, 0.3, 50.0)
+    sums, robot_sums = start_sums(1, n)
+    sums["steps"], sums["win_steps"], sums["robot_steps"] = 100, 20, 0
+    robot_sums["disabled_steps"] = 100
+    m = metric_values(sums, robot_sums, [False], params, dt, 0, np.zeros(n))[0]
+    assert m["success"] is False
+    assert m["failure"] == ("every robot was disabled in the final window (robot 0 disabled from t = 0 s; "
+                            "robot 1 disabled from t = 0 s; robot 2 disabled from t = 0 s)")

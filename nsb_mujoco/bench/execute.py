@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import __version__
 from ..core.controllers import CONTROLLERS
+from ..core.metrics import disabled_text
 from ..errors import ScenarioError, one_line
 from ..files import atomic_write, ensure_writable_dir
 from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
@@ -114,7 +115,9 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
             steps = traj.steps if step < 0 else step + 1
             status, message = ("ok", "") if step < 0 else (
                 "diverged", f"at step {step} (t = {step * traj.meta['dt']:.3f} s): {traj.diverged_reason[b]}")
-            rows.append({**row, "status": status, "message": message, **metrics[b], "steps": steps,
+            rows.append({**row, "status": status, "message": message, **metrics[b],
+                         "disabled_robots": disabled_text(metrics[b].get("disabled_robots") or ()) or None,
+                         "steps": steps,
                          "wall_time_s": per_row_wall, "steps_per_s": steps / per_row_wall, "version": __version__,
                          **traj.meta["draws"][b]})
         data = figure_data(traj, sc, first, full_log) if keep_trajectory else None

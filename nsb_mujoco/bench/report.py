@@ -66,6 +66,9 @@ def summarize(rows, grid_keys) -> list[dict]:
                  "successes": sum(r.get("success") is True for r in group),
                  "success_rate": sum(r.get("success") is True for r in group) / len(group),
                  "failures": sorted({r["failure"] for r in group if r.get("failure")}),
+                 # the robots a fault disabled (the verdict does not count them), each distinct text with its runs
+                 "disabled": {text: sum(r.get("disabled_robots") == text for r in group)
+                              for text in sorted({r["disabled_robots"] for r in group if r.get("disabled_robots")})},
                  "metrics": {}}
         for metric in METRIC_KEYS:
             values = [r.get(metric) for r in group if r["status"] != "error"]
@@ -183,6 +186,12 @@ def write_report(path: Path, summary, grid_keys, figures: dict, units, runs, boa
                 text = format_value(value)
                 cells.append(f"**{text}**" if best.get(col) == i else text)
             lines.append("| " + " | ".join(cells) + " |")
+        disabled = [f"{e['controller']}: {text} ({count}/{e['runs']} runs)"
+                    for e in summary if _table_tags([e], grid_keys)[0] == tag
+                    for text, count in (e.get("disabled") or {}).items()]
+        if disabled:
+            lines += ["", "Disabled robots (faults; the verdict counts only the robots still working, "
+                      "docs/metrics.md): " + "; ".join(disabled) + "."]
         files = figures.get(tag, [])
         figs = [f for f in files if Path(f).suffix == ".png"]
         if figs:

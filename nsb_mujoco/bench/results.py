@@ -15,7 +15,8 @@ from .plan import grid_text
 BASE_COLUMNS = ("scenario", "controller", "seed")
 # what a row drew from its scenario's randomize section (empty where nothing is drawn): schedules.randomize
 DRAW_COLUMNS = ("draw_start", "draw_mass_scale", "draw_disturbance_scale", "draw_obstacle")
-TAIL_COLUMNS = ("status", "message", *VERDICT_KEYS, *METRIC_KEYS, "steps", "wall_time_s", "steps_per_s", "version",
+# disabled_robots: the robots the verdict did not count, as words (core.metrics.disabled_text), empty for none
+TAIL_COLUMNS = ("status", "message", *VERDICT_KEYS, "disabled_robots", *METRIC_KEYS, "steps", "wall_time_s", "steps_per_s", "version",
                 *DRAW_COLUMNS)
 
 def columns(grid_keys) -> list[str]:
@@ -93,7 +94,8 @@ def _checked(row: dict, path: Path, line: int) -> dict:
 def _typed(row: dict) -> dict:
     out = {}
     for key, value in row.items():
-        if key in ("scenario", "controller", "status", "message", "failure", "version") or value is None:
+        if key in ("scenario", "controller", "status", "message", "failure", "disabled_robots", "version") \
+                or value is None:
             out[key] = value
         elif value == "":
             out[key] = None

@@ -10,7 +10,8 @@ be decimated; :func:`metric_values` turns the sums of a batch into each row's me
 robot; "max" is over robots. A metric that does not apply (no obstacle, never settled) is ``None``.
 A robot removed from the formation (a ``robot_lost`` fault) or with an actuator failed (gain 0 on an axis)
 is *disabled*: while it is, it counts in no metric, nor do the ring edges that end or start at it;
-``disabled_robots`` lists the robots that ever were.
+``disabled_robots`` lists the robots that ever were, each with the time from which it was (``start_time``);
+a run in which every robot was disabled through the final window fails, saying so.
 
 The verdict (:data:`VERDICT_KEYS`): ``success`` is whether the task was done — the final-window means
 of the tracking, radius and spacing errors within the scenario's tolerances (``success:``), and the
@@ -425,10 +426,19 @@ def accumulate(sums, robot_sums, tau_last, recent, step, ring, params, errors, s
                 sums.contact_gap = min(sums.contact_gap, centre_distance(q[i], obstacles[o]))
 
 
-def metric_values(sums, robot_sums, diverged, params, dt: float, obstacles: int) -> list[dict]:
+def disabled_text(disabled) -> str:
+    """``disabled_robots`` (metric_values') as words: 'robot 2 disabled from t = 0 s; robot 4 disabled from
+    t = 30 s' ('' for none)."""
+    return "; ".join(f"robot {d['robot']} disabled" + ("" if d.get("start_time") is None
+                                                        else f" from t = {d['start_time']:g} s") for d in disabled)
+
+
+def metric_values(sums, robot_sums, diverged, params, dt: float, obstacles: int, disabled_from=None) -> list[dict]:
     """Each row's metrics and verdict from its sums (SUMS (B,), ROBOT_SUMS (B, n)), ``diverged`` (B,) bool,
     the run's METRIC_PARAMS (1,), the scene's number of obstacles. The ratios and the final-window means are
-    taken for all rows at once."""
+    taken for all rows at once. ``disabled_from`` (n,): the time (s) from which each robot is disabled by the
+    faults (NaN: never), for ``disabled_robots`` (a list of {robot, start_time}: the robots that were disabled
+    at some step the row took)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         tracking_rms = np.sqrt(sums["sum_e2"] / sums["robot_steps"]).tolist()
         saturation = (sums["saturated"] / sums["actuator_steps"]).tolist()
@@ -446,6 +456,7 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, obstacles: int)
     any_counted = (robot_sums["count"] > 0).any(axis=1).tolist()
     disabled = robot_sums["disabled_steps"] > 0
     n = robot_sums.shape[1]
+    starts = np.full(n, np.nan) if disabled_from is None else np.asarray(disabled_from, dtype=float).reshape(n)
     out = []
     for b, s in enumerate(rows):
         T, W = int(s["steps"]), int(s["win_steps"])
@@ -454,6 +465,8 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, obstacles: int)
             out.append({**dict.fromkeys(METRIC_KEYS), "diverged": gone, **verdict(None, {}, params[0], dt, gone),
                         "collision_pair": None, "disabled_robots": []})
             continue
+        off = [{"robot": int(i), "start_time": float(starts[i]) if math.isfinite(starts[i]) else None}
+               for i in np.flatnonzero(disabled[b])]
         worst = ({key: (values[b], robots[b]) for key, (values, robots) in worst_means.items()}
                  if W and any_counted[b] else {})  # final-window mean: (max over robots, the robot)
         last = int(s["last_unsettled"])
@@ -479,6 +492,8 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, obstacles: int)
             "settling_time": settle,
             "diverged": gone,
         }
+        if W and not any_counted[b]:
+            worst["all disabled"] = off
         if s["capped_steps"]:
             worst["reference"] = (int(s["capped_steps"]), int(s["capped_robot"]), s["capped_speed"])
         if s["separation_pair"] >= 0:
@@ -491,7 +506,7 @@ def metric_values(sums, robot_sums, diverged, params, dt: float, obstacles: int)
             worst["contact"] = (s["contact_step"], divmod(int(s["contact_pair"]), obstacles), s["contact_gap"])
         out.append({**metrics, **verdict(metrics, worst, params[0], dt, gone),
                     "collision_pair": None if pair is None else f"{pair[0]}-{pair[1]}",
-                    "disabled_robots": np.flatnonzero(disabled[b]).tolist()})
+                    "disabled_robots": off})
     return out
 
 
@@ -506,6 +521,9 @@ def verdict(metrics, worst, params, dt: float, diverged: bool) -> dict:
 
     if diverged:
         return failed("the run diverged")
+    if "all disabled" in worst:
+        return failed("every robot was disabled in the final window ("
+                      + (disabled_text(worst["all disabled"]) or "lost or with a dead actuator") + ")")
     if "tracking" not in worst:
         return failed("no step in the final window")
     if "reference" in worst:

@@ -27,6 +27,36 @@ from dataclasses import dataclass
 import numpy as np
 
 FAULT_KINDS = ("actuator_failure", "actuator_bias", "sensor_dropout", "robot_lost")
+RING_MINIMUM = 3  # working robots a formation (a ring) needs
+
+
+def disabling(pieces, n: int, p: int):
+    """The pieces that disable robots, in time order, as they act: (index of the piece, its start, the set of
+    robots disabled once it and every piece that starts no later acted). A robot is disabled by a robot_lost
+    piece, or once the product of its actuator_failure scales is 0 on some axis (a robot that cannot be pushed
+    along an axis cannot be held to the task; stages.fault_state's rule). Both kinds last to the run's end."""
+    gains = np.ones((n, p))
+    lost = np.zeros(n, dtype=bool)
+    order = sorted((pc.start, k) for k, pc in enumerate(pieces) if pc.kind in ("robot_lost", "actuator_failure"))
+    for k, (start, index) in enumerate(order):
+        pc = pieces[index]
+        if pc.kind == "robot_lost":
+            lost[pc.robots] = True
+        else:
+            gains[pc.robots] *= np.resize(np.asarray(pc.scale, dtype=float), p)
+        if k + 1 < len(order) and order[k + 1][0] == start:
+            continue  # pieces that start together act together
+        yield index, start, set(np.flatnonzero(lost | (gains == 0.0).any(axis=1)).tolist())
+
+
+def disabled_starts(pieces, n: int, p: int) -> np.ndarray:
+    """(n,) the start of the piece from which each robot is disabled (−∞: from the run's start; NaN: never)."""
+    starts = np.full(n, np.nan)
+    for _, start, robots in disabling(pieces, n, p):
+        for i in robots:
+            if np.isnan(starts[i]):
+                starts[i] = start
+    return starts
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from ..core.outer import optional_tasks_on, outer_params, workspace
 from ..core.jit import bundle
 from ..core.records import as_records, records
 from ..scenario import validate_with_overrides
-from ..schedules.faults import FAULT_KINDS, FaultSchedule
+from ..schedules.faults import FAULT_KINDS, FaultSchedule, disabled_starts
 from ..schedules.randomize import draw, draw_columns
 from . import precompile, stages
 from .model import build_model
@@ -718,7 +718,8 @@ class ClosedLoop:
         sc = self.scenario
         return Trajectory(arrays=arrays, diverged_step=diverged, diverged_reason=self.diverged_reason,
                           wall_time_s=wall, steps=self.steps,
-                          metrics=metric_values(rec.sums, rec.robot_sums, diverged >= 0, rec.metric, self.h, self.m),
+                          metrics=metric_values(rec.sums, rec.robot_sums, diverged >= 0, rec.metric, self.h, self.m,
+                                               self.disabled_from),
                           log_every=K,
                           meta={"scenario": sc.name, "controller": self.controller_name, "seeds": list(self.seeds),
                                 "dt": self.h, "duration": self.duration, "faults": self.faults.events(),
@@ -736,7 +737,15 @@ class ClosedLoop:
         if not self._record:
             raise ValueError("metrics(): this loop keeps no metric sums (made with record=False)")
         rec = self.record
-        return metric_values(rec.sums, rec.robot_sums, self.diverged_step >= 0, rec.metric, self.h, self.m)
+        return metric_values(rec.sums, rec.robot_sums, self.diverged_step >= 0, rec.metric, self.h, self.m,
+                             self.disabled_from)
+
+    @property
+    def disabled_from(self) -> np.ndarray:
+        """(n,) the time (s) of the first control step at which each robot is disabled by the faults (lost, or an
+        actuator axis dead: schedules.faults.disabled_starts), NaN if never."""
+        starts = disabled_starts(self.faults.pieces, self.n, self.p)
+        return np.array([np.nan if np.isnan(s) else first_step_after(s, self.h) * self.h for s in starts])
 
     def draw_columns(self) -> list[dict]:
         """Per row, what it drew from the scenario's randomize section (results.csv's draw_* columns)."""
