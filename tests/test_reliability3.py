@@ -172,3 +172,118 @@ def test_a_run_with_every_robot_disabled_says_so_not_no_step_in_the_final_window
     assert m["success"] is False
     assert m["failure"] == ("every robot was disabled in the final window (robot 0 disabled from t = 0 s; "
                             "robot 1 disabled from t = 0 s; robot 2 disabled from t = 0 s)")
+
+
+# ---------------------------------------------------------------- 3. a row is trusted only with its settings
+
+def bench(out, *extra):
+    return cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc", "--no-figures", "--quiet",
+                     "--workers", "1", "--out", str(out), *extra])
+
+
+@pytest.mark.parametrize("damage, fragment", [
+    ("delete", "holds 1 finished row(s) in results.csv but no bench.json"),
+    ("oops", "bench.json is not a bench's record"),
+    ("no settings", "a bench.json without the bench's settings"),
+    ("other unit", "holds a row of paper_case1_2d__pd_smc (seed 0) whose settings bench.json does not record"),
+])
+def test_resume_refuses_rows_whose_settings_it_cannot_vouch_for(tmp_path, capsys, damage, fragment):
+    import json
+
+    out = tmp_path / "b"
+    assert bench(out, "--duration", "0.2") == 0
+    manifest = out / "bench.json"
+    body = json.loads(manifest.read_text())
+    if damage == "delete":
+        manifest.unlink()
+    elif damage == "oops":
+        manifest.write_text("{oops")
+    elif damage == "no settings":
+        del body["settings"]
+        manifest.write_text(json.dumps(body))
+    else:
+        body["settings"]["units"] = {"paper_case1_2d__asmc": body["settings"]["units"]["paper_case1_2d__pd_smc"]}
+        manifest.write_text(json.dumps(body))
+    before = (out / "results.csv").read_text()
+    capsys.readouterr()
+    for extra in (["--duration", "5"], ["--duration", "0.2"], ["--duration", "0.2", "--set", "outer.R=6"]):
+        assert bench(out, *extra, "--resume") == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and fragment in err, err
+        assert "--out" in err  # the way out
+    assert (out / "results.csv").read_text() == before  # nothing rewritten
+
+
+def test_a_resumed_bench_records_the_settings_of_the_rows_it_keeps_but_does_not_run(tmp_path):
+    import json
+
+    out = tmp_path / "b"
+    assert bench(out, "--duration", "0.2", "--controllers", "pd_smc,asmc") == 0
+    assert bench(out, "--duration", "0.2", "--resume") == 0  # pd_smc alone: asmc's row is kept
+    units = json.loads((out / "bench.json").read_text())["settings"]["units"]
+    assert set(units) == {"paper_case1_2d__pd_smc", "paper_case1_2d__asmc"}
+    assert bench(out, "--duration", "0.2", "--controllers", "pd_smc,asmc", "--resume") == 0
+
+
+@pytest.mark.parametrize("files", ["results.csv", {"a": 1}, ["../outside.txt"], ["/etc/hostname"], [3], ["."]])
+def test_overwrite_deletes_only_a_valid_list_of_the_benchs_own_files(tmp_path, capsys, files):
+    import json
+
+    out = tmp_path / "b"
+    assert bench(out, "--duration", "0.2") == 0
+    for name in ("r", "e", "s"):
+        (out / name).write_text("mine")
+    (tmp_path / "outside.txt").write_text("mine")
+    body = json.loads((out / "bench.json").read_text())
+    body["files"] = files
+    (out / "bench.json").write_text(json.dumps(body))
+    capsys.readouterr()
+    assert bench(out, "--duration", "0.2", "--overwrite") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "bench.json" in err and "another --out" in err, err
+    assert all((out / name).read_text() == "mine" for name in ("r", "e", "s"))
+    assert (tmp_path / "outside.txt").read_text() == "mine" and (out / "results.csv").exists()
+
+
+def test_bench_json_as_a_directory_is_one_line_exit_2(tmp_path, capsys):
+    out = tmp_path / "b"
+    (out / "bench.json").mkdir(parents=True)
+    (out / "results.csv").write_text("")
+    for extra in ([], ["--resume"], ["--overwrite"]):
+        assert bench(out, "--duration", "0.2", *extra) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "is a directory" in err, err
+
+
+def test_resume_and_overwrite_remove_the_temporaries_a_killed_worker_left(tmp_path):
+    out = tmp_path / "b"
+    assert bench(out, "--duration", "0.2") == 0
+    (out / "figures").mkdir(exist_ok=True)
+    stale = [out / "figures" / ".paper_case1_2d__pd_smc.png.a1b2c3d4.tmp", out / ".results.csv.zz99yy88.tmp"]
+    mine = [out / "figures" / "notes.tmp", out / ".mine.txt.a1b2c3d4.tmp"]
+    for path in stale + mine:
+        path.write_text("x")
+    assert bench(out, "--duration", "0.2", "--resume") == 0
+    assert not any(p.exists() for p in stale) and all(p.exists() for p in mine)
+    stale[0].write_text("x")
+    assert bench(out, "--duration", "0.2", "--overwrite") == 0
+    assert not stale[0].exists() and all(p.exists() for p in mine)
+
+
+def test_a_finished_units_figure_is_listed_in_bench_json_as_it_is_drawn(tmp_path, monkeypatch):
+    import json
+
+    from nsb_mujoco.bench import execute
+
+    seen = []
+    real = execute.write_results
+
+    def spy(path, rows, grid_keys):  # every rewrite of results.csv after a unit: bench.json already lists its figure
+        real(path, rows, grid_keys)
+        if rows:
+            seen.append(json.loads((path.parent / "bench.json").read_text())["files"])
+    monkeypatch.setattr(execute, "write_results", spy)
+    out = tmp_path / "b"
+    assert cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc", "--quiet", "--workers", "1",
+                     "--duration", "0.2", "--out", str(out)]) == 0
+    assert "figures/paper_case1_2d__pd_smc.png" in seen[0], seen[0]

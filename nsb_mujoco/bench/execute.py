@@ -32,11 +32,11 @@ from ..files import atomic_write, ensure_writable_dir
 from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
 from ..sim.loop import needs_optional_tasks, warm_up
 from .figure_data import figure_data
-from .output import Manifest, bench_settings, locked
+from .output import Manifest, bench_settings, locked, remove_stale_temporaries, row_slug
 from .leaderboard import leaderboard, success_matrix, write_leaderboard
 from .plan import RunUnit, figure_tag, safe_name
 from .report import summarize, write_report
-from .results import _row_key, prepare_output, write_results
+from .results import _row_key, earlier_settings, prepare_output, write_results
 
 @dataclass
 class BenchResult:
@@ -252,7 +252,12 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     out = Path(out_dir)
     grid_keys = [k for k, _ in units[0].grid] if units else []
     settings = bench_settings(units)
+    before = earlier_settings(out) if resume else {}
     kept, earlier_files = prepare_output(out, grid_keys, resume, overwrite, settings)
+    remove_stale_temporaries(out)  # what a killed bench or worker left half-written (out is locked)
+    kept_slugs = {row_slug(r, grid_keys) for r in kept}
+    # the record vouches for every row it keeps: the kept rows' units not planned now keep their settings
+    settings = {**settings, "units": {**{k: v for k, v in before.items() if k in kept_slugs}, **settings["units"]}}
     manifest = Manifest(out, {"units": [u.slug for u in units], "seeds": sorted({len(u.seeds) for u in units}),
                               "figures": figures, "video": video, "save_trajectories": save_trajectories,
                               "settings": settings}, earlier_files)
@@ -275,6 +280,7 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
         unit_rows, arrays = result.rows, result.data
         if result.figure is not None:
             drawn[unit.slug] = result.figure
+            manifest.add(result.figure)  # listed as it is written: a bench killed later still owns it
         rows.extend(unit_rows)  # the rows first: a failing write of the figure data loses none of them
         write_results(out / "results.csv", _ordered(rows, units, grid_keys), grid_keys)
         if arrays is not None:

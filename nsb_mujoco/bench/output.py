@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -41,27 +42,72 @@ def bench_settings(units) -> dict:
                                "duration": u.duration, "first seed": u.seeds[0]} for u in units}}
 
 
-def check_resumable(out: Path, settings: dict) -> None:
-    """Refuse (one line) to resume a bench whose bench.json records other settings for a unit both plan (or
-    another version), naming the unit and what differs; a bench.json without settings (older) is accepted."""
+def read_manifest(out: Path, flag: str) -> dict | None:
+    """out's bench.json as a dict (None: there is none), or ScenarioError (one line, naming ``flag``'s way out)
+    for one that is a directory, cannot be read or is not a JSON object."""
+    path = out / MANIFEST
+    if path.is_dir():
+        raise ScenarioError(f"{flag}: {path} is a directory, not a bench's record; move it away or use another --out")
     try:
-        earlier = json.loads((out / MANIFEST).read_text()).get("settings")
-    except (OSError, ValueError, AttributeError):
-        return
-    if not isinstance(earlier, dict):
-        return
+        text = path.read_text()
+    except FileNotFoundError:
+        return None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ScenarioError(f"{flag}: cannot read {path} ({getattr(err, 'strerror', None) or err}); move the "
+                            "bench's files away or use another --out") from None
+    try:
+        body = json.loads(text)
+    except ValueError as err:
+        body = err
+    if not isinstance(body, dict):
+        raise ScenarioError(f"{flag}: {path} is not a bench's record (not a JSON object); move the bench's files "
+                            "away or use another --out")
+    return body
+
+
+def check_resumable(out: Path, settings: dict, rows=(), grid_keys=()) -> dict:
+    """The settings of each unit recorded in out's bench.json (slug → settings), checked for a resume that keeps
+    ``rows`` (results.csv's finished rows): a row is kept only if bench.json is readable and records the
+    settings its unit ran with, equal to this bench's for a unit both plan (and the same version); anything
+    else is refused with one line naming the unit and what differs, or the way out."""
+    body = read_manifest(out, "--resume")
+    rows = list(rows)
+    if body is None or not isinstance(body.get("settings"), dict) or not isinstance(
+            body["settings"].get("units"), dict):
+        if not rows:
+            return {}  # nothing kept: nothing to vouch for
+        what = f"no {MANIFEST}" if body is None else f"a {MANIFEST} without the bench's settings"
+        raise ScenarioError(f"--resume: {out} holds {len(rows)} finished row(s) in {RESULTS} but {what}: the "
+                            "settings they ran with are unknown, so they cannot be kept; " + (
+                                f"move {RESULTS} away or use another --out" if body is None else
+                                "--overwrite to start afresh, or another --out"))
+    earlier = body["settings"]
     if earlier.get("version") != settings["version"]:
         raise ScenarioError(f"--resume: the bench in {out} ran nsb-mujoco {earlier.get('version')}, this is "
                             f"{settings['version']}: its rows would not compare; use another --out")
-    before = earlier.get("units") if isinstance(earlier.get("units"), dict) else {}
+    before = earlier["units"]
     for slug, now in settings["units"].items():
         then = before.get(slug)
         if not isinstance(then, dict):
-            continue  # a unit this bench adds
+            continue  # a unit this bench adds (a row of it without settings is refused below)
         for key, value in now.items():
             if then.get(key) != value:
                 raise ScenarioError(f"--resume: {slug} ran in {out} with another {key} ({_short(then.get(key))}, "
                                     f"now {_short(value)}): its rows would not compare; use another --out")
+    for row in rows:
+        slug = row_slug(row, grid_keys)
+        if not isinstance(before.get(slug), dict):
+            raise ScenarioError(f"--resume: {RESULTS} in {out} holds a row of {slug} (seed {row['seed']}) whose "
+                                f"settings {MANIFEST} does not record: it cannot be kept; --overwrite to start "
+                                "afresh, or another --out")
+    return {slug: value for slug, value in before.items() if isinstance(value, dict)}
+
+
+def row_slug(row: dict, grid_keys) -> str:
+    """The slug (plan.RunUnit.slug) of the unit a results row belongs to."""
+    from .plan import figure_tag, safe_name
+
+    return figure_tag(row["scenario"], [(k, row.get(k)) for k in grid_keys]) + "__" + safe_name(row["controller"])
 
 
 def _short(value) -> str:
@@ -101,18 +147,29 @@ def check_unlocked(out: Path) -> None:
                             "or use another --out")
 
 
-def listed_files(out: Path) -> list[str] | None:
-    """The files out's bench.json lists (None: no readable bench.json)."""
-    try:
-        files = json.loads((out / MANIFEST).read_text())["files"]
-    except (OSError, ValueError, KeyError, TypeError):
+def listed_files(out: Path, flag: str = "--out") -> list[str] | None:
+    """The files out's bench.json lists (None: no bench.json), each a relative path inside out; a bench.json
+    that cannot be read, or whose ``files`` is not such a list, is refused (ScenarioError, one line): a bench
+    removes or keeps exactly the files its own record lists, and cannot tell which those are."""
+    body = read_manifest(out, flag)
+    if body is None:
         return None
-    return [f for f in files if isinstance(f, str)]
+    files = body.get("files")
+    if not isinstance(files, list) or not all(isinstance(f, str) and f.strip() for f in files):
+        raise ScenarioError(f"{flag}: {out / MANIFEST}'s files is not a list of file names (got "
+                            f"{_short(files)}): not a bench's record; move the bench's files away or use another --out")
+    for name in files:
+        norm = os.path.normpath(name)
+        if os.path.isabs(name) or norm == "." or norm == ".." or norm.startswith(".." + os.sep) or "\0" in name:
+            raise ScenarioError(f"{flag}: {out / MANIFEST} lists {name!r}, which is not a file inside {out}: not a "
+                                "bench's record; move the bench's files away or use another --out")
+    return list(files)
 
 
 def claim(out: Path, resume: bool, overwrite: bool) -> list[str]:
     """Make out this bench's directory; the files an earlier bench wrote there that stay listed (resume)."""
-    listed = listed_files(out)
+    flag = "--resume" if resume else "--overwrite" if overwrite else "--out"
+    listed = listed_files(out, flag)
     if resume:
         return listed or ([RESULTS] if (out / RESULTS).exists() else [])
     if listed is None and not (out / RESULTS).exists():
@@ -126,10 +183,33 @@ def claim(out: Path, resume: bool, overwrite: bool) -> list[str]:
             path = (out / name).resolve()
             if path.is_relative_to(root) and path.is_file():
                 path.unlink()
+        remove_stale_temporaries(out)
         return []
     shown = MANIFEST if listed is not None else RESULTS
     raise ScenarioError(f"--out {out}: holds another bench's files ({shown}): --resume to finish that bench, "
                         "--overwrite to replace it, or another --out")
+
+
+# where a bench writes its files, and what their names end with (files.atomic_write's temporaries beside them)
+BENCH_FOLDERS = {".": (".json", ".csv", ".md"), "figures": (".png",), "trajectories": (".npz",), "videos": (".mp4",)}
+TEMPORARY = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$")
+
+
+def remove_stale_temporaries(out: Path) -> list[Path]:
+    """Remove what a killed bench (or worker) left of its atomic writes: ``.NAME.XXXXXXXX.tmp`` beside a file a
+    bench writes (files.atomic_write), in out and its figures/, trajectories/ and videos/. Called with out
+    locked (no live bench writes there); returns the files removed."""
+    removed = []
+    for folder, suffixes in BENCH_FOLDERS.items():
+        where = out / folder
+        if not where.is_dir() or where.is_symlink() and folder != ".":
+            continue
+        for path in where.iterdir():
+            match = TEMPORARY.match(path.name)
+            if match and match["name"].endswith(suffixes) and path.is_file() and not path.is_symlink():
+                path.unlink(missing_ok=True)
+                removed.append(path)
+    return removed
 
 
 class Manifest:

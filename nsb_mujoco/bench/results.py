@@ -9,7 +9,7 @@ from pathlib import Path
 from ..core.metrics import METRIC_KEYS, VERDICT_KEYS
 from ..errors import ScenarioError
 from ..files import atomic_write, ensure_writable_dir
-from .output import check_resumable, check_unlocked, claim
+from .output import MANIFEST, check_resumable, check_unlocked, claim, read_manifest
 from .plan import grid_text
 
 BASE_COLUMNS = ("scenario", "controller", "seed")
@@ -122,11 +122,27 @@ def prepare_output(out_dir, grid_keys, resume: bool, overwrite: bool = False,
     return the finished rows to keep and the files kept (resuming)."""
     out = ensure_writable_dir(out_dir)
     check_unlocked(out)
-    if resume and settings is not None:
-        check_resumable(out, settings)
+    if (out / MANIFEST).is_dir():
+        read_manifest(out, "--resume" if resume else "--overwrite" if overwrite else "--out")  # its one line
     results = out / "results.csv"
+    if results.is_dir():
+        raise ScenarioError(f"--out {out}: {results} is a directory, not a bench's results; move it away or use "
+                            "another --out")
     if resume and results.exists():  # a foreign or corrupt file is reported, never overwritten
         earlier = [r for r in read_results(results, grid_keys) if r["status"] in ("ok", "diverged")]
     else:
         earlier = []
+    if resume and settings is not None:
+        check_resumable(out, settings, earlier, grid_keys)  # a row is kept only with the settings it ran with
     return earlier, claim(out, resume, overwrite)
+
+
+def earlier_settings(out_dir) -> dict:
+    """The unit settings out's bench.json records (slug → settings; {} for none): a resumed bench's record
+    keeps those of the units whose rows it keeps without running them."""
+    try:
+        body = read_manifest(Path(out_dir), "--resume") or {}
+    except ScenarioError:
+        return {}
+    units = body.get("settings", {}).get("units") if isinstance(body.get("settings"), dict) else None
+    return {k: v for k, v in units.items() if isinstance(v, dict)} if isinstance(units, dict) else {}
