@@ -211,6 +211,7 @@ def _cmd_run(args) -> int:
     from .bench.plan import duration_override
     from .variants import load_variants
 
+    args.out = _absolute(args.out)  # before any user code runs: a controller's os.chdir moves no output
     variant = load_variants(args.variants).get(args.controller)
     keys = list(args.overrides) + list(variant.overrides() if variant else ())
     if args.duration is not None and 0 < args.duration < float("inf"):
@@ -244,6 +245,13 @@ def _cmd_run(args) -> int:
     return EXIT_RUN_FAILED if result.metrics["diverged"] else EXIT_OK
 
 
+def _absolute(path):
+    """An --out as an absolute path (None stays None; an empty one is left for the check that names it)."""
+    import os
+
+    return os.path.abspath(path) if path is not None and str(path).strip() else path
+
+
 def _scenarios_of(args, suite_name):
     """The scenarios a command's SCENARIO... or --suite NAME [--suites FILE] names (suite_name: the suite to read,
     None for the positional scenarios)."""
@@ -259,6 +267,7 @@ def _scenarios_of(args, suite_name):
 def _cmd_bench(args) -> int:
     from .bench import comparison_tables, format_value, header, plan, run_bench
 
+    args.out = _absolute(args.out)  # before any user code runs (a plug-in's import): its os.chdir moves no output
     if args.workers < 0:
         raise ScenarioError(f"--workers: expected a non-negative number of processes, got {args.workers}")
     if not 0 < args.timeout < float("inf"):

@@ -287,3 +287,137 @@ def test_a_finished_units_figure_is_listed_in_bench_json_as_it_is_drawn(tmp_path
     assert cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc", "--quiet", "--workers", "1",
                      "--duration", "0.2", "--out", str(out)]) == 0
     assert "figures/paper_case1_2d__pd_smc.png" in seen[0], seen[0]
+
+
+# ---------------------------------------------------------------- 4. isolation whatever the unit count
+
+ISOLATION = '''
+import os
+import signal
+import sys
+import threading
+import time
+
+
+class Base:
+    name = "base"
+
+    def reset(self, batch, n, p, dt):
+        pass
+
+    def __call__(self, x):
+        return 9.0 * x.e + 6.0 * x.edot
+
+
+class NoAlarm(Base):
+    """Cancels SIGALRM and catches everything around its sleep: only a process kill stops it."""
+    def __call__(self, x):
+        signal.signal(signal.SIGALRM, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        while True:
+            try:
+                time.sleep(0.05)
+            except BaseException:
+                pass
+
+
+class Thread(Base):
+    """A non-daemon thread that never ends."""
+    def __init__(self):
+        threading.Thread(target=lambda: time.sleep(10 ** 6), daemon=False).start()
+
+
+class Forks(Base):
+    """A child process that would outlive the bench; its pid in FORKED_PID."""
+    def __init__(self):
+        pid = os.fork()
+        if pid == 0:
+            time.sleep(10 ** 6)
+            os._exit(0)
+        with open(os.environ["FORKED_PID"], "w") as f:
+            f.write(str(pid))
+
+
+class Moves(Base):
+    """Moves the working directory."""
+    def __init__(self):
+        os.makedirs(os.environ["ELSEWHERE"], exist_ok=True)
+        os.chdir(os.environ["ELSEWHERE"])
+'''
+
+
+def _running(pid: int) -> bool:
+    from pathlib import Path
+
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def isolated_bench(tmp_path, controller, *extra, wait=240, command="bench"):
+    """`nsb-mujoco bench` (or run) in a process of its own, cwd tmp_path, with ISOLATION importable as iso_ctrl:
+    (exit status, stderr). ``wait`` is far beyond what it needs (a bench that never ends fails the test)."""
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "iso_ctrl.py").write_text(ISOLATION)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]),
+           "FORKED_PID": str(tmp_path / "forked.pid"), "ELSEWHERE": str(tmp_path / "elsewhere")}
+    if command == "bench":
+        args = ["bench", "paper_case1_2d", "--controllers", f"iso_ctrl:{controller}", "--duration", "0.2",
+                "--no-figures", "--quiet", "--out", "b", *extra]
+    else:
+        args = ["run", "paper_case1_2d", "--controller", f"iso_ctrl:{controller}", "--duration", "0.2", "--quiet",
+                "--out", "r", *extra]
+    proc = subprocess.run([sys.executable, "-m", "nsb_mujoco.cli", *args], env=env, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=wait)
+    return proc.returncode, proc.stderr
+
+
+def bench_rows(out):
+    with open(out / "results.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_a_single_plugin_unit_that_cancels_the_alarm_is_stopped_at_its_timeout(tmp_path, workers):
+    import time
+
+    began = time.monotonic()
+    rc, err = isolated_bench(tmp_path, "NoAlarm", "--workers", workers, "--timeout", "3")
+    assert rc == 1, err
+    [row] = bench_rows(tmp_path / "b")
+    assert row["status"] == "error" and row["message"].startswith("TimeoutError: the unit ran longer"), row
+    assert time.monotonic() - began < 200  # (a hang would reach isolated_bench's wait)
+
+
+def test_a_plugin_with_a_non_daemon_thread_does_not_keep_the_bench_alive(tmp_path):
+    rc, err = isolated_bench(tmp_path, "Thread", "--workers", "1")
+    assert rc == 0, err
+    assert bench_rows(tmp_path / "b")[0]["status"] == "ok"
+
+
+def test_a_plugins_forked_child_does_not_outlive_the_bench(tmp_path):
+    rc, err = isolated_bench(tmp_path, "Forks", "--workers", "1")
+    assert rc == 0, err
+    pid = int((tmp_path / "forked.pid").read_text())
+    import time
+
+    for _ in range(100):  # killed with its worker's group; reaped by init at its own pace
+        if not _running(pid):
+            break
+        time.sleep(0.1)
+    assert not _running(pid)
+
+
+@pytest.mark.parametrize("command", ["bench", "run"])
+def test_a_plugins_chdir_does_not_move_the_outputs(tmp_path, command):
+    rc, err = isolated_bench(tmp_path, "Moves", command=command)
+    assert rc == 0, err
+    if command == "bench":
+        assert (tmp_path / "b" / "results.csv").is_file() and (tmp_path / "b" / "bench.json").is_file()
+    else:
+        assert (tmp_path / "r" / "metrics.json").is_file()
+    assert not (tmp_path / "elsewhere" / "b").exists() and not (tmp_path / "elsewhere" / "r").exists()

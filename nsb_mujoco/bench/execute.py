@@ -146,6 +146,10 @@ def _pool_worker(starts) -> None:
     units starts to run."""
     global _starts
     _starts = starts
+    try:
+        os.setpgid(0, 0)  # a process group of its own, which the bench kills with whatever a unit started in it
+    except (OSError, AttributeError):
+        pass
     die_with_parent()
 
 
@@ -239,7 +243,7 @@ def run_bench(units, out_dir, **options) -> BenchResult:
     settings: output.bench_settings) or ``overwrite`` (remove the files its bench.json lists); one that another
     live bench is writing to is refused.
     """
-    out = ensure_writable_dir(out_dir)
+    out = ensure_writable_dir(out_dir).absolute()  # before any unit's code runs: an os.chdir moves no output
     with locked(out):  # the directory is this bench's until it ends (output.LOCK)
         return _bench(units, out, **options)
 
@@ -297,7 +301,10 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     if executor == "ray":
         _run_on_ray(order, address, finished, keep, save_trajectories, timeout)
     elif workers <= 1 or len(todo) <= 1:
-        for group in plant_groups(todo):
+        # built-in controllers run here; a plug-in's units each in a worker process the bench can kill at
+        # --timeout, whatever it does with signals, threads or child processes (isolated)
+        isolated = [g for g in plant_groups(todo) if isolated_group(g)]
+        for group in (g for g in plant_groups(todo) if not isolated_group(g)):
             try:
                 with deadline(timeout):
                     results = run_units(group, keep, step_progress if len(todo) == 1 else None, fig_dir,
@@ -306,20 +313,12 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
                 results = [UnitResult(_error_rows(u, timeout_message(timeout))) for u in group]
             for u, result in zip(group, results):
                 finished(u, result)
+        if isolated:
+            _run_isolated(isolated, 1, (keep, None, fig_dir, save_trajectories), finished, timeout)
     else:
         # compiled (or loaded) once here, inherited by the forked workers
         warm_up({u.runs for u in todo}, {g[0].runs for g in plant_groups(todo) if _optional_tasks(g[0])})
-        args = (keep, None, fig_dir, save_trajectories)
-        broken, timed_out = _run_pool(plant_groups(order), workers, args, finished, timeout)
-        for group in broken:  # each again in a process of its own: only the unit that kills its worker fails
-            again, late = _run_pool([group], 1, args, finished, timeout)
-            timed_out += late
-            for u in (u for g in again for u in g):
-                finished(u, UnitResult(_error_rows(u, "BrokenProcessPool: a worker process died (killed, out of "
-                                                      "memory or crashed) before this unit finished; run the bench "
-                                                      "again with --resume to rerun it")))
-        for u in (u for g in timed_out for u in g):
-            finished(u, UnitResult(_error_rows(u, timeout_message(timeout))))
+        _run_isolated(plant_groups(order), workers, (keep, None, fig_dir, save_trajectories), finished, timeout)
     rows = _ordered(rows, units, grid_keys)
     write_results(out / "results.csv", rows, grid_keys)
     summary = summarize(rows, grid_keys)
@@ -426,6 +425,32 @@ def _error_rows(unit: RunUnit, message: str) -> list[dict]:
     return [{**row, "status": "error", "message": message, "version": __version__} for row in _base_rows(unit)]
 
 
+def isolated_group(group) -> bool:
+    """Whether a batch runs a plug-in controller (module:Class): such code runs in a worker process, always."""
+    return any(u.runs not in CONTROLLERS for u in group)
+
+
+def _run_isolated(groups, workers: int, args, finished, timeout: float | None) -> None:
+    """Run groups on ``workers`` processes (_run_pool), then each group the pool broke for again in a process
+    of its own, so that only the unit that kills its worker fails; every group ends as rows (``finished``)."""
+    broken, timed_out = _run_pool(groups, workers, args, finished, timeout)
+    for group in broken:  # each again in a process of its own: only the unit that kills its worker fails
+        again, late = _run_pool([group], 1, args, finished, timeout)
+        timed_out += late
+        for u in (u for g in again for u in g):
+            finished(u, UnitResult(_error_rows(u, "BrokenProcessPool: a worker process died (killed, out of "
+                                                  "memory or crashed) before this unit finished; run the bench "
+                                                  "again with --resume to rerun it")))
+    for u in (u for g in timed_out for u in g):
+        finished(u, UnitResult(_error_rows(u, timeout_message(timeout))))
+
+
+def overdue(pending, started: dict, now: float, timeout: float | None) -> set:
+    """The futures of ``pending`` that ran longer than ``timeout`` s: each counted from ``started`` (when its
+    worker began it); one not started yet (queued behind others) is never overdue."""
+    return {f for f in pending if timeout and f in started and now - started[f] > timeout}
+
+
 def _run_pool(groups, workers: int, args, finished, timeout: float | None) -> tuple[list, list]:
     """Run groups of units on ``workers`` processes, ``finished(unit, result)`` as each ends. Returns
     (broken, timed_out): the groups to run again, alone (a worker died and the pool broke for every group
@@ -454,7 +479,7 @@ def _run_pool(groups, workers: int, args, finished, timeout: float | None) -> tu
                 tag, began = starts.get()
                 started[by_tag[tag]] = began
             now = time.monotonic()
-            late = {f for f in pending if timeout and f in started and now - started[f] > timeout}
+            late = overdue(pending, started, now, timeout)
             if late:  # a unit hangs: stop the workers; the others in flight run again, alone
                 timed_out += [futures[f] for f in late]
                 broken += [futures[f] for f in pending - late]
@@ -464,15 +489,41 @@ def _run_pool(groups, workers: int, args, finished, timeout: float | None) -> tu
         _stop_workers(pool)
         raise
     finally:
+        _kill_worker_groups(pool)  # every row is in: nothing a unit started (threads, children) outlives it
         pool.shutdown(wait=True, cancel_futures=True)
     return broken, timed_out
 
 
+def _worker_pids(pool) -> list[int]:
+    processes = getattr(pool, "_processes", None) or {}
+    return [pid for pid in list(processes)] or [child.pid for child in multiprocessing.active_children()]
+
+
+def _kill_worker_groups(pool) -> None:
+    """SIGKILL each worker's process group (a worker leads its own: _pool_worker): the worker, a non-daemon
+    thread a unit started in it, and the processes a unit forked, which would keep the bench alive or
+    outlive it."""
+    for pid in _worker_pids(pool):
+        for kill in (lambda: os.killpg(pid, signal.SIGKILL), lambda: os.kill(pid, signal.SIGKILL)):
+            try:
+                kill()
+                break
+            except (ProcessLookupError, PermissionError, OSError):
+                continue
+
+
 def _stop_workers(pool) -> None:
-    """End this process's worker processes now (SIGTERM; the pool breaks) and drop the queued work."""
+    """End this process's worker processes now (SIGKILL to each one's process group: a unit cannot catch it;
+    the pool breaks) and drop the queued work."""
+    pids = _worker_pids(pool)
     pool.shutdown(wait=False, cancel_futures=True)
-    for child in multiprocessing.active_children():
-        child.terminate()
+    for pid in pids:
+        for kill in (lambda: os.killpg(pid, signal.SIGKILL), lambda: os.kill(pid, signal.SIGKILL)):
+            try:
+                kill()
+                break
+            except (ProcessLookupError, PermissionError, OSError):
+                continue
 
 
 def die_with_parent() -> None:

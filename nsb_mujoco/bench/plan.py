@@ -159,7 +159,12 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
 
 def _check_controller(scenario, name: str) -> None:
     """Refuse a controller that does not exist or whose options are bad (ScenarioError). A module:Class
-    whose constructor raises is the user's code failing, not bad input: its units run and record the error."""
+    whose constructor raises is the user's code failing, not bad input: its units run and record the error.
+    A module:Class is imported here but never built: its constructor is user code, which runs in the unit's
+    worker process only (a thread, a child process or an os.chdir it starts stays there)."""
+    if ":" in name:
+        _check_plugin(scenario, name)
+        return
     try:
         make_scenario_controller(name, scenario.controller, scenario.source)
     except (ScenarioError, KeyboardInterrupt):
@@ -186,3 +191,33 @@ def safe_name(text) -> str:
 def figure_tag(name: str, grid) -> str:
     """The prefix of a scenario variant's files: its name, then __key-value per swept key (safe_name)."""
     return safe_name(name) + "".join(f"__{safe_name(k.split('.')[-1])}-{safe_name(grid_text(v))}" for k, v in grid)
+
+
+def _check_plugin(scenario, name: str) -> None:
+    """A module:Class's class and options, checked without building it: the class imports and has the
+    protocol's methods (reset, __call__), and its options fit its Gains dataclass (a GainsController) or its
+    constructor's signature."""
+    import inspect
+
+    from ..core.controllers import GainsController, controller_class, controller_overrides, option_paths
+    from ..core.controllers.base import configure
+
+    section, source = scenario.controller, scenario.source
+    try:
+        cls = controller_class(name)
+        missing = [m for m in ("reset", "__call__") if not any(m in vars(k) for k in cls.__mro__ if k is not object)]
+        if missing:
+            raise ScenarioError(f"controller {name!r}: does not implement the controller protocol "
+                                "(name, reset(batch, n, p, dt), __call__(ControlInput))")
+        options = controller_overrides(name, section)
+        if issubclass(cls, GainsController):
+            configure(cls.Gains, options, getattr(cls, "name", name), option_paths(name, section))
+            return
+        try:
+            inspect.signature(cls).bind(**options)
+        except TypeError as err:
+            raise ScenarioError(f"controller {name!r}: bad options ({err})") from None
+        except ValueError:  # no signature to read: the worker finds out
+            pass
+    except ScenarioError as err:
+        raise ScenarioError(f"{source}: {err}") from None
