@@ -584,6 +584,14 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("nsb-mujoco: interrupted", file=sys.stderr)
         return 130
+    except ValueError:
+        if not getattr(sys.stdout, "closed", False):
+            raise
+        # a controller's code closed standard output (run's controllers run in this process): the files are
+        # written, the summary cannot be printed
+        print("nsb-mujoco: error: standard output was closed during the command (by the controller's code?): "
+              "its files are written, its summary is not printed", file=sys.stderr)
+        return EXIT_RUN_FAILED
     except BrokenPipeError:  # the reader of stdout left (`nsb-mujoco list | head`): every file is written already
         import os
 

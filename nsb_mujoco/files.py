@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -59,3 +61,41 @@ def process_alive(pid: int) -> bool:
     except PermissionError:
         return True
     return True
+
+
+def json_text(value, indent=2) -> bytes:
+    """``value`` as strict JSON (no NaN or Infinity, which strict parsers refuse), UTF-8, newline-terminated: a
+    non-finite number becomes null, and the dict that held it says why under ``null_because`` (its key →
+    "NaN: not a finite number"; for a list's entry, the list's key)."""
+    return (json.dumps(finite(value), indent=indent, allow_nan=False) + "\n").encode()
+
+
+def finite(value):
+    """``value`` with every non-finite float null, and the reason in ``null_because`` of the dict holding it."""
+    if isinstance(value, dict):
+        out, why = {}, {}
+        for key, item in value.items():
+            bad = _non_finite(item)
+            if bad:
+                why[key] = f"{bad}: not a finite number"
+            out[key] = finite(item)
+        if why:
+            out["null_because"] = {**(out.get("null_because") or {}), **why}
+        return out
+    if isinstance(value, (list, tuple)):
+        return [finite(item) for item in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _non_finite(item) -> str | None:
+    """'NaN' / 'Infinity' / '-Infinity' for a non-finite float, or a list (not a dict) holding one; else None."""
+    if isinstance(item, float) and not math.isfinite(item):
+        return "NaN" if item != item else ("Infinity" if item > 0 else "-Infinity")
+    if isinstance(item, (list, tuple)):
+        for x in item:
+            bad = _non_finite(x)
+            if bad:
+                return bad
+    return None

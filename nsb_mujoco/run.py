@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .files import atomic_write
+from .files import atomic_write, json_text
 from .core.metrics import METRIC_KEYS
 from .sim import PER_RUN_KEYS, Trajectory, simulate, trajectory_metrics
 
@@ -24,7 +24,7 @@ class RunResult:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         metrics_path, traj_path = out / "metrics.json", out / "trajectory.npz"
-        atomic_write(metrics_path, lambda f: f.write(json.dumps(self.metrics, indent=2).encode() + b"\n"))
+        atomic_write(metrics_path, lambda f: f.write(json_text(self.metrics)))  # strict JSON: non-finite → null
         atomic_write(traj_path, lambda f: np.savez(f, **self.trajectory_arrays()))
         return metrics_path, traj_path
 

@@ -421,3 +421,65 @@ def test_a_plugins_chdir_does_not_move_the_outputs(tmp_path, command):
     else:
         assert (tmp_path / "r" / "metrics.json").is_file()
     assert not (tmp_path / "elsewhere" / "b").exists() and not (tmp_path / "elsewhere" / "r").exists()
+
+
+# ---------------------------------------------------------------- 5. outputs are valid JSON
+
+def strict_json(text):
+    import json
+
+    def refuse(constant):
+        raise ValueError(f"not JSON: {constant}")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_metrics_json_holds_null_with_the_reason_for_a_non_finite_metric(tmp_path):
+    from nsb_mujoco.run import run_scenario
+
+    result = run_scenario(load_scenario("paper_case1_2d"), "pd_smc", duration=0.05)
+    result.metrics.update(tracking_rms=float("nan"), torque_peak=float("inf"))
+    result.save(tmp_path)
+    m = strict_json((tmp_path / "metrics.json").read_text())
+    assert m["tracking_rms"] is None and m["torque_peak"] is None
+    assert m["null_because"] == {"tracking_rms": "NaN: not a finite number",
+                                 "torque_peak": "Infinity: not a finite number"}
+
+
+def test_summary_json_is_strict_json_when_a_metric_is_infinite(tmp_path):
+    from nsb_mujoco.bench.report import summarize
+    from nsb_mujoco.files import json_text
+
+    rows = [{"scenario": "s", "controller": "c", "seed": s, "status": "ok", "success": False,
+             "torque_peak": float("inf"), "tracking_rms": 1.0} for s in range(2)]
+    with np.errstate(invalid="ignore"):  # inf − inf in the std
+        summary = strict_json(json_text(summarize(rows, [])).decode())
+    peak = summary[0]["metrics"]["torque_peak"]
+    assert peak["mean"] is None and peak["null_because"]["mean"] == "Infinity: not a finite number"
+
+
+def test_a_controller_closing_stdout_is_one_line_not_a_traceback(tmp_path):
+    import subprocess
+    import sys
+
+    (tmp_path / "closes.py").write_text(textwrap.dedent('''
+        import sys
+
+        class Closes:
+            name = "closes"
+
+            def reset(self, batch, n, p, dt):
+                sys.stdout.close()
+
+            def __call__(self, x):
+                return 9.0 * x.e + 6.0 * x.edot
+    '''))
+    import os
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run([sys.executable, "-m", "nsb_mujoco.cli", "run", "paper_case1_2d", "--controller",
+                           "closes:Closes", "--duration", "0.05", "--out", str(tmp_path / "r")], env=env,
+                          capture_output=True, text=True, timeout=240)
+    err = proc.stderr.strip()
+    assert proc.returncode == 1 and len(err.splitlines()) == 1, err
+    assert "standard output was closed" in err and "Traceback" not in err
+    assert (tmp_path / "r" / "metrics.json").is_file()

@@ -11,7 +11,6 @@ worker that ran it; the figures that compare controllers, once all have run.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import multiprocessing
 import signal
@@ -28,7 +27,7 @@ from .. import __version__
 from ..core.controllers import CONTROLLERS
 from ..core.metrics import disabled_text
 from ..errors import ScenarioError, one_line
-from ..files import atomic_write, ensure_writable_dir
+from ..files import atomic_write, ensure_writable_dir, json_text
 from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
 from ..sim.loop import needs_optional_tasks, warm_up
 from .figure_data import figure_data
@@ -322,7 +321,7 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     rows = _ordered(rows, units, grid_keys)
     write_results(out / "results.csv", rows, grid_keys)
     summary = summarize(rows, grid_keys)
-    atomic_write(out / "summary.json", lambda f: f.write(json.dumps(summary, indent=2).encode() + b"\n"))
+    atomic_write(out / "summary.json", lambda f: f.write(json_text(summary)))  # strict JSON: non-finite → null
     groups: dict = {}
     if figures:
         from .figures import bench_figures
