@@ -430,39 +430,34 @@ def test_a_hanging_unit_is_stopped_at_its_timeout_and_the_others_finish(tmp_path
     assert_only_the_hanging_unit_timed_out(rows, "3")
 
 
-SLOW = '''
-import time
+def test_a_unit_queued_behind_others_is_timed_from_its_own_start(tmp_path, monkeypatch):
+    """One worker, two units: the first hangs, the second waits in the pool's queue. With a clock 1000 s ahead
+    of the workers' and a 100 s timeout, the first is overdue as soon as its worker says it began; the second,
+    never begun, is not timed out but run again (the pool's queue used to start the clock). No wall-clock
+    margin decides it (issue 29: this test relied on 6 s sleeps against an 8 s timeout and failed under load)."""
+    import time
 
-class Six:
-    name = "six"
-    wait = 6.0
+    from nsb_mujoco.bench import plan
+    from nsb_mujoco.bench.execute import _run_pool, plant_groups
 
-    def reset(self, batch, n, p, dt):  # the run's first reset takes `wait` seconds
-        if not getattr(self, "slept", False):
-            time.sleep(self.wait)
-            self.slept = True
-
-    def __call__(self, x):
-        return 9.0 * x.e + 6.0 * x.edot
-
-class SixToo(Six):
-    name = "six_too"
-
-class Three(Six):
-    name = "three"
-    wait = 3.0
-'''
+    (tmp_path / "hang_ctrl.py").write_text(HANGING)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    groups = plant_groups(plan(["paper_case1_2d"], "hang_ctrl:Hangs,pd_smc", 1, 0.05))
+    assert [g[0].controller for g in groups] == ["hang_ctrl:Hangs", "pd_smc"]
+    done = []
+    broken, timed_out = _run_pool(groups, 1, (False, None, None, False), lambda u, r: done.append(u), 100.0,
+                                  clock=lambda: time.monotonic() + 1000.0)
+    assert timed_out == [groups[0]] and broken == [groups[1]] and done == []
 
 
-def test_a_unit_queued_behind_others_is_timed_from_its_own_start(tmp_path):
-    """Two workers, three units: the third waits ~6 s in the pool's queue, then runs 3 s. Its clock starts when
-    a worker takes it up, so 8 s is enough for each (the pool's queue used to start the clock: 9 s)."""
-    rc, took, rows = _bench_with_hanging_unit(tmp_path, SLOW, "--controllers",
-                                              "hang_ctrl:Six,hang_ctrl:SixToo,hang_ctrl:Three", "--workers", "2",
-                                              "--timeout", "8")
-    assert {name: row["status"] for name, row in rows.items()} == dict.fromkeys(
-        ["hang_ctrl:Six", "hang_ctrl:SixToo", "hang_ctrl:Three"], "ok"), rows
-    assert rc == 0 and took > 9.0
+def test_overdue_counts_from_each_units_own_start():
+    from nsb_mujoco.bench.execute import overdue
+
+    running, queued, fresh = "running", "queued", "fresh"
+    started = {running: 0.0, fresh: 95.0}
+    assert overdue({running, queued, fresh}, started, 101.0, 100.0) == {running}
+    assert overdue({running, queued, fresh}, started, 1e9, 100.0) == {running, fresh}  # queued: never
+    assert overdue({running}, started, 1e9, None) == set()
 
 
 STUBBORN = HANGING.replace("""        while True:

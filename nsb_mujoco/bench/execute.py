@@ -450,7 +450,8 @@ def overdue(pending, started: dict, now: float, timeout: float | None) -> set:
     return {f for f in pending if timeout and f in started and now - started[f] > timeout}
 
 
-def _run_pool(groups, workers: int, args, finished, timeout: float | None) -> tuple[list, list]:
+def _run_pool(groups, workers: int, args, finished, timeout: float | None,
+              clock=time.monotonic) -> tuple[list, list]:
     """Run groups of units on ``workers`` processes, ``finished(unit, result)`` as each ends. Returns
     (broken, timed_out): the groups to run again, alone (a worker died and the pool broke for every group
     in flight, or the pool was stopped for another group's time), and the groups that ran longer than
@@ -477,7 +478,7 @@ def _run_pool(groups, workers: int, args, finished, timeout: float | None) -> tu
             while not starts.empty():  # a queued group's clock starts when a worker takes it up, not before
                 tag, began = starts.get()
                 started[by_tag[tag]] = began
-            now = time.monotonic()
+            now = clock()  # (a test's fake clock: the workers' start times stay time.monotonic's)
             late = overdue(pending, started, now, timeout)
             if late:  # a unit hangs: stop the workers; the others in flight run again, alone
                 timed_out += [futures[f] for f in late]
