@@ -584,8 +584,11 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         ck.fail("robots.mass" + (f"[{i}]" if isinstance(robots.get("mass"), list) else ""),
                 f"expected at least {MIN_MASS:g} kg (MuJoCo's smallest mass of a moving body), got {mass[i]:g}")
 
+    name = raw.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name.strip() or any(c in name for c in "\n\r\x00\x0b\x0c\x85\u2028\u2029"):
+        ck.fail("name", f"expected a one-line string, got {_describe(name) if not isinstance(name, str) else repr(name)}")
     return Scenario(
-        name=str(raw.get("name", Path(source).stem)),
+        name=name,
         source=source,
         description=str(raw.get("description") or ""),
         dim=p, duration=duration, timestep=timestep, control_decimation=decimation, seed=seed,
@@ -608,7 +611,8 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         velocity_noise_std=ck.number("noise.velocity_std", noise.get("velocity_std", 0.0), nonnegative=True),
         divergence_distance=divergence_distance,
         velocity_bound=velocity_bound,
-        randomize=_randomize(ck, raw.get("randomize"), n, len(obstacles)),
+        randomize=_randomize(ck, raw.get("randomize"), n, len(obstacles), q0, target.position(0.0),
+                             divergence_distance, mass),
         raw=raw,
     )
 
@@ -623,7 +627,30 @@ def _range(ck: _Checker, path: str, value, *, positive: bool) -> tuple[float, fl
     return lo, hi
 
 
-def _randomize(ck: _Checker, raw, n: int, m: int) -> RandomizeConfig | None:
+def _randomize(ck: _Checker, raw, n: int, m: int, q0=None, target0=None, divergence_distance: float = np.inf,
+               mass=None) -> RandomizeConfig | None:
+    """The randomize section; the values it can draw are held to the file's own limits (a start within
+    divergence.distance of the target, a mass MuJoCo can compile), refused here rather than met at step 0."""
+    config = _randomize_section(ck, raw, n, m)
+    if config is None or q0 is None:
+        return config
+    if config.annulus is not None and config.annulus[1] > divergence_distance:
+        ck.fail("randomize.annulus", f"draws starts up to {config.annulus[1]:g} m from the target, beyond "
+                f"divergence.distance ({divergence_distance:g} m): such a run would diverge at its first step")
+    if config.jitter:
+        farthest = np.linalg.norm(np.abs(np.asarray(q0) - np.asarray(target0)) + config.jitter, axis=1)
+        i = int(np.argmax(farthest))
+        if farthest[i] > divergence_distance:
+            ck.fail("randomize.jitter", f"{config.jitter:g} m can start robot {i} up to {farthest[i]:g} m from the "
+                    f"target, beyond divergence.distance ({divergence_distance:g} m): such a run would diverge at "
+                    "its first step")
+    if config.mass is not None and mass is not None and config.mass[0] * float(np.min(mass)) < MIN_MASS:
+        ck.fail("randomize.mass", f"can draw a mass of {config.mass[0] * float(np.min(mass)):g} kg, below "
+                f"{MIN_MASS:g} kg (MuJoCo's smallest mass of a moving body)")
+    return config
+
+
+def _randomize_section(ck: _Checker, raw, n: int, m: int) -> RandomizeConfig | None:
     if raw is None:
         return None
     section = ck.mapping("randomize", raw, {"jitter", "annulus", "mass", "disturbance", "obstacle"})

@@ -483,3 +483,27 @@ def test_a_controller_closing_stdout_is_one_line_not_a_traceback(tmp_path):
     assert proc.returncode == 1 and len(err.splitlines()) == 1, err
     assert "standard output was closed" in err and "Traceback" not in err
     assert (tmp_path / "r" / "metrics.json").is_file()
+
+
+# ---------------------------------------------------------------- 7. the low cases
+
+@pytest.mark.parametrize("override, fragment", [
+    ("name=[1, 2]", "name: expected a one-line string, got a list of 2"),
+    ("name=3", "name: expected a one-line string"),
+    ('name="two\\nlines"', "name: expected a one-line string, got 'two\\nlines'"),
+    ("randomize={jitter: 1.0e9}", "randomize.jitter: 1e+09 m can start robot"),
+    ("randomize={annulus: [1, 5000]}", "randomize.annulus: draws starts up to 5000 m from the target, beyond "
+                                       "divergence.distance (1000 m)"),
+    ("randomize={mass: [1.0e-20, 1]}", "randomize.mass: can draw a mass of 1e-20 kg"),
+])
+def test_a_bad_name_or_a_randomize_beyond_the_files_own_limits_is_refused_at_load(override, fragment, tmp_path,
+                                                                                   capsys):
+    rc = cli.main(["run", "paper_case1_2d", "--set", override, "--duration", "0.1", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1, err
+    assert fragment in err, err
+
+
+def test_a_randomize_within_the_limits_loads():
+    sc = load_scenario("paper_case1_2d", ["randomize={jitter: 1.0, mass: [0.5, 2]}", "name=mine 2"])
+    assert sc.name == "mine 2" and sc.randomize.jitter == 1.0
