@@ -221,9 +221,10 @@ def test_a_scenario_that_draws_nothing_per_seed_runs_once_and_its_seeds_copy_tha
     (tmp_path / "mine.py").write_text("from nsb_mujoco.core.controllers.pd_smc import PDSMC\n\n"
                                       "class Mine(PDSMC):\n    pass\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    calls.clear()
-    run_bench(plan(["paper_case1_2d"], "mine:Mine", seeds=2, duration=0.2), tmp_path / "b", figures=False, workers=1)
-    assert calls == [[0, 1]]  # a Python controller may draw: every seed runs
+    mine = plan(["paper_case1_2d"], "mine:Mine", seeds=2, duration=0.2)
+    assert not execute.runs_once(mine[0], load_scenario("paper_case1_2d"))  # a Python controller may draw:
+    run_bench(mine, tmp_path / "b", figures=False, workers=1)  # every seed runs (in a worker process: issue 29)
+    assert [r["seed"] for r in read_csv(tmp_path / "b" / "results.csv")] == ["0", "1"]
 
 
 def test_a_mass_and_damping_sweep_runs_as_one_batch_with_the_numbers_of_single_runs(tmp_path, monkeypatch):

@@ -302,8 +302,10 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     elif workers <= 1 or len(todo) <= 1:
         # built-in controllers run here; a plug-in's units each in a worker process the bench can kill at
         # --timeout, whatever it does with signals, threads or child processes (isolated)
-        isolated = [g for g in plant_groups(todo) if isolated_group(g)]
-        for group in (g for g in plant_groups(todo) if not isolated_group(g)):
+        for group in plant_groups(todo):  # in plan order
+            if isolated_group(group):
+                _run_isolated([group], 1, (keep, None, fig_dir, save_trajectories), finished, timeout)
+                continue
             try:
                 with deadline(timeout):
                     results = run_units(group, keep, step_progress if len(todo) == 1 else None, fig_dir,
@@ -312,8 +314,6 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
                 results = [UnitResult(_error_rows(u, timeout_message(timeout))) for u in group]
             for u, result in zip(group, results):
                 finished(u, result)
-        if isolated:
-            _run_isolated(isolated, 1, (keep, None, fig_dir, save_trajectories), finished, timeout)
     else:
         # compiled (or loaded) once here, inherited by the forked workers
         warm_up({u.runs for u in todo}, {g[0].runs for g in plant_groups(todo) if _optional_tasks(g[0])})
