@@ -10,7 +10,7 @@ from . import __version__
 from .core.controllers import CONTROLLERS, controller_class, controller_names
 from .errors import OutputError, ScenarioError, one_line
 from .files import ensure_writable_dir
-from .core.metrics import METRIC_KEYS
+from .core.metrics import METRIC_KEYS, disabled_text
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -165,6 +165,9 @@ def _fmt(value) -> str:
 
 def _summary(metrics: dict, out_paths) -> str:
     verdict = "success" if metrics["success"] else f"FAILED: {metrics['failure']}"
+    disabled = disabled_text(metrics.get("disabled_robots") or ())
+    if disabled and "disabled" not in (metrics["failure"] or ""):  # the robots the verdict did not count
+        verdict += f" ({disabled})"
     lines = [verdict, f"{metrics['scenario']} · {metrics['controller']} · seed {metrics['seed']} · "
              f"{metrics['duration']:g} s · {metrics['steps']} steps in {metrics['wall_time_s']:.1f} s "
              f"({metrics['steps_per_s']:.0f} steps/s)"]
@@ -208,6 +211,7 @@ def _cmd_run(args) -> int:
     from .bench.plan import duration_override
     from .variants import load_variants
 
+    args.out = _absolute(args.out)  # before any user code runs: a controller's os.chdir moves no output
     variant = load_variants(args.variants).get(args.controller)
     keys = list(args.overrides) + list(variant.overrides() if variant else ())
     if args.duration is not None and 0 < args.duration < float("inf"):
@@ -241,6 +245,13 @@ def _cmd_run(args) -> int:
     return EXIT_RUN_FAILED if result.metrics["diverged"] else EXIT_OK
 
 
+def _absolute(path):
+    """An --out as an absolute path (None stays None; an empty one is left for the check that names it)."""
+    import os
+
+    return os.path.abspath(path) if path is not None and str(path).strip() else path
+
+
 def _scenarios_of(args, suite_name):
     """The scenarios a command's SCENARIO... or --suite NAME [--suites FILE] names (suite_name: the suite to read,
     None for the positional scenarios)."""
@@ -256,6 +267,7 @@ def _scenarios_of(args, suite_name):
 def _cmd_bench(args) -> int:
     from .bench import comparison_tables, format_value, header, plan, run_bench
 
+    args.out = _absolute(args.out)  # before any user code runs (a plug-in's import): its os.chdir moves no output
     if args.workers < 0:
         raise ScenarioError(f"--workers: expected a non-negative number of processes, got {args.workers}")
     if not 0 < args.timeout < float("inf"):
@@ -576,6 +588,14 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("nsb-mujoco: interrupted", file=sys.stderr)
         return 130
+    except ValueError:
+        if not getattr(sys.stdout, "closed", False):
+            raise
+        # a controller's code closed standard output (run's controllers run in this process): the files are
+        # written, the summary cannot be printed
+        print("nsb-mujoco: error: standard output was closed during the command (by the controller's code?): "
+              "its files are written, its summary is not printed", file=sys.stderr)
+        return EXIT_RUN_FAILED
     except BrokenPipeError:  # the reader of stdout left (`nsb-mujoco list | head`): every file is written already
         import os
 

@@ -11,7 +11,6 @@ worker that ran it; the figures that compare controllers, once all have run.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import multiprocessing
 import signal
@@ -26,16 +25,17 @@ import numpy as np
 
 from .. import __version__
 from ..core.controllers import CONTROLLERS
+from ..core.metrics import disabled_text
 from ..errors import ScenarioError, one_line
-from ..files import atomic_write, ensure_writable_dir
+from ..files import atomic_write, ensure_writable_dir, json_text
 from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
 from ..sim.loop import needs_optional_tasks, warm_up
 from .figure_data import figure_data
-from .output import Manifest, bench_settings, locked
+from .output import Manifest, bench_settings, locked, remove_stale_temporaries, row_slug
 from .leaderboard import leaderboard, success_matrix, write_leaderboard
 from .plan import RunUnit, figure_tag, safe_name
 from .report import summarize, write_report
-from .results import _row_key, prepare_output, write_results
+from .results import _row_key, earlier_settings, prepare_output, write_results
 
 @dataclass
 class BenchResult:
@@ -114,7 +114,9 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
             steps = traj.steps if step < 0 else step + 1
             status, message = ("ok", "") if step < 0 else (
                 "diverged", f"at step {step} (t = {step * traj.meta['dt']:.3f} s): {traj.diverged_reason[b]}")
-            rows.append({**row, "status": status, "message": message, **metrics[b], "steps": steps,
+            rows.append({**row, "status": status, "message": message, **metrics[b],
+                         "disabled_robots": disabled_text(metrics[b].get("disabled_robots") or ()) or None,
+                         "steps": steps,
                          "wall_time_s": per_row_wall, "steps_per_s": steps / per_row_wall, "version": __version__,
                          **traj.meta["draws"][b]})
         data = figure_data(traj, sc, first, full_log) if keep_trajectory else None
@@ -143,6 +145,10 @@ def _pool_worker(starts) -> None:
     units starts to run."""
     global _starts
     _starts = starts
+    try:
+        os.setpgid(0, 0)  # a process group of its own, which the bench kills with whatever a unit started in it
+    except (OSError, AttributeError):
+        pass
     die_with_parent()
 
 
@@ -236,7 +242,7 @@ def run_bench(units, out_dir, **options) -> BenchResult:
     settings: output.bench_settings) or ``overwrite`` (remove the files its bench.json lists); one that another
     live bench is writing to is refused.
     """
-    out = ensure_writable_dir(out_dir)
+    out = ensure_writable_dir(out_dir).absolute()  # before any unit's code runs: an os.chdir moves no output
     with locked(out):  # the directory is this bench's until it ends (output.LOCK)
         return _bench(units, out, **options)
 
@@ -249,7 +255,12 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     out = Path(out_dir)
     grid_keys = [k for k, _ in units[0].grid] if units else []
     settings = bench_settings(units)
+    before = earlier_settings(out) if resume else {}
     kept, earlier_files = prepare_output(out, grid_keys, resume, overwrite, settings)
+    remove_stale_temporaries(out)  # what a killed bench or worker left half-written (out is locked)
+    kept_slugs = {row_slug(r, grid_keys) for r in kept}
+    # the record vouches for every row it keeps: the kept rows' units not planned now keep their settings
+    settings = {**settings, "units": {**{k: v for k, v in before.items() if k in kept_slugs}, **settings["units"]}}
     manifest = Manifest(out, {"units": [u.slug for u in units], "seeds": sorted({len(u.seeds) for u in units}),
                               "figures": figures, "video": video, "save_trajectories": save_trajectories,
                               "settings": settings}, earlier_files)
@@ -272,6 +283,7 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
         unit_rows, arrays = result.rows, result.data
         if result.figure is not None:
             drawn[unit.slug] = result.figure
+            manifest.add(result.figure)  # listed as it is written: a bench killed later still owns it
         rows.extend(unit_rows)  # the rows first: a failing write of the figure data loses none of them
         write_results(out / "results.csv", _ordered(rows, units, grid_keys), grid_keys)
         if arrays is not None:
@@ -288,7 +300,12 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     if executor == "ray":
         _run_on_ray(order, address, finished, keep, save_trajectories, timeout)
     elif workers <= 1 or len(todo) <= 1:
-        for group in plant_groups(todo):
+        # built-in controllers run here; a plug-in's units each in a worker process the bench can kill at
+        # --timeout, whatever it does with signals, threads or child processes (isolated)
+        for group in plant_groups(todo):  # in plan order
+            if isolated_group(group):
+                _run_isolated([group], 1, (keep, None, fig_dir, save_trajectories), finished, timeout)
+                continue
             try:
                 with deadline(timeout):
                     results = run_units(group, keep, step_progress if len(todo) == 1 else None, fig_dir,
@@ -300,21 +317,11 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     else:
         # compiled (or loaded) once here, inherited by the forked workers
         warm_up({u.runs for u in todo}, {g[0].runs for g in plant_groups(todo) if _optional_tasks(g[0])})
-        args = (keep, None, fig_dir, save_trajectories)
-        broken, timed_out = _run_pool(plant_groups(order), workers, args, finished, timeout)
-        for group in broken:  # each again in a process of its own: only the unit that kills its worker fails
-            again, late = _run_pool([group], 1, args, finished, timeout)
-            timed_out += late
-            for u in (u for g in again for u in g):
-                finished(u, UnitResult(_error_rows(u, "BrokenProcessPool: a worker process died (killed, out of "
-                                                      "memory or crashed) before this unit finished; run the bench "
-                                                      "again with --resume to rerun it")))
-        for u in (u for g in timed_out for u in g):
-            finished(u, UnitResult(_error_rows(u, timeout_message(timeout))))
+        _run_isolated(plant_groups(order), workers, (keep, None, fig_dir, save_trajectories), finished, timeout)
     rows = _ordered(rows, units, grid_keys)
     write_results(out / "results.csv", rows, grid_keys)
     summary = summarize(rows, grid_keys)
-    atomic_write(out / "summary.json", lambda f: f.write(json.dumps(summary, indent=2).encode() + b"\n"))
+    atomic_write(out / "summary.json", lambda f: f.write(json_text(summary)))  # strict JSON: non-finite → null
     groups: dict = {}
     if figures:
         from .figures import bench_figures
@@ -417,7 +424,34 @@ def _error_rows(unit: RunUnit, message: str) -> list[dict]:
     return [{**row, "status": "error", "message": message, "version": __version__} for row in _base_rows(unit)]
 
 
-def _run_pool(groups, workers: int, args, finished, timeout: float | None) -> tuple[list, list]:
+def isolated_group(group) -> bool:
+    """Whether a batch runs a plug-in controller (module:Class): such code runs in a worker process, always."""
+    return any(u.runs not in CONTROLLERS for u in group)
+
+
+def _run_isolated(groups, workers: int, args, finished, timeout: float | None) -> None:
+    """Run groups on ``workers`` processes (_run_pool), then each group the pool broke for again in a process
+    of its own, so that only the unit that kills its worker fails; every group ends as rows (``finished``)."""
+    broken, timed_out = _run_pool(groups, workers, args, finished, timeout)
+    for group in broken:  # each again in a process of its own: only the unit that kills its worker fails
+        again, late = _run_pool([group], 1, args, finished, timeout)
+        timed_out += late
+        for u in (u for g in again for u in g):
+            finished(u, UnitResult(_error_rows(u, "BrokenProcessPool: a worker process died (killed, out of "
+                                                  "memory or crashed) before this unit finished; run the bench "
+                                                  "again with --resume to rerun it")))
+    for u in (u for g in timed_out for u in g):
+        finished(u, UnitResult(_error_rows(u, timeout_message(timeout))))
+
+
+def overdue(pending, started: dict, now: float, timeout: float | None) -> set:
+    """The futures of ``pending`` that ran longer than ``timeout`` s: each counted from ``started`` (when its
+    worker began it); one not started yet (queued behind others) is never overdue."""
+    return {f for f in pending if timeout and f in started and now - started[f] > timeout}
+
+
+def _run_pool(groups, workers: int, args, finished, timeout: float | None,
+              clock=time.monotonic) -> tuple[list, list]:
     """Run groups of units on ``workers`` processes, ``finished(unit, result)`` as each ends. Returns
     (broken, timed_out): the groups to run again, alone (a worker died and the pool broke for every group
     in flight, or the pool was stopped for another group's time), and the groups that ran longer than
@@ -444,8 +478,8 @@ def _run_pool(groups, workers: int, args, finished, timeout: float | None) -> tu
             while not starts.empty():  # a queued group's clock starts when a worker takes it up, not before
                 tag, began = starts.get()
                 started[by_tag[tag]] = began
-            now = time.monotonic()
-            late = {f for f in pending if timeout and f in started and now - started[f] > timeout}
+            now = clock()  # (a test's fake clock: the workers' start times stay time.monotonic's)
+            late = overdue(pending, started, now, timeout)
             if late:  # a unit hangs: stop the workers; the others in flight run again, alone
                 timed_out += [futures[f] for f in late]
                 broken += [futures[f] for f in pending - late]
@@ -455,15 +489,41 @@ def _run_pool(groups, workers: int, args, finished, timeout: float | None) -> tu
         _stop_workers(pool)
         raise
     finally:
+        _kill_worker_groups(pool)  # every row is in: nothing a unit started (threads, children) outlives it
         pool.shutdown(wait=True, cancel_futures=True)
     return broken, timed_out
 
 
+def _worker_pids(pool) -> list[int]:
+    processes = getattr(pool, "_processes", None) or {}
+    return [pid for pid in list(processes)] or [child.pid for child in multiprocessing.active_children()]
+
+
+def _kill_worker_groups(pool) -> None:
+    """SIGKILL each worker's process group (a worker leads its own: _pool_worker): the worker, a non-daemon
+    thread a unit started in it, and the processes a unit forked, which would keep the bench alive or
+    outlive it."""
+    for pid in _worker_pids(pool):
+        for kill in (lambda: os.killpg(pid, signal.SIGKILL), lambda: os.kill(pid, signal.SIGKILL)):
+            try:
+                kill()
+                break
+            except (ProcessLookupError, PermissionError, OSError):
+                continue
+
+
 def _stop_workers(pool) -> None:
-    """End this process's worker processes now (SIGTERM; the pool breaks) and drop the queued work."""
+    """End this process's worker processes now (SIGKILL to each one's process group: a unit cannot catch it;
+    the pool breaks) and drop the queued work."""
+    pids = _worker_pids(pool)
     pool.shutdown(wait=False, cancel_futures=True)
-    for child in multiprocessing.active_children():
-        child.terminate()
+    for pid in pids:
+        for kill in (lambda: os.killpg(pid, signal.SIGKILL), lambda: os.kill(pid, signal.SIGKILL)):
+            try:
+                kill()
+                break
+            except (ProcessLookupError, PermissionError, OSError):
+                continue
 
 
 def die_with_parent() -> None:

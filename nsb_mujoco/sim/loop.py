@@ -38,7 +38,7 @@ from ..core.outer import optional_tasks_on, outer_params, workspace
 from ..core.jit import bundle
 from ..core.records import as_records, records
 from ..scenario import validate_with_overrides
-from ..schedules.faults import FAULT_KINDS, FaultSchedule
+from ..schedules.faults import FAULT_KINDS, FaultSchedule, disabled_starts
 from ..schedules.randomize import draw, draw_columns
 from . import precompile, stages
 from .model import build_model
@@ -60,6 +60,31 @@ def action_vector(action) -> np.ndarray:
     if type(action) is not np.ndarray or action.dtype != FLOAT64 or not action.flags.c_contiguous:
         action = np.ascontiguousarray(action, dtype=np.float64)
     return action if action.ndim == 1 else action.reshape(-1)
+
+
+def command_array(tau, B: int, n: int, p: int, name: str = "controller") -> np.ndarray:
+    """A Python controller's command as the loop takes it: a numpy array of real numbers (a float or integer
+    dtype) of shape (B, n, p), or (n, p) when B = 1; float64 (B, n, p). Anything else raises a ValueError (a
+    TypeError for the type) naming what it got and what was expected: a command is never broadcast (a
+    scalar, (p,), (B, n, 1), or (n, p) with B > 1 would drive every row, robot or axis with one value) nor
+    coerced (booleans, strings, complex numbers, objects)."""
+    expected = f"a numpy array of real numbers of shape ({B}, {n}, {p}) (batch rows × robots × axes)" + (
+        f" or ({n}, {p})" if B == 1 else "")
+    if not isinstance(tau, np.ndarray):
+        raise TypeError(f"controller {name!r} returned {type(tau).__name__} {_short_repr(tau)}; expected {expected}")
+    if tau.dtype.kind not in "fiu":
+        raise TypeError(f"controller {name!r} returned an array of {tau.dtype} (shape {tau.shape}); expected "
+                        f"{expected}")
+    if tau.shape == (n, p) and B == 1:
+        tau = tau[None]
+    if tau.shape != (B, n, p):
+        raise ValueError(f"controller {name!r} returned a command of shape {tau.shape}; expected {expected}")
+    return np.asarray(tau, dtype=float)
+
+
+def _short_repr(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 class Sensed(NamedTuple):
@@ -540,8 +565,9 @@ class ClosedLoop:
         return self.state.axes["tau"].copy()
 
     def python_command(self) -> None:
-        """Stage 4 for a controller in Python: its forces (zero for a lost robot) into the state."""
-        tau = np.asarray(self.controller(read_only(self._input())), dtype=float)
+        """Stage 4 for a controller in Python: its forces (zero for a lost robot) into the state, taken exactly
+        as returned (command_array: a wrong shape or type raises, the run's error)."""
+        tau = command_array(self.controller(read_only(self._input())), self.B, self.n, self.p, self.controller_name)
         self.state.axes["tau"] = np.where(self.state.robots["lost"][..., None] != 0, 0.0, tau)
 
     def check(self, s: Sensed = None, tau=None) -> np.ndarray:
@@ -693,7 +719,8 @@ class ClosedLoop:
         sc = self.scenario
         return Trajectory(arrays=arrays, diverged_step=diverged, diverged_reason=self.diverged_reason,
                           wall_time_s=wall, steps=self.steps,
-                          metrics=metric_values(rec.sums, rec.robot_sums, diverged >= 0, rec.metric, self.h, self.m),
+                          metrics=metric_values(rec.sums, rec.robot_sums, diverged >= 0, rec.metric, self.h, self.m,
+                                               self.disabled_from),
                           log_every=K,
                           meta={"scenario": sc.name, "controller": self.controller_name, "seeds": list(self.seeds),
                                 "dt": self.h, "duration": self.duration, "faults": self.faults.events(),
@@ -711,7 +738,15 @@ class ClosedLoop:
         if not self._record:
             raise ValueError("metrics(): this loop keeps no metric sums (made with record=False)")
         rec = self.record
-        return metric_values(rec.sums, rec.robot_sums, self.diverged_step >= 0, rec.metric, self.h, self.m)
+        return metric_values(rec.sums, rec.robot_sums, self.diverged_step >= 0, rec.metric, self.h, self.m,
+                             self.disabled_from)
+
+    @property
+    def disabled_from(self) -> np.ndarray:
+        """(n,) the time (s) of the first control step at which each robot is disabled by the faults (lost, or an
+        actuator axis dead: schedules.faults.disabled_starts), NaN if never."""
+        starts = disabled_starts(self.faults.pieces, self.n, self.p)
+        return np.array([np.nan if np.isnan(s) else first_step_after(s, self.h) * self.h for s in starts])
 
     def draw_columns(self) -> list[dict]:
         """Per row, what it drew from the scenario's randomize section (results.csv's draw_* columns)."""
