@@ -349,7 +349,7 @@ def _cmd_bench(args) -> int:
             _print_table([titles] + cells, left=2)
         reasons = _failure_lines(result.summary, result.grid_keys)
         if reasons:
-            print("\nfailed the task (the first reason of each; results.csv has every run's):")
+            print("\nfailed the task (the first seed's reason of each; results.csv has every run's):")
             _print_table(reasons, left=4)
         successes = sum(r.get("success") is True for r in result.rows)
         missed = sum(r.get("status") == "ok" and r.get("success") is not True for r in result.rows)

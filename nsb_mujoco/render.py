@@ -210,8 +210,7 @@ class Renderer:
         self._static_body = np.array([m.body(f"obstacle{k}_body").id for k in range(len(obstacles))
                                       if not self._moving[k]], dtype=int)
         self._R, self._d = float(scenario.outer.R), float(scenario.outer.d)
-        order = np.asarray(scenario.outer.ring_order, dtype=int)
-        self._ring_from, self._ring_to = np.roll(order, 1), order
+        self.set_ring_order(scenario.outer.ring_order)
         angle = np.linspace(0.0, 2 * np.pi, _CIRCLE_SEGMENTS + 1)
         self._circle = np.stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)], axis=1)
         self._line_width = max(1.0, self.height / 240.0)
@@ -408,6 +407,11 @@ class Renderer:
         return 2 * float(self.camera.distance) * self._tan_v / self.height
 
     # ------------------------------------------------------------ render
+
+    def set_ring_order(self, order) -> None:
+        """The ring whose edges the frames draw (a run's own: ring_order auto is taken from its starts)."""
+        order = np.asarray(order, dtype=int)
+        self._ring_from, self._ring_to = np.roll(order, 1), order
 
     def frame(self, q, target, obstacles, t, caption="", trail=None) -> np.ndarray:
         """The (height, width, 3) uint8 image of the given state (see the module docstring)."""

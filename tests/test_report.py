@@ -63,3 +63,22 @@ def test_the_report_has_units_a_glossary_and_no_bold_tie(tmp_path):
     assert table.count("**") == 2 and "**10**" in table  # only pd_smc's clearly lower peak; the ties plain
     for column in REPORT_COLUMNS:
         assert f"\n| {column} |" in text  # the glossary
+
+
+def test_the_report_lists_why_runs_failed_the_task_under_each_table(tmp_path):
+    rows = []
+    for seed, failure in ((0, "robots 1 and 5 collide from t = 65.5 s: their centres come 0.004 m apart < 0.6 m"),
+                          (1, "tracking error 0.2 m > 0.1 m (robot 3)"), (2, None)):
+        rows.append({"scenario": "paper_case2_3d", "controller": "irpd_smc", "seed": seed, "status": "ok",
+                     "success": failure is None, "failure": failure, **{m: 1.0 for m in REPORT_COLUMNS},
+                     "diverged": False})
+    summary = summarize(rows, [])
+    assert summary[0]["failures"] == [rows[0]["failure"], rows[1]["failure"]]  # the runs' order, not sorted
+
+    class Unit:
+        seeds = [0, 1, 2]
+    write_report(tmp_path / "report.md", summary, [], {}, [Unit()], rows)
+    text = (tmp_path / "report.md").read_text()
+    assert "Failed the task (each distinct reason; docs/metrics.md, the verdict):" in text
+    assert f"- irpd_smc (2/3 runs): {rows[0]['failure']}" in text
+    assert "- irpd_smc (2/3 runs): tracking error 0.2 m > 0.1 m (robot 3)" in text

@@ -94,3 +94,47 @@ def test_a_pettingzoo_agent_sees_the_ring_edge_ending_at_it_in_each_episodes_rin
         for position, robot in enumerate(order):
             assert obs[f"robot_{robot}"][at][0] == ring_error[position]
     assert len(seen) == 2  # the two seeds' starts give two rings
+
+
+def test_an_envs_frames_draw_the_episodes_ring():
+    import gymnasium as gym
+
+    env = gym.make("nsb_mujoco/Escort2D-v1", render_mode="rgb_array")
+    env.reset(seed=1006)
+    drawn = []
+
+    class Renderer:  # stands in for render.Renderer (no OpenGL needed): what the env hands it
+        def set_ring_order(self, order):
+            drawn.append(np.asarray(order).tolist())
+
+        def frame(self, q, target, obstacles, t, caption="", trail=None):
+            return np.zeros((2, 2, 3), dtype=np.uint8)
+
+    env.unwrapped.frames.renderer = lambda: Renderer()
+    env.render()
+    order = env.unwrapped.core.loop.ring_order(0).tolist()
+    assert drawn == [order] and order != load_scenario("escort_2d_v1").outer.ring_order.tolist()
+    env.close()
+
+
+def test_the_streamed_metrics_of_a_row_use_its_own_ring():
+    """A seed whose drawn starts reorder the ring: the metrics summed while it ran equal log_metrics over its log
+    with the row's ring, and the nominal ring would read other spacing errors; robot 4 ends on the circle."""
+    from nsb_mujoco.core.metrics import log_metrics
+    from nsb_mujoco.sim import simulate
+
+    sc = load_scenario("escort_2d_v1")
+    traj = simulate(sc, "irpd_smc", seeds=[1006], log_every=1)
+    row, order = traj.row(0), traj.ring_arrays(0)["ring_order"]
+    assert order.tolist() != sc.outer.ring_order.tolist()
+    kw = dict(R=sc.outer.R, d=sc.outer.d, l=sc.outer.l, ctrlrange=sc.ctrlrange, dt=traj.meta["dt"],
+              duration=sc.duration, diverged=False, tolerances=sc.success, robot_radius=sc.robot_radius,
+              t_end=(traj.steps - 1) * traj.meta["dt"])
+    streamed, logged = traj.metrics[0], log_metrics(row, order=order, **kw)
+    for key in ("tracking_final", "radius_error_final", "spacing_error_final", "settling_time", "success"):
+        assert streamed[key] == pytest.approx(logged[key], rel=1e-9), key
+    nominal = log_metrics(row, order=sc.outer.ring_order, **kw)
+    assert nominal["spacing_error_final"] > 10 * streamed["spacing_error_final"]
+    window = row["t"] >= row["t"][-1] - 0.2 * sc.duration + 0.5 * traj.meta["dt"]
+    robot_4 = np.abs(np.linalg.norm(row["q"][window, 4] - row["target"][window], axis=-1) - sc.outer.R).mean()
+    assert robot_4 <= sc.success.radius  # the robot the nominal ring left 1.4 m off the circle

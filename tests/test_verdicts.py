@@ -101,7 +101,7 @@ def test_long_work_says_what_it_does(tmp_path, capsys, monkeypatch):
     assert re.match(rf"2 runs in \d+\.\d s: 0 did the task, 2 failed the task, 0 diverged or errored; results in "
                     rf"{out}/ \(report.md", printed[-1]), printed[-1]
     # each distinct reason under the tables: a 0.2 s run is nowhere near its formation
-    at = printed.index("failed the task (the first reason of each; results.csv has every run's):")
+    at = printed.index("failed the task (the first seed's reason of each; results.csv has every run's):")
     reasons = [line.split() for line in printed[at + 1:-1] if line.strip()]
     assert [(r[0], r[1], r[2], r[3]) for r in reasons] == [("paper_case1_2d", "pd_smc", "1/1", "tracking"),
                                                           ("paper_case1_2d", "asmc", "1/1", "tracking")]

@@ -23,10 +23,11 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
+from .results import DRAW_COLUMNS
+
 REPRODUCED = "reproduced"
 NOT_REPRODUCED = "not reproduced"
 NOT_RUN = "not run"
-DRAW_COLUMNS = ("draw_start", "draw_mass_scale", "draw_disturbance_scale", "draw_obstacle")  # bench.results'
 
 
 class Missing(Exception):
@@ -303,7 +304,8 @@ CLAIMS = (
           ("irpd_smc_rel", "irpd_smc"), _relative_input,
           "without noise its error stays at 0.008 m along the whole path, where the printed input's grows to "
           "0.060 m (measured; tests/test_paper_claims.py); under noise 0.5 (noisy_case2_3d) it halves the final "
-          "error only (0.040-0.046 against 0.080-0.094 m over 8 seeds)"),
+          "error only (0.040-0.046 against 0.080-0.094 m over 8 seeds). Judged on the accuracy only: these runs "
+          "still fail the task on Case 2's collision, and over the stress suite the variant's verdicts barely move"),
     Claim("obstacle_path_3d", f"the obstacle on robot 2's path is avoided and the formation recovers for every "
           f"controller: task 1 fires (safety_violation_time > 0), obstacle_clearance_min ≥ d − 0.25 d = "
           f"{0.75 * D:g} m, final-window errors within the success tolerances (tracking_final ≤ 0.02 R = "

@@ -90,7 +90,7 @@ def _collision(metrics: dict, t: np.ndarray, q: np.ndarray) -> dict:
     if when is None or not pair:
         return {}
     robots = np.array([int(i) for i in pair.split("-")])
-    at = min(int(np.searchsorted(t, when)), len(t) - 1)
+    at = int(np.argmin(np.abs(t - when)))  # the logged sample nearest the collision
     return {"collision_t": float(when), "collision_pair": robots, "collision_q": q[at, robots]}
 
 

@@ -65,7 +65,8 @@ def summarize(rows, grid_keys) -> list[dict]:
                  "failed": sum(r["status"] != "ok" for r in group),
                  "successes": sum(r.get("success") is True for r in group),
                  "success_rate": sum(r.get("success") is True for r in group) / len(group),
-                 "failures": sorted({r["failure"] for r in group if r.get("failure")}),
+                 # each distinct reason a run failed the task, in the runs' order (the first seed's first)
+                 "failures": list(dict.fromkeys(r["failure"] for r in group if r.get("failure"))),
                  # the robots a fault disabled (the verdict does not count them), each distinct text with its runs
                  "disabled": {text: sum(r.get("disabled_robots") == text for r in group)
                               for text in sorted({r["disabled_robots"] for r in group if r.get("disabled_robots")})},
@@ -186,9 +187,13 @@ def write_report(path: Path, summary, grid_keys, figures: dict, units, runs, boa
                 text = format_value(value)
                 cells.append(f"**{text}**" if best.get(col) == i else text)
             lines.append("| " + " | ".join(cells) + " |")
+        entries = [e for e in summary if _table_tags([e], grid_keys)[0] == tag]
+        failed = [f"- {e['controller']} ({e['runs'] - e['successes']}/{e['runs']} runs): {_cell(reason)}"
+                  for e in entries for reason in e["failures"]]
+        if failed:
+            lines += ["", "Failed the task (each distinct reason; docs/metrics.md, the verdict):", "", *failed]
         disabled = [f"{e['controller']}: {text} ({count}/{e['runs']} runs)"
-                    for e in summary if _table_tags([e], grid_keys)[0] == tag
-                    for text, count in (e.get("disabled") or {}).items()]
+                    for e in entries for text, count in (e.get("disabled") or {}).items()]
         if disabled:
             lines += ["", "Disabled robots (faults; the verdict counts only the robots still working, "
                       "docs/metrics.md): " + "; ".join(disabled) + "."]

@@ -657,7 +657,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     `nsb-mujoco run --seed s` does: `reset(seed=s)` gives the episode of run seed `s`, and each
     reset with a new seed draws again.
     `reset(options={"initial_positions": q0})` sets them explicitly ((n, p), metres). The ring
-    order (`outer.ring_order: auto`) is the scenario's, from its own initial positions. The
+    order (`outer.ring_order: auto`) is each episode's own, from its starts (drawn or given). The
     seed of `reset(seed=s)` is also the closed loop's seed (measurement noise, gaussian
     disturbances), as `nsb-mujoco run --seed s`; `reset()` without a seed draws a new one from
     the env's generator.
@@ -866,10 +866,11 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
         if not self._started:
             _fail("render(): call reset() first")
         q, target, obstacles, t = self.core.scene()
+        ring = self.core.loop.ring_order(0)  # the episode's (ring_order auto: from its starts)
         if self.render_mode == "human":
-            self.frames.show(q[0], target[0], obstacles[0], float(t[0]))
+            self.frames.show(q[0], target[0], obstacles[0], float(t[0]), ring_order=ring)
             return None
-        return self.frames.frame(q[0], target[0], obstacles[0], float(t[0]))
+        return self.frames.frame(q[0], target[0], obstacles[0], float(t[0]), ring)
 
     def close(self):
         self.frames.close()

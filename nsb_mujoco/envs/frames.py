@@ -122,21 +122,25 @@ class FrameSource:
                     setattr(camera, key, float(value))
         return self._renderer
 
-    def frame(self, q, target, obstacles, t: float) -> np.ndarray:
-        """The (height, width, 3) uint8 frame of true positions q (n, p), target (p,), obstacles (m, p)."""
+    def frame(self, q, target, obstacles, t: float, ring_order=None) -> np.ndarray:
+        """The (height, width, 3) uint8 frame of true positions q (n, p), target (p,), obstacles (m, p), with the
+        edges of ``ring_order`` (the episode's ring; default the scenario's)."""
         trail = self.trail()
-        return self.renderer().frame(np.asarray(q), np.asarray(target), np.asarray(obstacles), float(t),
+        renderer = self.renderer()
+        if ring_order is not None:
+            renderer.set_ring_order(ring_order)
+        return renderer.frame(np.asarray(q), np.asarray(target), np.asarray(obstacles), float(t),
                                      caption=self.caption, trail=np.zeros((0,) + np.shape(q)) if trail is None
                                      else trail)
 
-    def show(self, q, target, obstacles, t: float, force: bool = False) -> None:
+    def show(self, q, target, obstacles, t: float, force: bool = False, ring_order=None) -> None:
         """``human`` mode: draw the frame in a matplotlib window, at most 30 frames per simulated second."""
         if not force and t - self._last_shown < 1.0 / 30.0:
             return
         self._last_shown = t
         import matplotlib.pyplot as plt
 
-        image = self.frame(q, target, obstacles, t)
+        image = self.frame(q, target, obstacles, t, ring_order)
         if self._window is None:
             if not can_open_window():
                 raise ScenarioError(f"render_mode='human': matplotlib's backend {plt.get_backend()!r} cannot open "

@@ -145,7 +145,9 @@ class EscortVectorEnv(CoreFaces, VectorEnv):
         if self.render_mode is None:
             return None
         q, target, obstacles, t = self.core.scene()
-        return tuple(frames.frame(q[b], target[b], obstacles[b], float(t[b])) for b, frames in enumerate(self.frames))
+        loop = self.core.loop
+        return tuple(frames.frame(q[b], target[b], obstacles[b], float(t[b]), loop.ring_order(b))
+                     for b, frames in enumerate(self.frames))
 
     def close_extras(self, **kwargs):
         for frames in self.frames:

@@ -106,7 +106,3 @@ class FaultSchedule:
         """(start time, description) of every piece, in time order (−∞: from the start)."""
         return sorted(((pc.start, pc.describe()) for pc in self.pieces), key=lambda e: e[0])
 
-    def rings(self) -> list:
-        """The outer configs the ring takes as robots are lost: (start, config) per robot_lost piece, in time
-        order (a piece's config covers every robot lost up to its start)."""
-        return sorted(((pc.start, pc.outer) for pc in self.pieces if pc.kind == "robot_lost"), key=lambda e: e[0])
