@@ -251,3 +251,21 @@ def test_a_ring_edges_final_mean_divides_by_the_steps_that_edge_counted():
     m = metric_values(sums, robot_sums, [False], params, DT, 0)[0]
     assert m["spacing_error_final"] == pytest.approx(delta, rel=1e-9)
     assert m["failure"] == f"spacing error {delta:.3g} m > {TOLERANCES.spacing:.3g} m (ring edge ending at robot 3)"
+
+
+def test_the_earlier_of_a_body_in_an_obstacle_and_two_bodies_overlapping_is_the_failure():
+    run = run_dict()
+    T = len(run["t"])
+    obstacles = np.zeros((T, 1, 2))
+    obstacles[:, 0] = [R + 3.0, 0.0]
+    obstacles[80:90, 0] = [R + 0.7, 0.0]  # robot 0's body in the obstacle's from step 80
+    run["obstacles"] = obstacles
+    run["q"][30:35, 3] = run["q"][30:35, 1] + [0.1, 0.0]  # robots 1 and 3 overlap from step 30: earlier
+    run["q_d"] = run["q"].copy()
+    loose = replace(TOLERANCES, clearance_margin=1.5)
+    m = metrics(run, tolerances=loose)
+    assert m["failure"].startswith("robots 1 and 3 collide from t = 3.0 s")
+    run["q"][30:35] = polygon(5)  # no overlap at step 30 ...
+    run["q"][95:99, 3] = run["q"][95:99, 1] + [0.1, 0.0]  # ... but at step 95: after the obstacle's, at 80
+    run["q_d"] = run["q"].copy()
+    assert metrics(run, tolerances=loose)["failure"].startswith("robot 0 hits obstacle 0 from t = 8.0 s")

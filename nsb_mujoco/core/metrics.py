@@ -532,15 +532,18 @@ def verdict(metrics, worst, params, dt: float, diverged: bool) -> dict:
     if clearance is not None and not clearance >= params["minimum_clearance"]:
         return failed(f"obstacle clearance {clearance:.3g} m < {params['minimum_clearance']:.3g} m "
                       "(d − clearance margin)")
-    if params["forbid_collisions"]:
+    if params["forbid_collisions"]:  # the earlier of a robot's body in an obstacle's and two robots' bodies
+        hits = []
         if "contact" in worst:
             step, (robot, obstacle), gap = worst["contact"]
-            return failed(f"robot {robot} hits obstacle {obstacle} from t = {step * dt:.1f} s: their centres come "
-                          f"{gap:.3g} m apart < the sum of their radii (success.collisions: forbid)")
+            hits.append((step, f"robot {robot} hits obstacle {obstacle} from t = {step * dt:.1f} s: their centres "
+                               f"come {gap:.3g} m apart < the sum of their radii (success.collisions: forbid)"))
         if "collision" in worst:
             step, (i, j), gap = worst["collision"]
-            return failed(f"robots {i} and {j} collide from t = {step * dt:.1f} s: their centres come {gap:.3g} m "
-                          f"apart < {params['collision_distance']:.3g} m (success.collisions: forbid)")
+            hits.append((step, f"robots {i} and {j} collide from t = {step * dt:.1f} s: their centres come {gap:.3g} "
+                               f"m apart < {params['collision_distance']:.3g} m (success.collisions: forbid)"))
+        if hits:
+            return failed(min(hits)[1])
     separation = metrics["robot_separation_min"]
     if params["minimum_separation"] > 0 and separation is not None and not separation >= params["minimum_separation"]:
         return failed(f"robot separation {separation:.3g} m < {params['minimum_separation']:.3g} m "
