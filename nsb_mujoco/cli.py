@@ -73,6 +73,8 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--overwrite", action="store_true",
                        help="replace the bench in --out (removes the files its bench.json lists, only those)")
     bench.add_argument("--no-figures", action="store_true", help="skip the figures")
+    bench.add_argument("--strict", action="store_true",
+                       help="exit 1 also when a run finished but failed the task (for CI): every run must succeed")
     bench.add_argument("--save-trajectories", action="store_true",
                        help="keep each unit's full first-seed log in trajectories/ (default: what figures and "
                             "video need)")
@@ -357,7 +359,8 @@ def _cmd_bench(args) -> int:
               f"{missed} failed the task, {result.failed} diverged or errored; results in {result.out_dir}/ "
               "(report.md, results.csv, summary.json" + (f", {len(result.figures)} figures" if result.figures else "")
               + ")")
-    return EXIT_RUN_FAILED if result.failed else EXIT_OK
+    missed_task = any(r.get("success") is not True for r in result.rows)
+    return EXIT_RUN_FAILED if result.failed or (args.strict and missed_task) else EXIT_OK
 
 
 def _failure_lines(summary, grid_keys) -> list[list[str]]:

@@ -139,3 +139,12 @@ def test_the_bench_prints_one_failure_line_per_scenario_and_controller():
     assert cli._failure_lines([entry, fine], ["outer.R"]) == [
         ["noisy_case2_3d (outer.R=5)", "asmc", "7/8",
          "robots 1 and 5 collide from t = 63.5 s: … (+1 other reason: results.csv)"]]
+
+
+def test_strict_makes_a_bench_whose_runs_fail_the_task_exit_1(tmp_path):
+    """A 0.2 s run ends healthy but far from its formation: exit 0 by default, 1 with --strict (for CI)."""
+    base = ["bench", "paper_case1_2d", "--controllers", "pd_smc", "--duration", "0.2", "--no-figures", "--quiet"]
+    assert cli.main([*base, "--out", str(tmp_path / "a")]) == 0
+    assert cli.main([*base, "--strict", "--out", str(tmp_path / "b")]) == 1
+    assert cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc", "--no-figures", "--quiet", "--strict",
+                     "--out", str(tmp_path / "c")]) == 0  # the whole run does its task
