@@ -539,11 +539,14 @@ def test_a_timeout_ends_every_unit_of_a_batch_split_unit_by_unit(tmp_path, monke
 
 
 def test_a_hanging_ray_task_is_cancelled_at_its_timeout(tmp_path):
+    """The timeout holds each task from a fresh Ray worker's start (Ray, the package, numba's cache): 75 s, at least
+    5× what pd_smc's and asmc's tasks take with the cores busy (they timed out at 20 s beside two CPU-bound
+    processes), while the hanging unit is cut."""
     pytest.importorskip("ray")
     rc, took, rows = _bench_with_hanging_unit(tmp_path, HANGING, "--controllers", "hang_ctrl:Hangs,pd_smc,asmc",
-                                              "--executor", "ray", "--timeout", "20")
-    assert rc == 1 and took < 150, (rc, took)
-    assert_only_the_hanging_unit_timed_out(rows, "20")
+                                              "--executor", "ray", "--timeout", "75", wait=900)
+    assert rc == 1 and took < 600, (rc, took)
+    assert_only_the_hanging_unit_timed_out(rows, "75")
 
 
 def test_sigint_to_the_bench_alone_stops_it_at_once_and_keeps_what_finished(tmp_path):
