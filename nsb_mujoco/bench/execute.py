@@ -499,24 +499,10 @@ def _worker_pids(pool) -> list[int]:
     return [pid for pid in list(processes)] or [child.pid for child in multiprocessing.active_children()]
 
 
-def _kill_worker_groups(pool) -> None:
-    """SIGKILL each worker's process group (a worker leads its own: _pool_worker): the worker, a non-daemon
-    thread a unit started in it, and the processes a unit forked, which would keep the bench alive or
-    outlive it."""
-    for pid in _worker_pids(pool):
-        for kill in (lambda: os.killpg(pid, signal.SIGKILL), lambda: os.kill(pid, signal.SIGKILL)):
-            try:
-                kill()
-                break
-            except (ProcessLookupError, PermissionError, OSError):
-                continue
-
-
-def _stop_workers(pool) -> None:
-    """End this process's worker processes now (SIGKILL to each one's process group: a unit cannot catch it;
-    the pool breaks) and drop the queued work."""
-    pids = _worker_pids(pool)
-    pool.shutdown(wait=False, cancel_futures=True)
+def _kill_groups(pids) -> None:
+    """SIGKILL each worker's process group (a worker leads its own: _pool_worker), or the worker alone where its
+    group cannot be signalled: the worker, a non-daemon thread a unit started in it, and the processes a unit
+    forked, which would keep the bench alive or outlive it."""
     for pid in pids:
         for kill in (lambda: os.killpg(pid, signal.SIGKILL), lambda: os.kill(pid, signal.SIGKILL)):
             try:
@@ -524,6 +510,19 @@ def _stop_workers(pool) -> None:
                 break
             except (ProcessLookupError, PermissionError, OSError):
                 continue
+
+
+def _kill_worker_groups(pool) -> None:
+    """SIGKILL the process group of each of the pool's workers (_kill_groups)."""
+    _kill_groups(_worker_pids(pool))
+
+
+def _stop_workers(pool) -> None:
+    """End this process's worker processes now (SIGKILL to each one's process group: a unit cannot catch it;
+    the pool breaks) and drop the queued work."""
+    pids = _worker_pids(pool)
+    pool.shutdown(wait=False, cancel_futures=True)
+    _kill_groups(pids)
 
 
 def die_with_parent() -> None:
