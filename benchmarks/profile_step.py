@@ -100,14 +100,13 @@ IN_COMPILED = ("sense", "outer_layer", "advance_reference", "command", "check", 
 
 
 @jit
-def _one_stage(which, count, gains, bundle, optional_tasks):
-    setup, table, memory, state, window, plant, rec, work, scratch, env = stages.unpack(bundle)
-    control = stages.Control(gains, table, memory)
+def _one_stage(which, count, bundle):
+    setup, control, state, window, plant, rec, work, scratch, env = stages.unpack(bundle)
     for _ in range(count):
         if which == 0:
             stages.sense(0, 0, setup, state, window, plant)
         elif which == 1:
-            stages.outer_layer(0, 0, setup, state, window, work, optional_tasks)
+            stages.outer_layer(0, 0, setup, state, window, work)
         elif which == 2:
             stages.advance_reference(0, setup, state)
         elif which == 3:
@@ -140,11 +139,10 @@ def profile_in_compiled(scenario: str, controller: str, count: int, repeats: int
         times["the driver, a whole step"].append((time.perf_counter() - start) / count)
         for which, name in enumerate(IN_COMPILED):
             loop = fresh()
-            # the driver's: the controller's gains, the loop's bundle, whether the NSB layer has optional tasks
-            *_, gains, bundle, _, optional_tasks = loop.step_arguments()
-            _one_stage(which, 1, gains, bundle, optional_tasks)
+            bundle = loop.step_arguments()[5]  # the driver's: the loop's bundle
+            _one_stage(which, 1, bundle)
             start = time.perf_counter()
-            _one_stage(which, count, gains, bundle, optional_tasks)
+            _one_stage(which, count, bundle)
             times[name].append((time.perf_counter() - start) / count)
     return {name: statistics.median(v) * 1e6 for name, v in times.items()}
 

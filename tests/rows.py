@@ -7,8 +7,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from nsb_mujoco.core.outer import (OUTER, Ring, Scene, TaskErrors, adaptive_chi as chi_row, optional_tasks_on,
-                                    outer_params, task_velocity, workspace)
+from nsb_mujoco.core.outer import (OUTER, Ring, Scene, TaskErrors, adaptive_chi as chi_row, outer_params,
+                                    task_velocity, workspace)
 from nsb_mujoco.core.records import records
 from nsb_mujoco.sim import stages
 from nsb_mujoco.sim.state import FAULT, LOOP, NOISE, RING, TARGET, Setup, Window, allocate_state
@@ -49,11 +49,9 @@ def nsb_velocity(q, q_target, qdot_target, q_obs, cfg, e_norm, qdot_norm):
     out = np.empty((B, n, p))
     errors = TaskErrors(np.empty((B, n, m)), np.empty((B, n)), np.empty((B, n)))
     work = workspace(n, p, m, cfg.robot_distance > 0.0)
-    optional = optional_tasks_on(outer)
     for b in range(B):
         task_velocity(q[b], Scene(target[b], velocity[b], obstacles[b]), outer, ring, radius_gain, e_norm[b],
-                      qdot_norm[b], TaskErrors(errors.obstacle[b], errors.ring[b], errors.radius[b]), out[b], work,
-                      optional)
+                      qdot_norm[b], TaskErrors(errors.obstacle[b], errors.ring[b], errors.radius[b]), out[b], work)
     return out, errors
 
 
@@ -97,9 +95,8 @@ class ReferenceStages:
         window = Window(target, obstacles[None].copy(), np.zeros((1, 1, B, 1, 3)), np.zeros((1, 1, B, n, p)),
                         records(NOISE, (1, B, n, p)))
         work = workspace(n, p, m, self.cfg.robot_distance > 0.0)
-        optional = optional_tasks_on(self.setup.outer[0])
         for b in range(B):
-            stages.outer_layer(b, 0, self.setup, self.state, window, work, optional)
+            stages.outer_layer(b, 0, self.setup, self.state, window, work)
             stages.advance_reference(b, self.setup, self.state)
         self.state.rows["clock"] += 1
         robots = self.state.robots

@@ -181,12 +181,11 @@ def test_no_record_field_is_shadowed_in_plain_python():
     import numpy as np
 
     from nsb_mujoco.core import escort, metrics, outer
-    from nsb_mujoco.core.controllers import CONTROLLERS, controller_class
+    from nsb_mujoco.core.controllers import laws
     from nsb_mujoco.sim import plant, state
 
-    kinds = {f"{m.__name__}.{n}": getattr(m, n) for m in (state, plant, outer, metrics, escort) for n in dir(m)
+    kinds = {f"{m.__name__}.{n}": getattr(m, n) for m in (state, plant, outer, metrics, escort, laws) for n in dir(m)
              if isinstance(getattr(m, n), np.dtype) and getattr(m, n).names}
-    kinds.update({name: controller_class(name).record for name in CONTROLLERS})
     taken = set(dir(np.record))
     assert len(kinds) > 15
     for name, kind in kinds.items():
@@ -247,9 +246,10 @@ def test_the_loops_bundle_is_laid_out_from_its_parts_namedtuples():
         assert names[first:last] == expected[first:last]
     assert names == expected and len(set(names)) == len(names)
     loop = ClosedLoop(load_scenario("paper_case1_2d", ["duration=0.01"]), "irpd_smc")
-    record = loop.step_arguments()[6][0]  # the bundle the driver gets: each array's address under its name
+    record = loop.step_arguments()[5][0]  # the bundle the driver gets: each array's address under its name
     for name, array in (("setup_ring_order", loop.setup.ring_order), ("state_axes", loop.state.axes),
-                        ("record_sums", loop.record.sums), ("memory", loop.control.memory),
+                        ("record_sums", loop.record.sums), ("control_memory", loop.control.memory),
+                        ("control_gains", loop.control.gains),
                         ("work_task3", loop.work[0][0]), ("scratch", loop.work[0][-1]),
                         ("env_collide_at", loop.env.collide_at) if len(loop.env.collide_at) else ("plant", loop.plant.rows)):
         assert record[name] == array.ctypes.data, name

@@ -184,3 +184,93 @@ def test_user_controller_by_module_path():
     np.testing.assert_allclose(c(x), 2.0 * x.e)
     with pytest.raises(ScenarioError, match="cannot import"):
         make_controller("no_such_module_xyz:Thing")
+
+
+def test_every_built_in_controller_is_its_own_law_code_with_its_gains():
+    """base.LAWS, the registry and laws.LAW_OPTIONS agree: a controller's law_code names it, its Gains are that
+    code's options, and every built-in law is a registered controller."""
+    from nsb_mujoco.core.controllers import CONTROLLERS, controller_class
+    from nsb_mujoco.core.controllers.base import GIVEN_FORCES, LAWS
+    from nsb_mujoco.core.controllers.laws import LAW_GAINS, LAW_OPTIONS
+
+    for name in CONTROLLERS:
+        cls = controller_class(name)
+        assert cls.built_in() and LAWS[cls.law_code] == name and LAW_OPTIONS[cls.law_code] is cls.Gains
+        params = made(name).params
+        assert params.dtype == LAW_GAINS and params[0]["law"] == cls.law_code
+    assert set(LAWS) - {LAWS[GIVEN_FORCES]} == set(CONTROLLERS)
+
+
+def test_two_laws_whose_option_of_one_name_differs_in_kind_are_refused():
+    from dataclasses import dataclass
+
+    from nsb_mujoco.core.controllers.laws import law_record_type
+
+    @dataclass(frozen=True)
+    class Numbered:
+        switch: float = 1.0
+
+    @dataclass(frozen=True)
+    class Worded:
+        switch: str = "tanh"
+
+    assert law_record_type([Numbered, Numbered])["switch"] == np.dtype("f8")
+    with pytest.raises(TypeError, match="switch"):
+        law_record_type([Numbered, Worded])
+
+
+from dataclasses import dataclass  # noqa: E402 (the plug-in below is a module-level class, as a user's would be)
+
+from nsb_mujoco.core.controllers import CompiledController  # noqa: E402
+from nsb_mujoco.core.jit import jit  # noqa: E402
+
+
+@dataclass(frozen=True)
+class SaturatedPDGains:
+    k_p: float = 8.0
+    k_d: float = 6.0
+    limit: float = 2.0
+
+
+@jit
+def saturated_pd_law(gains, table, memory, x, tau, scratch):
+    n, p = x.e.shape
+    for i in range(n):
+        for a in range(p):
+            tau[i, a] = min(max(gains.k_p * x.e[i, a] + gains.k_d * x.edot[i, a], -gains.limit), gains.limit)
+
+
+class SaturatedPD(CompiledController):
+    """A plug-in's compiled law (docs/developing.md's example): its own record type, the Python-controller path."""
+    name = "saturated_pd"
+    Gains = SaturatedPDGains
+    law = saturated_pd_law
+
+
+class SaturatedPDInPython:
+    name = "saturated_pd_python"
+
+    def reset(self, batch, n, p, dt):
+        pass
+
+    def __call__(self, x):
+        return np.clip(8.0 * x.e + 6.0 * x.edot, -2.0, 2.0)
+
+
+def test_a_plug_in_compiled_law_keeps_its_record_and_matches_the_same_law_in_python():
+    c = make_controller("test_controllers:SaturatedPD", {"limit": 2.0})
+    assert not c.built_in()
+    c.reset(1, 1, 2, DT)
+    assert c.params.dtype.names == ("k_p", "k_d", "limit", "dt")
+    x = one_robot_input(E, EDOT)
+    np.testing.assert_array_equal(c(x), np.clip(8.0 * x.e + 6.0 * x.edot, -2.0, 2.0))
+    assert np.abs(c(x)).max() == 2.0  # the bound is reached on these errors: the law, not a pass-through
+    from nsb_mujoco.scenario import load_scenario
+    from nsb_mujoco.sim import simulate
+
+    sc = load_scenario("paper_case1_2d", ["duration=0.5"])
+    compiled = simulate(sc, "test_controllers:SaturatedPD")
+    python = simulate(sc, "test_controllers:SaturatedPDInPython")
+    np.testing.assert_array_equal(compiled.tau_cmd, python.tau_cmd)
+    np.testing.assert_array_equal(compiled.q, python.q)
+    assert np.abs(compiled.tau_cmd).max() == 2.0

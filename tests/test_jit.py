@@ -15,7 +15,7 @@ from nsb_mujoco.core.jit import DISABLED, jit
 
 pytestmark = pytest.mark.skipif(DISABLED, reason="compiles: not under NUMBA_DISABLE_JIT")
 
-COUNTING = {"workspace", "apply_law", "_fold_log", "_series"}  # the functions that allocate: jit(nrt=True)
+COUNTING = {"workspace", "apply_law", "apply_rows", "_fold_log", "_series"}  # the functions that allocate: jit(nrt=True)
 
 
 def package_functions() -> dict[str, Dispatcher]:
@@ -71,6 +71,9 @@ def test_no_counting_function_takes_an_array_from_a_borrowing_one():
     controller.reset(1, 5, 2, 0.01)
     zeros = np.zeros((1, 5, 2))
     controller(ControlInput(0.0, zeros, zeros, zeros + 1.0, zeros, zeros))
+    plug_in = make_controller("test_controllers:SaturatedPD")  # a plug-in's compiled law: base.apply_rows
+    plug_in.reset(1, 5, 2, 0.01)
+    plug_in(ControlInput(0.0, zeros, zeros, zeros + 1.0, zeros, zeros))
     T, angles = 20, 2 * np.pi * np.arange(5) / 5
     q = np.broadcast_to(np.stack([np.cos(angles), np.sin(angles)], 1), (T, 5, 2)).copy()
     run = dict(t=np.arange(T) * 0.1, q=q, qdot=0 * q, q_d=q, qdot_d=0 * q, tau_cmd=0 * q, tau_applied=0 * q,

@@ -13,16 +13,12 @@ def test_rows_shared_among_threads_in_parts_run_as_alone(monkeypatch):
     loop = ClosedLoop(sc, "irpd_smc", seeds=seeds, duration=0.06, nthread=2)
     loop.window_steps = 16  # 60 steps: four chunks
     calls = []
-    driver = loop.driver
+    driver = loop_module.driver
 
-    def counted(env, args):
-        advance = driver(env, args)
-
-        def call(*a):
-            calls.append(a[0].tolist())  # the rows of the call
-            advance(*a)
-        return call
-    monkeypatch.setattr(loop, "driver", counted)
+    def counted(*a):
+        calls.append(a[0].tolist())  # the rows of the call
+        driver(*a)
+    monkeypatch.setattr(loop_module, "driver", counted)
     traj = loop.run()
     parts = 2 * loop_module.PARTS_PER_THREAD
     assert len(calls) == 4 * parts  # each chunk in more parts than threads

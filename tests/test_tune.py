@@ -192,13 +192,13 @@ def test_held_out_seeds_are_checked_where_a_scenario_draws_per_seed(tmp_path):
 def test_two_local_workers_fill_one_study(tmp_path, monkeypatch):
     from nsb_mujoco.sim import loop
 
-    warmed = []  # what the parent compiles before forking: the tuned controller's loop
+    warmed = []  # the parent holds the compiled loop before forking
     real = loop.warm_up
-    monkeypatch.setattr(loop, "warm_up", lambda *a: (warmed.append(a), real(*a)))
+    monkeypatch.setattr(loop, "warm_up", lambda: (warmed.append(1), real()))
     assert tune(tmp_path, "pd_smc", "paper_case1_2d", "--trials", "4", "--workers", "2", *SHORT) == 0
     table = rows(tmp_path / "study" / "trials.csv")
     assert sum(r["state"] == "COMPLETE" for r in table) >= 4
-    assert warmed == [(("pd_smc",), ())]
+    assert warmed == [1]
 
 
 def test_ray_tasks_fill_one_study_on_a_local_instance(tmp_path):

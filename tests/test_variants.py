@@ -41,23 +41,17 @@ def test_a_variants_keys_reach_the_scenario():
     assert aw.overrides[-1] == 'controller.irpd_smc.anti_windup="conditional"'  # wins over the flat key
 
 
-def test_a_parallel_bench_compiles_the_formation_driver_before_its_workers_fork(tmp_path, monkeypatch):
-    """The formation variant turns on NSB tasks beyond the paper's, which its loop's driver then holds (another
-    driver than its controller's): the bench's warm-up compiles both before the workers fork, not each worker."""
+def test_a_parallel_bench_holds_the_one_driver_before_its_workers_fork(tmp_path, monkeypatch):
+    """The bench warms the loop up once before its workers fork (they inherit it), whatever the controllers and the
+    NSB tasks they turn on (the formation variant's beyond the paper's): the one driver has them all."""
     from nsb_mujoco.bench import execute
-    from nsb_mujoco.sim import loop as sim_loop, precompile
+    from nsb_mujoco.sim import loop as sim_loop
 
-    prepared = []
-    real = precompile.prepare
-    monkeypatch.setattr(precompile, "prepare", lambda drivers: (prepared.append(drivers), real(drivers)))
     warmed = []
-    monkeypatch.setattr(execute, "warm_up", lambda *a: (warmed.append(a), sim_loop.warm_up(*a)))
+    monkeypatch.setattr(execute, "warm_up", lambda: (warmed.append(1), sim_loop.warm_up()))
     units = plan(["paper_case1_2d"], "pd_smc,irpd_smc_formation", duration=0.02, variants=load_variants())
     execute.run_bench(units, tmp_path / "out", figures=False, workers=2)
-    assert warmed == [({"pd_smc", "irpd_smc"}, {"irpd_smc"})]
-    # each driver by its law (IRPD-SMC's gains have a λ) and its optional_tasks argument (None: the paper's tasks)
-    drivers = sorted(("lam" in d[5].dtype.names, d[8] is not None) for d in prepared[0])
-    assert drivers == [(False, False), (True, False), (True, True)]
+    assert warmed == [1] and len(sim_loop._DRIVER) == 1
     rows = read_csv(tmp_path / "out" / "results.csv")
     assert {r["controller"] for r in rows} == {"pd_smc", "irpd_smc_formation"}
 

@@ -29,7 +29,7 @@ from ..core.metrics import disabled_text
 from ..errors import ScenarioError, one_line
 from ..files import atomic_write, ensure_writable_dir, json_text
 from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
-from ..sim.loop import needs_optional_tasks, warm_up
+from ..sim.loop import warm_up
 from .figure_data import figure_data
 from .output import Manifest, bench_settings, locked, remove_stale_temporaries, row_slug
 from .leaderboard import leaderboard, success_matrix, write_leaderboard
@@ -161,15 +161,6 @@ def _unit_figure(data, unit: RunUnit, figure_dir: Path | None) -> Path | None:
         return run_figure(data, figure_tag(unit.name, unit.grid), unit.controller, unit_figure_path(figure_dir, unit))
     except Exception:  # drawn again, with its error shown, by bench_figures in the main process
         return None
-
-
-def _optional_tasks(unit) -> bool:
-    """Whether the unit's NSB layer has a task beyond the paper's (its loop compiles another driver); False for a
-    scenario that does not load (its worker reports it)."""
-    try:
-        return needs_optional_tasks(unit.load())
-    except ScenarioError:
-        return False
 
 
 def plant_groups(units) -> list[list[RunUnit]]:
@@ -316,7 +307,7 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
                 finished(u, result)
     else:
         # compiled (or loaded) once here, inherited by the forked workers
-        warm_up({u.runs for u in todo}, {g[0].runs for g in plant_groups(todo) if _optional_tasks(g[0])})
+        warm_up()
         _run_isolated(plant_groups(order), workers, (keep, None, fig_dir, save_trajectories), finished, timeout)
     rows = _ordered(rows, units, grid_keys)
     write_results(out / "results.csv", rows, grid_keys)

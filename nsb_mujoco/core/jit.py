@@ -76,8 +76,10 @@ def cache_directory() -> Path:
 CACHE_DIR = None if DISABLED else str(cache_directory())
 
 
-def jit(fn=None, nrt: bool = False, **options):
-    """``numba.njit(cache=True, nogil=True)`` with the cache in CACHE_DIR; ``@jit``, ``@jit(inline=...)``.
+def jit(fn=None, nrt: bool = False, cache: bool = True, **options):
+    """``numba.njit(cache=True, nogil=True)`` with the cache in CACHE_DIR; ``@jit``, ``@jit(inline=...)``;
+    ``cache=False`` for a function whose type holds another function (numba names it by its address: a disk cache
+    would gain an entry per process).
 
     The function borrows every array it is given and compiles without numba's reference counting (NRT):
     with it, numba calls out of line to count a reference at every view taken and every tuple of arrays
@@ -88,15 +90,54 @@ def jit(fn=None, nrt: bool = False, **options):
     :func:`matrix_at`). A counting function must not take arrays back from a borrowing one: it would
     release a reference it was never given."""
     if fn is None:
-        return lambda f: jit(f, nrt=nrt, **options)
+        return lambda f: jit(f, nrt=nrt, cache=cache, **options)
     if DISABLED:
         return fn
     saved = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = CACHE_DIR  # read when the dispatcher makes its cache locator, right here
     try:
-        return numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=nrt, **options)(fn)
+        return numba.njit(cache=cache, nogil=True, error_model="numpy", _nrt=nrt, **options)(fn)
     finally:
         numba.config.CACHE_DIR = saved
+
+
+def watch_compiles(on_start, on_end=None):
+    """Call ``on_start(name)`` when this process starts compiling one of the package's functions outside any other
+    compile (a disk-cache miss: loading from the cache is no compile), and ``on_end(name, seconds)`` when that
+    compile ends, its callees' compiles included. Returns a function that stops watching. numba's event API."""
+    import time
+
+    from numba.core import event
+
+    class Watch(event.Listener):
+        depth = 0
+        started = 0.0
+
+        def on_start(self, e):
+            if _ours(e):
+                self.depth += 1
+                if self.depth == 1:
+                    self.started = time.perf_counter()
+                    on_start(_qualname(e))
+
+        def on_end(self, e):
+            if _ours(e):
+                self.depth -= 1
+                if self.depth == 0 and on_end is not None:
+                    on_end(_qualname(e), time.perf_counter() - self.started)
+
+    watch = Watch()
+    event.register("numba:compile", watch)
+    return lambda: event.unregister("numba:compile", watch)
+
+
+def _ours(e) -> bool:
+    return e.data["dispatcher"].py_func.__module__.startswith("nsb_mujoco.")
+
+
+def _qualname(e) -> str:
+    fn = e.data["dispatcher"].py_func
+    return f"{fn.__module__}.{fn.__qualname__}"
 
 
 # ---------------------------------------------------------------- bundles: many arrays as one argument

@@ -81,12 +81,6 @@ def outer_params(cfg) -> np.ndarray:
                    max_reference_speed=cfg.max_reference_speed)
 
 
-def optional_tasks_on(outer) -> bool | None:
-    """task_velocity's ``optional_tasks`` for an OUTER record: True where the centroid task or robot avoidance is
-    on, else None (the paper's three tasks: a caller compiled with None holds neither optional task's code)."""
-    return True if outer["centroid_gain"] > 0.0 or outer["robot_distance"] > 0.0 else None
-
-
 class Scene(NamedTuple):
     """What the outer layer sees of the world at one step, for one batch row."""
 
@@ -463,13 +457,12 @@ def avoidance_task(q, scene, outer, tracking_norm, speed, errors, out, work):
 
 
 @jit
-def task_velocity(q, scene, outer, ring, radius_gain, tracking_norm, speed, errors, out, work, optional_tasks):
+def task_velocity(q, scene, outer, ring, radius_gain, tracking_norm, speed, errors, out, work):
     """q̇_d = q̇_1 + N_1 [q̇_2 + N_2 (q̇_3 + N_3 q̇_4)] (eq. 2; q̇_4 = 0 without the centroid task) at positions q
     (n, p) into out (n, p), the task errors into errors. tracking_norm and speed (n,) feed the adaptive
     obstacle gain (eq. 26). Task 1 is solved per robot (obstacle_task) unless robot avoidance has a pair
-    inside d_r (avoidance_task: all rows at once). ``optional_tasks`` (see optional_tasks_on()): None for the
-    paper's three tasks alone, the outer record's centroid gain and d_r then unread; numba prunes the optional
-    tasks by that type, so a caller compiled for None does not compile them."""
+    inside d_r (avoidance_task: all rows at once). The optional tasks are on where the outer record's
+    centroid gain and d_r are positive."""
     n = q.shape[0]
     member = work.member
     for i in range(n):
@@ -477,14 +470,12 @@ def task_velocity(q, scene, outer, ring, radius_gain, tracking_norm, speed, erro
     for j in range(ring.order.shape[0]):
         member[ring.order[j]] = 1.0
     radius_task(q, scene, outer, radius_gain, member, errors, work.task3)
-    if optional_tasks is not None:
-        if outer.centroid_gain > 0.0:
-            centroid_task(q, scene, outer, member, work.task3, work.edges[0])  # edges: free until ring_task
+    if outer.centroid_gain > 0.0:
+        centroid_task(q, scene, outer, member, work.task3, work.edges[0])  # edges: free until ring_task
     ring_task(q, outer, ring, errors, work.task3, out, work)
-    if optional_tasks is not None:
-        if outer.robot_distance > 0.0 and close_pairs(q, outer, member):
-            avoidance_task(q, scene, outer, tracking_norm, speed, errors, out, work)
-            return
+    if outer.robot_distance > 0.0 and close_pairs(q, outer, member):
+        avoidance_task(q, scene, outer, tracking_norm, speed, errors, out, work)
+        return
     obstacle_task(q, scene, outer, tracking_norm, speed, errors, out, work)
 
 

@@ -24,23 +24,26 @@ from __future__ import annotations
 import copy
 import json
 import queue
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import mujoco
+import numba
 import numpy as np
 
 from ..core.controllers import CompiledController, ControlInput, make_scenario_controller
-from ..core.controllers.base import GIVEN_FORCES, read_only, step_time
+from ..core.controllers.base import read_only, step_time
+from ..core.controllers.laws import given_forces
 from ..core.metrics import RECENT, metric_params, metric_values, settling_steps, start_sums
-from ..core.outer import optional_tasks_on, outer_params, workspace
-from ..core.jit import bundle
+from ..core.outer import outer_params, workspace
+from ..core.jit import DISABLED, bundle
 from ..core.records import as_records, records
 from ..scenario import validate_with_overrides
 from ..schedules.faults import FAULT_KINDS, FaultSchedule, disabled_starts
 from ..schedules.randomize import draw, draw_columns
-from . import precompile, stages
+from . import stages
 from .model import build_model
 from .plant import Plant
 from .state import (ACTION, ACTION_LIMIT, COMMAND, ERROR, FAULT, LOG, LOOP, POSITION, REASONS, RING, UNSENT, VELOCITY,
@@ -51,6 +54,23 @@ from .window import Inputs
 FLOAT64 = np.dtype(np.float64)
 FIRST_WINDOW = 1024  # steps of inputs at most in the first window after a reset that asks for fewer (an env's)
 PARTS_PER_THREAD = 4  # a chunk's rows are shared among the threads in this many parts per thread (see _share)
+
+
+_DRIVER = []  # the driver's compiled entry point, once this process has it
+_DRIVER_LOCK = threading.Lock()
+
+
+def driver(*args) -> None:
+    """stages.advance on ``args`` (ClosedLoop.driver_arguments'), through its compiled entry point: a call without
+    numba's dispatch, which checks no types (the arguments always come from driver_arguments: one signature for
+    every controller, option and env mode). The first call in a process loads the driver from numba's disk cache,
+    or compiles it there (once per installation and version of the compiled sources)."""
+    if not _DRIVER:
+        with _DRIVER_LOCK:  # a run's threads make their first calls at once
+            if not _DRIVER:
+                _DRIVER.append(stages.advance if DISABLED else
+                               stages.advance.compile(tuple(numba.typeof(a) for a in args)))
+    _DRIVER[0](*args)
 
 
 def action_vector(action) -> np.ndarray:
@@ -154,7 +174,9 @@ class ClosedLoop:
         self.controller = controller if not isinstance(controller, str) else make_scenario_controller(
             controller, sc.controller, sc.source, controller_options)
         self.controller_name = getattr(self.controller, "name", str(controller))
-        self.compiled_law = isinstance(self.controller, CompiledController)
+        # a built-in law runs inside the compiled driver; any other controller (a plug-in's compiled law too) is
+        # called from Python once per step
+        self.compiled_law = isinstance(self.controller, CompiledController) and self.controller.built_in()
         self.sm = build_model(sc)
         self.draws = None if sc.randomize is None else randomize_draws(sc, self.seeds)
         self._unscaled_plants = list(plants or [sc] * B)  # the rows' plants before a randomized mass multiplier
@@ -176,8 +198,6 @@ class ClosedLoop:
         self.window_steps = window_steps(B, n, p)
         self._all_rows = np.arange(B, dtype=np.int64)
         self._no_action = np.zeros(0)
-        self._env_attached = False  # attach_env: the driver's calls take the env's stages
-        self._drivers = {}  # the compiled driver of each kind (env: True) this loop has called (see driver())
         self.velocity_given = bool(velocity_given)
         self._record = bool(record)
         self.env = no_env(n, p, sc.contact_distances)  # an env (nsb_mujoco.envs) sets its own
@@ -282,7 +302,7 @@ class ClosedLoop:
         if self.compiled_law:
             gains, table, memory = self.controller.params, self.controller.table, self.controller.memory
         else:
-            gains, table = records(GIVEN_FORCES, dt=self.h), np.zeros(0)
+            gains, table = given_forces(self.h), np.zeros(0)
             memory = np.zeros((self.B, self.n, 0, self.p))
         return (Setup(loop, outer_params(sc.outer), np.asarray(sc.outer.radius_gain, dtype=float), order, gain, rings,
                       self._fault_table, self._fault_robots), Control(gains, table, memory))
@@ -364,7 +384,6 @@ class ClosedLoop:
         self.errors = {}
         self._fail(failed, "MuJoCo error at reset")
         self.setup, self.control = self._setup()
-        self._optional_tasks = optional_tasks_on(self.setup.outer[0])  # the driver's: None, or True
         sc = self.scenario
         self.metric = metric_params(sc.outer.R, sc.outer.d, self.h, self.duration, self.steps,
                                     sc.success, sc.robot_radius, sc.outer.max_reference_speed)
@@ -454,17 +473,14 @@ class ClosedLoop:
         if self.window is None:
             self._bundles = None
             return
-        control = self.control
         self._bundles = [bundle(stages.LOOP_BUNDLE, stages.LOOP_SPEC, bundle_arrays(
-            {"setup": self.setup, "table": control.table, "memory": control.memory, "state": self.state,
+            {"setup": self.setup, "control": self.control, "state": self.state,
              "window": self.window, "plant": self.plant.rows, "record": self.record, "work": work[:-1],
              "scratch": work[-1], "env": self.env})) for work in self.work]
 
     def attach_env(self, env) -> None:
-        """The env's arrays (state.Env) for the env stage (nsb_mujoco.envs); from now on every call of the driver
-        is the env's kind (see run_stages)."""
+        """The env's arrays (state.Env) for the env stage (nsb_mujoco.envs)."""
         self.env = env
-        self._env_attached = True
         self._bind()
 
     def _ensure_window(self, steps: int = 1) -> None:
@@ -492,43 +508,24 @@ class ClosedLoop:
         ahead = (begin + count - 1) // stages.STAGES
         if self.window is None or self.cursor + ahead >= len(self.window.target):
             self._ensure_window(ahead + 1)
-        env = self._env_attached or action is not None or info_at >= 0
         if action is not None:
             action = action_vector(action)
-        args = self.driver_arguments(ids, begin, count, env, info_at, action)
-        self.driver(env, args)(*args)
+        driver(*self.driver_arguments(ids, begin, count, info_at, action))
         done = (begin + count) // stages.STAGES
         self.cursor += done
         self.k += done
 
-    def driver(self, env: bool, args):
-        """The driver (stages.advance) of kind ``env`` for arguments ``args`` (driver_arguments'), compiled, as
-        its entry point: called without numba's dispatch, since a kind's argument types never change in a loop
-        (its own arrays and gains record; rows int64 and the action float64, each a C-contiguous vector; the
-        integers). Its first call prepares it (sim.precompile: compiled on the machine's cores, or found in the
-        disk cache) and loads it."""
-        entry = self._drivers.get(env)
-        if entry is None:
-            precompile.prepare([args])
-            entry = self._drivers[env] = precompile.entry_point(args)
-        return entry
-
-    def driver_arguments(self, rows, begin: int, count: int, env: bool, info_at: int = -1, action=None,
-                         bundle: int = 0) -> tuple:
+    def driver_arguments(self, rows, begin: int, count: int, info_at: int = -1, action=None, bundle: int = 0) -> tuple:
         """stages.advance's arguments for ``count`` stages from ``begin`` of the window's current entry for
-        ``rows`` (int64): the driver with the env's stages (``env``: an index into the info block and an
-        action array, empty for none) or the one compiled without them (None for both); last, whether the NSB
-        layer has tasks beyond the paper's (core.outer.optional_tasks_on: None compiles a driver without them)."""
-        if env:
-            return (rows, self.cursor, begin, count, info_at, self.control.gains, self._bundles[bundle],
-                    self._no_action if action is None else action, self._optional_tasks)
-        return (rows, self.cursor, begin, count, None, self.control.gains, self._bundles[bundle], None,
-                self._optional_tasks)
+        ``rows`` (int64), then (``info_at`` ≥ 0) the env's stage into that row of its info block, after an env's
+        ``action`` (float64 (B·n·p,), or None: none); ``bundle`` the thread's."""
+        return (rows, self.cursor, begin, count, info_at, self._bundles[bundle],
+                self._no_action if action is None else action)
 
-    def step_arguments(self, env: bool = False) -> tuple:
+    def step_arguments(self) -> tuple:
         """driver_arguments for one whole step of every row from the current one (what a run calls first)."""
         self._ensure_window()
-        return self.driver_arguments(self._all_rows, stages.SENSE, stages.STAGES, env)
+        return self.driver_arguments(self._all_rows, stages.SENSE, stages.STAGES)
 
     def _input(self, s=None) -> ControlInput:
         axes = self.state.axes
@@ -643,12 +640,10 @@ class ClosedLoop:
                 C = min(self.window_steps, T - self.k)
                 self._ensure_window(C)
                 rows = np.flatnonzero(self.state.rows["alive"]).astype(np.int64)
-                args = self.driver_arguments(rows, stages.SENSE, C * stages.STAGES, False)
-                advance = self.driver(False, args)
                 if pool is None or len(rows) < 2:
-                    advance(*args)
+                    driver(*self.driver_arguments(rows, stages.SENSE, C * stages.STAGES))
                 else:
-                    self._share(pool, threads, advance, rows, C)
+                    self._share(pool, threads, rows, C)
                 self.cursor += C
                 self.k += C
                 if progress is not None:
@@ -658,7 +653,7 @@ class ClosedLoop:
                 pool.shutdown()
         self._stop_where_the_rows_stopped()
 
-    def _share(self, pool, threads: int, advance, rows, steps: int) -> None:
+    def _share(self, pool, threads: int, rows, steps: int) -> None:
         """One chunk of ``steps`` control steps of ``rows`` on the pool's threads: the rows in up to
         PARTS_PER_THREAD parts per thread, each part run by the first thread free, with whichever of the
         per-thread scratch sets (bundles) is free. A thread slowed by the machine then takes fewer parts instead
@@ -670,7 +665,7 @@ class ClosedLoop:
         def run(part):
             t = free.get()  # never waits: at most `threads` parts run at once
             try:
-                advance(*self.driver_arguments(part, stages.SENSE, steps * stages.STAGES, False, bundle=t))
+                driver(*self.driver_arguments(part, stages.SENSE, steps * stages.STAGES, bundle=t))
             finally:
                 free.put(t)
         jobs = [pool.submit(run, part) for part in np.array_split(rows, min(threads * PARTS_PER_THREAD, len(rows)))]
@@ -774,14 +769,6 @@ def warning_reason(warning, p: int) -> str:
     return f"MuJoCo warning {kind.name}: {text}{robot}; {effect}"
 
 
-def loop_cached() -> bool:
-    """Whether the package's numba cache already holds a compiled loop driver (False: the first run in this
-    installation compiles it, which takes a while). Always True under NUMBA_DISABLE_JIT."""
-    from ..core import jit
-
-    return jit.CACHE_DIR is None or precompile.any_driver(jit.CACHE_DIR)  # read now: a test empties it
-
-
 def randomize_draws(sc, seeds):
     """The randomize draws (schedules.randomize.Draws) of a scenario's rows with these seeds."""
     place = sc.randomize.obstacle
@@ -802,27 +789,18 @@ def with_mass(scenario, mass):
                                    [f"robots.mass={json.dumps([float(v) for v in mass])}"])
 
 
-def needs_optional_tasks(scenario) -> bool:
-    """Whether the scenario's NSB layer has a task beyond the paper's (core.outer.optional_tasks_on): its loops
-    call the driver compiled with them, which warm_up compiles for the controllers given as optional_tasks."""
-    return optional_tasks_on(outer_params(scenario.outer)[0]) is not None
-
-
-def warm_up(controllers=("irpd_smc",), optional_tasks=()) -> None:
-    """Compile the loop for each built-in controller in this process (or load it from the disk cache): the
-    drivers' stages first, on the machine's cores (sim.precompile), then a run of two control steps each.
-    ``optional_tasks``: the controllers whose runs also turn on an NSB task beyond the paper's (their driver is
-    another: core.outer.optional_tasks_on). Call it before forking workers: they inherit the compiled code."""
-    from ..core.controllers import CONTROLLERS
+def warm_up() -> None:
+    """Have this process hold the compiled loop: the driver (loaded from the disk cache, or compiled: once per
+    installation) and the built-in laws' batch function, by two control steps of one short run. Call it before
+    forking workers: they inherit the compiled code instead of each loading or compiling it."""
     from ..scenario import load_scenario
 
-    paper = load_scenario("paper_case1_2d")
-    beyond = load_scenario("paper_case1_2d", ["outer.robot_avoidance.distance=1.0"]) if optional_tasks else None
-    loops = [ClosedLoop(sc, name, duration=2 * sc.control_dt)
-             for sc, names in ((paper, controllers), (beyond, optional_tasks)) for name in names if name in CONTROLLERS]
-    precompile.prepare([loop.step_arguments() for loop in loops])
-    for loop in loops:
-        loop.run()
+    sc = load_scenario("paper_case1_2d")
+    ClosedLoop(sc, "irpd_smc", duration=2 * sc.control_dt).run()
+    controller = make_scenario_controller("irpd_smc", {}, sc.source)
+    controller.reset(1, sc.n, sc.dim, sc.control_dt)
+    zeros = np.zeros((1, sc.n, sc.dim))
+    controller(ControlInput(0.0, zeros, zeros, zeros, zeros, zeros))
 
 
 def simulate(scenario, controller="irpd_smc", seeds=None, duration=None, progress=None, **kw) -> Trajectory:

@@ -8,7 +8,7 @@ A control step k of batch row b (t_k = k·h, its own clock) is, in order:
    (or q̂), with q_d(0) = q̂(0);
 3. :func:`advance_reference` — the reference of the step: q_d(k), q̇_d(k) (the NSB layer's, or one given
    from outside), q̈_d(k) = (q̇_d(k) − q̇_d(k−1))/h (0 at the start), q_d(k+1) = q_d(k) + h q̇_d(k), e, ė;
-4. :func:`command` — the controller's law (:func:`nsb_mujoco.core.controllers.base.control_law`), zero for a
+4. :func:`command` — the controller's law (:func:`nsb_mujoco.core.controllers.laws.control_law`), zero for a
    lost robot; forces given from outside pass through;
 5. :func:`check` — divergence: a non-finite command, a state beyond the bounds;
 6. :func:`actuate` — ctrl (MuJoCo clips it to ctrlrange), then per physics step qfrc_applied = −τ^d and the
@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.controllers.base import TrackingRow, control_law
+from ..core.controllers.base import TrackingRow
+from ..core.controllers.laws import control_law
 from ..core.jit import bundle_type, jit, unbundle
 from ..core.escort import Seen, observe, reward
 from ..core.metrics import Step, StepErrors, accumulate, obstacle_distances, step_errors
@@ -47,7 +48,8 @@ WINDOW_FROM, WINDOW_TO = _AT["window"]
 RECORD_FROM, RECORD_TO = _AT["record"]
 WORK_FROM, WORK_TO = _AT["work"]
 ENV_FROM, ENV_TO = _AT["env"]
-TABLE_AT, MEMORY_AT, PLANT_AT, SCRATCH_AT = (_AT[k][0] for k in ("table", "memory", "plant", "scratch"))
+CONTROL_FROM, CONTROL_TO = _AT["control"]
+PLANT_AT, SCRATCH_AT = (_AT[k][0] for k in ("plant", "scratch"))
 
 SENSE, OUTER, ADVANCE, COMMAND_STAGE, CHECK, ACTUATE, RECORD = range(7)
 STAGES = 7
@@ -140,9 +142,8 @@ def sense(b, c, setup, state, window, plant):
 
 
 @jit
-def outer_layer(b, c, setup, state, window, work, optional_tasks):
-    """Stage 2: the NSB layer's q̇_d into qdot_nsb and the task errors, at q_d (or q̂); q_d(0) = q̂(0).
-    ``optional_tasks``: task_velocity's (None: the paper's tasks alone, compiled without the optional ones)."""
+def outer_layer(b, c, setup, state, window, work):
+    """Stage 2: the NSB layer's q̇_d into qdot_nsb and the task errors, at q_d (or q̂); q_d(0) = q̂(0)."""
     row = state.rows[b]
     axes, robots = state.axes[b], state.robots[b]
     n, p = axes.shape
@@ -165,8 +166,7 @@ def outer_layer(b, c, setup, state, window, work, optional_tasks):
     at = axes.q_d_next if outer.evaluate_on == ON_REFERENCE else axes.q_meas
     task_velocity(at, Scene(target.position, target.velocity, obstacles), outer, ring_of(setup, b, row.ring),
                   setup.radius_gain, robots.tracking_norm, robots.speed,
-                  TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), axes.qdot_nsb, work,
-                  optional_tasks)
+                  TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), axes.qdot_nsb, work)
     bound_reference_speed(axes.qdot_nsb, outer.max_reference_speed, robots.reference_capped)
     h = setup.loop[0].h
     for i in range(n):
@@ -353,11 +353,10 @@ def actuate(b, c, setup, state, window, plant):
 
 @jit
 def unpack(bundle):
-    """The loop's tuples from its bundle (LOOP_SPEC): Setup, the law's table and memory, State, Window, the
-    plant's rows, Record, Workspace, the law's scratch, Env. The same for every controller (the driver adds the
-    controller's gains: Control), so it compiles once."""
+    """The loop's tuples from its bundle (LOOP_SPEC, state.loop_parts): Setup, Control, State, Window, the
+    plant's rows, Record, Workspace, the law's scratch, Env."""
     arrays = unbundle(bundle[0])
-    return (Setup(*arrays[SETUP_FROM:SETUP_TO]), arrays[TABLE_AT], arrays[MEMORY_AT],
+    return (Setup(*arrays[SETUP_FROM:SETUP_TO]), Control(*arrays[CONTROL_FROM:CONTROL_TO]),
             State(*arrays[STATE_FROM:STATE_TO]), Window(*arrays[WINDOW_FROM:WINDOW_TO]), arrays[PLANT_AT],
             Record(*arrays[RECORD_FROM:RECORD_TO]), Workspace(*arrays[WORK_FROM:WORK_TO]), arrays[SCRATCH_AT],
             Env(*arrays[ENV_FROM:ENV_TO]))
@@ -366,7 +365,7 @@ def unpack(bundle):
 @jit
 def safe_substep(rows, c, j, bundle):
     """Stage 6 up to physics step j of the rows (Python then steps the physics: Plant.step_safely)."""
-    setup, _, _, state, window, plant, _, _, _, _ = unpack(bundle)
+    setup, _, state, window, plant, _, _, _, _ = unpack(bundle)
     for r in range(rows.shape[0]):
         b = rows[r]
         if j == 0 and not actuate_start(b, c, state, window):
@@ -378,7 +377,7 @@ def safe_substep(rows, c, j, bundle):
 @jit
 def safe_outputs(rows, c, bundle):
     """Stage 6's end for the rows the physics stepped (see safe_substep)."""
-    setup, _, _, state, window, plant, _, _, _, _ = unpack(bundle)
+    setup, _, state, window, plant, _, _, _, _ = unpack(bundle)
     for r in range(rows.shape[0]):
         b = rows[r]
         if state.rows[b].alive:
@@ -508,20 +507,14 @@ def take_action(b, action, state, env):
 
 
 @jit
-def advance(rows, c0, begin, count, info_at, gains, bundle, action, optional_tasks):
+def advance(rows, c0, begin, count, info_at, bundle, action):
     """``count`` stages from stage ``begin`` at window entry c0 for each row of ``rows``; a row that stopped
     (diverged, or finished) is skipped from its next step on. With ``info_at`` ≥ 0 (an env), then
-    env_outputs at the step reached, into row info_at of the info block. ``gains`` is the controller's gains
-    record (1,), ``bundle`` the rest of the loop's arrays (LOOP_BUNDLE: one argument instead of 56). A non-empty
-    ``action`` (B·n·p,) is an env's action for each row first (take_action).
-
-    A loop that is not an env passes None for both ``info_at`` and ``action``: numba then compiles a driver
-    without the env's stages (its ``is None`` branches are pruned by type), so a run does not compile them.
-    ``optional_tasks`` (core.outer.optional_tasks_on of the loop's outer record) is None unless the scenario
-    turns on the centroid task or robot avoidance: a driver for the paper's tasks compiles neither."""
-    setup, table, memory, state, window, plant, rec, work, scratch, env = unpack(bundle)
-    control = Control(gains, table, memory)
-    if action is not None and action.shape[0]:
+    env_outputs at the step reached, into row info_at of the info block. ``bundle`` is the loop's arrays
+    (LOOP_BUNDLE: one argument instead of 57). A non-empty ``action`` (B·n·p,) is an env's action for each row
+    first (take_action). One signature for every controller, option and env mode: the driver compiles once."""
+    setup, control, state, window, plant, rec, work, scratch, env = unpack(bundle)
+    if action.shape[0]:
         for r in range(rows.shape[0]):
             take_action(rows[r], action, state, env)
     for r in range(rows.shape[0]):
@@ -538,7 +531,7 @@ def advance(rows, c0, begin, count, info_at, gains, bundle, action, optional_tas
                 if stage == SENSE:
                     sense(b, c, setup, state, window, plant)
                 elif stage == OUTER:
-                    outer_layer(b, c, setup, state, window, work, optional_tasks)
+                    outer_layer(b, c, setup, state, window, work)
                 elif stage == ADVANCE:
                     advance_reference(b, setup, state)
                 elif stage == COMMAND_STAGE:
@@ -553,8 +546,7 @@ def advance(rows, c0, begin, count, info_at, gains, bundle, action, optional_tas
             if stage == STAGES:
                 stage = 0
                 c += 1
-    if info_at is not None:
-        if info_at >= 0:
-            c = c0 + (begin + count) // STAGES
-            for r in range(rows.shape[0]):
-                env_outputs(rows[r], c, info_at, setup, state, window, env)
+    if info_at >= 0:
+        c = c0 + (begin + count) // STAGES
+        for r in range(rows.shape[0]):
+            env_outputs(rows[r], c, info_at, setup, state, window, env)

@@ -127,9 +127,9 @@ class Setup(NamedTuple):
 
 
 class Control(NamedTuple):
-    """The inner controller as its law takes it (the only part whose type depends on the controller)."""
+    """The inner controller as its law takes it."""
 
-    gains: np.ndarray  # (1,) the controller's gains record
+    gains: np.ndarray  # (1,) the controller's gains record (core.controllers.laws.LAW_GAINS)
     table: np.ndarray  # (v,) the controller's option vectors
     memory: np.ndarray  # (B, n, k, p) the controller's state, advanced in place
 
@@ -195,18 +195,18 @@ def no_env(n: int, p: int, collide_at: np.ndarray) -> Env:
 
 def loop_parts() -> tuple:
     """The loop's bundle (core.jit.bundle_type) as its parts, in order: (name, the NamedTuple whose fields are
-    the part's arrays, or None for one array). Setup, Control but its gains (whose type is the controller's: the
-    driver takes them apart), State, Window, the plant's rows, Record, core.outer.Workspace, the law's scratch,
-    Env. The bundle's layout (loop_spec), the compiled unpacking (sim.stages.unpack) and the arrays a loop hands
+    the part's arrays, or None for one array). Setup, Control, State, Window, the plant's rows, Record,
+    core.outer.Workspace, the law's scratch, Env. The bundle's layout (loop_spec), the compiled unpacking (sim.stages.unpack) and the arrays a loop hands
     over (bundle_arrays) all follow from this one list."""
     from ..core.outer import Workspace
 
-    return (("setup", Setup), ("table", None), ("memory", None), ("state", State), ("window", Window),
+    return (("setup", Setup), ("control", Control), ("state", State), ("window", Window),
             ("plant", None), ("record", Record), ("work", Workspace), ("scratch", None), ("env", Env))
 
 
 def _array_kinds() -> dict:
     """(dtype, ndim) of each array of the bundle, by the name loop_spec gives it (part_field, or the part's)."""
+    from ..core.controllers.laws import LAW_GAINS
     from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
     from ..core.metrics import METRIC_PARAMS, ROBOT_SUMS, SUMS
     from ..core.outer import OUTER
@@ -217,7 +217,7 @@ def _array_kinds() -> dict:
         "setup_loop": (LOOP, 1), "setup_outer": (OUTER, 1), "setup_radius_gain": (f8, 1),
         "setup_ring_order": (i8, 3), "setup_ring_gain": (f8, 3), "setup_rings": (RING, 1), "setup_faults": (FAULT, 1),
         "setup_fault_robots": (f8, 2),
-        "table": (f8, 1), "memory": (f8, 4),
+        "control_gains": (LAW_GAINS, 1), "control_table": (f8, 1), "control_memory": (f8, 4),
         "state_axes": (AXIS, 3), "state_robots": (ROBOT, 2), "state_rows": (ROW, 1), "state_obstacle_errors": (f8, 3),
         "window_target": (TARGET, 3), "window_obstacles": (f8, 4), "window_mocap": (f8, 5),
         "window_disturbance": (f8, 5), "window_noise": (NOISE, 4),

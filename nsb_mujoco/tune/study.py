@@ -229,12 +229,9 @@ def tune(settings: TuneSettings, progress=None):
             study.optimize(objective_function(settings, base, interrupts), n_trials=remaining,
                            callbacks=[report, interrupts.after_trial])
     elif remaining > 0:
-        from ..scenario import load_scenario
-        from ..sim.loop import needs_optional_tasks, warm_up
+        from ..sim.loop import warm_up
 
-        # the tuned controller's loop compiled once, before forking: the workers inherit it
-        beyond = any(needs_optional_tasks(load_scenario(s, settings.cases.overrides)) for s in settings.cases.scenarios)
-        warm_up((settings.controller,), (settings.controller,) if beyond else ())
+        warm_up()  # the loop compiled (or loaded) once, before forking: the workers inherit it
         context = multiprocessing.get_context("fork")
         workers = [context.Process(target=_worker, args=(settings, k), daemon=True) for k in range(settings.workers)]
         for w in workers:

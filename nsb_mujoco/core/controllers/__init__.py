@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 
 from ...errors import ScenarioError
+from . import laws  # noqa: F401 (registers the built-in laws' record type and batch function: base.BUILT_IN_LAWS)
 from .base import CompiledController, ControlInput, Controller, GainsController, configure
 
 # name → module:Class, in the order tables and figures list them

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..jit import jit
-from .base import SIGN, AdaptiveController, AdaptiveGains, switch
+from .base import APD_SMC, SIGN, AdaptiveController, AdaptiveGains, switch
 
 
 @dataclass(frozen=True)
@@ -23,4 +23,4 @@ def apd_smc_axis(gains, rho, i, a, e, edot, s):
 class APDSMC(AdaptiveController):
     name = "apd_smc"
     Gains = APDSMCGains
-    axis = apd_smc_axis
+    law_code = APD_SMC  # core.controllers.laws: per_axis_law of apd_smc_axis and adapt_gain

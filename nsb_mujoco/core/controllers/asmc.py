@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..jit import jit
-from .base import SIGN, AdaptiveController, AdaptiveGains, switch
+from .base import ASMC, SIGN, AdaptiveController, AdaptiveGains, switch
 
 
 @dataclass(frozen=True)
@@ -22,4 +22,4 @@ def asmc_axis(gains, rho, i, a, e, edot, s):
 class ASMC(AdaptiveController):
     name = "asmc"
     Gains = ASMCGains
-    axis = asmc_axis
+    law_code = ASMC  # core.controllers.laws: per_axis_law of asmc_axis and adapt_gain

@@ -1,4 +1,4 @@
-"""The inner-layer controller protocol, the compiled laws' dispatch, and what every controller shares.
+"""The inner-layer controller protocol, the compiled controllers' base, and what every controller shares.
 
 A controller turns the tracking error into commanded actuator forces, for a whole batch at once.
 Any object with these two methods is a controller (your own, in Python, runs as it is):
@@ -14,17 +14,19 @@ Optionally, ``reset_rows(ids)`` puts the state of some batch rows back to its in
 a vector env with per-env reset needs.
 
 A built-in controller is a :class:`CompiledController`: a frozen dataclass ``Gains`` of its options
-(checked by :func:`configure`), and a compiled row function, its law, registered with
-:func:`register_law` for the record type made from ``Gains`` (:func:`gains_record_type`):
+(checked by :func:`configure`) and a law, a compiled row function
 
     law(gains, table, memory, x, tau, scratch)
 
-on one batch row: ``gains`` the record (options as scalar fields, the switching function as a code,
-and ``dt``), ``table`` the option vectors (the RBF centres), ``memory`` the controller's state of the
+on one batch row: ``gains`` the record (options as scalar fields, a word option as its index, and
+``dt``), ``table`` the option vectors (the RBF centres), ``memory`` the controller's state of the
 row (n, k, p) (its adaptive weights or gains, advanced in place), ``x`` a :class:`TrackingRow`, ``tau``
-(n, p) the commanded force to write, ``scratch`` (at least len(table), and 1) workspace. The closed
-loop calls the law through :func:`control_law`, which numba resolves per record type, so a run
-compiles only the law it uses; ``__call__`` calls it for every batch row (:func:`apply_law`).
+(n, p) the commanded force to write, ``scratch`` (at least len(table), and 1) workspace. The built-in
+laws share one gains record type, which holds every built-in's fields and the law's code (``LAWS``),
+and one compiled chain that picks the law by that code (:mod:`nsb_mujoco.core.controllers.laws`): the
+closed loop's driver is then one compiled function for every built-in controller and option. A
+plug-in's compiled law (``law = my_row_function``) keeps a record type of its own and runs through
+the Python-controller path (``__call__``, once per step for the whole batch).
 """
 
 from __future__ import annotations
@@ -33,9 +35,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol, runtime_checkable
 
-import numba
 import numpy as np
-from numba.extending import overload
 
 from ...errors import ScenarioError
 from ..jit import jit
@@ -50,6 +50,13 @@ OPTION_CHOICES = {"switch": SWITCH_FUNCTIONS, "anti_windup": ANTI_WINDUP, "rbf_i
 SIGN = SWITCH_FUNCTIONS.index("sign")
 NO_ANTI_WINDUP = ANTI_WINDUP.index("none")
 RELATIVE_INPUT = RBF_INPUTS.index("relative")
+# the built-in laws, chosen at run time by the ``law`` field of their one gains record (core.controllers.laws):
+# the forces given from outside (a controller in Python, a policy), then each registered controller's
+LAWS = ("given_forces", "irpd_smc", "rpd_smc", "pd_smc", "apd_smc", "asmc")
+GIVEN_FORCES, IRPD_SMC, RPD_SMC, PD_SMC, APD_SMC, ASMC = range(len(LAWS))
+# the built-in laws' one gains record type ("record") and compiled batch function ("apply"): registered by
+# core.controllers.laws when it is imported (core.controllers imports it, and so does any controller's import)
+BUILT_IN_LAWS = {}
 
 
 class ControlInput(NamedTuple):
@@ -196,99 +203,38 @@ def adapt_gain(gains, rho, x, i, a, s, command):
         rho[i, 0, a] = min(r + gains.dt * gains.mu * (abs(s) - gains.leakage * (r - gains.rho0)), gains.rho_max)
 
 
-# ---------------------------------------------------------------- the laws' dispatch
-
-def by_record_type(stub):
-    """Make ``stub`` (its first argument a gains record) resolve, in compiled code, to the implementation
-    registered for that record's type with ``stub.register(dtype, fn)``, so that a caller compiled for one
-    controller holds that controller's code only; in plain Python the stub looks the implementation up."""
-    registry = {}
-
-    def register(dtype: np.dtype, fn) -> None:
-        key = numba.from_dtype(dtype)
-        other = registry.get(key)
-        if other is not None and other is not fn:
-            raise ValueError(f"{stub.__name__}: record {dtype} already has an implementation: give it a field of its own")
-        registry[key] = registry[dtype.names] = fn
-
-    @overload(stub)
-    def _resolve(gains, *args):
-        fn = registry.get(gains)
-        if fn is None:
-            return None
-
-        def impl(gains, *args):
-            return fn(gains, *args)
-        return impl
-
-    stub.register, stub.registry = register, registry
-    return stub
-
-
-@by_record_type
-def control_law(gains, table, memory, x, tau, scratch):
-    """The registered law of ``gains``' record type on one batch row (see the module docstring)."""
-    control_law.registry[gains.dtype.names](gains, table, memory, x, tau, scratch)
-
-
-def register_law(dtype: np.dtype, law) -> None:
-    """Make ``law`` the row function of gains records of ``dtype`` (one law per record type)."""
-    control_law.register(dtype, law)
-
-
-@by_record_type
-def axis_command(gains, memory, i, a, e, edot, s):
-    """τ of robot i, axis a of a per-axis law from its e, ė and s = ė + r e; memory (n, k, p) its state."""
-    return axis_command.registry[gains.dtype.names](gains, memory, i, a, e, edot, s)
-
-
-@by_record_type
-def axis_update(gains, memory, x, i, a, s, command):
-    """A per-axis law's state after its command: ρ̂(k+1) for an adaptive gain (adapt_gain), else nothing; x the
-    row's TrackingRow."""
-    axis_update.registry[gains.dtype.names](gains, memory, x, i, a, s, command)
-
+# ---------------------------------------------------------------- the per-axis laws' loop
 
 @jit
 def keep_state(gains, memory, x, i, a, s, command):
-    """A per-axis law without state."""
+    """The state update of a per-axis law without state."""
 
 
-@jit
-def per_axis_law(gains, table, memory, x, tau, scratch):
-    """The law of a controller whose command is per robot and axis: axis_command with the state at step k, then
-    axis_update (both resolved for the record type)."""
+@jit(inline="always")  # its callers pass their functions: inlined, those calls are static
+def per_axis_law(gains, memory, x, tau, axis, update):
+    """The law of a controller whose command is per robot and axis, on one batch row: tau[i, a] = axis(gains, memory,
+    i, a, e, ė, s) with the state at step k, then update(gains, memory, x, i, a, s, tau[i, a]) (keep_state, or
+    adapt_gain); s = ė + r e."""
     n, p = x.e.shape
     for i in range(n):
         for a in range(p):
             e, edot = x.e[i, a], x.edot[i, a]
             s = sliding_surface(e, edot, gains.r)
-            tau[i, a] = axis_command(gains, memory, i, a, e, edot, s)
-            axis_update(gains, memory, x, i, a, s, tau[i, a])
+            tau[i, a] = axis(gains, memory, i, a, e, edot, s)
+            update(gains, memory, x, i, a, s, tau[i, a])
 
 
-# the forces come from outside (a controller in Python, a policy): the loop's law that writes nothing
-GIVEN_FORCES = np.dtype([("given_forces", "f8"), ("dt", "f8")], align=True)
-
-
-@jit
-def given_forces_law(gains, table, memory, x, tau, scratch):
-    """τ is what was written into it."""
-
-
-register_law(GIVEN_FORCES, given_forces_law)
-
-
-@jit(nrt=True)
-def apply_law(gains, table, memory, e, edot, q_d, qdot_d, qddot_d, target, target_velocity, ctrlrange, tau):
-    """control_law for every batch row: gains (1,) records, memory (B, n, k, p), the target (B, p), the actuator
-    ranges (B, 2), the rest (B, n, p)."""
+@jit(nrt=True, inline="always", cache=False)
+def apply_rows(law, gains, table, memory, e, edot, q_d, qdot_d, qddot_d, target, target_velocity, ctrlrange, tau):
+    """``law`` (a compiled row function) for every batch row: gains (1,) records, memory (B, n, k, p), the target
+    (B, p), the actuator ranges (B, 2), the rest (B, n, p). Inlined into its callers (core.controllers.laws.apply_law
+    for the built-ins): its type holds the law's function, which compiled code passed on would hold by its address
+    in this process, and numba caches no such code (a plug-in's law called from Python: not cached either)."""
     g = gains[0]
     scratch = np.empty(max(table.shape[0], 1))
     for b in range(e.shape[0]):
-        control_law(g, table, memory[b], TrackingRow(e[b], edot[b], q_d[b], qdot_d[b], qddot_d[b], target[b],
-                                                     target_velocity[b], ctrlrange[b, 0], ctrlrange[b, 1]),
-                    tau[b], scratch)
+        law(g, table, memory[b], TrackingRow(e[b], edot[b], q_d[b], qdot_d[b], qddot_d[b], target[b],
+                                             target_velocity[b], ctrlrange[b, 0], ctrlrange[b, 1]), tau[b], scratch)
 
 
 # ---------------------------------------------------------------- options
@@ -379,32 +325,32 @@ class GainsController:
 
 
 class CompiledController(GainsController):
-    """A controller with a compiled law (see the module docstring). Subclasses set ``name``, ``Gains``, and
-    either ``law`` (the row function, registered for the record type of Gains) or ``axis`` (τ of one robot and
-    axis, ``axis(gains, memory, i, a, e, ė, s)``, run by per_axis_law); ``memory_slots(p)`` and ``memory_start``
-    give the per-robot state's size and initial value.
+    """A controller with a compiled law (see the module docstring). Subclasses set ``name``, ``Gains``, and either
+    ``law_code`` (a built-in: its index in LAWS, the law in core.controllers.laws' chain) or ``law`` (a plug-in's
+    row function, on the record type of its Gains); ``memory_slots(p)`` and ``memory_start`` give the per-robot
+    state's size and initial value.
 
     After ``reset``: ``params`` (1,) the gains record (with dt), ``table`` the option vectors,
     ``memory`` (B, n, k, p) the state, which the closed loop advances in place.
     """
 
     law = None
-    axis = None
-    update = keep_state
+    law_code = None
     memory_start = 0.0
 
     def __init_subclass__(cls, **kw):
         super().__init_subclass__(**kw)
         if cls.Gains is None:  # a base of several controllers
             return
-        if cls.axis is not None:
-            cls.record = gains_record_type(cls.Gains)
-            axis_command.register(cls.record, cls.axis)
-            axis_update.register(cls.record, cls.update)
-            cls.law = per_axis_law
-        if cls.law is not None:
-            cls.record = gains_record_type(cls.Gains)
-            register_law(cls.record, cls.law)
+        if cls.law is None and cls.law_code is None:
+            raise TypeError(f"{cls.__name__}: a compiled controller sets law, its row function")
+        cls.record = None if cls.built_in() else gains_record_type(cls.Gains)
+
+    @classmethod
+    def built_in(cls) -> bool:
+        """Whether the law is a built-in one (law_code), run inside the closed loop's one compiled driver; a
+        plug-in's own ``law`` runs through the Python-controller path (``__call__`` once per step)."""
+        return cls.law is None
 
     def __init__(self, _paths=None, **gains):
         super().__init__(_paths, **gains)
@@ -424,6 +370,8 @@ class CompiledController(GainsController):
         self.actuator_range = (float(ctrlrange[0]), float(ctrlrange[1]))
 
     def gains_record(self, dt: float) -> np.ndarray:
+        """The gains as the law takes them: a (1,) record of core.controllers.laws.LAW_GAINS with the law's code (a
+        built-in), or of the plug-in's own record type; ``dt`` the control period."""
         values = {}
         for f in dataclasses.fields(self.Gains):
             value = getattr(self.gains, f.name)
@@ -431,6 +379,8 @@ class CompiledController(GainsController):
                 values[f.name] = OPTION_CHOICES[f.name].index(value)
             elif not isinstance(value, tuple):
                 values[f.name] = value
+        if self.built_in():
+            return records(BUILT_IN_LAWS["record"], dt=float(dt), law=self.law_code, **values)
         return records(self.record, dt=float(dt), **values)
 
     def reset(self, batch: int, n: int, p: int, dt: float) -> None:
@@ -445,26 +395,37 @@ class CompiledController(GainsController):
     def __call__(self, x: ControlInput) -> np.ndarray:
         q = np.asarray(x.q, dtype=float)
         tau = np.empty(q.shape)
-        parts = [np.ascontiguousarray(a, dtype=float) for a in (x.e, x.edot, x.q_d, x.qdot_d, x.qddot_d)]
+        parts = [_read_only(a) for a in (x.e, x.edot, x.q_d, x.qdot_d, x.qddot_d)]
         if x.target is None or x.target_velocity is None:
             if getattr(self.gains, "rbf_input", "absolute") != "absolute":
                 raise ValueError(f"{self.name}: rbf_input {self.gains.rbf_input} needs the target in the "
                                  "ControlInput (target, target_velocity)")
-            target = velocity = np.zeros((q.shape[0], q.shape[2]))
+            target = velocity = _read_only(np.zeros((q.shape[0], q.shape[2])))
         else:
-            target, velocity = (np.ascontiguousarray(np.broadcast_to(v, (q.shape[0], q.shape[2])), dtype=float)
+            target, velocity = (_read_only(np.broadcast_to(v, (q.shape[0], q.shape[2])))
                                 for v in (x.target, x.target_velocity))
-        ctrlrange = np.ascontiguousarray(np.broadcast_to(self.actuator_range if x.ctrlrange is None else x.ctrlrange,
-                                                         (q.shape[0], 2)), dtype=float)
-        apply_law(self.params, self.table, self.memory, *parts, target, velocity, ctrlrange, tau)
+        ctrlrange = _read_only(np.broadcast_to(self.actuator_range if x.ctrlrange is None else x.ctrlrange,
+                                               (q.shape[0], 2)))
+        arrays = (self.params, self.table, self.memory, *parts, target, velocity, ctrlrange, tau)
+        if self.built_in():
+            BUILT_IN_LAWS["apply"](*arrays)
+        else:  # a plug-in's law: compiled once per process for its own record type
+            apply_rows(self.law, *arrays)
         return tau
 
 
+def _read_only(a) -> np.ndarray:
+    """A C-contiguous float64 read-only view (a copy only where needed): the law's inputs, so that the batch
+    function sees one array type whether a caller passed its own arrays, views or broadcasts (numba types a
+    read-only array apart from a writable one, and would compile the law again)."""
+    view = np.ascontiguousarray(a, dtype=float).view()
+    view.flags.writeable = False
+    return view
+
 
 class AdaptiveController(CompiledController):
-    """A per-axis law with an adaptive switching gain ρ̂ (AdaptiveGains): memory (B, n, 1, p), ρ̂(0) = ρ̂_0."""
-
-    update = adapt_gain
+    """A per-axis law with an adaptive switching gain ρ̂ (AdaptiveGains, adapt_gain): memory (B, n, 1, p),
+    ρ̂(0) = ρ̂_0."""
 
     def memory_slots(self, p: int) -> int:
         return 1

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..jit import jit
+from .base import IRPD_SMC
 from .rbf import NetworkController, NetworkGains
 
 
@@ -36,4 +37,4 @@ def irpd_smc_bound(g: IRPDSMCGains, network_output) -> np.ndarray:
 class IRPDSMC(NetworkController):
     name = "irpd_smc"
     Gains = IRPDSMCGains
-    pd = irpd_smc_pd
+    law_code = IRPD_SMC  # core.controllers.laws: network_law with irpd_smc_pd

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..jit import jit
-from .base import SIGN, CompiledController, SlidingGains, switch
+from .base import PD_SMC, SIGN, CompiledController, SlidingGains, switch
 
 
 @dataclass(frozen=True)
@@ -24,4 +24,4 @@ def pd_smc_axis(gains, memory, i, a, e, edot, s):
 class PDSMC(CompiledController):
     name = "pd_smc"
     Gains = PDSMCGains
-    axis = pd_smc_axis
+    law_code = PD_SMC  # core.controllers.laws: per_axis_law of pd_smc_axis

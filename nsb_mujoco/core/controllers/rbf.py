@@ -3,8 +3,7 @@
 Input X = [e, ė, q_d, q̇_d, q̈_d] ∈ R^{5p} (option ``rbf_input: relative``: q_d − q_t and q̇_d − q̇_t); centre j is the constant vector c_j·1; Φ_j = exp(−‖X − c_j‖²/σ²);
 output Ŵᵀ Φ with Ŵ ∈ R^{v×p} (a robot's rows of the controller's memory), Ŵ(0) = 0; update Ŵ̇ = μ Φ sᵀ by
 explicit Euler, after the command used Ŵ(k) (options: no update on a clipped axis, σ-modification). The law τ = Ŵᵀ Φ(X) + PD(e, ė) + k sw(s) is ``network_law``;
-each controller gives its PD terms (``NetworkController.pd``: IRPD-SMC's arctan-bounded ones, RPD-SMC's
-linear ones).
+each controller gives its PD terms (IRPD-SMC's arctan-bounded ones, RPD-SMC's linear ones).
 """
 
 from __future__ import annotations
@@ -14,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..jit import jit
-from .base import (RELATIVE_INPUT, SIGN, AdaptationOptions, CompiledController, SlidingGains, by_record_type, learns,
-                   sliding_surface, switch)
+from .base import (RELATIVE_INPUT, SIGN, AdaptationOptions, CompiledController, SlidingGains, learns, sliding_surface,
+                   switch)
 
 
 @dataclass(frozen=True)
@@ -67,15 +66,10 @@ def rbf_update(weights, phi, s, a, rate, leakage):
         weights[j, a] += rate * (phi[j] * s - leakage * weights[j, a])
 
 
-@by_record_type
-def pd_terms(gains, e, edot):
-    """The PD terms of a network controller (its ``pd``) for one axis's e and ė."""
-    return pd_terms.registry[gains.dtype.names](gains, e, edot)
-
-
-@jit
-def network_law(gains, centres, weights, x, tau, phi):
-    """τ = Ŵᵀ Φ(X) + PD(e, ė) + k sw(s) for one batch row, then the weight update; weights (n, v, p)."""
+@jit(inline="always")  # its callers pass their PD terms' function: inlined, that call is static
+def network_law(gains, centres, weights, x, tau, phi, pd):
+    """τ = Ŵᵀ Φ(X) + pd(gains, e, ė) + k sw(s) for one batch row, then the weight update; weights (n, v, p), ``pd``
+    the controller's PD terms of one axis (irpd_smc_pd, rpd_smc_pd)."""
     n, p = x.e.shape
     use_sign = gains.switch == SIGN
     for i in range(n):
@@ -83,7 +77,7 @@ def network_law(gains, centres, weights, x, tau, phi):
         for a in range(p):
             ea, ed = x.e[i, a], x.edot[i, a]
             s = sliding_surface(ea, ed, gains.r)
-            tau[i, a] = rbf_output(weights[i], phi, a) + pd_terms(gains, ea, ed) + gains.k * switch(s, use_sign)
+            tau[i, a] = rbf_output(weights[i], phi, a) + pd(gains, ea, ed) + gains.k * switch(s, use_sign)
         for a in range(p):
             if learns(gains, x, tau[i, a]):
                 rbf_update(weights[i], phi, sliding_surface(x.e[i, a], x.edot[i, a], gains.r), a, gains.dt * gains.mu,
@@ -91,14 +85,7 @@ def network_law(gains, centres, weights, x, tau, phi):
 
 
 class NetworkController(CompiledController):
-    """A controller of network_law: subclasses set ``Gains`` (NetworkGains and their own) and ``pd``."""
-
-    law = network_law
-    pd = None
-
-    def __init_subclass__(cls, **kw):
-        super().__init_subclass__(**kw)
-        pd_terms.register(cls.record, cls.pd)
+    """A controller of network_law (NetworkGains and its own; its PD terms chosen in core.controllers.laws)."""
 
     def memory_slots(self, p: int) -> int:
         return len(self.gains.centres)  # Ŵ (v, p) per robot, Ŵ(0) = 0

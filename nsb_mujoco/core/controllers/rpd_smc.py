@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..jit import jit
+from .base import RPD_SMC
 from .rbf import NetworkController, NetworkGains
 
 
@@ -26,4 +27,4 @@ def rpd_smc_pd(gains, e, edot):
 class RPDSMC(NetworkController):
     name = "rpd_smc"
     Gains = RPDSMCGains
-    pd = rpd_smc_pd
+    law_code = RPD_SMC  # core.controllers.laws: network_law with rpd_smc_pd
