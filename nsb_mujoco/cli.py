@@ -184,17 +184,27 @@ def _summary(metrics: dict, out_paths) -> str:
     return "\n".join(lines)
 
 
-FIRST_COMPILE_SECONDS = (25, 7)  # measured (2 cores): the first controller's loop; each further one
+def _compile_notice() -> None:
+    """A line on stderr when this process starts compiling the package's code (the first run in an installation,
+    or after an update of its compiled sources: later runs load it from numba's cache), and one when the closed
+    loop's one driver (stages.advance, nearly all of that time) is compiled, with the seconds since the first line."""
+    import time
 
+    from .core.jit import watch_compiles
 
-def _compile_notice(controllers: int) -> None:
-    """One line on stderr before a run that compiles the closed loop (the first in this installation)."""
-    from .sim import loop_cached
+    since = []
 
-    if not loop_cached():
-        first, more = FIRST_COMPILE_SECONDS
-        print(f"compiling the closed loop for first use (~{first + more * (controllers - 1)} s; later runs load "
-              "it from the cache)…", file=sys.stderr, flush=True)
+    def started(name):
+        if not since:
+            since.append(time.perf_counter())
+            print("compiling the closed loop for first use in this installation (once: later runs load it from "
+                  "the cache)…", file=sys.stderr, flush=True)
+
+    def ended(name, seconds):
+        if name == "nsb_mujoco.sim.stages.advance":
+            print(f"compiled the closed loop in {time.perf_counter() - since[0]:.0f} s", file=sys.stderr, flush=True)
+
+    watch_compiles(started, ended)
 
 
 def _mute_mujoco_warnings() -> None:
@@ -227,7 +237,7 @@ def _cmd_run(args) -> int:
     if args.out is not None:
         ensure_writable_dir(args.out)
     if not args.quiet:
-        _compile_notice(1)
+        _compile_notice()
     progress, close = _progress(args.quiet)
     try:
         result = run_scenario(scenario, variant.controller if variant else args.controller, seed=args.seed,
@@ -300,7 +310,7 @@ def _cmd_bench(args) -> int:
     elif args.address:
         raise ScenarioError("--address: only with --executor ray")
     if not args.quiet:
-        _compile_notice(len({u.runs for u in units}))
+        _compile_notice()
     started = time.perf_counter()
     bar = None
     if not args.quiet and sys.stderr.isatty():

@@ -81,13 +81,8 @@ def test_results_csv_carries_the_verdict_after_status_and_message(tmp_path):
     assert (summary["irpd_smc"]["successes"], summary["apd_smc"]["successes"]) == (0, 1)
 
 
-def test_long_work_says_what_it_does(tmp_path, capsys, monkeypatch):
-    import nsb_mujoco.core.jit as jit
-
-    monkeypatch.setattr(jit, "CACHE_DIR", str(tmp_path / "empty-cache"))  # as on a fresh install
-    assert cli.main(["run", "paper_case1_2d", "--duration", "0.05"]) == 0
-    assert capsys.readouterr().err.startswith("compiling the closed loop for first use (~25 s;")
-    monkeypatch.undo()
+def test_long_work_says_what_it_does(tmp_path, capsys):
+    """(The line a first compile prints: tests/test_compile_once.py, on an empty cache.)"""
     out = tmp_path / "b"
     assert cli.main(["bench", "paper_case1_2d", "--controllers", "pd_smc,asmc", "--duration", "0.2",
                      "--out", str(out)]) == 0
