@@ -116,3 +116,42 @@ def test_a_borrowing_function_that_allocates_does_not_compile():
     with pytest.raises(Exception, match="zeros"):
         allocates(3)
 
+
+
+def test_the_package_compiles_at_its_own_optimisation_level_and_anything_else_at_the_users():
+    """core.jit.PACKAGE_OPT while numba compiles a function of the package, the user's NUMBA_OPT (numba's default
+    3) for a user's function, also for one compiled inside a package function's compile (a plug-in's law); the
+    user's level is back afterwards."""
+    import numba
+    from numba.core import event
+
+    from nsb_mujoco.core import jit as package_jit
+
+    if package_jit.USER_OPT:
+        pytest.skip("NUMBA_OPT is set: the package compiles at the user's level")
+    users = numba.config.OPT
+    seen = {}
+
+    class Levels(event.Listener):
+        def on_start(self, e):
+            seen[e.data["dispatcher"].py_func.__name__] = int(numba.config.OPT)
+
+        def on_end(self, e):
+            pass
+
+    @numba.njit
+    def users_law(x):
+        return x + 1.0
+
+    namespace = {"__name__": "nsb_mujoco.fake_module", "users_law": users_law}
+    exec("def package_function(x):\n    return users_law(x) * 2.0\n", namespace)
+    package_function = numba.njit(namespace["package_function"])
+    listener = Levels()
+    event.register("numba:compile", listener)
+    try:
+        assert package_function(1.0) == 4.0
+        assert numba.njit(lambda x: x - 1.0)(1.0) == 0.0
+    finally:
+        event.unregister("numba:compile", listener)
+    assert seen == {"package_function": package_jit.PACKAGE_OPT, "users_law": int(users), "<lambda>": int(users)}
+    assert numba.config.OPT is users and int(users) != package_jit.PACKAGE_OPT

@@ -62,10 +62,19 @@ def _writable(folder: Path) -> bool:
         return False
 
 
+# LLVM's optimisation level for the package's own compiles: 1 (numba's default, 3, for everything else). Measured
+# (BENCHMARKS.md, "One driver"): the driver's compile −17 % CPU, warm steps within noise; 0 is 8x slower warm.
+# A NUMBA_OPT the user set applies to the package too (its cache directory then says that level).
+PACKAGE_OPT = 1
+USER_OPT = "NUMBA_OPT" in os.environ
+
+
 def cache_directory() -> Path:
-    """The package's numba cache directory for the sources as they are now (created if needed)."""
+    """The package's numba cache directory for the sources as they are now and the optimisation level (created if
+    needed)."""
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "nsb-mujoco"
-    name = f"numba-{numba.__version__}-{source_digest()}"
+    level = f"O{getattr(numba.config.OPT, '_raw_value', numba.config.OPT) if USER_OPT else PACKAGE_OPT}"
+    name = f"numba-{numba.__version__}-{source_digest()}-{level}"
     folder = base / name
     if not _writable(folder):
         folder = Path(tempfile.gettempdir()) / f"nsb-mujoco-{os.getuid() if hasattr(os, 'getuid') else 0}" / name
@@ -138,6 +147,38 @@ def _ours(e) -> bool:
 def _qualname(e) -> str:
     fn = e.data["dispatcher"].py_func
     return f"{fn.__module__}.{fn.__qualname__}"
+
+
+class _PackageOptLevel:
+    """numba.config.OPT = PACKAGE_OPT while numba compiles one of the package's functions, the user's level while it
+    compiles anything else (a plug-in's law compiled inside the package's batch function included). numba fires
+    its compile event inside its global compiler lock, after a cache miss, so no other compile sees the package's
+    level; the level of machine-code emission (LLVM's target machine, made once per process) stays the user's."""
+
+    def __init__(self):
+        from numba.core import event
+
+        self.levels = []
+
+        class Listener(event.Listener):
+            def on_start(_, e):
+                self.levels.append(numba.config.OPT)
+                numba.config.OPT = _opt_level(PACKAGE_OPT) if _ours(e) else self.levels[0]
+
+            def on_end(_, e):
+                numba.config.OPT = self.levels.pop()
+
+        event.register("numba:compile", Listener())
+
+
+def _opt_level(level: int):
+    from numba.core.config import _OptLevel
+
+    return _OptLevel(level)
+
+
+if not DISABLED and not USER_OPT:
+    _PackageOptLevel()
 
 
 # ---------------------------------------------------------------- bundles: many arrays as one argument
