@@ -274,3 +274,35 @@ def test_a_plug_in_compiled_law_keeps_its_record_and_matches_the_same_law_in_pyt
     np.testing.assert_array_equal(compiled.tau_cmd, python.tau_cmd)
     np.testing.assert_array_equal(compiled.q, python.q)
     assert np.abs(compiled.tau_cmd).max() == 2.0
+
+
+def test_a_gains_field_declares_its_own_rules():
+    """Positive and word options are the fields' metadata (tunable(positive=True), choice(default, words)), so a
+    plug-in's Gains states them as the built-ins do; a word option without its words is refused by name."""
+    from nsb_mujoco.core.controllers.base import choice, configure, gains_record_type, tunable
+
+    @dataclass(frozen=True)
+    class Rules:
+        width: float = tunable(2.0, positive=True)
+        offset: float = 0.0
+        shape: str = choice("round", ("round", "square"))
+
+    assert configure(Rules, {"offset": 0.0, "shape": "square"}, "mine") == Rules(2.0, 0.0, "square")
+    with pytest.raises(ScenarioError, match=r"controller.width: expected a positive finite number"):
+        configure(Rules, {"width": 0.0}, "mine")
+    with pytest.raises(ScenarioError, match=r"controller.shape: expected one of round, square, got 'oval'"):
+        configure(Rules, {"shape": "oval"}, "mine")
+    assert gains_record_type(Rules)["shape"] == np.dtype("i8")
+
+    @dataclass(frozen=True)
+    class Wordless:
+        shape: str = "round"
+
+    with pytest.raises(TypeError, match="'shape'.*choice"):
+        gains_record_type(Wordless)
+    with pytest.raises(ValueError, match="oval"):
+        choice("oval", ("round",))
+    for name in ("irpd_smc", "rpd_smc"):  # the built-ins' scale gains: zero refused
+        for key in ("sigma",) + (("lam", "kappa") if name == "irpd_smc" else ()):
+            with pytest.raises(ScenarioError, match=f"controller.{key}: expected a positive"):
+                make_controller(name, {key: 0.0})

@@ -44,8 +44,6 @@ from ..records import records
 SWITCH_FUNCTIONS = ("tanh", "sign")
 ANTI_WINDUP = ("none", "conditional")
 RBF_INPUTS = ("absolute", "relative")  # the network sees q_d, q̇_d | q_d − q_t, q̇_d − q̇_t
-# the options whose value is a word, and their words (a record holds the word's index)
-OPTION_CHOICES = {"switch": SWITCH_FUNCTIONS, "anti_windup": ANTI_WINDUP, "rbf_input": RBF_INPUTS}
 # the codes compiled code compares with (a gains record holds the index of the option's word)
 SIGN = SWITCH_FUNCTIONS.index("sign")
 NO_ANTI_WINDUP = ANTI_WINDUP.index("none")
@@ -127,20 +125,38 @@ class Controller(Protocol):
     def __call__(self, x: ControlInput) -> np.ndarray: ...
 
 
-# ---------------------------------------------------------------- search ranges (nsb-mujoco tune)
+# ---------------------------------------------------------------- a Gains field's rules: values, search ranges
 
-def tunable(default: float, range=None, log: bool = True):
-    """A gain field of a ``Gains`` dataclass with the range ``nsb-mujoco tune`` searches: ``range=(lo, hi)``
+def tunable(default: float, range=None, log: bool = True, positive: bool = False):
+    """A number field of a ``Gains`` dataclass with the range ``nsb-mujoco tune`` searches: ``range=(lo, hi)``
     on a log scale (or linear with ``log=False``). Without this metadata a float gain with a positive finite
     default is searched in [default/10, 10·default], log scale; ``fixed(default)`` keeps a gain out of the
-    search. Built-in and plug-in controllers declare their ranges this one way."""
+    search. ``positive``: zero is refused too (a gain that divides or sets a scale); any number option must be
+    finite and non-negative. Built-in and plug-in controllers declare these rules this one way."""
     return dataclasses.field(default=default, metadata={"range": None if range is None else tuple(range),
-                                                        "log": bool(log)})
+                                                        "log": bool(log), "positive": bool(positive)})
 
 
-def fixed(default):
+def fixed(default, positive: bool = False):
     """A ``Gains`` field that ``nsb-mujoco tune`` leaves at its value (not searched)."""
-    return dataclasses.field(default=default, metadata={"tune": False})
+    return dataclasses.field(default=default, metadata={"tune": False, "positive": bool(positive)})
+
+
+def choice(default: str, words):
+    """A word option of a ``Gains`` dataclass: one of ``words`` (the gains record holds the word's index, so the
+    law compares it with a code, e.g. ``SIGN = SWITCH_FUNCTIONS.index("sign")``)."""
+    words = tuple(words)
+    if default not in words:
+        raise ValueError(f"choice: the default {default!r} is not one of {words}")
+    return dataclasses.field(default=default, metadata={"choices": words})
+
+
+def option_words(f: dataclasses.Field) -> tuple:
+    """The words of a word option (a ``choice`` field); TypeError naming the field if it has none."""
+    words = f.metadata.get("choices")
+    if words is None:
+        raise TypeError(f"Gains field {f.name!r}: a word option is declared with choice(default, words)")
+    return words
 
 
 # ---------------------------------------------------------------- shared pieces of the laws
@@ -151,7 +167,7 @@ class SlidingGains:
 
     k: float = 1.0  # the robust (switching) gain
     r: float = 4.0  # the sliding constant of s = ė + r e
-    switch: str = "tanh"  # sgn(s) or tanh(s)
+    switch: str = choice("tanh", SWITCH_FUNCTIONS)  # sgn(s) or tanh(s)
 
 
 @dataclass(frozen=True)
@@ -160,7 +176,7 @@ class AdaptationOptions:
     axis whose command lies outside the actuators' ctrlrange at that step; ``leakage`` σ_m > 0 adds the
     σ-modification −σ_m (estimate − its start) to the update."""
 
-    anti_windup: str = "none"
+    anti_windup: str = choice("none", ANTI_WINDUP)
     leakage: float = 0.0
 
 
@@ -245,6 +261,7 @@ def gains_record_type(gains_cls) -> np.dtype:
     fields = []
     for f in dataclasses.fields(gains_cls):
         if isinstance(f.default, str):
+            option_words(f)
             fields.append((f.name, "i8"))
         elif not isinstance(f.default, tuple):
             fields.append((f.name, "f8"))
@@ -266,9 +283,11 @@ def configure(gains_cls, overrides: dict, controller: str, paths: dict | None = 
             listed = [name for name in fields if name not in inherited] + [name for name in fields if name in inherited]
             raise ScenarioError(f"{path}: not an option of {controller} (options: {', '.join(listed)})")
         default = fields[key].default
+        positive = fields[key].metadata.get("positive", False)
         if isinstance(default, str):
-            if value not in OPTION_CHOICES[key]:
-                raise ScenarioError(f"{path}: expected one of {', '.join(OPTION_CHOICES[key])}, got {value!r}")
+            words = option_words(fields[key])
+            if value not in words:
+                raise ScenarioError(f"{path}: expected one of {', '.join(words)}, got {value!r}")
         elif isinstance(default, tuple):
             if (not isinstance(value, (list, tuple)) or not value
                     or not all(_is_number(v) and _finite(v) for v in value)):
@@ -278,16 +297,14 @@ def configure(gains_cls, overrides: dict, controller: str, paths: dict | None = 
         else:
             if not _is_number(value):
                 raise ScenarioError(f"{path}: expected a number, got {value!r}")
-            if not _finite(value) or value < 0 or (value == 0 and key in _POSITIVE):
-                raise ScenarioError(f"{path}: expected a {'positive' if key in _POSITIVE else 'non-negative'} "
+            if not _finite(value) or value < 0 or (value == 0 and positive):
+                raise ScenarioError(f"{path}: expected a {'positive' if positive else 'non-negative'} "
                                     f"finite number (at most {MAX_OPTION:g}), got {_text(value)}")
             value = float(value)
         values[key] = value
     return gains_cls(**values)
 
 
-# gains that divide or set a scale, so zero is meaningless
-_POSITIVE = {"sigma", "kappa", "lam"}
 MAX_OPTION = 1e10  # as for scenario numbers: larger gains only overflow
 
 
@@ -376,7 +393,7 @@ class CompiledController(GainsController):
         for f in dataclasses.fields(self.Gains):
             value = getattr(self.gains, f.name)
             if isinstance(value, str):
-                values[f.name] = OPTION_CHOICES[f.name].index(value)
+                values[f.name] = option_words(f).index(value)
             elif not isinstance(value, tuple):
                 values[f.name] = value
         if self.built_in():

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..jit import jit
-from .base import IRPD_SMC
+from .base import IRPD_SMC, tunable
 from .rbf import NetworkController, NetworkGains
 
 
@@ -19,8 +19,8 @@ from .rbf import NetworkController, NetworkGains
 class IRPDSMCGains(NetworkGains):
     k_a: float = 5.0  # position-error gain
     k_b: float = 6.0  # velocity-error gain
-    lam: float = 5.5  # λ, the approximate proportional gain
-    kappa: float = 0.2  # κ, slope of atan at zero
+    lam: float = tunable(5.5, positive=True)  # λ, the approximate proportional gain
+    kappa: float = tunable(0.2, positive=True)  # κ, slope of atan at zero
 
 
 @jit

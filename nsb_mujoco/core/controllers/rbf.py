@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..jit import jit
-from .base import (RELATIVE_INPUT, SIGN, AdaptationOptions, CompiledController, SlidingGains, learns, sliding_surface,
-                   switch)
+from .base import (RBF_INPUTS, RELATIVE_INPUT, SIGN, AdaptationOptions, CompiledController, SlidingGains, choice,
+                   learns, sliding_surface, switch, tunable)
 
 
 @dataclass(frozen=True)
@@ -22,8 +22,8 @@ class NetworkGains(AdaptationOptions, SlidingGains):
     """The network's options: learning rate μ, width σ, centres c_j (and how it learns: AdaptationOptions)."""
 
     mu: float = 2.0
-    sigma: float = 25.0
-    rbf_input: str = "absolute"  # the network's reference input: q_d, q̇_d | relative to the target
+    sigma: float = tunable(25.0, positive=True)
+    rbf_input: str = choice("absolute", RBF_INPUTS)  # the network's reference input: q_d, q̇_d | relative to the target
     centres: tuple = (-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0)
 
 
