@@ -3,8 +3,8 @@
 Run:  python benchmarks/compile_profile.py [SCENARIO] [CONTROLLER]   (default paper_case1_2d irpd_smc)
 
 The package's cache directory is pointed at a fresh temporary folder (XDG_CACHE_HOME) before the package is
-imported, and every compile runs in this process (one core: no worker processes), so that each function's
-compile is seen. Prints, per function, the number of compiles, its inclusive seconds (callees compiled inside
+imported; every compile runs in this process (the one driver and its callees, one after another), so that each
+function's compile is seen. Prints, per function, the number of compiles, its inclusive seconds (callees compiled inside
 it included) and its exclusive seconds (without them), largest exclusive first, then the process's CPU time.
 """
 
@@ -14,7 +14,6 @@ import tempfile
 import time
 
 os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp(prefix="nsb-compile-profile-")
-os.cpu_count = lambda: 1  # noqa: E731 (the first compile's workers: none, all in this process)
 
 from numba.core import event  # noqa: E402
 

@@ -23,6 +23,7 @@ import numpy as np
 from nsb_mujoco.core.jit import jit
 from nsb_mujoco.scenario import load_scenario
 from nsb_mujoco.sim import ClosedLoop, stages
+from nsb_mujoco.sim import loop as loop_module
 from nsb_mujoco.sim.plant import Plant, step_physics
 
 STAGES = ("sense", "reference", "command", "check", "actuate")
@@ -63,25 +64,23 @@ def profile_run(scenario: str, controller: str, batch: int, steps: int, repeats:
     sc = load_scenario(scenario)
     loop = ClosedLoop(sc, controller, seeds=list(range(batch)), duration=steps * sc.control_dt)
     loop.run()  # compiles (or loads) the driver
-    driver, calls = loop.driver, []
+    driver, calls = loop_module.driver, []
 
-    def timed_driver(env, args):
-        advance = driver(env, args)
-
-        def timed(*args):
-            start = time.perf_counter()
-            advance(*args)
-            calls.append(time.perf_counter() - start)
-        return timed
-    totals, compiled = [], []
-    loop.driver = timed_driver
-    for _ in range(repeats):
-        calls.clear()
+    def timed(*args):
         start = time.perf_counter()
-        loop.run()
-        totals.append(time.perf_counter() - start)
-        compiled.append(sum(calls))
-    del loop.driver
+        driver(*args)
+        calls.append(time.perf_counter() - start)
+    totals, compiled = [], []
+    loop_module.driver = timed
+    try:
+        for _ in range(repeats):
+            calls.clear()
+            start = time.perf_counter()
+            loop.run()
+            totals.append(time.perf_counter() - start)
+            compiled.append(sum(calls))
+    finally:
+        loop_module.driver = driver
     plant = Plant(loop.sm.model, batch)
     plant.reset()
     _physics_only(plant.rows, plant.mj_step, 2)
