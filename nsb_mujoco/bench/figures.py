@@ -24,6 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..core.metrics import SWEEP_METRICS  # noqa: E402
 from ..files import atomic_write  # noqa: E402
 from .figure_data import HEAD_SECONDS  # noqa: E402
 from .plan import figure_tag, safe_name  # noqa: E402
@@ -39,8 +40,6 @@ ROBOT_CMAP = plt.get_cmap("tab10")
 # fixed margins (tight_layout would cost a third of a figure's time), in figure fractions
 MARGINS = {"left": 0.07, "right": 0.985, "bottom": 0.08, "top": 0.9, "wspace": 0.3, "hspace": 0.35}
 MARGINS_ONE = {"left": 0.11, "right": 0.97, "bottom": 0.13, "top": 0.9}
-SWEEP_METRICS = ("tracking_final", "spacing_error_final", "radius_error_final", "torque_peak",
-                 "saturation_fraction", "control_variation")
 
 
 def controller_colour(name: str, others=()) -> str:

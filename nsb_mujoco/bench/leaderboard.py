@@ -13,10 +13,9 @@ import io
 import statistics
 from pathlib import Path
 
+from ..core.metrics import LEADERBOARD_METRICS
 from ..files import atomic_write
 
-LEADERBOARD_METRICS = ("tracking_final", "radius_error_final", "spacing_error_final", "torque_peak",
-                       "saturation_fraction", "obstacle_clearance_min", "robot_separation_min")
 LEADERBOARD_COLUMNS = ("rank", "controller", "success_rate", "runs", *(f"median_{m}" for m in LEADERBOARD_METRICS))
 
 

@@ -8,18 +8,13 @@ from pathlib import Path
 import numpy as np
 
 from .. import __version__
-from ..core.metrics import METRIC_GLOSSARY, METRIC_KEYS, METRIC_UNITS
+from ..core.metrics import HIGHER_IS_BETTER, METRIC_GLOSSARY, METRIC_KEYS, METRIC_UNITS, REPORT_METRICS
 from ..files import atomic_write
 from .claims import NOT_RUN, judge
 from .leaderboard import leaderboard_table
 from .plan import figure_tag, grid_text, safe_name
 
-# the direction in which a metric is better, for "best" marks and "worst" values
-HIGHER_IS_BETTER = {"obstacle_clearance_min", "robot_separation_min", "robot_separation_final"}
-REPORT_COLUMNS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
-                  "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
-                  "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
-                  "robot_separation_final", "settling_time")
+REPORT_COLUMNS = REPORT_METRICS  # core.metrics.METRICS: report=True
 BOLD_MARGIN_ONE_SEED = 0.01  # with one seed, a best value must beat the second by this share of it
 
 # two-sided 95 % quantiles of Student's t, by degrees of freedom 1..30

@@ -6,7 +6,7 @@ import csv
 import io
 from pathlib import Path
 
-from ..core.metrics import METRIC_KEYS, VERDICT_KEYS
+from ..core.metrics import INTEGER_METRICS, METRIC_KEYS, VERDICT_KEYS
 from ..errors import ScenarioError
 from ..files import atomic_write, ensure_writable_dir
 from .output import MANIFEST, check_resumable, check_unlocked, claim, read_manifest
@@ -74,7 +74,7 @@ def _field_count(row: dict) -> int:
 
 
 STATUSES = ("ok", "diverged", "error")
-INTEGER_COLUMNS = ("seed", "steps", "reference_capped_steps")  # read back as int, so a kept row is rewritten as it was
+INTEGER_COLUMNS = ("seed", "steps", *INTEGER_METRICS)  # read back as int, so a kept row is rewritten as it was
 
 
 def _checked(row: dict, path: Path, line: int) -> dict:

@@ -25,6 +25,7 @@ same tolerances on 1 s moving means.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -33,46 +34,70 @@ from .jit import jit
 from .outer import distance
 from .records import record_type, records
 
-METRIC_KEYS = ("tracking_rms", "tracking_final", "velocity_error_final", "radius_error_final",
-               "spacing_error_final", "torque_peak", "torque_applied_peak", "torque_final", "saturation_fraction",
-               "control_variation", "obstacle_clearance_min", "safety_violation_time", "robot_separation_min",
-               "robot_separation_final", "collision_time", "obstacle_collision_time", "reference_capped_steps",
-               "settling_time", "diverged")
+@dataclass(frozen=True)
+class Metric:
+    """One metric of a run, as every table, file and figure shows it: its key, unit, one-line definition
+    (docs/metrics.md says it at length, in this order: a test checks), the direction in which it is better
+    (``lower``, ``higher``, or ``""``: a flag), how it is read back from results.csv (``float`` or ``int``), and
+    where it appears beside metrics.json and results.csv: a column of report.md's comparison tables
+    (``report``), a panel of the sweep figure (``sweep``), a median column of the leaderboard (``leaderboard``).
+    A new metric is an entry here and its fold (``accumulate`` and ``metric_values``)."""
+
+    name: str
+    unit: str
+    doc: str
+    better: str = "lower"
+    kind: str = "float"
+    report: bool = True
+    sweep: bool = False
+    leaderboard: bool = False
+
+
+METRICS = (
+    Metric("tracking_rms", "m", "RMS over robots and steps of the position tracking error ‖q_d,i − q_i‖"),
+    Metric("tracking_final", "m", "worst robot's mean ‖q_d,i − q_i‖ over the final window", sweep=True,
+           leaderboard=True),
+    Metric("velocity_error_final", "m/s", "worst robot's mean ‖q̇_d,i − q̇_i‖ over the final window"),
+    Metric("radius_error_final", "m", "worst robot's mean |‖q_i − q_t‖ − R| over the final window", sweep=True,
+           leaderboard=True),
+    Metric("spacing_error_final", "m", "worst ring edge's mean |‖q_{k_j} − q_{k_{j−1}}‖ − l| over the final window",
+           sweep=True, leaderboard=True),
+    Metric("torque_peak", "N", "largest commanded |τ| (may exceed the actuators' ctrlrange)", sweep=True,
+           leaderboard=True),
+    Metric("torque_applied_peak", "N", "largest |τ| MuJoCo applied (clipped to ctrlrange)"),
+    Metric("torque_final", "N", "largest commanded |τ| in the final window"),
+    Metric("saturation_fraction", "1", "share of actuator-steps whose command fell outside ctrlrange", sweep=True,
+           leaderboard=True),
+    Metric("control_variation", "N", "mean |Δτ| per actuator and step (chattering)", sweep=True),
+    Metric("obstacle_clearance_min", "m", "closest approach of a robot's centre to an obstacle's centre",
+           better="higher", leaderboard=True),
+    Metric("safety_violation_time", "s", "time with some robot within d of an obstacle"),
+    Metric("robot_separation_min", "m", "closest approach of two robots' centres", better="higher",
+           leaderboard=True),
+    Metric("robot_separation_final", "m", "closest approach of two robots' centres in the final window",
+           better="higher"),
+    Metric("collision_time", "s", "first time two working robots' bodies overlapped (centres closer than "
+                                  "2 × robots.radius)", better="", report=False),
+    Metric("obstacle_collision_time", "s", "first time a working robot's body overlapped an obstacle's (centres "
+                                           "closer than the two radii)", better="", report=False),
+    Metric("reference_capped_steps", "1", "control steps at which a robot's NSB reference speed was cut to "
+                                          "outer.max_reference_speed (a failure of the task)", kind="int",
+           report=False),
+    Metric("settling_time", "s", "when the 1 s moving means of every robot's errors enter the success tolerances "
+                                 "for good"),
+    Metric("diverged", "", "the simulation stopped early (non-finite, beyond the divergence bounds, MuJoCo warning)",
+           better="", report=False),
+)
+METRIC_KEYS = tuple(m.name for m in METRICS)
 # the verdict, and the pair of robots of the first collision ("i-j", None if none: the words of a failure, not a number)
 VERDICT_KEYS = ("success", "failure", "collision_pair")
-
-# each metric's unit and one-line definition (docs/metrics.md says the same at length)
-METRIC_UNITS = {
-    "tracking_rms": "m", "tracking_final": "m", "velocity_error_final": "m/s", "radius_error_final": "m",
-    "spacing_error_final": "m", "torque_peak": "N", "torque_applied_peak": "N", "torque_final": "N",
-    "saturation_fraction": "1", "control_variation": "N", "obstacle_clearance_min": "m",
-    "safety_violation_time": "s", "robot_separation_min": "m", "robot_separation_final": "m",
-    "collision_time": "s", "obstacle_collision_time": "s", "reference_capped_steps": "1", "settling_time": "s",
-    "diverged": "",
-}
-METRIC_GLOSSARY = {
-    "tracking_rms": "RMS over robots and steps of the position tracking error ‖q_d,i − q_i‖",
-    "tracking_final": "worst robot's mean ‖q_d,i − q_i‖ over the final window",
-    "velocity_error_final": "worst robot's mean ‖q̇_d,i − q̇_i‖ over the final window",
-    "radius_error_final": "worst robot's mean |‖q_i − q_t‖ − R| over the final window",
-    "spacing_error_final": "worst ring edge's mean |‖q_{k_j} − q_{k_{j−1}}‖ − l| over the final window",
-    "torque_peak": "largest commanded |τ| (may exceed the actuators' ctrlrange)",
-    "torque_applied_peak": "largest |τ| MuJoCo applied (clipped to ctrlrange)",
-    "torque_final": "largest commanded |τ| in the final window",
-    "saturation_fraction": "share of actuator-steps whose command fell outside ctrlrange",
-    "control_variation": "mean |Δτ| per actuator and step (chattering)",
-    "obstacle_clearance_min": "closest approach of a robot's centre to an obstacle's centre",
-    "safety_violation_time": "time with some robot within d of an obstacle",
-    "robot_separation_min": "closest approach of two robots' centres",
-    "robot_separation_final": "closest approach of two robots' centres in the final window",
-    "collision_time": "first time two working robots' bodies overlapped (centres closer than 2 × robots.radius)",
-    "obstacle_collision_time": "first time a working robot's body overlapped an obstacle's (centres closer than "
-                               "the two radii)",
-    "reference_capped_steps": "control steps at which a robot's NSB reference speed was cut to "
-                              "outer.max_reference_speed (a failure of the task)",
-    "settling_time": "when the 1 s moving means of every robot's errors enter the success tolerances for good",
-    "diverged": "the simulation stopped early (non-finite, beyond the divergence bounds, MuJoCo warning)",
-}
+METRIC_UNITS = {m.name: m.unit for m in METRICS}
+METRIC_GLOSSARY = {m.name: m.doc for m in METRICS}
+HIGHER_IS_BETTER = frozenset(m.name for m in METRICS if m.better == "higher")  # for "best" marks, "worst" values
+REPORT_METRICS = tuple(m.name for m in METRICS if m.report)
+SWEEP_METRICS = tuple(m.name for m in METRICS if m.sweep)
+LEADERBOARD_METRICS = tuple(m.name for m in METRICS if m.leaderboard)
+INTEGER_METRICS = tuple(m.name for m in METRICS if m.kind == "int")
 
 SETTLING_WINDOW = 1.0  # s: settling_time judges 1 s moving means of the errors
 
