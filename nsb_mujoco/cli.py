@@ -401,7 +401,7 @@ def _cmd_render(args) -> int:
     import math
     from dataclasses import replace
 
-    from . import render  # sets MUJOCO_GL=egl unless set, before mujoco is imported
+    from . import render
     from .scenario import load_scenario
 
     def positive(flag, value, allow_zero=False):

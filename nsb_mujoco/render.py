@@ -28,28 +28,27 @@ or translucent sphere (3D) of radius R around it, the ring edges between neighbo
 in ``outer.ring_order``, each obstacle with its safety distance d as a translucent
 sphere, fading trails (line geoms), and a caption with the time and the label.
 
-OpenGL: ``MUJOCO_GL=egl`` unless the user set ``MUJOCO_GL``, then OSMesa; if neither
-works, :class:`RenderError` names what to install.
+OpenGL: the backend ``MUJOCO_GL`` names, else EGL, then OSMesa; if neither works, :class:`RenderError`
+names what to install. Importing this module changes nothing: when the first frame's context works and
+``MUJOCO_GL`` is unset, it is set to that backend, so that MuJoCo's own GL code later in the process uses
+the same one.
 """
 
 from __future__ import annotations
 
+import collections
+import itertools
+import math
 import os
+import sys
+from dataclasses import replace
+from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco's GL is first imported
+import mujoco
+import numpy as np
 
-import collections  # noqa: E402
-import itertools  # noqa: E402
-import math  # noqa: E402
-import sys  # noqa: E402
-from dataclasses import replace  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .errors import OutputError, ScenarioError  # noqa: E402
-from .sim.model import build_spec  # noqa: E402
+from .errors import OutputError, ScenarioError
+from .sim.model import build_spec
 
 CAMERA_MODES = ("auto", "top", "follow", "free")
 VIDEO_SUFFIXES = (".mp4", ".gif")
@@ -123,6 +122,7 @@ def _gl_context(width: int, height: int):
             failures.append(f"{backend}: {str(err).splitlines()[0] if str(err) else type(err).__name__}")
             continue
         _WORKING_BACKEND = backend
+        os.environ.setdefault("MUJOCO_GL", backend)  # rendering has started: MuJoCo's GL code uses this one too
         return ctx, backend
     raise RenderError(
         "no OpenGL backend for offscreen rendering works (" + "; ".join(failures) + "); "

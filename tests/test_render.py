@@ -2,6 +2,7 @@
 frames and sizes, robots appear where the camera projects them, tiles, --from = a fresh run."""
 
 import json
+import os
 
 import imageio.v3 as iio
 import mujoco
@@ -181,3 +182,23 @@ def test_without_ffmpeg_an_mp4_request_writes_a_gif(monkeypatch, tmp_path, case1
     path = render.render_video([("irpd_smc", sc, row)], tmp_path / "v.mp4", fps=10, width=W, height=H)
     assert path == tmp_path / "v.gif" and not (tmp_path / "v.mp4").exists()
     assert _frames(path).shape == (5, H, W, 3)
+
+
+def test_importing_the_renderer_sets_nothing_and_the_first_frame_names_its_backend(tmp_path):
+    """No environment change at import (MUJOCO_GL, read by MuJoCo's GL code, stays the user's); once a frame's
+    context works, an unset MUJOCO_GL names the backend that worked."""
+    import subprocess
+    import sys
+
+    code = ("import os; import nsb_mujoco.envs, nsb_mujoco.render as r; print(os.environ.get('MUJOCO_GL'));"
+            "from nsb_mujoco.scenario import load_scenario; import numpy as np;"
+            "sc = load_scenario('paper_case1_2d');"
+            "f = r.Renderer(sc, 64, 48).frame(np.zeros((sc.n, sc.dim)), np.zeros(sc.dim), np.zeros((0, sc.dim)), 0.0);"
+            "print(os.environ.get('MUJOCO_GL'), r._WORKING_BACKEND)")
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    first, second = out.stdout.strip().splitlines()[-2:]
+    assert first == "None"
+    backend = second.split()[1]
+    assert second == f"{backend} {backend}" and backend in ("egl", "osmesa")
