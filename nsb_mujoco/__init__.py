@@ -2,10 +2,21 @@
 
 __version__ = "0.1.0"
 
+import sys  # noqa: E402
+
 from .errors import ScenarioError  # noqa: E402
-from .scenario import load_scenario  # noqa: E402
 
 __all__ = ["ScenarioError", "load_scenario", "__version__"]
+
+
+def __getattr__(name):
+    """``nsb_mujoco.load_scenario``, imported on first use: importing the package (and ``nsb-mujoco --version``)
+    loads none of numpy, numba, MuJoCo or Gymnasium."""
+    if name == "load_scenario":
+        from .scenario import load_scenario
+
+        return load_scenario
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 # Gymnasium ids (nsb_mujoco/envs/escort.py); max_episode_steps = duration / control period of the
 # default scenario (tests/test_env.py checks them against the scenario files). Each id's
@@ -37,4 +48,41 @@ def _register_envs() -> None:
                      max_episode_steps=steps)
 
 
-_register_envs()
+class _RegisterAfterGymnasium:
+    """A finder on ``sys.meta_path`` that waits for ``import gymnasium`` and registers the ids once Gymnasium has
+    loaded (then leaves ``sys.meta_path``): ``import nsb_mujoco`` registers them whichever of the two a program
+    imports first, without importing Gymnasium itself (the command line does not need it)."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "gymnasium":
+            return None
+        import importlib.util
+
+        sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)
+        if spec is not None and spec.loader is not None and hasattr(spec.loader, "exec_module"):
+            spec.loader = _ThenRegister(spec.loader)
+        return spec
+
+
+class _ThenRegister:
+    """Gymnasium's own loader, then the ids registered."""
+
+    def __init__(self, loader):
+        self.loader = loader
+
+    def create_module(self, spec):
+        return self.loader.create_module(spec)
+
+    def exec_module(self, module):
+        self.loader.exec_module(module)
+        _register_envs()
+
+    def __getattr__(self, name):  # the rest of the loader's interface (get_resource_reader, is_package, ...)
+        return getattr(self.loader, name)
+
+
+if "gymnasium" in sys.modules:
+    _register_envs()
+elif not any(isinstance(finder, _RegisterAfterGymnasium) for finder in sys.meta_path):
+    sys.meta_path.insert(0, _RegisterAfterGymnasium())

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import time
 
 from . import __version__
-from .core.controllers import CONTROLLERS, controller_class, controller_names
 from .errors import OutputError, ScenarioError, one_line
 from .files import ensure_writable_dir
-from .core.metrics import METRIC_KEYS, disabled_text
+
+# what this module imports at its top is all that `nsb-mujoco --version` loads: none of numpy, numba, MuJoCo or
+# Gymnasium (each command imports what it uses)
 
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -21,6 +23,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .core.controllers import controller_names
+
     parser = _Parser(prog="nsb-mujoco", description=__doc__)
     parser.add_argument("--version", action="version", version=f"nsb-mujoco {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -68,7 +72,10 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--executor", choices=("local", "ray"), default="local",
                        help="local processes (default) or a Ray cluster (the optional extra ray)")
     bench.add_argument("--address", help="with --executor ray: the cluster address (default: a local Ray instance)")
-    bench.add_argument("--out", default="results", help="output directory (default results/)")
+    bench.add_argument("--out", default="results",
+                       help="output directory (default results/). The same bench again (scenarios, controllers, "
+                            "seeds, settings, outputs) runs again there, replacing its rows; a folder holding "
+                            "another bench is refused unless --resume or --overwrite")
     bench.add_argument("--resume", action="store_true", help="keep finished rows of --out and run the rest")
     bench.add_argument("--overwrite", action="store_true",
                        help="replace the bench in --out (removes the files its bench.json lists, only those)")
@@ -165,7 +172,15 @@ def _fmt(value) -> str:
     return str(value)
 
 
+def _unit(unit: str | None, value) -> str:
+    """What follows a metric's value in run's summary: a space and its unit, e.g. ' m' (nothing for a share, a
+    count, a flag or a missing value)."""
+    return f" {unit}" if unit and unit != "1" and value is not None and not isinstance(value, bool) else ""
+
+
 def _summary(metrics: dict, out_paths) -> str:
+    from .core.metrics import METRIC_KEYS, METRIC_UNITS, disabled_text
+
     verdict = "success" if metrics["success"] else f"FAILED: {metrics['failure']}"
     disabled = disabled_text(metrics.get("disabled_robots") or ())
     if disabled and "disabled" not in (metrics["failure"] or ""):  # the robots the verdict did not count
@@ -178,33 +193,136 @@ def _summary(metrics: dict, out_paths) -> str:
     if metrics.get("faults"):
         lines.append("faults: " + "; ".join(metrics["faults"]))
     width = max(map(len, METRIC_KEYS))
-    lines += [f"  {key:<{width}}  {_fmt(metrics[key])}" for key in METRIC_KEYS]
+    lines += [f"  {key:<{width}}  {_fmt(metrics[key])}{_unit(METRIC_UNITS.get(key), metrics[key])}"
+              for key in METRIC_KEYS]
     if out_paths:
         lines.append("wrote " + ", ".join(map(str, out_paths)))
     return "\n".join(lines)
 
 
-def _compile_notice() -> None:
-    """A line on stderr when this process starts compiling the package's code (the first run in an installation,
-    or after an update of its compiled sources: later runs load it from numba's cache), and one when the closed
-    loop's one driver (stages.advance, nearly all of that time) is compiled, with the seconds since the first line."""
-    import time
+class _CompileNotice:
+    """What a command says while the package compiles (the first run in an installation, or after an update of its
+    compiled sources; later runs load the code from numba's cache): a line when the first compile starts (with
+    the seconds this installation's last compile of the closed loop took, where one was measured: none the first
+    time), then on a terminal a live line, what compiles and the seconds so far, updated in place each second
+    (``show``: a progress bar's text instead, for the bench), and a line when the closed loop's driver is
+    compiled. The library's own message of that compile (a logging warning, sim.compiles) is held back: the
+    command says it. ``close()`` ends the watch (and the live line)."""
 
-    from .core.jit import watch_compiles
+    def __init__(self, stream=None, live: bool | None = None, clock=time.perf_counter, tick: float = 1.0):
+        import logging
 
-    since = []
+        from .core.jit import watch_compiles
+        from .sim.compiles import COMPILE_RECORD
 
-    def started(name):
-        if not since:
-            since.append(time.perf_counter())
-            print("compiling the closed loop for first use in this installation (once: later runs load it from "
-                  "the cache)…", file=sys.stderr, flush=True)
+        self.stream = sys.stderr if stream is None else stream
+        self.live = self.stream.isatty() if live is None else live
+        self.clock, self.tick = clock, tick
+        self.show = self._in_place
+        self.say = lambda text: print(text, file=self.stream, flush=True)
+        self.first = None  # when the first compile started
+        self.current = None  # (name, when it started, its last compile's seconds here) of the compile under way
+        self._shown = False
+        self._logger = logging.getLogger("nsb_mujoco")
+        self._quiet = lambda record: not hasattr(record, COMPILE_RECORD)  # a logging filter
+        self._logger.addFilter(self._quiet)
+        self._stop = watch_compiles(self.started, self.ended)
+        self._ticker = None
+        self._lock = threading.Lock()
 
-    def ended(name, seconds):
-        if name == "nsb_mujoco.sim.stages.advance":
-            print(f"compiled the closed loop in {time.perf_counter() - since[0]:.0f} s", file=sys.stderr, flush=True)
+    def started(self, name: str) -> None:
+        from .sim.compiles import DRIVER, earlier_seconds
 
-    watch_compiles(started, ended)
+        now = self.clock()
+        self.current = (name, now, earlier_seconds(name))
+        if self.first is None:
+            self.first = now
+            last = earlier_seconds(DRIVER)
+            known = f"; its last compile here took {last:.0f} s" if last is not None else ""
+            self.say(f"compiling the closed loop for first use in this installation (once: later runs load it from "
+                     f"the cache{known})…")
+        if self.live and self._ticker is None:
+            self._done = threading.Event()
+            self._ticker = threading.Thread(target=self._run_ticker, name="nsb-mujoco compile notice", daemon=True)
+            self._ticker.start()
+
+    def ended(self, name: str, seconds: float) -> None:
+        from .sim.compiles import DRIVER
+
+        self.current = None
+        self._clear()
+        if name == DRIVER and self.first is not None:
+            self.say(f"compiled the closed loop in {self.clock() - self.first:.0f} s")
+
+    def text(self) -> str | None:
+        """The live line now: what compiles and for how long so far (None: nothing compiles)."""
+        from .sim.compiles import compile_words
+
+        current = self.current
+        if current is None:
+            return None
+        name, since, last = current
+        return (f"compiling {compile_words(name)}: {self.clock() - since:.0f} s"
+                + (f" (its last compile here: {last:.0f} s)" if last is not None else ""))
+
+    def update(self) -> None:
+        """Show the live line once (the ticker's work, each ``tick`` seconds)."""
+        with self._lock:
+            text = self.text()
+            if text is not None:
+                self.show(text)
+                self._shown = True
+
+    def _run_ticker(self) -> None:
+        while not self._done.wait(self.tick):
+            self.update()
+
+    def _in_place(self, text: str) -> None:
+        self.stream.write(f"\r{text}\x1b[K")
+        self.stream.flush()
+
+    def _clear(self) -> None:
+        with self._lock:
+            if self._shown:
+                self._shown = False
+                self.show("")
+
+    def attach(self, show, say) -> None:
+        """Give the live line to a progress bar's text (``show``) and the lines to its writer (``say``)."""
+        self.show, self.say = show, say
+
+    def close(self) -> None:
+        self._stop()
+        self._logger.removeFilter(self._quiet)
+        if self._ticker is not None:
+            self._done.set()
+            self._ticker.join()
+        self.current = None
+        self._clear()
+
+
+def _check_plugins(flag: str, names) -> None:
+    """Import each module:Class among ``names`` (what ``flag`` gave) before anything runs: one that cannot be
+    imported is one line naming the flag, and where its module is not found at all, how to make it importable
+    (the command runs from an installed script: the working directory is not on Python's path)."""
+    import importlib.util
+
+    from .core.controllers import controller_class
+
+    for name in names:
+        if ":" not in name:
+            continue
+        try:
+            controller_class(name)
+        except ScenarioError as err:
+            top = name.partition(":")[0].split(".")[0]
+            try:
+                missing = importlib.util.find_spec(top) is None
+            except (ImportError, ValueError):
+                missing = True
+            hint = (f"; no module {top} on Python's path: install it, or put the folder that holds {top}/ (or "
+                    f"{top}.py) on PYTHONPATH, e.g. PYTHONPATH=. nsb-mujoco … from that folder") if missing else ""
+            raise ScenarioError(f"{flag}: {err}{hint}") from None
 
 
 def _mute_mujoco_warnings() -> None:
@@ -225,6 +343,7 @@ def _cmd_run(args) -> int:
 
     args.out = _absolute(args.out)  # before any user code runs: a controller's os.chdir moves no output
     variant = load_variants(args.variants).get(args.controller)
+    _check_plugins("--controller", [variant.controller if variant else args.controller])
     keys = list(args.overrides) + list(variant.overrides() if variant else ())
     if args.duration is not None and 0 < args.duration < float("inf"):
         keys += duration_override(args.duration)  # validated with the duration that runs
@@ -236,8 +355,7 @@ def _cmd_run(args) -> int:
         raise ScenarioError(f"--seed: expected a non-negative integer, got {args.seed}")
     if args.out is not None:
         ensure_writable_dir(args.out)
-    if not args.quiet:
-        _compile_notice()
+    notice = None if args.quiet else _CompileNotice()
     progress, close = _progress(args.quiet)
     try:
         result = run_scenario(scenario, variant.controller if variant else args.controller, seed=args.seed,
@@ -251,6 +369,8 @@ def _cmd_run(args) -> int:
         return EXIT_RUN_FAILED
     finally:
         close()
+        if notice is not None:
+            notice.close()
     paths = result.save(args.out) if args.out is not None else ()
     if not args.quiet:
         print(_summary(result.metrics, paths))
@@ -290,6 +410,7 @@ def _cmd_bench(args) -> int:
     suite_name = args.suite if args.suite is not None else (None if args.scenarios else DEFAULT_SUITE)
     scenarios = _scenarios_of(args, suite_name)
     controllers = args.controllers
+    _check_plugins("--controllers", [c.strip() for c in (controllers or "").split(",")])
     if controllers is None:  # a suite's own list (the paper suite adds the variant that cures Case 2), else all
         controllers = suite(suite_name, args.suites).controllers if suite_name else "all"
     units = plan(scenarios, controllers, args.seeds, args.duration, args.overrides, args.grid,
@@ -299,25 +420,32 @@ def _cmd_bench(args) -> int:
 
     if args.resume and args.overwrite:
         raise ScenarioError("--resume and --overwrite: choose one (finish the bench in --out, or replace it)")
-    from .bench.output import bench_settings
+    from .bench.output import bench_record, bench_settings
 
-    prepare_output(args.out, [k for k, _ in units[0].grid], args.resume, args.overwrite,  # fail before any run
-                   bench_settings(units))
+    record = bench_record(units, not args.no_figures, args.video, args.save_trajectories)
+    earlier = prepare_output(args.out, [k for k, _ in units[0].grid], args.resume, args.overwrite,  # before any run
+                             bench_settings(units), record)
+    if earlier.again and not args.quiet:
+        print(f"bench: {args.out}/ holds this same bench from an earlier run: running it again there (each unit's "
+              "new rows replace its earlier ones as it finishes)", file=sys.stderr, flush=True)
     if args.executor == "ray":
         from .bench import connect_ray
 
         connect_ray(args.address)
     elif args.address:
         raise ScenarioError("--address: only with --executor ray")
-    if not args.quiet:
-        _compile_notice()
     started = time.perf_counter()
+    notice = None if args.quiet else _CompileNotice()
     bar = None
     if not args.quiet and sys.stderr.isatty():
         from tqdm import tqdm
 
         one = len(units) == 1  # one run: a bar over its steps instead
-        bar = tqdm(total=None, unit="step" if one else "run", unit_scale=one, desc="bench", file=sys.stderr)
+        # units finished plus the share of the steps done of those under way (execute.run_bench's progress)
+        units_format = "{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total_fmt} units [{elapsed}<{remaining}{postfix}]"
+        bar = tqdm(total=None if one else len(units), unit="step", unit_scale=one, desc="bench", file=sys.stderr,
+                   bar_format=None if one else units_format)
+        notice.attach(bar.set_postfix_str, lambda text: tqdm.write(text, file=sys.stderr))
 
     def progress(done, total, unit=None):
         if bar is not None:
@@ -342,6 +470,8 @@ def _cmd_bench(args) -> int:
                            executor=args.executor, address=args.address, video=args.video, notify=notify,
                            suite=suite_name, timeout=args.timeout)
     finally:
+        if notice is not None:
+            notice.close()
         if bar is not None:
             bar.close()
     if not args.quiet:
@@ -362,7 +492,7 @@ def _cmd_bench(args) -> int:
         reasons = _failure_lines(result.summary, result.grid_keys)
         if reasons:
             print("\nfailed the task (the first seed's reason of each; results.csv has every run's):")
-            _print_table(reasons, left=4)
+            _print_table(reasons, left=4, width=None)  # a reason a line
         successes = sum(r.get("success") is True for r in result.rows)
         missed = sum(r.get("status") == "ok" and r.get("success") is not True for r in result.rows)
         print(f"\n{len(result.rows)} runs in {time.perf_counter() - started:.1f} s: {successes} did the task, "
@@ -389,12 +519,35 @@ def _failure_lines(summary, grid_keys) -> list[list[str]]:
     return lines
 
 
-def _print_table(table, left: int = 1) -> None:
-    """Rows of cells, columns aligned: the first ``left`` left-aligned, the others right-aligned."""
+TABLE_WIDTH = 120  # columns a printed table fits in (report.md holds every table whole)
+
+
+def _print_table(table, left: int = 1, width: int | None = TABLE_WIDTH) -> None:
+    """Rows of cells, columns aligned: the first ``left`` left-aligned (they name the row), the others
+    right-aligned. A table wider than ``width`` characters is printed in parts, one under the other, each with
+    the naming columns again and as many of the others as fit."""
     widths = [max(len(str(row[j])) for row in table) for j in range(len(table[0]))]
-    for row in table:
-        print(("  " + "  ".join(str(c).ljust(w) if j < left else str(c).rjust(w)
-                                for j, (c, w) in enumerate(zip(row, widths)))).rstrip())
+    for part, columns in enumerate(_table_parts(widths, left, width)):
+        if part:
+            print()
+        for row in table:
+            print(("  " + "  ".join(str(row[j]).ljust(widths[j]) if j < left else str(row[j]).rjust(widths[j])
+                                    for j in columns)).rstrip())
+
+
+def _table_parts(widths, left: int, width: int | None) -> list[list[int]]:
+    """The columns of each part of a table whose columns are ``widths`` wide (two spaces before each): the naming
+    columns (the first ``left``), then the others in order, as many per part as fit in ``width``."""
+    naming = list(range(min(left, len(widths))))
+    used = sum(widths[j] + 2 for j in naming)
+    parts, current, size = [], [], used
+    for j in range(len(naming), len(widths)):
+        if current and width is not None and size + widths[j] + 2 > width:
+            parts.append(naming + current)
+            current, size = [], used
+        current.append(j)
+        size += widths[j] + 2
+    return parts + [naming + current] if current or not parts else parts
 
 
 def _cmd_render(args) -> int:
@@ -415,6 +568,11 @@ def _cmd_render(args) -> int:
             print(f"nsb-mujoco: error: {err}", file=sys.stderr)
             return True
         return False
+
+    def still_within(span, what):  # a frame at a time the run does not reach is not written
+        if args.still is not None and args.still > span:
+            raise ScenarioError(f"--still {args.still:g}: after the end of the run (t = {span:g} s, {what}); give a "
+                                f"time in 0 … {span:g} s")
 
     positive("--duration", args.duration)
     positive("--speed", args.speed)
@@ -457,20 +615,25 @@ def _cmd_render(args) -> int:
         names = [c.strip() for c in (args.controller or "irpd_smc").split(",")]
         if not all(names):
             raise ScenarioError(f"--controller: expected NAME[,NAME...], got {args.controller!r}")
+        _check_plugins("--controller", names)
+        span = args.duration if args.duration is not None else scenario.duration
+        still_within(span, "--duration" if args.duration is not None else "the scenario's duration")
         if cannot_render(scenario):
             return EXIT_RUN_FAILED
         from .sim import simulate
 
-        span = args.duration if args.duration is not None else scenario.duration
         duration = args.duration
         if args.still is not None and args.still < span:  # no need to simulate past the frame
             duration = min(span, args.still + 2 * scenario.control_dt)
         for name in names:
+            notice = None if args.quiet else _CompileNotice()
             progress, close = _progress(args.quiet)
             try:
                 traj = simulate(scenario, name, duration=duration, progress=progress)
             finally:
                 close()
+                if notice is not None:
+                    notice.close()
             if traj.diverged_step[0] >= 0 and not args.quiet:
                 print(f"note: {traj.meta['controller']} diverged ({traj.diverged_reason[0]}); "
                       "its tile holds the last state", file=sys.stderr)
@@ -478,6 +641,8 @@ def _cmd_render(args) -> int:
 
     if args.from_dirs:
         span = max(float(a["t"][-1] - a["t"][0]) for _, _, a in runs)
+        still_within(span, "the saved run" + ("s" if len(runs) > 1 else "") + (
+            " within --duration" if args.duration is not None else ""))
     speed = args.speed if args.speed is not None else max(1.0, span / 30.0)
     trail = args.trail if args.trail is not None else 3.0 * speed
     options = dict(width=args.width, height=args.height, camera=args.camera, trail_seconds=trail)
@@ -505,29 +670,33 @@ def _cmd_render(args) -> int:
 
 
 def _cmd_list(args) -> int:
+    from .core.controllers import CONTROLLERS, controller_class
     from .scenario import load_scenario, shipped_scenarios
+    from .suites import load_suites
+    from .variants import load_variants
 
+    # every file read and checked before the first line: a bad --variants or --suites is one line, nothing else
+    suites = load_suites(getattr(args, "suites", None))
+    variants = load_variants(getattr(args, "variants", None))
+    scenarios = [(name, load_scenario(name)) for name in shipped_scenarios()]
     print("scenarios:")
-    for name in shipped_scenarios():
-        sc = load_scenario(name)
+    for name, sc in scenarios:
         print(f"  {name:<24} {sc.dim}D, {sc.n} robots, {sc.duration:g} s  {sc.description}")
     print("controllers:")
     for name in CONTROLLERS:
         cls = controller_class(name)
         print(f"  {name:<24} {(sys.modules[cls.__module__].__doc__ or '').splitlines()[0]}")
-    from .suites import load_suites
-    from .variants import load_variants
-
     print("suites (bench --suite NAME):")
-    for name, entry in load_suites(getattr(args, "suites", None)).items():
+    for name, entry in suites.items():
         print(f"  {name:<24} {len(entry.scenarios)} scenarios: {entry.description}")
     print("variants (--controllers NAME; --variants FILE adds more):")
-    for name, variant in load_variants(getattr(args, "variants", None)).items():
+    for name, variant in variants.items():
         print(f"  {name:<24} {variant.description or variant.controller}")
     return EXIT_OK
 
 
 def _cmd_tune(args) -> int:
+    from .core.controllers import controller_class
     from .tune import Cases, TuneSettings, default_space, read_space, tune
 
     scenarios = _scenarios_of(args, args.suite)
@@ -588,6 +757,10 @@ def _cmd_tune(args) -> int:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["--version"]:  # at once: building the parser imports the controllers' registry (numba)
+        print(f"nsb-mujoco {__version__}")
+        return EXIT_OK
     args = _parser().parse_args(argv)
     try:
         return {"run": _cmd_run, "bench": _cmd_bench, "render": _cmd_render, "list": _cmd_list,

@@ -120,6 +120,9 @@ class Scenario:
     faults: tuple[FaultPiece, ...] = ()
     randomize: RandomizeConfig | None = None  # per-seed draws (schedules.randomize); None: every seed alike
     raw: dict = field(default_factory=dict, repr=False)  # the validated mapping, overrides applied
+    # the key=value overrides applied to the file (Override: with the flags they came from), for messages that
+    # blame them (a controller's options are checked when it is built)
+    overrides: tuple = field(default=(), repr=False, compare=False)
 
     @property
     def draws_per_seed(self) -> bool:
@@ -918,15 +921,66 @@ def read_raw(name_or_path: str) -> tuple[dict, str]:
     return raw, str(path)
 
 
+class Override(str):
+    """A ``key=value`` override that remembers the command-line flag it came from and what was typed there
+    (``--duration 5`` sets ``duration=5.0``), for error messages; a plain string is a ``--set``."""
+
+    def __new__(cls, text: str, flag: str = "--set", shown: str | None = None):
+        self = super().__new__(cls, text)
+        self.flag, self.shown = flag, text if shown is None else shown
+        return self
+
+
+def override_origin(text: str) -> str:
+    """Where an override came from, as a message names it: ``--set outer.R=-5``, ``--duration 5``."""
+    return f"{getattr(text, 'flag', '--set')} {getattr(text, 'shown', text)}"
+
+
+def scenario_label(source: str) -> str:
+    """A scenario as messages name it: a shipped one by its name, a file by its path as given."""
+    path = Path(source)
+    try:
+        if path.parent.resolve() == scenario_dir().resolve() and path.suffix == ".yaml":
+            return path.stem
+    except OSError:
+        pass
+    return source
+
+
+def blamed(err: ScenarioError, source: str, overrides) -> ScenarioError:
+    """``err``, a message ``{source}: key: reason``, as it points at the input: when an override set that key (or
+    the section holding it, or a key inside it: the last such override), the override's flag and value and the
+    key, with the scenario by name (``--set outer.R=-5: outer.R: expected a positive number, got -5 (scenario
+    paper_case1_2d)``); otherwise a shipped scenario by its name instead of its file's path."""
+    text, prefix = str(err), f"{source}: "
+    if not text.startswith(prefix):
+        return err
+    rest = text[len(prefix):]
+    key, sep, reason = rest.partition(": ")
+    path = re.sub(r"\[(\d+)\]", r".\1", key).split(".")
+    for override in reversed(list(overrides) if sep else []):
+        parts = override.partition("=")[0].strip().split(".")
+        common = min(len(parts), len(path))
+        if parts[:common] == path[:common]:
+            return ScenarioError(f"{override_origin(override)}: {key}: {reason} (scenario {scenario_label(source)})")
+    label = scenario_label(source)
+    return err if label == source else ScenarioError(f"{label}: {rest}")
+
+
 def validate_with_overrides(raw: dict, source: str, overrides=()) -> Scenario:
-    """Apply ``key=value`` overrides to a raw scenario mapping (in place), then validate it."""
+    """Apply ``key=value`` overrides to a raw scenario mapping (in place), then validate it. An error about a key
+    an override set names the override (its flag and value: :func:`blamed`), not the scenario file."""
     for text in overrides:
         try:
-            parts, value = parse_override(text)
+            parts, value = parse_override(text, getattr(text, "flag", "--set"))
             apply_override(raw, parts, value, text)
         except ScenarioError as err:
-            raise ScenarioError(f"{source}: {err}") from None
-    return validate(raw, source)
+            raise ScenarioError(f"{err} (scenario {scenario_label(source)})") from None
+    try:
+        scenario = validate(raw, source)
+    except ScenarioError as err:
+        raise blamed(err, source, overrides) from None
+    return replace(scenario, overrides=tuple(overrides)) if overrides else scenario
 
 
 def load_scenario(name_or_path: str, overrides=()) -> Scenario:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from .core.controllers import CONTROLLERS
 from .errors import ScenarioError
-from .scenario import read_named_entries, scenario_dir
+from .scenario import Override, read_named_entries, scenario_dir
 
 ENTRY_KEYS = {"controller", "options", "outer", "description"}
 
@@ -42,8 +42,11 @@ class Variant:
     def overrides(self) -> tuple[str, ...]:
         """The variant's keys as scenario overrides (``key=value``), applied after the scenario's own."""
         section = f"controller.{self.controller}" if self.controller in CONTROLLERS else "controller"
-        return (tuple(f"{section}.{key}={json.dumps(value)}" for key, value in self.options.items())
-                + tuple(f"outer.{key}={json.dumps(value)}" for key, value in self.outer.items()))
+        origin = f"variant {self.name}"  # what an error about one of these keys names
+        return (tuple(Override(f"{section}.{key}={json.dumps(value)}", origin, f"options.{key}={json.dumps(value)}")
+                      for key, value in self.options.items())
+                + tuple(Override(f"outer.{key}={json.dumps(value)}", origin, f"outer.{key}={json.dumps(value)}")
+                        for key, value in self.outer.items()))
 
 
 def shipped_variants_path() -> Path:

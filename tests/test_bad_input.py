@@ -93,10 +93,18 @@ def scenario_arg(case: Bad, tmp_path: Path) -> str:
 
 
 def expected_prefix(case: Bad, source: str) -> str:
-    prefix = f"{source}: "
+    """A bad --set is named first (with the key), the file at the end; anything else: the file, then the key."""
     if case.set_error:
-        prefix += f"--set {case.overrides[-1]!r}: "
-    return prefix + (f"{case.key}: " if case.key else "")
+        return f"--set {case.overrides[-1]!r}: " + (f"{case.key}: " if case.key else "")
+    if case.overrides:
+        return f"--set {case.overrides[-1]}: {case.key}: "
+    return f"{source}: " + (f"{case.key}: " if case.key else "")
+
+
+def check_names_the_input(case: Bad, source: str, message: str) -> None:
+    assert message.startswith(expected_prefix(case, source)), message
+    if case.overrides:  # the scenario the --set went into, at the end
+        assert message.endswith(f"(scenario {source})"), message
 
 
 def library_error(case: Bad, source: str) -> str:
@@ -377,7 +385,7 @@ def test_library_error_names_file_and_key(case: Bad, tmp_path):
     source = scenario_arg(case, tmp_path)
     message = library_error(case, source)
     assert "\n" not in message
-    assert message.startswith(expected_prefix(case, source)), message
+    check_names_the_input(case, source, message)
     for fragment in case.expect:
         assert fragment in message, message
 
@@ -391,8 +399,14 @@ def test_cli_exit_2_one_line(case: Bad, tmp_path, capsys):
     out, err = capsys.readouterr()
     assert status == 2
     assert "Traceback" not in err
-    assert err.splitlines() == [f"nsb-mujoco: error: {message}"]
-    assert message.startswith(expected_prefix(case, source)), message
+    if case.controller and ":" in case.controller:  # the command names its flag, and how to make a module importable
+        assert err.splitlines() == [f"nsb-mujoco: error: --controller: {message.split(': ', 1)[1]}; no module "
+                                    "no_such_module_xyz on Python's path: install it, or put the folder that holds "
+                                    "no_such_module_xyz/ (or no_such_module_xyz.py) on PYTHONPATH, e.g. PYTHONPATH=. "
+                                    "nsb-mujoco … from that folder"]
+    else:
+        assert err.splitlines() == [f"nsb-mujoco: error: {message}"]
+    check_names_the_input(case, source, message)
     assert out == ""
 
 

@@ -128,6 +128,9 @@ def test_after_one_warm_up_no_controller_option_scenario_or_env_mode_compiles(tm
     assert said[0] == ("compiling the closed loop for first use in this installation (once: later runs load it from "
                        "the cache)…")
     assert re.fullmatch(r"compiled the closed loop in \d+ s", said[1]), said
+    assert not any("sim.stages.advance" in line for line in said), said  # the library's warning: held back
+    times = json.loads((tmp_path / "cache" / "nsb-mujoco" / "compile-seconds.json").read_text())
+    assert times["nsb_mujoco.sim.stages.advance"] > 0  # kept beside the cache, for the next compile's estimate
     script = tmp_path / "everything.py"
     script.write_text(EVERYTHING)
     run = subprocess.run([sys.executable, str(script), str(tmp_path / "bench")], cwd=ROOT, env=env,

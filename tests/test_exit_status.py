@@ -28,7 +28,7 @@ CASES = {
                              "--set", "controller.irpd_smc.k_a=1e6", "--set", "divergence.velocity=5"], 1, None),
     "bad_file": (["run", "{tmp}/missing.yaml", "--quiet"], 2, "missing.yaml: no such scenario file"),
     "bad_key": (["run", "paper_case1_2d", "--quiet", "--set", "outer.R=-5"], 2,
-                "paper_case1_2d.yaml: outer.R: expected a positive number, got -5"),
+                "error: --set outer.R=-5: outer.R: expected a positive number, got -5 (scenario paper_case1_2d)"),
     "bad_fault": (["run", "paper_case1_2d", "--quiet", "--set", "faults=[{kind: robot_lost, robots: [0, 1, 2]}]"],
                   2, "faults[0].robots: leaves 2 robot(s) from the start"),
     "too_big": (["run", "paper_case1_2d", "--quiet", "--duration", "1e7"], 2,

@@ -236,7 +236,9 @@ def test_bad_fault_pieces_name_the_key(pieces, key, fragment):
     with pytest.raises(ScenarioError) as info:
         load_scenario("paper_case1_2d", [text])
     message = str(info.value)
-    assert f"paper_case1_2d.yaml: {key}: " in message and fragment in message and "\n" not in message
+    # the --set named first, with the key; the scenario by name at the end
+    assert message.startswith(f"--set {text}: {key}: ") and message.endswith("(scenario paper_case1_2d)"), message
+    assert fragment in message and "\n" not in message
 
 
 def test_a_robot_lost_in_3d_with_auto_l_needs_4_or_6_left(capsys):

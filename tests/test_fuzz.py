@@ -152,11 +152,18 @@ def mutated(draw):
 KEY_PATH = re.compile(r"^(\(top level\)|[A-Za-z_]\w*(\[\d+\])*(\.[^\s.:]+)*)$")
 
 
-def assert_names_file_and_key(err: ScenarioError, source: str) -> None:
+def assert_names_file_and_key(err: ScenarioError, source: str, overrides=()) -> None:
+    """One line: the file, then the key; or, for a key an override set, the override (``--set TEXT``), the key,
+    and the file at the end."""
     message = str(err)
     assert "\n" not in message, message
-    assert message.startswith(f"{source}: "), message
-    key = message[len(source) + 2:].split(": ")[0]
+    blamed = [o for o in overrides if message.startswith(f"--set {o}: ")]
+    if blamed:
+        assert message.endswith(f"(scenario {source})"), message
+        key = message[len(f"--set {blamed[-1]}: "):].split(": ")[0]
+    else:
+        assert message.startswith(f"{source}: "), message
+        key = message[len(source) + 2:].split(": ")[0]
     assert KEY_PATH.match(key), message
     top = re.split(r"[.\[]", key)[0]
     assert top in _TOP_KEYS or top == "(top level)" or "unknown key" in message, message
@@ -274,5 +281,5 @@ def test_found_cases_are_refused_with_the_key(overrides, fragment, tmp_path):
     with pytest.raises(ScenarioError) as info:
         sc = load_scenario(str(path), overrides)
         ClosedLoop(sc, "irpd_smc", duration=2 * sc.control_dt).run()
-    assert_names_file_and_key(info.value, str(path))
+    assert_names_file_and_key(info.value, str(path), overrides)
     assert fragment in str(info.value)

@@ -31,7 +31,7 @@ from ..files import atomic_write, ensure_writable_dir, json_text
 from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
 from ..sim.loop import warm_up
 from .figure_data import figure_data
-from .output import Manifest, bench_settings, locked, remove_stale_temporaries, row_slug
+from .output import Manifest, bench_record, bench_settings, locked, remove_stale_temporaries, row_slug
 from .leaderboard import leaderboard, success_matrix, write_leaderboard
 from .plan import RunUnit, figure_tag, safe_name
 from .report import summarize, write_report
@@ -129,14 +129,26 @@ _in_worker = False  # True in a bench's worker process (local pool or Ray): ever
 _starts = None  # in a local pool's worker: the queue on which it says when it starts a group (_run_pool's clock)
 
 
+STEP_REPORTS = 0.5  # s at least between a worker's reports of the share of its group's steps done
+
+
 def worker_run_units(*args, tag=None) -> list[UnitResult]:
     """run_units in a worker: there a KeyboardInterrupt or SystemExit a unit raises is that unit's error (a
     real Ctrl-C reaches the bench's own process too, which stops the bench). ``tag``: what to say on the
-    pool's start queue as the run begins."""
+    pool's start queue as the run begins, (tag, when, None), and then, as its steps go on, (tag, when, share of
+    the steps done) every STEP_REPORTS s at most (in place of run_units' step_progress)."""
     global _in_worker
     _in_worker = True
     if _starts is not None and tag is not None:
-        _starts.put((tag, time.monotonic()))
+        _starts.put((tag, time.monotonic(), None))
+        last = [time.monotonic()]
+
+        def report(done, total):
+            now = time.monotonic()
+            if now - last[0] >= STEP_REPORTS and done < total:
+                last[0] = now
+                _starts.put((tag, now, done / total))
+        args = (*args[:2], report, *args[3:])
     return run_units(*args)
 
 
@@ -229,9 +241,10 @@ def run_bench(units, out_dir, **options) -> BenchResult:
     (s, default DEFAULT_TIMEOUT; None: none): a unit that runs longer is stopped and recorded as error rows:
     its worker process is stopped, its Ray task cancelled; in the bench's own process (``workers`` 1) it is
     interrupted (SIGALRM) at its next Python bytecode, which a unit hung inside native code never reaches. An
-    ``out_dir`` holding another bench's files is refused unless ``resume`` (finish it, if it ran with the same
-    settings: output.bench_settings) or ``overwrite`` (remove the files its bench.json lists); one that another
-    live bench is writing to is refused.
+    ``out_dir`` holding the same bench (output.bench_record) runs it again there, each unit's new rows replacing
+    its earlier ones as it finishes; one holding another bench's files is refused unless ``resume`` (finish it,
+    if it ran with the same settings: output.bench_settings) or ``overwrite`` (remove the files its bench.json
+    lists); one that another live bench is writing to is refused.
     """
     out = ensure_writable_dir(out_dir).absolute()  # before any unit's code runs: an os.chdir moves no output
     with locked(out):  # the directory is this bench's until it ends (output.LOCK)
@@ -247,18 +260,17 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     grid_keys = [k for k, _ in units[0].grid] if units else []
     settings = bench_settings(units)
     before = earlier_settings(out) if resume else {}
-    kept, earlier_files = prepare_output(out, grid_keys, resume, overwrite, settings)
+    kept, earlier_files, again = prepare_output(out, grid_keys, resume, overwrite, settings,
+                                                bench_record(units, figures, video, save_trajectories, settings))
     remove_stale_temporaries(out)  # what a killed bench or worker left half-written (out is locked)
     kept_slugs = {row_slug(r, grid_keys) for r in kept}
     # the record vouches for every row it keeps: the kept rows' units not planned now keep their settings
     settings = {**settings, "units": {**{k: v for k, v in before.items() if k in kept_slugs}, **settings["units"]}}
-    manifest = Manifest(out, {"units": [u.slug for u in units], "seeds": sorted({len(u.seeds) for u in units}),
-                              "figures": figures, "video": video, "save_trajectories": save_trajectories,
-                              "settings": settings}, earlier_files)
+    manifest = Manifest(out, bench_record(units, figures, video, save_trajectories, settings), earlier_files)
     fig_dir = out / "figures" if figures else None
     keep = figures or video or save_trajectories
     drawn = {}
-    done_keys = {_row_key(r, grid_keys) for r in kept}
+    done_keys = set() if again else {_row_key(r, grid_keys) for r in kept}  # the same bench again: all of it
     todo = []
     for u in units:
         missing = tuple(s for s in u.seeds
@@ -269,18 +281,28 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     write_results(out / "results.csv", rows, grid_keys)
     manifest.add(out / "results.csv")
     count = [0]
+    shares = {}  # slug → the share of its steps done, of each unit under way
+
+    def moving(group, share: float) -> None:  # the units of a batch under way have done this share of their steps
+        for u in group:
+            shares[u.slug] = share
+        if progress:
+            progress(count[0] + sum(shares.values()), len(todo), None)
 
     def finished(unit, result: UnitResult):
         unit_rows, arrays = result.rows, result.data
         if result.figure is not None:
             drawn[unit.slug] = result.figure
             manifest.add(result.figure)  # listed as it is written: a bench killed later still owns it
-        rows.extend(unit_rows)  # the rows first: a failing write of the figure data loses none of them
+        ran = {_row_key(r, grid_keys) for r in unit_rows}  # they replace the earlier rows of these runs, if any
+        rows[:] = [r for r in rows if _row_key(r, grid_keys) not in ran] + unit_rows
+        # the rows first: a failing write of the figure data loses none of them
         write_results(out / "results.csv", _ordered(rows, units, grid_keys), grid_keys)
         if arrays is not None:
             atomic_write(out / "trajectories" / f"{unit.slug}.npz", lambda f: np.savez(f, **arrays))
             manifest.add(out / "trajectories" / f"{unit.slug}.npz")
         count[0] += 1
+        shares.pop(unit.slug, None)
         if progress:
             progress(count[0], len(todo), unit)
 
@@ -288,6 +310,8 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     order = sorted(todo, key=lambda u: -_unit_cost(u))
     # no more processes than batches to run (a forked pool starts all its workers at once)
     workers = min(workers or os.cpu_count() or 1, len(plant_groups(todo)) or 1)
+    if progress and len(todo) > 1:
+        progress(0, len(todo), None)  # the bar's length from the start
     if executor == "ray":
         _run_on_ray(order, address, finished, keep, save_trajectories, timeout)
     elif workers <= 1 or len(todo) <= 1:
@@ -295,12 +319,12 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
         # --timeout, whatever it does with signals, threads or child processes (isolated)
         for group in plant_groups(todo):  # in plan order
             if isolated_group(group):
-                _run_isolated([group], 1, (keep, None, fig_dir, save_trajectories), finished, timeout)
+                _run_isolated([group], 1, (keep, None, fig_dir, save_trajectories), finished, timeout, moving)
                 continue
             try:
+                steps = step_progress if len(todo) == 1 else lambda done, total, g=group: moving(g, done / total)
                 with deadline(timeout):
-                    results = run_units(group, keep, step_progress if len(todo) == 1 else None, fig_dir,
-                                        save_trajectories)
+                    results = run_units(group, keep, steps, fig_dir, save_trajectories)
             except UnitTimeout:  # expired outside the unit's own run (its figure data, its figure)
                 results = [UnitResult(_error_rows(u, timeout_message(timeout))) for u in group]
             for u, result in zip(group, results):
@@ -308,7 +332,8 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     else:
         # compiled (or loaded) once here, inherited by the forked workers
         warm_up()
-        _run_isolated(plant_groups(order), workers, (keep, None, fig_dir, save_trajectories), finished, timeout)
+        _run_isolated(plant_groups(order), workers, (keep, None, fig_dir, save_trajectories), finished, timeout,
+                      moving)
     rows = _ordered(rows, units, grid_keys)
     write_results(out / "results.csv", rows, grid_keys)
     summary = summarize(rows, grid_keys)
@@ -420,12 +445,12 @@ def isolated_group(group) -> bool:
     return any(u.runs not in CONTROLLERS for u in group)
 
 
-def _run_isolated(groups, workers: int, args, finished, timeout: float | None) -> None:
+def _run_isolated(groups, workers: int, args, finished, timeout: float | None, moving=None) -> None:
     """Run groups on ``workers`` processes (_run_pool), then each group the pool broke for again in a process
     of its own, so that only the unit that kills its worker fails; every group ends as rows (``finished``)."""
-    broken, timed_out = _run_pool(groups, workers, args, finished, timeout)
+    broken, timed_out = _run_pool(groups, workers, args, finished, timeout, moving=moving)
     for group in broken:  # each again in a process of its own: only the unit that kills its worker fails
-        again, late = _run_pool([group], 1, args, finished, timeout)
+        again, late = _run_pool([group], 1, args, finished, timeout, moving=moving)
         timed_out += late
         for u in (u for g in again for u in g):
             finished(u, UnitResult(_error_rows(u, "BrokenProcessPool: a worker process died (killed, out of "
@@ -442,15 +467,17 @@ def overdue(pending, started: dict, now: float, timeout: float | None) -> set:
 
 
 def _run_pool(groups, workers: int, args, finished, timeout: float | None,
-              clock=time.monotonic) -> tuple[list, list]:
-    """Run groups of units on ``workers`` processes, ``finished(unit, result)`` as each ends. Returns
+              clock=time.monotonic, moving=None) -> tuple[list, list]:
+    """Run groups of units on ``workers`` processes, ``finished(unit, result)`` as each ends, and
+    ``moving(group, share)`` as a worker says what share of a group's steps it has done. Returns
     (broken, timed_out): the groups to run again, alone (a worker died and the pool broke for every group
     in flight, or the pool was stopped for another group's time), and the groups that ran longer than
     ``timeout`` s, counted from when their worker began them (each worker says so on a queue: a group the
     pool has queued for a busy worker is not yet on the clock). Ctrl-C stops the workers at once:
     what finished is kept."""
     broken, timed_out = [], []
-    starts = multiprocessing.get_context().SimpleQueue()  # (group's index, when its worker began it)
+    # (group's index, when its worker began it, None), then (index, when, share of its steps done)
+    starts = multiprocessing.get_context().SimpleQueue()
     pool = ProcessPoolExecutor(max_workers=workers, initializer=_pool_worker, initargs=(starts,))
     try:
         futures = {pool.submit(worker_run_units, group, *args, tag=k): group for k, group in enumerate(groups)}
@@ -467,8 +494,11 @@ def _run_pool(groups, workers: int, args, finished, timeout: float | None,
                 for u, result in zip(futures[fut], results):
                     finished(u, result)
             while not starts.empty():  # a queued group's clock starts when a worker takes it up, not before
-                tag, began = starts.get()
-                started[by_tag[tag]] = began
+                tag, when, share = starts.get()
+                if share is None:
+                    started[by_tag[tag]] = when
+                elif moving is not None and by_tag[tag] in pending:
+                    moving(futures[by_tag[tag]], share)
             now = clock()  # (a test's fake clock: the workers' start times stay time.monotonic's)
             late = overdue(pending, started, now, timeout)
             if late:  # a unit hangs: stop the workers; the others in flight run again, alone

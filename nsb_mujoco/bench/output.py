@@ -1,9 +1,11 @@
 """A bench's output directory is its own: ``bench.json`` lists its settings and every file it wrote.
 
-A second bench into a directory that holds another bench's files is refused (one line, exit 2) unless
-``--resume`` (finish that bench: its finished rows are kept) or ``--overwrite`` (remove the files the
-old ``bench.json`` lists, and only those, then start afresh). Files the bench did not write are never
-touched.
+The same bench again (the same scenarios, controllers, seeds, settings and outputs: :func:`bench_record`) into
+its directory runs again there, each unit's new rows replacing that unit's earlier ones as it finishes (so an
+interrupted rerun leaves a whole results.csv of the one bench). A bench into a directory that holds another
+bench's files is refused (one line, exit 2) unless ``--resume`` (finish that bench: its finished rows are kept)
+or ``--overwrite`` (remove the files the old ``bench.json`` lists, and only those, then start afresh). Files
+the bench did not write are never touched.
 """
 
 from __future__ import annotations
@@ -40,6 +42,46 @@ def bench_settings(units) -> dict:
     return {"version": __version__,
             "units": {u.slug: {"scenario file": digest(u.scenario), "overrides": list(u.overrides),
                                "duration": u.duration, "first seed": u.seeds[0]} for u in units}}
+
+
+def bench_record(units, figures: bool, video: bool, save_trajectories: bool, settings: dict | None = None) -> dict:
+    """What bench.json records of a bench besides its files: its units, seeds per unit, which outputs it writes,
+    and the settings its rows depend on (``settings``, default bench_settings(units)). A bench whose record
+    equals the one in its --out is the same bench, run again."""
+    return {"units": [u.slug for u in units], "seeds": sorted({len(u.seeds) for u in units}), "figures": figures,
+            "video": video, "save_trajectories": save_trajectories,
+            "settings": bench_settings(units) if settings is None else settings}
+
+
+# how a refusal names what differs between a record and the one in --out (bench_record's keys; the outputs by
+# what the earlier bench did)
+RECORD_WORDS = {"units": "other scenarios or controllers", "seeds": "another --seeds"}
+OUTPUT_WORDS = {"figures": ("without figures (--no-figures)", "with figures"),
+                "video": ("without --video", "with --video"),
+                "save_trajectories": ("without --save-trajectories", "with --save-trajectories")}
+
+
+def record_difference(body: dict, record: dict) -> str | None:
+    """What makes the bench recorded in ``body`` (bench.json's content) another bench than ``record``'s (words for
+    a message), or None: the same bench."""
+    for key, value in record.items():
+        then = body.get(key)
+        if then == value:
+            continue
+        if key in OUTPUT_WORDS:
+            return f"it ran {OUTPUT_WORDS[key][bool(then)]}"
+        if key != "settings" or not isinstance(then, dict):
+            return f"it ran {RECORD_WORDS.get(key, 'other ' + key)}"
+        if then.get("version") != value["version"]:
+            return f"it ran nsb-mujoco {then.get('version')}"
+        before = then.get("units") if isinstance(then.get("units"), dict) else {}
+        for slug, now in value["units"].items():
+            old = before.get(slug) if isinstance(before.get(slug), dict) else {}
+            for name, setting in now.items():
+                if old.get(name) != setting:
+                    return f"{slug} ran with another {name}"
+        return "it ran other settings"
+    return None
 
 
 def read_manifest(out: Path, flag: str) -> dict | None:
@@ -166,14 +208,15 @@ def listed_files(out: Path, flag: str = "--out") -> list[str] | None:
     return list(files)
 
 
-def claim(out: Path, resume: bool, overwrite: bool) -> list[str]:
-    """Make out this bench's directory; the files an earlier bench wrote there that stay listed (resume)."""
+def claim(out: Path, resume: bool, overwrite: bool, record: dict | None = None) -> tuple[list[str], bool]:
+    """Make out this bench's directory: the files an earlier bench wrote there that stay listed (resume, or the
+    same bench again: ``record``, bench_record's, equal to out's), and whether it is the same bench again."""
     flag = "--resume" if resume else "--overwrite" if overwrite else "--out"
     listed = listed_files(out, flag)
     if resume:
-        return listed or ([RESULTS] if (out / RESULTS).exists() else [])
+        return listed or ([RESULTS] if (out / RESULTS).exists() else []), False
     if listed is None and not (out / RESULTS).exists():
-        return []  # nothing of a bench here (other files are left alone)
+        return [], False  # nothing of a bench here (other files are left alone)
     if overwrite:
         if listed is None:
             raise ScenarioError(f"--out {out}: holds a {RESULTS} that no {MANIFEST} lists; --overwrite removes "
@@ -184,8 +227,13 @@ def claim(out: Path, resume: bool, overwrite: bool) -> list[str]:
             if path.is_relative_to(root) and path.is_file():
                 path.unlink()
         remove_stale_temporaries(out)
-        return []
-    shown = MANIFEST if listed is not None else RESULTS
+        return [], False
+    shown = RESULTS
+    if listed is not None:
+        difference = record_difference(read_manifest(out, flag), record) if record is not None else "another bench"
+        if difference is None:
+            return listed, True
+        shown = f"{MANIFEST}: {difference}"
     raise ScenarioError(f"--out {out}: holds another bench's files ({shown}): --resume to finish that bench, "
                         "--overwrite to replace it, or another --out")
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from ..core.controllers import CONTROLLERS, make_scenario_controller
 from ..errors import ScenarioError
-from ..scenario import load_scenario, parse_override
+from ..scenario import Override, blamed, load_scenario, parse_override
 from ..sim import check_size
 from ..suites import DEFAULT_SUITE, suite
 
@@ -54,7 +54,7 @@ class RunUnit:
 def duration_override(duration) -> tuple:
     """``--duration`` as the scenario key it sets before validation (so that a file too long to run runs
     shorter), or nothing."""
-    return () if duration is None else (f"duration={float(duration)!r}",)
+    return () if duration is None else (Override(f"duration={float(duration)!r}", "--duration", f"{duration:g}"),)
 
 
 def parse_grid(texts) -> list[tuple[str, list]]:
@@ -131,7 +131,7 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
     units = []
     for scenario in scenarios or suite(DEFAULT_SUITE).scenarios:  # the default bench: the paper suite
         for point in itertools.product(*[[(k, v) for v in values] for k, values in grid]):
-            extra = tuple(overrides) + tuple(f"{k}={json.dumps(v)}" for k, v in point)
+            extra = tuple(overrides) + tuple(Override(f"{k}={json.dumps(v)}", "--grid") for k, v in point)
             sc = load_scenario(scenario, extra + duration_override(duration))
             point = tuple((k, grid_text(v)) for k, v in point)
             check_size(sc, seeds, duration)  # seeds run as one batch: refuse one too large before any run
@@ -147,6 +147,8 @@ def plan(scenarios=(), controllers=None, seeds: int = 1, duration=None, override
                 try:
                     _check_controller(unit.load(), variant.controller)
                 except ScenarioError as err:
+                    if str(err).startswith(f"variant {name} "):  # a key of the variant's own: it names the variant
+                        raise
                     raise ScenarioError(f"variant {name} ({variant.source}): {err}") from None
                 units.append(unit)
     labels = {}
@@ -167,7 +169,9 @@ def _check_controller(scenario, name: str) -> None:
         return
     try:
         make_scenario_controller(name, scenario.controller, scenario.source)
-    except (ScenarioError, KeyboardInterrupt):
+    except ScenarioError as err:  # a bad option that a --set gave: the message names the --set
+        raise blamed(err, scenario.source, scenario.overrides) from None
+    except KeyboardInterrupt:
         raise
     except BaseException:
         if ":" not in name:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 from pathlib import Path
+from typing import NamedTuple
 
 from ..core.metrics import METRIC_KEYS, VERDICT_KEYS
 from ..errors import ScenarioError
@@ -115,11 +116,22 @@ def _row_key(row: dict, grid_keys) -> tuple:
 
 
 
+class EarlierBench(NamedTuple):
+    """What a bench keeps of its --out (prepare_output): the finished rows and the files of the earlier bench
+    that stay listed, and whether that was this same bench (``again``: it runs again, its units' new rows
+    replacing these as they finish)."""
+
+    rows: list
+    files: list
+    again: bool = False
+
+
 def prepare_output(out_dir, grid_keys, resume: bool, overwrite: bool = False,
-                   settings: dict | None = None) -> tuple[list[dict], list[str]]:
+                   settings: dict | None = None, record: dict | None = None) -> EarlierBench:
     """Check the output directory is writable and this bench's (output.claim: another bench's files are
-    refused unless resume or overwrite; resuming, its settings must be ``settings``, output.bench_settings);
-    return the finished rows to keep and the files kept (resuming)."""
+    refused unless resume or overwrite, or the same bench's, ``record`` (output.bench_record) equal to its
+    bench.json's; resuming, its settings must be ``settings``, output.bench_settings); what it keeps of the
+    earlier bench there."""
     out = ensure_writable_dir(out_dir)
     check_unlocked(out)
     if (out / MANIFEST).is_dir():
@@ -134,7 +146,10 @@ def prepare_output(out_dir, grid_keys, resume: bool, overwrite: bool = False,
         earlier = []
     if resume and settings is not None:
         check_resumable(out, settings, earlier, grid_keys)  # a row is kept only with the settings it ran with
-    return earlier, claim(out, resume, overwrite)
+    files, again = claim(out, resume, overwrite, record)
+    if again and results.exists():  # every row of the earlier run stays until its unit's new rows replace it
+        earlier = read_results(results, grid_keys)
+    return EarlierBench(earlier, files, again)
 
 
 def earlier_settings(out_dir) -> dict:

@@ -40,10 +40,12 @@ from ..core.metrics import RECENT, metric_params, metric_values, settling_steps,
 from ..core.outer import outer_params, workspace
 from ..core.jit import DISABLED, bundle
 from ..core.records import as_records, records
-from ..scenario import validate_with_overrides
+from ..errors import ScenarioError
+from ..scenario import blamed, validate_with_overrides
 from ..schedules.faults import FAULT_KINDS, FaultSchedule, disabled_starts
 from ..schedules.randomize import draw, draw_columns
 from . import stages
+from .compiles import announced
 from .model import build_model
 from .plant import Plant
 from .state import (ACTION, ACTION_LIMIT, COMMAND, ERROR, FAULT, LOG, LOOP, POSITION, REASONS, RING, UNSENT, VELOCITY,
@@ -64,12 +66,16 @@ def driver(*args) -> None:
     """stages.advance on ``args`` (ClosedLoop.driver_arguments'), through its compiled entry point: a call without
     numba's dispatch, which checks no types (the arguments always come from driver_arguments: one signature for
     every controller, option and env mode). The first call in a process loads the driver from numba's disk cache,
-    or compiles it there (once per installation and version of the compiled sources)."""
+    or compiles it there (once per installation and version of the compiled sources), which it says once, as a
+    warning on the logger ``nsb_mujoco`` (sim.compiles.announced: tens of seconds pass before it returns)."""
     if not _DRIVER:
         with _DRIVER_LOCK:  # a run's threads make their first calls at once
             if not _DRIVER:
-                _DRIVER.append(stages.advance if DISABLED else
-                               stages.advance.compile(tuple(numba.typeof(a) for a in args)))
+                if DISABLED:
+                    _DRIVER.append(stages.advance)
+                else:
+                    with announced():
+                        _DRIVER.append(stages.advance.compile(tuple(numba.typeof(a) for a in args)))
     _DRIVER[0](*args)
 
 
@@ -171,8 +177,11 @@ class ClosedLoop:
         self.duration = float(sc.duration if duration is None else duration)
         self.h = sc.control_dt
         self.steps, self.log_every = check_size(sc, B, self.duration, log_every)
-        self.controller = controller if not isinstance(controller, str) else make_scenario_controller(
-            controller, sc.controller, sc.source, controller_options)
+        try:
+            self.controller = controller if not isinstance(controller, str) else make_scenario_controller(
+                controller, sc.controller, sc.source, controller_options)
+        except ScenarioError as err:  # a bad option that a --set gave: the message names the --set
+            raise blamed(err, sc.source, sc.overrides) from None
         self.controller_name = getattr(self.controller, "name", str(controller))
         # a built-in law runs inside the compiled driver; any other controller (a plug-in's compiled law too) is
         # called from Python once per step
