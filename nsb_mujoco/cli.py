@@ -266,9 +266,9 @@ class _CompileNotice:
                 + (f" (its last compile here: {last:.0f} s)" if last is not None else ""))
 
     def update(self) -> None:
-        """Show the live line once (the ticker's work, each ``tick`` seconds)."""
+        """Show the live line once (the ticker's work, each ``tick`` seconds; nothing off a terminal)."""
         with self._lock:
-            text = self.text()
+            text = self.text() if self.live else None
             if text is not None:
                 self.show(text)
                 self._shown = True
@@ -447,12 +447,12 @@ def _cmd_bench(args) -> int:
                    bar_format=None if one else units_format)
         notice.attach(bar.set_postfix_str, lambda text: tqdm.write(text, file=sys.stderr))
 
-    def progress(done, total, unit=None):
+    def progress(done, total, unit=None):  # run_bench's progress (a unit finished) and step_progress (unit None)
         if bar is not None:
-            bar.total = total
-            bar.n = done
-            if unit is not None:
+            if unit is not None:  # its name; the count follows from step_progress (with the runs under way)
                 bar.set_postfix_str(unit.slug, refresh=False)
+            else:
+                bar.total, bar.n = total, done
             bar.refresh()
         elif not args.quiet and unit is not None:  # no terminal: a line per finished unit
             print(f"bench: {done}/{total} done: {unit.slug}", file=sys.stderr, flush=True)

@@ -221,7 +221,8 @@ def test_the_bench_reports_its_first_units_steps_before_any_unit_finishes(tmp_pa
 
     units = plan(["paper_case1_2d"], "pd_smc,asmc", seeds=1, duration=10.0)  # 10,000 steps: three chunks each
     calls = []
-    run_bench(units, tmp_path / "b", workers=1, figures=False, progress=lambda d, t, u: calls.append((d, t, u)))
+    run_bench(units, tmp_path / "b", workers=1, figures=False, progress=lambda d, t, u: calls.append((d, t, u)),
+              step_progress=lambda d, t: calls.append((d, t, None)))
     assert calls[0] == (0, 2, None)  # the bar's length from the start
     first_finish = next(i for i, (_, _, u) in enumerate(calls) if u is not None)
     moving = [d for d, _, u in calls[:first_finish] if u is None and 0 < d < 1]
@@ -229,7 +230,7 @@ def test_the_bench_reports_its_first_units_steps_before_any_unit_finishes(tmp_pa
     done = [(d, t) for d, t, u in calls if u is not None]
     assert done == [(1, 2), (2, 2)]
     second = [d for d, _, u in calls[first_finish + 1:] if u is None]
-    assert second and all(1 < d < 2 for d in second)  # finished units plus the share of the one under way
+    assert second and all(1 <= d <= 2 for d in second)  # finished units plus the share of the one under way
 
 
 def test_a_pool_worker_says_the_share_of_its_steps_done_as_it_goes(monkeypatch):

@@ -231,7 +231,9 @@ def deadline(timeout: float | None):
 
 def run_bench(units, out_dir, **options) -> BenchResult:
     """Run the planned units; ``progress(done, total, unit)`` after each finished unit, and
-    ``step_progress(done, total)`` over the control steps when a single unit runs.
+    ``step_progress(done, total)`` as the runs go on: over the control steps when a single unit runs; with
+    several, ``done`` is the units finished plus the share of the steps done of each unit under way (from the
+    start, 0 of ``total``; a pool's workers report their steps every STEP_REPORTS s at most).
 
     ``executor``: ``local`` (``workers`` processes, default one per core) or ``ray`` (the
     cluster at ``address``, or a local Ray instance). ``video``: one tiled video per
@@ -286,8 +288,8 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
     def moving(group, share: float) -> None:  # the units of a batch under way have done this share of their steps
         for u in group:
             shares[u.slug] = share
-        if progress:
-            progress(count[0] + sum(shares.values()), len(todo), None)
+        if step_progress and len(todo) > 1:
+            step_progress(count[0] + sum(shares.values()), len(todo))
 
     def finished(unit, result: UnitResult):
         unit_rows, arrays = result.rows, result.data
@@ -305,13 +307,15 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
         shares.pop(unit.slug, None)
         if progress:
             progress(count[0], len(todo), unit)
+        if step_progress and len(todo) > 1:
+            step_progress(count[0] + sum(shares.values()), len(todo))
 
     # biggest units first, so that the workers are not left waiting on one long run at the end
     order = sorted(todo, key=lambda u: -_unit_cost(u))
     # no more processes than batches to run (a forked pool starts all its workers at once)
     workers = min(workers or os.cpu_count() or 1, len(plant_groups(todo)) or 1)
-    if progress and len(todo) > 1:
-        progress(0, len(todo), None)  # the bar's length from the start
+    if step_progress and len(todo) > 1:
+        step_progress(0, len(todo))  # the bar's length from the start
     if executor == "ray":
         _run_on_ray(order, address, finished, keep, save_trajectories, timeout)
     elif workers <= 1 or len(todo) <= 1:
