@@ -42,7 +42,7 @@ class Variant:
     def overrides(self) -> tuple[str, ...]:
         """The variant's keys as scenario overrides (``key=value``), applied after the scenario's own."""
         section = f"controller.{self.controller}" if self.controller in CONTROLLERS else "controller"
-        origin = f"variant {self.name}"  # what an error about one of these keys names
+        origin = f"variant {self.name} ({self.source}):"  # what an error about one of these keys names first
         return (tuple(Override(f"{section}.{key}={json.dumps(value)}", origin, f"options.{key}={json.dumps(value)}")
                       for key, value in self.options.items())
                 + tuple(Override(f"outer.{key}={json.dumps(value)}", origin, f"outer.{key}={json.dumps(value)}")

@@ -53,7 +53,7 @@ def test_a_variants_bad_option_names_the_variant(tmp_path, capsys):
     variants = tmp_path / "variants.yaml"
     variants.write_text("stiff:\n  controller: pd_smc\n  options: {k_p: -3}\n")
     err = one_error(capsys, ["run", "paper_case1_2d", "--variants", str(variants), "--controller", "stiff"])
-    assert err.startswith("nsb-mujoco: error: variant stiff options.k_p=-3: controller.pd_smc.k_p: "), err
+    assert err.startswith(f"nsb-mujoco: error: variant stiff ({variants}): options.k_p=-3: controller.pd_smc.k_p: "), err
     assert "--set" not in err
 
 
