@@ -3,7 +3,7 @@
 Run:  python benchmarks/env_steps.py [--steps 5000] [--repeats 5]
 
 Prints the median over --repeats runs of --steps env.step() calls each, for
-``gym.make("nsb_mujoco/Escort2D-v0")`` (with Gymnasium's default wrappers) and its
+``gym.make("nsb_mujoco/EscortPaper2D-v0")`` (with Gymnasium's default wrappers) and its
 unwrapped env, with a fixed action (the env alone) and with the IRPD-SMC policy
 (env + classical inner layer, the CLI's loop through the env API); also the batched
 ``EscortVectorEnv`` (env-steps per second over all rows), directly and as
@@ -67,7 +67,7 @@ def vector_rate(num_envs: int, steps: int, repeats: int) -> float:
 
 def make_vec_rate(num_envs: int, steps: int, repeats: int, mode: str, episode: float, policy=None) -> float:
     """Env-steps per second of gym.make_vec over all envs; episodes of ``episode`` s, so that they autoreset."""
-    venv = gym.make_vec("nsb_mujoco/Escort2D-v0", num_envs=num_envs, vectorization_mode=mode,
+    venv = gym.make_vec("nsb_mujoco/EscortPaper2D-v0", num_envs=num_envs, vectorization_mode=mode,
                         overrides=[f"duration={episode}"])
     action = np.zeros(venv.action_space.shape)
     pi = None if policy is None else policies.make(policy, venv)
@@ -123,9 +123,9 @@ def main(argv=None) -> None:
     steps, repeats, N, episode = args.steps, args.repeats, args.num_envs, args.episode
     vec_steps = max(1, steps // 10)
 
-    wrapped = gym.make("nsb_mujoco/Escort2D-v0")
+    wrapped = gym.make("nsb_mujoco/EscortPaper2D-v0")
     rows = [
-        ("gym.make Escort2D-v0, fixed action", env_rate(wrapped, steps, repeats)),
+        ("gym.make EscortPaper2D-v0, fixed action", env_rate(wrapped, steps, repeats)),
         ("unwrapped, fixed action", env_rate(wrapped.unwrapped, steps, repeats)),
         ("unwrapped + irpd_smc policy", env_rate(wrapped.unwrapped, steps, repeats,
                                                  policies.make("irpd_smc", wrapped.unwrapped))),

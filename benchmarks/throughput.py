@@ -152,10 +152,10 @@ def env_step(mode: str, num_envs: int, steps: int, repeats: int):
         return None
     try:
         if num_envs == 1:
-            env = gym.make("nsb_mujoco/Escort2D-v0")
+            env = gym.make("nsb_mujoco/EscortPaper2D-v0")
             env = env if mode == "single" else env.unwrapped
         else:
-            env = gym.make_vec("nsb_mujoco/Escort2D-v0", num_envs=num_envs, vectorization_mode=mode)
+            env = gym.make_vec("nsb_mujoco/EscortPaper2D-v0", num_envs=num_envs, vectorization_mode=mode)
     except Exception:  # the env issue has not landed
         return None
     env.reset(seed=0)

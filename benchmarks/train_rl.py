@@ -218,7 +218,8 @@ def main(argv=None) -> int:
             episodes[name] = evaluate(env_id, name, seeds, **kwargs)
         if mode == "residual":  # the classical alternative on the same actuators: PD-SMC as a force policy
             episodes["pd_smc (force)"] = evaluate(env_id, "pd_smc", seeds, scenario=kwargs["scenario"])
-        with open(args.out / f"eval_{mode}{'_again' if args.evaluate_only else ''}.json", "w") as fh:
+        eval_path = args.out / f"eval_{mode}{'_again' if args.evaluate_only else ''}.json"
+        with open(eval_path, "w") as fh:
             json.dump(episodes, fh, indent=1, default=float)
         summaries = {name: summarize(eps) for name, eps in episodes.items()}
         if not args.evaluate_only:
@@ -227,8 +228,9 @@ def main(argv=None) -> int:
             trained = "(loaded)" if args.evaluate_only else f"{args.steps:,}"
             rows.append({"mode": mode, "policy": name, "trained": trained if name == "ppo" else "—",
                          "wall": f"{wall / 60:.1f} min" if name == "ppo" and wall == wall else "—", **s})
-        print(table([r for r in rows if r["mode"] == mode]), flush=True)
-    text = table(rows)
+        print(f"[{mode}] PPO {summaries['ppo']['return_mean']:.1f} ± {summaries['ppo']['return_se']:.1f}, "
+              f"{summaries['ppo']['success_rate']:.0%} success (every episode: {eval_path.name})", flush=True)
+    text = table(rows)  # printed once, all modes
     (args.out / ("table_again.md" if args.evaluate_only else "table.md")).write_text(text + "\n")
     print(text)
     return 0

@@ -576,15 +576,32 @@ def _cmd_tune(args) -> int:
     finally:
         if bar is not None:
             bar.close()
-    from .tune.output import best_variants, write_outputs
+    from .tune.output import best_variants, bound_hits, write_outputs
+    from .tune.study import best_trials
 
     paths = write_outputs(study, settings)
     if not args.quiet:
         best = next(iter(best_variants(study, settings).items()))
         print(f"{len(study.trials)} trials in the study ({time.perf_counter() - started:.1f} s this session); "
               f"best: {best[0]} {best[1]['options']}")
+        for hit in bound_hits(best_trials(study, settings)[0].params, settings.space):
+            print(f"  {hit.name} = {hit.value:.4g} sits on its search range's {hit.side} bound {hit.bound:g}: the "
+                  "best may lie beyond it (widen the range with --space)")
+        _print_standings(study, settings)
         print(f"results in {out}/ (best.yaml, trials.csv, {paths['figure'].name}, report.md)")
     return EXIT_OK
+
+
+def _print_standings(study, settings) -> None:
+    """The default gains beside the best: success, tracking and effort (means over the runs; the best's ratio to
+    the default's in parentheses)."""
+    from .tune.output import standing_cells, standing_header, standings
+
+    rows = [standing_header(), *[standing_cells(row) for row in standings(study, settings)]]
+    widths = [max(len(row[k]) for row in rows) for k in range(len(rows[0]))]
+    for row in rows:
+        print("  " + "  ".join(cell.ljust(w) if k < 2 else cell.rjust(w)
+                               for k, (cell, w) in enumerate(zip(row, widths))).rstrip())
 
 
 def main(argv=None) -> int:

@@ -1,6 +1,7 @@
 """The Gymnasium env (issue 3): registration, Gymnasium's checker, observation, reward, episode end,
 the classical policies against `nsb-mujoco run`, vector envs, PettingZoo and rendering."""
 
+import os
 import subprocess
 import sys
 import warnings
@@ -27,7 +28,7 @@ LOG_KEYS = ("t", "q", "qdot", "q_meas", "q_d", "qdot_d", "qddot_d", "tau_cmd", "
             "target", "obstacles")
 
 
-def make(env_id="nsb_mujoco/Escort2D-v0", **kw):
+def make(env_id="nsb_mujoco/EscortPaper2D-v0", **kw):
     kw.setdefault("overrides", SHORT)
     return gym.make(env_id, **kw)
 
@@ -75,15 +76,15 @@ def test_registered_ids_follow_the_scenario_duration_and_frame_skip():
         assert env.unwrapped.scenario.control_decimation == 10
         assert env.unwrapped.max_episode_steps == 30
         assert env.unwrapped.metadata["render_fps"] == 100
-    assert gym.make("nsb_mujoco/Escort3D-v0", overrides=SHORT).unwrapped.scenario.name == "paper_case2_3d"
-    env = gym.make("nsb_mujoco/Escort-v0", scenario="obstacle_path_2d", overrides=SHORT)
+    assert gym.make("nsb_mujoco/EscortPaper3D-v0", overrides=SHORT).unwrapped.scenario.name == "paper_case2_3d"
+    env = gym.make("nsb_mujoco/EscortPaper-v0", scenario="obstacle_path_2d", overrides=SHORT)
     assert env.unwrapped.scenario.name == "obstacle_path_2d"
 
 
 def test_module_colon_id_form_registers_on_import():
     code = ("import sys, gymnasium as gym\n"
             "assert 'nsb_mujoco' not in sys.modules\n"
-            "env = gym.make('nsb_mujoco:nsb_mujoco/Escort2D-v0', overrides=['duration=0.01'])\n"
+            "env = gym.make('nsb_mujoco:nsb_mujoco/EscortPaper2D-v0', overrides=['duration=0.01'])\n"
             "obs, info = env.reset(seed=0)\n"
             "print(env.spec.max_episode_steps, obs.shape[0])\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
@@ -93,11 +94,66 @@ def test_module_colon_id_form_registers_on_import():
 @pytest.mark.parametrize("action_mode", ["force", "velocity"])
 @pytest.mark.parametrize("env_id", IDS)
 def test_gymnasium_check_env_passes_without_warnings(env_id, action_mode):
-    kw = {"scenario": "obstacle_path_3d"} if env_id.endswith("/Escort-v0") else {}
-    env = make(env_id, action_mode=action_mode, render_mode="rgb_array", width=64, height=48, **kw)
+    """Every current id: gym.make (Gymnasium's registry: no "out of date" note, since no other task's version
+    supersedes it) and check_env warn of nothing."""
+    kw = {"scenario": "obstacle_path_3d"} if env_id.endswith("/EscortPaper-v0") else {}
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        env = make(env_id, action_mode=action_mode, render_mode="rgb_array", width=64, height=48, **kw)
         check_env(env.unwrapped)
+
+
+def test_no_current_id_is_an_older_version_of_another():
+    """Gymnasium reads a higher version of a name as the newer form of the same task: among the current ids each
+    name has one version, and the renamed ids are the only ones below a current version."""
+    from gymnasium.envs.registration import parse_env_id
+
+    names = [parse_env_id(env_id)[:2] for env_id in nsb_mujoco.ENV_IDS]
+    assert len(set(names)) == len(names)
+    for old, new in nsb_mujoco.RENAMED_IDS.items():
+        assert new in nsb_mujoco.ENV_IDS and parse_env_id(old)[1] != parse_env_id(new)[1]
+
+
+def test_a_renamed_id_makes_its_replacement_after_exactly_one_deprecation_warning_naming_it():
+    """With Python's default warning filters (a fresh process, as a user runs it): each old id's env, vector env
+    and PettingZoo env are the new id's, and each old id warns once, naming its replacement; Gymnasium's own
+    "out of date, upgrade to v1" note (another task) is not shown; the new ids warn of nothing."""
+    code = """
+import gymnasium as gym
+import nsb_mujoco
+from nsb_mujoco.envs.escort import EscortEnv
+from nsb_mujoco.envs.vector import EscortVectorEnv
+from nsb_mujoco.envs.pettingzoo import parallel_env
+
+for old, new in nsb_mujoco.RENAMED_IDS.items():
+    kw = {} if nsb_mujoco.ENV_IDS[new][0] else {"scenario": "paper_case1_2d"}
+    for _ in range(2):  # a second make from the same line: Python shows a warning once per place
+        a = gym.make(old, overrides=["duration=0.01"], **kw)
+    b = gym.make(new, overrides=["duration=0.01"], **kw)
+    assert type(a.unwrapped) is type(b.unwrapped) is EscortEnv, old
+    assert a.spec.kwargs == b.spec.kwargs and a.spec.max_episode_steps == b.spec.max_episode_steps, old
+    assert a.unwrapped.scenario.name == b.unwrapped.scenario.name, old
+print("new ids made")
+vec = gym.make_vec("nsb_mujoco/Escort3D-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                   overrides=["duration=0.01"])
+assert isinstance(vec, EscortVectorEnv) and vec.unwrapped.scenario.name == "paper_case2_3d"
+print("vector made")
+zoo = parallel_env(env_id="nsb_mujoco/Escort-v0", scenario="paper_case1_2d", overrides=["duration=0.01"])
+print("pettingzoo made")
+"""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONWARNINGS"}
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    assert run.returncode == 0, run.stderr[-3000:]
+    warned = [line for line in run.stderr.splitlines() if "Warning" in line]
+    made = run.stdout.splitlines()
+    assert made == ["new ids made", "vector made", "pettingzoo made"]
+    expected = [f"DeprecationWarning: {old} is deprecated: use {new}" for old, new in nsb_mujoco.RENAMED_IDS.items()]
+    # the loop's three, then make_vec's and parallel_env's (other lines: shown again)
+    expected += [expected[1], expected[2]]
+    assert len(warned) == len(expected), run.stderr
+    for line, text in zip(warned, expected):
+        assert text in line, (line, text)
+    assert "out of date" not in run.stderr
     env.close()
 
 
@@ -105,7 +161,7 @@ def test_gymnasium_check_env_passes_without_warnings(env_id, action_mode):
 
 @pytest.mark.parametrize("scenario", ["paper_case1_2d", "obstacle_path_3d"])
 def test_observation_structure_covers_the_observation(scenario):
-    env = make("nsb_mujoco/Escort-v0", scenario=scenario)
+    env = make("nsb_mujoco/EscortPaper-v0", scenario=scenario)
     base = env.unwrapped
     sc = base.scenario
     obs, info = env.reset(seed=0)
@@ -187,7 +243,7 @@ def test_reset_and_step_are_deterministic_under_a_seed():
             rewards.append(r)
         return np.array(out), np.array(rewards), info
 
-    a, b = gym.make("nsb_mujoco/Escort-v0", **kw), gym.make("nsb_mujoco/Escort-v0", **kw)
+    a, b = gym.make("nsb_mujoco/EscortPaper-v0", **kw), gym.make("nsb_mujoco/EscortPaper-v0", **kw)
     oa, ra, ia = episode(a, 3)
     ob, rb, ib = episode(b, 3)
     np.testing.assert_array_equal(oa, ob)
@@ -217,7 +273,7 @@ def test_reset_options_set_the_initial_positions():
 def test_reward_is_the_documented_weighted_sum():
     weights = dict(radius_cost_weight=0.7, spacing_cost_weight=0.3, tracking_cost_weight=2.0,
                    ctrl_cost_weight=0.5, obstacle_cost_weight=4.0)
-    env = make("nsb_mujoco/Escort-v0", scenario="obstacle_path_2d", **weights)
+    env = make("nsb_mujoco/EscortPaper-v0", scenario="obstacle_path_2d", **weights)
     sc = env.unwrapped.scenario
     q0 = sc.initial_positions.copy()
     q0[0] = sc.obstacle_positions(0.0)[0] + [1.5, 0.0]  # inside the safety distance d = 2
@@ -245,7 +301,7 @@ def test_reward_is_the_documented_weighted_sum():
 
 
 def test_reset_info_has_the_step_keys():
-    env = make("nsb_mujoco/Escort-v0", scenario="obstacle_path_2d")
+    env = make("nsb_mujoco/EscortPaper-v0", scenario="obstacle_path_2d")
     _, reset_info = env.reset(seed=0)
     _, _, _, _, step_info = env.step(env.action_space.sample())
     assert set(reset_info) == set(step_info)
@@ -256,7 +312,7 @@ def test_reset_info_has_the_step_keys():
 
 @pytest.mark.parametrize("terminate", [True, False])
 def test_collision_with_an_obstacle_terminates(terminate):
-    env = make("nsb_mujoco/Escort-v0", scenario="obstacle_path_2d", terminate_on_collision=terminate,
+    env = make("nsb_mujoco/EscortPaper-v0", scenario="obstacle_path_2d", terminate_on_collision=terminate,
                termination_cost=50.0)
     sc = env.unwrapped.scenario
     q0 = sc.initial_positions.copy()
@@ -334,7 +390,7 @@ def test_bad_keywords_raise_scenario_errors(monkeypatch):
 ])
 def test_force_mode_policy_reproduces_the_cli(scenario, controller, seed, frame_skip):
     overrides = ["duration=0.3", "controller.k=1.5"]
-    env = gym.make("nsb_mujoco/Escort-v0", scenario=scenario, overrides=overrides, frame_skip=frame_skip)
+    env = gym.make("nsb_mujoco/EscortPaper-v0", scenario=scenario, overrides=overrides, frame_skip=frame_skip)
     logged = rollout(env, policies.make(controller, env), seed)
     sc = env.unwrapped.scenario
     ours = compute_metrics(logged, R=sc.outer.R, l=sc.outer.l, d=sc.outer.d, order=sc.outer.ring_order,
@@ -351,7 +407,7 @@ def test_force_mode_policy_reproduces_the_cli(scenario, controller, seed, frame_
 
 def test_velocity_mode_nsb_policy_reproduces_the_cli():
     overrides = ["duration=0.3"]
-    env = gym.make("nsb_mujoco/Escort3D-v0", overrides=overrides, action_mode="velocity",
+    env = gym.make("nsb_mujoco/EscortPaper3D-v0", overrides=overrides, action_mode="velocity",
                    inner_controller="rpd_smc", velocity_limit=20.0)
     logged = rollout(env, policies.make("nsb", env), 2)
     sc = env.unwrapped.scenario
@@ -372,7 +428,7 @@ def test_policy_kinds_match_the_action_mode():
 
 
 def test_a_batched_policy_resets_only_the_rows_that_start_over():
-    env = make("nsb_mujoco/Escort-v0", scenario="paper_case2_3d")
+    env = make("nsb_mujoco/EscortPaper-v0", scenario="paper_case2_3d")
     obs0, _ = env.reset(seed=0)
     later = obs0.copy()
     for _ in range(5):
@@ -389,7 +445,7 @@ def test_a_batched_policy_resets_only_the_rows_that_start_over():
 
 @pytest.mark.parametrize("mode", ["sync", "async"])
 def test_make_vec_sync_and_async(mode):
-    venv = gym.make_vec("nsb_mujoco/Escort3D-v0", num_envs=2, vectorization_mode=mode, overrides=["duration=0.01"])
+    venv = gym.make_vec("nsb_mujoco/EscortPaper3D-v0", num_envs=2, vectorization_mode=mode, overrides=["duration=0.01"])
     obs, info = venv.reset(seed=5)
     assert obs.shape == (2, 1 + 5 * 18 + 3 + 3 + 3 + 6 + 6 + 6) and info["q"].shape == (2, 6, 3)
     actions = np.random.default_rng(0).uniform(-1, 1, (10, 2, 18))
@@ -397,7 +453,7 @@ def test_make_vec_sync_and_async(mode):
         obs, reward, terminated, truncated, info = venv.step(a)
     assert truncated.all() and not terminated.any()
     venv.close()
-    single = gym.make("nsb_mujoco/Escort3D-v0", overrides=["duration=0.01"])
+    single = gym.make("nsb_mujoco/EscortPaper3D-v0", overrides=["duration=0.01"])
     single.reset(seed=6)  # sub-env i is seeded with seed + i
     for a in actions:
         last = single.step(a[1])[0]
@@ -532,7 +588,7 @@ def test_pettingzoo_infos_are_the_envs_info_split_per_robot():
 def test_rgb_array_frames_change_between_steps():
     from nsb_mujoco.render import RenderError
 
-    for env_id in ("nsb_mujoco/Escort2D-v0", "nsb_mujoco/Escort3D-v0"):
+    for env_id in ("nsb_mujoco/EscortPaper2D-v0", "nsb_mujoco/EscortPaper3D-v0"):
         env = make(env_id, render_mode="rgb_array", width=96, height=72)
         env.reset(seed=0)
         try:
@@ -603,7 +659,7 @@ def test_record_episodes_streams_frames_at_its_fps_into_one_video(tmp_path):
 
     from nsb_mujoco.envs import RecordEpisodes
 
-    env = RecordEpisodes(gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.5"], render_mode="rgb_array",
+    env = RecordEpisodes(gym.make("nsb_mujoco/EscortPaper2D-v0", overrides=["duration=0.5"], render_mode="rgb_array",
                                   width=64, height=48), tmp_path / "ep.mp4", fps=20)
     for seed in (0, 1):  # two episodes of 0.5 s at 20 frames per simulated second: 11 frames each
         env.reset(seed=seed)
@@ -617,7 +673,7 @@ def test_record_episodes_streams_frames_at_its_fps_into_one_video(tmp_path):
     assert frames.shape == (22, 48, 64, 3) and frames.std() > 0
     assert not list(tmp_path.glob(".*"))
     with pytest.raises(ScenarioError, match="render_mode must be 'rgb_array'"):
-        RecordEpisodes(gym.make("nsb_mujoco/Escort2D-v0"), tmp_path / "x.mp4")
+        RecordEpisodes(gym.make("nsb_mujoco/EscortPaper2D-v0"), tmp_path / "x.mp4")
 
 
 def test_residual_mode_adds_the_scaled_action_to_the_classical_force():
@@ -626,7 +682,7 @@ def test_residual_mode_adds_the_scaled_action_to_the_classical_force():
     from nsb_mujoco.scenario import load_scenario
     from nsb_mujoco.sim import simulate
 
-    env = gym.make("nsb_mujoco/Escort2D-v0", action_mode="residual", overrides=["duration=0.2"]).unwrapped
+    env = gym.make("nsb_mujoco/EscortPaper2D-v0", action_mode="residual", overrides=["duration=0.2"]).unwrapped
     env.reset(seed=0)
     taus = [env.step(np.zeros(10))[4]["tau_cmd"].copy() for _ in range(200)]
     classical = simulate(load_scenario("paper_case1_2d"), "irpd_smc", duration=0.2)
@@ -640,7 +696,7 @@ def test_residual_mode_adds_the_scaled_action_to_the_classical_force():
     np.testing.assert_allclose(tau, expected, rtol=0, atol=1e-12)
     assert env.action_space.shape == (10,) and env.core.physical_action(np.ones(10)).max() == 20.0
     with pytest.raises(ScenarioError, match="residual_scale"):
-        gym.make("nsb_mujoco/Escort2D-v0", action_mode="residual", residual_scale=0)
+        gym.make("nsb_mujoco/EscortPaper2D-v0", action_mode="residual", residual_scale=0)
 
 
 def test_run_stages_gives_the_drivers_entry_point_its_own_types_whatever_it_is_given():

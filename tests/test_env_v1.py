@@ -33,7 +33,7 @@ def test_every_v1_id_is_registered_on_its_own_scenario_with_1000_steps_of_20_ms(
         obs, _ = env.reset(seed=0)
         assert obs.dtype == np.float32 and obs in env.observation_space
     assert len(scenarios) == 3
-    assert gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.01"]).observation_space.dtype == np.float64
+    assert gym.make("nsb_mujoco/EscortPaper2D-v0", overrides=["duration=0.01"]).observation_space.dtype == np.float64
 
 
 @pytest.mark.parametrize("env_id", V1_IDS)
@@ -139,18 +139,33 @@ def test_a_diverged_v1_episode_is_absorbing_so_ending_early_never_pays():
     action[0] = np.nan
     _, reward, terminated, truncated, info = env.step(action)
     assert not terminated and not truncated and info["diverged"] and "action of robot 0" in info["diverged_reason"]
+    frozen = "; the episode goes on frozen (absorb_divergence), each step paying the termination cost, until it is"
+    assert frozen in info["diverged_reason"] and "ends" not in info["diverged_reason"]  # as its flags say
     rewards = [reward]
     while not truncated:
         _, reward, terminated, truncated, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
-        assert not terminated and info["diverged"]
+        assert not terminated and info["diverged"] and frozen in info["diverged_reason"]
         rewards.append(reward)
     assert len(rewards) == 1000 and max(rewards) < -9.99 and min(rewards) >= -10.0
-    # the same NaN in v0 ends the episode at once
-    v0 = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.1"])
+    # the same NaN in v0 ends the episode at once, and its reason says so
+    v0 = gym.make("nsb_mujoco/EscortPaper2D-v0", overrides=["duration=0.1"])
     v0.reset(seed=0)
     bad = np.zeros(v0.action_space.shape)
     bad[0] = np.nan
-    assert v0.step(bad)[2] is True
+    _, _, terminated, truncated, info = v0.step(bad)
+    assert terminated is True and not truncated
+    assert info["diverged_reason"] == ("action of robot 0 non-finite or beyond ±1e+150 (zero sent); "
+                                       "the episode terminated")
+
+
+def test_a_vector_env_reason_says_what_became_of_each_episode():
+    venv = gym.make_vec("nsb_mujoco/Escort2D-v1", num_envs=2, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    action = np.zeros(venv.action_space.shape, dtype=np.float32)
+    action[0, 0] = np.nan
+    _, _, terminated, truncated, info = venv.step(action)
+    assert not terminated.any() and not truncated.any() and info["diverged"].tolist() == [True, False]
+    assert "goes on frozen" in info["diverged_reason"][0] and info["diverged_reason"][1] == ""
 
 
 def test_v1_does_not_terminate_on_collision_and_charges_the_depth():

@@ -44,3 +44,24 @@ def test_rl_quickstart_runs_where_the_rl_extra_is_installed(capsys):
     exec(compile(code, "README.md", "exec"), {})
     printed = capsys.readouterr().out.splitlines()
     assert len(printed) == 3 and all("success_rate" in line for line in printed)
+
+
+def test_the_command_line_synopsis_lists_every_command_and_option():
+    """README's synopsis (the block under "## Command line") names every subcommand and each of its options, as
+    the parser has them."""
+    start = README.index("## Command line")
+    block = re.search(r"```\n(.*?)```", README[start:], re.S).group(1)
+    listed: dict[str, str] = {}
+    command = None
+    for line in block.splitlines():
+        if line.startswith("nsb-mujoco "):
+            command = line.split()[1]
+        listed[command] = listed.get(command, "") + " " + line
+    parser = cli._parser()
+    commands = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction").choices
+    assert sorted(listed) == sorted(commands)
+    for name, sub in commands.items():
+        for action in sub._actions:
+            for option in action.option_strings:
+                if option.startswith("--") and option != "--help":
+                    assert re.search(rf"\[?{re.escape(option)}\b", listed[name]), f"nsb-mujoco {name} {option}"

@@ -168,7 +168,7 @@ def test_a_non_finite_or_absurd_action_ends_the_episode_with_a_finite_reward(mod
     import gymnasium as gym
     import numpy as np
 
-    env = gym.make("nsb_mujoco/Escort2D-v0", action_mode=mode, overrides=["duration=0.5"])
+    env = gym.make("nsb_mujoco/EscortPaper2D-v0", action_mode=mode, overrides=["duration=0.5"])
     env.reset(seed=0)
     action = np.zeros(env.action_space.shape)
     obs, reward, terminated, truncated, info = env.step(action)
@@ -216,7 +216,7 @@ def test_a_complex_string_or_misshapen_action_raises_a_clear_error(action, messa
 
     from nsb_mujoco.errors import ScenarioError
 
-    env = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.5"]).unwrapped
+    env = gym.make("nsb_mujoco/EscortPaper2D-v0", overrides=["duration=0.5"]).unwrapped
     env.reset(seed=0)
     with pytest.raises(ScenarioError) as err:
         env.step(action)
@@ -224,7 +224,7 @@ def test_a_complex_string_or_misshapen_action_raises_a_clear_error(action, messa
 
 
 @pytest.mark.parametrize("env_id, kwargs", [("nsb_mujoco/Escort2D-v1", {}),
-                                            ("nsb_mujoco/Escort-v0", {"scenario": "paper_case2_3d",
+                                            ("nsb_mujoco/EscortPaper-v0", {"scenario": "paper_case2_3d",
                                                                       "action_mode": "velocity",
                                                                       "overrides": ["duration=0.5"]})])
 def test_a_deep_copy_mid_episode_goes_on_exactly_as_the_original_and_apart_from_it(env_id, kwargs):
@@ -263,12 +263,12 @@ def test_a_pickled_env_is_rebuilt_from_its_arguments():
 
     import gymnasium as gym
 
-    env = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.5"]).unwrapped
+    env = gym.make("nsb_mujoco/EscortPaper2D-v0", overrides=["duration=0.5"]).unwrapped
     env.reset(seed=0)
     env.step(np.zeros(10))
     again = pickle.loads(pickle.dumps(env))  # EzPickle rebuilds it from its arguments: reset it
     again.reset(seed=0)
-    fresh = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.5"]).unwrapped
+    fresh = gym.make("nsb_mujoco/EscortPaper2D-v0", overrides=["duration=0.5"]).unwrapped
     fresh.reset(seed=0)
     assert again.step(np.full(10, 0.1))[1] == fresh.step(np.full(10, 0.1))[1]
 
@@ -778,7 +778,7 @@ def test_coinciding_robots_given_at_reset_are_refused():
     from nsb_mujoco.errors import ScenarioError
 
     starts = np.array([[5, 10], [-5, 5], [-5, -5], [5, -10], [5, 0]], dtype=float)
-    env = gym.make("nsb_mujoco/Escort2D-v0", overrides=["duration=0.1"])
+    env = gym.make("nsb_mujoco/EscortPaper2D-v0", overrides=["duration=0.1"])
     env.reset(seed=0, options={"initial_positions": starts})
     starts_together = starts.copy()
     starts_together[3] = starts_together[1]

@@ -25,6 +25,7 @@ def test_train_rl_smoke_writes_the_policy_the_curve_and_the_table(tmp_path):
     assert [e["seed"] for e in episodes["ppo"]] == [1000, 1001]
     assert all(e["success"] for e in episodes["nsb"]) and not any(e["success"] for e in episodes["zero"])
     assert "| velocity | ppo | 256 |" in (out / "table.md").read_text()
+    assert run.stdout.count("| mode | policy |") == 1 and run.stdout.count("| velocity | ppo | 256 |") == 1
 
 
 def test_train_rl_with_normalisation_saves_and_reloads_its_statistics(tmp_path):

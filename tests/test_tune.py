@@ -281,3 +281,42 @@ def test_an_interrupt_while_optuna_stores_a_trial_waits_for_the_trial_to_be_stor
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)  # held to the end of the study
     assert signal.getsignal(signal.SIGINT) is before
+
+
+# ---------------------------------------------------------------- the summary: bounds, the best beside the defaults
+
+def test_a_gain_within_one_percent_of_its_range_from_a_bound_sits_on_it_in_the_searched_scale():
+    from nsb_mujoco.tune.output import bound_hits
+    from nsb_mujoco.tune.space import GainRange
+
+    space = {"k_p": GainRange("k_p", 0.5, 50.0, True, 5.0), "k_d": GainRange("k_d", 0.0, 10.0, False, 6.0)}
+    # log scale: 1 % of ln(100) is a factor 1.047 from a bound
+    assert [(h.name, h.side, h.bound) for h in bound_hits({"k_p": 0.52, "k_d": 9.95}, space)] == [
+        ("k_p", "lower", 0.5), ("k_d", "upper", 10.0)]
+    assert bound_hits({"k_p": 0.53, "k_d": 9.85}, space) == []  # 1.06× the bound; 1.5 % of a linear range
+    assert bound_hits({"k_p": 47.9, "k_d": 0.05}, space)[0].side == "upper"
+    assert bound_hits({"k_p": 47.0, "k_d": 5.0}, space) == []
+
+
+def test_tune_flags_a_best_gain_on_its_bound_and_prints_the_best_beside_the_defaults(tmp_path, capsys):
+    """One trial, the default gains (trial 0), with k_p's range starting at its default 5: the best sits on the
+    lower bound, and its tracking and effort, printed beside the defaults', are theirs (ratio 1)."""
+    space = tmp_path / "space.yaml"
+    space.write_text("k_p: {range: [5, 50]}\n")
+    rc = cli.main(["tune", "pd_smc", "paper_case1_2d", "--trials", "1", "--space", str(space), *SHORT,
+                   "--out", str(tmp_path / "study")])
+    assert rc == 0
+    out = capsys.readouterr().out.splitlines()
+    flagged = [line for line in out if "sits on its search range's" in line]
+    assert flagged == ["  k_p = 5 sits on its search range's lower bound 5: the best may lie beyond it (widen the "
+                       "range with --space)"]
+    head = next(k for k, line in enumerate(out) if line.split()[:2] == ["gains", "seeds"])
+    assert out[head].split()[2:] == ["success", "tracking_rms", "[m]", "torque_peak", "[N]", "control_variation",
+                                     "[N]"]
+    default, best = out[head + 1].split(), out[head + 2].split()
+    assert default[:2] == ["default", "tuning"] and best[:4] == ["best", "(trial", "0)", "tuning"]
+    assert len(default) == 6 and all(float(v) > 0 for v in default[3:])
+    assert best[4:] == [default[2], default[3], "(1.00×)", default[4], "(1.00×)", default[5], "(1.00×)"]
+    report = (tmp_path / "study" / "report.md").read_text()
+    assert "best 5, **at the lower bound**" in report
+    assert f"| best (trial 0) | tuning | 0% | {default[3]} (1.00×) |" in report

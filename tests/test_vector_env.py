@@ -21,7 +21,7 @@ INFO_KEYS = ("time", "q", "qdot", "target", "obstacles", "tracking_error", "radi
 
 def make_vec(env_id, num_envs, mode="vector_entry_point", **kw):
     kw.setdefault("overrides", SHORT)
-    if env_id.endswith("/Escort-v0"):
+    if env_id.endswith("/EscortPaper-v0"):
         kw.setdefault("scenario", "obstacle_path_3d")
     return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=mode, **kw)
 
@@ -55,16 +55,16 @@ def test_make_vec_vector_entry_point_gives_the_batched_env(env_id, monkeypatch):
     assert obs.shape == (8,) + venv.single_observation_space.shape and reward.shape == (8,)
     # make_vec's default mode for these ids is the batched env too
     assert type(gym.make_vec(env_id, num_envs=2, overrides=SHORT,
-                             **({"scenario": "obstacle_path_2d"} if env_id.endswith("/Escort-v0") else {}))) \
+                             **({"scenario": "obstacle_path_2d"} if env_id.endswith("/EscortPaper-v0") else {}))) \
         is EscortVectorEnv
 
 
 @pytest.mark.parametrize("action_mode", ["force", "velocity"])
 def test_spaces_shapes_and_dtypes(action_mode):
     N = 3
-    venv = make_vec("nsb_mujoco/Escort3D-v0", N, action_mode=action_mode, reset_noise_scale=0.5,
+    venv = make_vec("nsb_mujoco/EscortPaper3D-v0", N, action_mode=action_mode, reset_noise_scale=0.5,
                     overrides=["duration=0.01"])
-    single = gym.make("nsb_mujoco/Escort3D-v0", action_mode=action_mode, overrides=["duration=0.01"]).unwrapped
+    single = gym.make("nsb_mujoco/EscortPaper3D-v0", action_mode=action_mode, overrides=["duration=0.01"]).unwrapped
     assert venv.single_observation_space == single.observation_space
     assert venv.single_action_space == single.action_space
     assert venv.observation_space == gym.vector.utils.batch_space(single.observation_space, N)
@@ -99,7 +99,7 @@ def test_seeding_is_deterministic():
             flags.append((terminated, truncated))
         return np.array(out), np.array(rewards), np.array(flags)
 
-    a, b = make_vec("nsb_mujoco/Escort3D-v0", 4, **kw), make_vec("nsb_mujoco/Escort3D-v0", 4, **kw)
+    a, b = make_vec("nsb_mujoco/EscortPaper3D-v0", 4, **kw), make_vec("nsb_mujoco/EscortPaper3D-v0", 4, **kw)
     first = rollout(a, 9)
     for x, y in zip(first, rollout(b, 9)):
         np.testing.assert_array_equal(x, y)
@@ -116,13 +116,13 @@ def test_seeding_is_deterministic():
 
 @pytest.mark.parametrize("env_id, kw", [
     # force mode, position noise, an obstacle: some episodes diverge, some run to the duration
-    ("nsb_mujoco/Escort3D-v0", dict(overrides=["divergence.velocity=0.9"])),
+    ("nsb_mujoco/EscortPaper3D-v0", dict(overrides=["divergence.velocity=0.9"])),
     # velocity mode, gaussian disturbances: the rows' random streams restart with their episodes
-    ("nsb_mujoco/Escort3D-v0", dict(action_mode="velocity", inner_controller="apd_smc",
+    ("nsb_mujoco/EscortPaper3D-v0", dict(action_mode="velocity", inner_controller="apd_smc",
                                     overrides=["divergence.velocity=0.2",
                                                "disturbance=[{kind: gaussian, std: [5, 5, 5]}]"])),
     # a moving target and a moving obstacle at each row's own time
-    ("nsb_mujoco/Escort-v0", dict(scenario="obstacle_path_2d", overrides=["divergence.velocity=0.9"])),
+    ("nsb_mujoco/EscortPaper-v0", dict(scenario="obstacle_path_2d", overrides=["divergence.velocity=0.9"])),
 ])
 def test_autoreset_matches_sync_vector_env_step_for_step(env_id, kw):
     N, T = 4, 120
@@ -152,7 +152,7 @@ def test_autoreset_matches_sync_vector_env_step_for_step(env_id, kw):
 def test_a_classical_policy_with_autoreset_gives_the_single_env_episodes():
     N, seed = 4, 3
     kw = dict(scenario="paper_case2_3d", overrides=SHORT + ["divergence.velocity=1"], reset_noise_scale=1.0)
-    venv = gym.make_vec("nsb_mujoco/Escort-v0", num_envs=N, vectorization_mode="vector_entry_point", **kw)
+    venv = gym.make_vec("nsb_mujoco/EscortPaper-v0", num_envs=N, vectorization_mode="vector_entry_point", **kw)
     policy = policies.make("irpd_smc", venv)  # one batched policy: its rows restart when their time is 0
     obs, _ = venv.reset(seed=seed)
     episodes = [[[obs[i]]] for i in range(N)]  # per env, its episodes' observations
@@ -202,7 +202,7 @@ class NoRowReset:
 
 
 def test_what_per_env_autoreset_cannot_do():
-    venv = make_vec("nsb_mujoco/Escort2D-v0", 3)
+    venv = make_vec("nsb_mujoco/EscortPaper2D-v0", 3)
     venv.reset(seed=0)
     with pytest.raises(ScenarioError, match="reset_mask"):
         venv.reset(options={"reset_mask": np.array([True, False, True])})

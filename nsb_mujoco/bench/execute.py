@@ -367,7 +367,8 @@ def connect_ray(address: str | None):
     try:
         import ray
     except ImportError:
-        raise ScenarioError("--executor ray: Ray is not installed (pip install 'nsb-mujoco[ray]')") from None
+        raise ScenarioError("--executor ray: Ray is not installed (pip install -e '.[ray]' in the repository, or "
+                            "pip install ray)") from None
     if not ray.is_initialized():
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False)

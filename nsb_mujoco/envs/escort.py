@@ -392,7 +392,7 @@ class EscortCore:
         reward, terminated, truncated = info.pop("reward"), info.pop("terminated"), info.pop("truncated")
         for key in BOOL_INFO:
             info[key] = info[key] != 0.0
-        info["diverged_reason"] = self.loop.reason(0) if info["diverged"] else ""
+        info["diverged_reason"] = self.diverged_reason(0) if info["diverged"] else ""
         return self.obs[0].astype(self.dtype), reward, terminated != 0.0, truncated != 0.0, info
 
     def flat_action(self, action) -> np.ndarray:
@@ -431,8 +431,19 @@ class EscortCore:
     def _info(self, j: int) -> dict:
         """Step j's info: each entry (B, ...) a view of its row of the block."""
         info = {key: (view[j] != 0 if key in BOOL_INFO else view[j]) for key, view in self._views}
-        info["diverged_reason"] = np.array(self.loop.diverged_reason, dtype=object)
+        info["diverged_reason"] = np.array([self.diverged_reason(b) for b in range(self.B)], dtype=object)
         return info
+
+    def diverged_reason(self, b: int) -> str:
+        """Why row b's episode diverged ('' if it did not), and what became of the episode, as its flags say: it
+        terminated, or (absorb_divergence, v1) it goes on frozen until its truncation."""
+        reason = self.loop.reason(b)
+        if not reason:
+            return ""
+        if self.absorb_divergence:
+            return (f"{reason}; the episode goes on frozen (absorb_divergence), each step paying the termination "
+                    "cost, until it is truncated")
+        return f"{reason}; the episode terminated"
 
     def scene(self):
         """(true positions (B, n, p), target (B, p), obstacles (B, m, p), time (B,)) at the current step."""
@@ -552,14 +563,16 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
 
     | id | scenario | control period | steps | spaces | reward |
     |---|---|---|---|---|---|
-    | `nsb_mujoco/Escort2D-v0` | `paper_case1_2d` (paper Case 1: 5 robots, 80 s) | 1 ms | 80 000 | physical, float64 | unbounded |
-    | `nsb_mujoco/Escort3D-v0` | `paper_case2_3d` (paper Case 2: 6 robots, obstacle, noise, 200 s) | 1 ms | 200 000 | physical, float64 | unbounded |
-    | `nsb_mujoco/Escort-v0` | `scenario=` (default `paper_case1_2d`) | the scenario's | its duration | physical, float64 | unbounded |
+    | `nsb_mujoco/EscortPaper2D-v0` | `paper_case1_2d` (paper Case 1: 5 robots, 80 s) | 1 ms | 80 000 | physical, float64 | unbounded |
+    | `nsb_mujoco/EscortPaper3D-v0` | `paper_case2_3d` (paper Case 2: 6 robots, obstacle, noise, 200 s) | 1 ms | 200 000 | physical, float64 | unbounded |
+    | `nsb_mujoco/EscortPaper-v0` | `scenario=` (default `paper_case1_2d`) | the scenario's | its duration | physical, float64 | unbounded |
     | `nsb_mujoco/Escort2D-v1` | `escort_2d_v1` (Case 1, 20 s, starts and disturbance drawn per seed) | 20 ms | 1 000 | normalised, float32 | in [−10, 0] |
     | `nsb_mujoco/Escort3D-v1` | `escort_3d_v1` (Case 2, 20 s, drawn starts and disturbance, noise) | 20 ms | 1 000 | normalised, float32 | in [−10, 0] |
     | `nsb_mujoco/Escort-v1` | `scenario=` (default `escort_obstacle_v1`: Case 1 with an obstacle drawn onto robot 0's path) | the scenario's | ≤ 1 000 (`TimeLimit`) | normalised, float32 | in [−10, 0] |
 
-    v0 is the paper's episode, for control research; v1 is the learner's (`nsb_mujoco.V1` holds its
+    Two tasks, each under its own name (Gymnasium reads a higher version of a name as the newer form
+    of the same task): `EscortPaper*` is the paper's episode, for control research; `Escort*` the
+    learning task, whose v1 is the learner's (`nsb_mujoco.V1` holds its
     keywords: `normalize_observation=True, reward_bound=10, dtype="float32", terminate_on_collision=False,
     absorb_divergence=True`,
     on scenario files with `control_decimation: 20`, `duration: 20` and a `randomize:` section). One env
@@ -665,21 +678,24 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     ## Episode End
     ### Termination
     - divergence: the state or the command becomes non-finite or leaves the scenario's
-      `divergence` bounds (`ClosedLoop.check`); `info["diverged_reason"]` says which;
+      `divergence` bounds (`ClosedLoop.check`); `info["diverged_reason"]` says which, and what became
+      of the episode ("…; the episode terminated", or with `absorb_divergence` (v1), where
+      `terminated` stays false, "…; the episode goes on frozen … until it is truncated");
     - collision (if `terminate_on_collision`, default true): a robot's centre comes closer to an
       obstacle's centre than the obstacle's radius plus the robot's radius;
     - an action that is non-finite or beyond ±1e150 (in physical units): zero is sent instead, the
-      episode ends with a finite reward (its termination cost) and `diverged_reason` names the robot.
+      episode ends with a finite reward (its termination cost) and `diverged_reason` names the robot
+      (a divergence: with `absorb_divergence` the episode goes on frozen instead).
       An action of complex numbers, strings or the wrong size raises `ScenarioError`.
       `copy.deepcopy(env)` gives a working copy, also mid-episode: a new env with the same arguments
       replays the episode (its reset and every action since, which the env keeps: n·p float64 per
-      step, 80 KB for a v1 episode, 6.4 MB for Escort2D-v0's 80 000 steps) and takes on the env's
+      step, 80 KB for a v1 episode, 6.4 MB for EscortPaper2D-v0's 80 000 steps) and takes on the env's
       random generator; the replay takes time in proportion to the steps taken. A vector env cannot be
       deep-copied (`TypeError`).
 
     ### Truncation
     At the scenario's `duration`: `duration / dt` steps (`env.max_episode_steps`), 80 000 for
-    Escort2D-v0 and 200 000 for Escort3D-v0 with the default `frame_skip`, 1 000 for the v1 ids. The env truncates
+    EscortPaper2D-v0 and 200 000 for EscortPaper3D-v0 with the default `frame_skip`, 1 000 for the v1 ids. The env truncates
     itself; the registered ids also carry this number as `max_episode_steps` for Gymnasium's
     `TimeLimit` (pass `max_episode_steps=` to `gym.make` when an override makes episodes longer).
 
@@ -697,7 +713,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     ## Arguments
     ```python
     import gymnasium as gym, nsb_mujoco
-    env = gym.make("nsb_mujoco/Escort-v0", scenario="obstacle_path_2d", action_mode="velocity",
+    env = gym.make("nsb_mujoco/EscortPaper-v0", scenario="obstacle_path_2d", action_mode="velocity",
                    inner_controller="pd_smc", overrides=["duration=20"])
     ```
 
@@ -739,6 +755,12 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
       observation with tight bounds, a reward in [−10, 0] with termination included, no early end (a
       divergence is absorbing, a collision is charged), `render_fps` 50. The task, the layers and the
       info are v0's.
+    * Names (issue 30): the paper's episodes, `Escort2D-v0`, `Escort3D-v0` and `Escort-v0` until then,
+      are `EscortPaper2D-v0`, `EscortPaper3D-v0` and `EscortPaper-v0`, the same envs: Gymnasium took each
+      old id for an out-of-date version of the learning task (v1) and warned at every `make`. The old
+      ids still make them, for one release, with one `DeprecationWarning` naming the replacement
+      (`nsb_mujoco.RENAMED_IDS`). A later change that can move results makes the next version of the
+      same name (`EscortPaper2D-v1`, `Escort2D-v2`); a new task, a new name.
     * v0: Initial version (MuJoCo ≥ 4.0, Gymnasium ≥ 1.0). Fixes applied since, in both versions: a
       non-finite or absurd action ends the episode with a finite reward (it used to give NaN or −inf
       rewards for the rest of the episode); a complex or string action raises; `copy.deepcopy` gives a

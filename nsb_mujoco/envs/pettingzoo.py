@@ -55,6 +55,12 @@ class EscortParallelEnv(ParallelEnv):
 
             if env_id not in registry or not str(registry[env_id].entry_point).startswith("nsb_mujoco."):
                 raise ScenarioError(f"env_id: expected a registered nsb_mujoco id, got {env_id!r}")
+            from .. import RENAMED_IDS
+
+            if env_id in RENAMED_IDS:
+                from .renamed import warn_renamed
+
+                warn_renamed(env_id)
             kwargs = {**registry[env_id].kwargs, **kwargs}
             registered_steps = registry[env_id].max_episode_steps
         self._draws_nothing = kwargs.get("render_mode") == "human" and not human_possible()

@@ -2,7 +2,7 @@
 
 Every step is one batched call of each stage of the closed loop for all rows, instead of
 ``num_envs`` env objects (``gym.make_vec(..., vectorization_mode="sync" | "async")``). It is the
-registered ``vector_entry_point`` of the ids: ``gym.make_vec("nsb_mujoco/Escort2D-v0", num_envs=64,
+registered ``vector_entry_point`` of the ids: ``gym.make_vec("nsb_mujoco/EscortPaper2D-v0", num_envs=64,
 vectorization_mode="vector_entry_point")`` (also ``make_vec``'s default mode for these ids).
 
 Each env resets itself when its episode ends (per-env autoreset, Gymnasium's

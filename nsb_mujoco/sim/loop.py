@@ -344,7 +344,7 @@ class ClosedLoop:
         if code == UNSENT:
             return f"command of robot {robot} non-finite (not sent to MuJoCo)"
         if code == ACTION:
-            return f"action of robot {robot} non-finite or beyond ±{ACTION_LIMIT:g} (the episode ends; zero sent)"
+            return f"action of robot {robot} non-finite or beyond ±{ACTION_LIMIT:g} (zero sent)"
         bound = {POSITION: self.scenario.divergence_distance, VELOCITY: self.scenario.velocity_bound}.get(code, np.inf)
         what = "non-finite" if row["nonfinite"] or code == COMMAND else f"beyond {bound:g}"
         return f"{REASONS[code]} of robot {robot} {what}"

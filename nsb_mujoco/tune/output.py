@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import csv
 import io
+import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -13,6 +15,99 @@ import yaml
 from ..files import atomic_write
 from .objective import COST_METRICS, reduce, variant
 from .study import HELD_OUT_FIRST_SEED, TuneSettings, best_trials, completed
+
+# a best gain this close to a bound of its range (a share of the range's width, in the searched scale: log or
+# linear) sits on that bound: the best may lie beyond it
+BOUND_MARGIN = 0.01
+
+
+@dataclass(frozen=True)
+class BoundHit:
+    """A best gain that sits on its search range's bound."""
+
+    name: str
+    value: float
+    bound: float
+    side: str  # "lower" or "upper"
+
+
+def bound_hits(params: dict, space: dict, margin: float = BOUND_MARGIN) -> list[BoundHit]:
+    """The gains of ``params`` within ``margin`` of their range's width from one of its bounds (GainRange
+    space, in field order)."""
+    hits = []
+    for name, r in space.items():
+        if name not in params:
+            continue
+        scale = math.log if r.log else float
+        low, high, value = scale(r.low), scale(r.high), scale(params[name])
+        if value - low <= margin * (high - low):
+            hits.append(BoundHit(name, float(params[name]), r.low, "lower"))
+        elif high - value <= margin * (high - low):
+            hits.append(BoundHit(name, float(params[name]), r.high, "upper"))
+    return hits
+
+
+@dataclass(frozen=True)
+class Standing:
+    """Gains on one set of seeds: the success rate over scenarios × seeds, each cost metric's mean over the runs
+    (None where some run lacks it, or a study of an earlier version did not keep it) and its ratio to the
+    default gains' (the mean over scenarios of the per-scenario ratios, as the objective takes it)."""
+
+    gains: str  # "default" or "best (trial N)"
+    seeds: str  # "tuning" or "held out (1000…1003)"
+    success_rate: float
+    means: dict  # metric -> value or None
+    ratios: dict  # metric -> ratio
+
+
+def _run_means(per_scenario) -> dict:
+    """Each cost metric's mean over scenarios of its per-scenario means (each scenario runs the same seeds, so
+    the mean over the runs); None if a scenario lacks it or nothing was kept."""
+    out = {}
+    for key in COST_METRICS:
+        values = [m.get(key) for m in per_scenario or ()]
+        out[key] = float(sum(values) / len(values)) if values and None not in values else None
+    return out
+
+
+def standing_header() -> list[str]:
+    from ..core.metrics import METRIC_UNITS
+
+    return ["gains", "seeds", "success", *[f"{key} [{METRIC_UNITS[key]}]" for key in COST_METRICS]]
+
+
+def standing_cells(row: Standing) -> list[str]:
+    """A standing's cells under standing_header(): each metric's mean, and beside the best's its ratio to the
+    default's (×)."""
+    cells = [row.gains, row.seeds, f"{row.success_rate:.0%}"]
+    for key in COST_METRICS:
+        value, ratio = row.means[key], row.ratios[key]
+        text = "—" if value is None else f"{value:.3g}"
+        cells.append(text if row.gains == "default" else f"{text} ({ratio:.2f}×)")
+    return cells
+
+
+def standings(study, settings: TuneSettings) -> list[Standing]:
+    """The default gains and the best, on the tuning seeds and (where a scenario draws per seed) the held-out
+    seeds: what `tune` prints and report.md tabulates."""
+    best = best_trials(study, settings)[0]
+    label = f"best (trial {best.number})"
+    base = study.user_attrs[f"baseline_seed{settings.cases.first_seed}"]
+
+    def standing(gains, seeds, reduced, per_scenario):
+        return Standing(gains, seeds, reduced["success_rate"], _run_means(per_scenario),
+                        {key: reduced[f"{key}_ratio"] for key in COST_METRICS})
+
+    rows = [standing("default", "tuning", reduce(base, base), base),
+            standing(label, "tuning", best.user_attrs, best.user_attrs.get("means"))]
+    held = study.user_attrs.get("held_out", {}).get(str(best.number))
+    held_base = study.user_attrs.get(f"baseline_seed{HELD_OUT_FIRST_SEED}")
+    if held is not None and held_base is not None:
+        first = HELD_OUT_FIRST_SEED
+        seeds = f"held out ({first}…{first + settings.cases.seeds - 1})"
+        rows += [standing("default", seeds, reduce(held_base, held_base), held_base),
+                 standing(label, seeds, held, held.get("means"))]
+    return rows
 
 
 def _text(path: Path, text: str) -> None:
@@ -121,8 +216,11 @@ def report(study, settings: TuneSettings) -> str:
              f"scenario's own"
              + (f"; duration {cases.duration:g} s" if cases.duration else "") + ".", "",
              "Searched (log scale unless marked):", ""]
+    hits = {hit.name: hit for hit in bound_hits(best.params, settings.space)}
     lines += [f"- `{name}`: [{r.low:g}, {r.high:g}]{'' if r.log else ' linear'} (default {r.default:g}, best "
-              f"{best.params[name]:.4g})" for name, r in settings.space.items()]
+              f"{best.params[name]:.4g}"
+              + (f", **at the {hits[name].side} bound**: the best may lie beyond it, widen the range with --space"
+                 if name in hits else "") + ")" for name, r in settings.space.items()]
     head = "| gains | seeds | score | success | c | " + " | ".join(f"{m} ratio" for m in COST_METRICS) + " |"
     lines += ["", head, "|" + "---|" * (5 + len(COST_METRICS)),
               f"| default | tuning | {_row(reduce(tuning, tuning))} |",
@@ -138,6 +236,11 @@ def report(study, settings: TuneSettings) -> str:
         lines.append("")
         lines.append("No scenario draws anything per seed: the held-out seeds would repeat the tuning runs.")
     lines += ["", "Ratios are to the default gains on the same scenarios and seeds (1 = as good); score "
-              "= 10 (1 − success) + c / (1 + c), c the mean of the three ratios.", ""]
+              "= 10 (1 − success) + c / (1 + c), c the mean of the three ratios.", "",
+              "Means over the runs (scenarios × seeds), and beside the best's its ratio to the default's (the "
+              "objective's: the mean over scenarios of each scenario's ratio):", "",
+              "| " + " | ".join(standing_header()) + " |", "|" + "---|" * len(standing_header())]
+    lines += ["| " + " | ".join(standing_cells(row)) + " |" for row in standings(study, settings)]
+    lines.append("")
     return "\n".join(lines)
 

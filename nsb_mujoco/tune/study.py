@@ -62,7 +62,8 @@ def optuna_module():
     try:
         import optuna
     except ImportError:
-        raise ScenarioError("tune: needs Optuna: pip install \"nsb-mujoco[tune]\"") from None
+        raise ScenarioError("tune: needs Optuna: pip install -e \".[tune]\" in the repository (or pip install "
+                            "optuna)") from None
     return optuna
 
 
@@ -188,9 +189,11 @@ def objective_function(settings: TuneSettings, base: list[dict], interrupts: Tri
         trial.set_user_attr("pid", os.getpid())
         params = {name: trial.suggest_float(name, r.low, r.high, log=r.log) for name, r in settings.space.items()}
         with interrupts.trial():
-            reduced = reduce(means(run_cases(settings.controller, params, settings.cases)), base)
+            measured = means(run_cases(settings.controller, params, settings.cases))
+        reduced = reduce(measured, base)
         for key, value in reduced.items():
             trial.set_user_attr(key, value)
+        trial.set_user_attr("means", measured)  # per scenario, what the ratios divide (the summary's numbers)
         return objective_values(reduced, settings.objective)
     return objective
 
@@ -295,7 +298,8 @@ def held_out(study, settings: TuneSettings) -> dict | None:
     for trial in best_trials(study, settings)[:1]:
         key = str(trial.number)
         if key not in out:
-            out[key] = reduce(means(run_cases(settings.controller, trial.params, cases)), base)
+            measured = means(run_cases(settings.controller, trial.params, cases))
+            out[key] = {**reduce(measured, base), "means": measured}
     study.set_user_attr("held_out", out)
     return out
 
