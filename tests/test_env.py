@@ -101,6 +101,7 @@ def test_gymnasium_check_env_passes_without_warnings(env_id, action_mode):
         warnings.simplefilter("error")
         env = make(env_id, action_mode=action_mode, render_mode="rgb_array", width=64, height=48, **kw)
         check_env(env.unwrapped)
+    env.close()
 
 
 def test_no_current_id_is_an_older_version_of_another():
@@ -154,7 +155,6 @@ print("pettingzoo made")
     for line, text in zip(warned, expected):
         assert text in line, (line, text)
     assert "out of date" not in run.stderr
-    env.close()
 
 
 # ---------------------------------------------------------------- observation, actions
