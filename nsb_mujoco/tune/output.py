@@ -12,6 +12,7 @@ from pathlib import Path
 
 import yaml
 
+from ..core.metrics import METRIC_UNITS
 from ..files import atomic_write
 from .objective import COST_METRICS, reduce, variant
 from .study import HELD_OUT_FIRST_SEED, TuneSettings, best_trials, completed
@@ -71,8 +72,6 @@ def _run_means(per_scenario) -> dict:
 
 
 def standing_header() -> list[str]:
-    from ..core.metrics import METRIC_UNITS
-
     return ["gains", "seeds", "success", *[f"{key} [{METRIC_UNITS[key]}]" for key in COST_METRICS]]
 
 
