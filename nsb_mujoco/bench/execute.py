@@ -32,7 +32,7 @@ from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
 from ..sim.loop import warm_up
 from .figure_data import figure_data
 from .output import Manifest, bench_settings, locked, remove_stale_temporaries, row_slug
-from .leaderboard import leaderboard, success_matrix, write_leaderboard
+from .leaderboard import cost_scale, leaderboard, success_matrix, write_leaderboard
 from .plan import RunUnit, figure_tag, safe_name
 from .report import summarize, write_report
 from .results import _row_key, earlier_settings, prepare_output, write_results
@@ -327,19 +327,34 @@ def _bench(units, out_dir, *, workers: int = 0, resume: bool = False, figures: b
             groups.setdefault(tag, []).append(path)
     board = None
     if suite is not None:  # a suite's leaderboard: leaderboard.csv, its heat map and a report section
-        board = leaderboard(rows)
+        board = leaderboard(rows, unit_cost_scales(units, grid_keys))
         write_leaderboard(out / "leaderboard.csv", board)
         manifest.add(out / "leaderboard.csv")
         if figures:
-            from .figures import leaderboard_figure
+            from .figures import leaderboard_figure, pareto_figure
 
-            groups[f"leaderboard__{safe_name(suite)}"] = [leaderboard_figure(
-                *success_matrix(rows), suite, out / "figures" / f"leaderboard__{safe_name(suite)}.png")]
+            groups[f"leaderboard__{safe_name(suite)}"] = [
+                leaderboard_figure(*success_matrix(rows), suite,
+                                   out / "figures" / f"leaderboard__{safe_name(suite)}.png"),
+                pareto_figure(board, suite, out / "figures" / f"pareto__{safe_name(suite)}.png")]
     figure_paths = [path for paths in groups.values() for path in paths]
     write_report(out / "report.md", summary, grid_keys, groups, units, rows, board, suite)
     manifest.add(out / "summary.json", out / "report.md", *figure_paths)
     failed = sum(r["status"] != "ok" for r in rows)
     return BenchResult(rows, summary, grid_keys, failed, out, figure_paths, board)
+
+
+def unit_cost_scales(units, grid_keys):
+    """row → the CostScale (bench.leaderboard) of the scenario its unit ran (each scenario variant loaded
+    once)."""
+    loaded: dict = {}
+    by_key = {}
+    for u in units:
+        source = (u.scenario, u.overrides, u.duration)
+        if source not in loaded:
+            loaded[source] = cost_scale(u.load())
+        by_key[u.key] = loaded[source]
+    return lambda row: by_key[_row_key(row, grid_keys)[:-1]]
 
 
 def bench_videos(out: Path, units, width: int = 480, height: int = 360) -> list[tuple[str, Path]]:

@@ -11,7 +11,7 @@ from .. import __version__
 from ..core.metrics import METRIC_GLOSSARY, METRIC_KEYS, METRIC_UNITS
 from ..files import atomic_write
 from .claims import NOT_RUN, judge
-from .leaderboard import leaderboard_table
+from .leaderboard import SATURATION_WEIGHT, leaderboard_table
 from .plan import figure_tag, grid_text, safe_name
 
 # the direction in which a metric is better, for "best" marks and "worst" values
@@ -171,13 +171,18 @@ def write_report(path: Path, summary, grid_keys, figures: dict, units, runs, boa
         titles, cells = leaderboard_table(board, format_value)
         lines += [f"## Leaderboard: suite {suite}", "",
                   f"Per controller over the suite's {len({u.name for u in units})} scenarios × seeds: `success` the "
-                  "share of runs that did the task (a diverged or errored run counts as a failure), then the "
-                  "median of each metric over the runs that have it. Also in `leaderboard.csv`.", "",
+                  "share of runs that did the task (a diverged or errored run counts as a failure), `cost` the "
+                  "median of its runs' costs, then the median of each metric over the runs that have it. Ranked by "
+                  "`success`, then by `cost` (lower first): a run's cost is tracking_final / success.tracking + "
+                  f"torque_peak / the actuators' bound + {SATURATION_WEIGHT:g} × saturation_fraction (docs/metrics.md, "
+                  "the leaderboard), so a controller that tracks a little better by commanding beyond its actuators "
+                  "ranks below one that stays within them. Also in `leaderboard.csv`.", "",
                   "| " + " | ".join(map(header, titles)) + " |", "|" + "---|" * len(titles)]
         lines += ["| " + " | ".join(row) + " |" for row in cells]
-        heat = figures.get(f"leaderboard__{safe_name(suite)}", [])
-        if heat:
-            lines += ["", f"![success per scenario and controller](figures/{Path(heat[0]).name})"]
+        for path in figures.get(f"leaderboard__{safe_name(suite)}", []):
+            what = ("tracking against effort, the Pareto front" if Path(path).name.startswith("pareto__")
+                    else "success per scenario and controller")
+            lines += ["", f"![{what}](figures/{Path(path).name})"]
         lines.append("")
     for (title, cols, rows, best), tag in zip(comparison_tables(summary, grid_keys), _table_tags(summary, grid_keys)):
         lines += [f"## {title}", "", "| " + " | ".join(map(header, cols)) + " |", "|" + "---|" * len(cols)]
