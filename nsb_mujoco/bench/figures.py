@@ -4,12 +4,19 @@ Drawn from each run's figure data (:mod:`.figure_data`: min/max envelopes of the
 spike is hidden and a panel costs the same whatever the run's length):
 
 * ``{scenario}__{controller}.png``: trajectories, spacing and radius errors, position and velocity
-  tracking errors, commanded forces against ``ctrlrange`` over the run and over its first seconds;
-* ``{scenario}__comparison.png``: the controllers side by side (worst robot at each time);
-* ``{scenario}__forces_irpd_vs_rpd.png``: commanded forces of IRPD-SMC and RPD-SMC (paper Figs. 7–8);
+  tracking errors (log axes, the final window shaded), commanded forces against ``ctrlrange`` over the run
+  and over its first seconds;
+* ``{scenario}__comparison.png``: the controllers side by side (worst robot at each time, log axes);
+* ``{scenario}__forces_irpd_vs_rpd.png``: commanded forces of IRPD-SMC and RPD-SMC, a panel per axis
+  (paper Figs. 7–8);
 * ``{scenario}__obstacle_distance.png``: distance to the obstacle against d (paper Fig. 10);
 * ``sweep__{scenario}__{key}.png``: each metric against a swept scenario value;
-* ``leaderboard__{suite}.png``: a suite's success rate per scenario × controller (a heat map).
+* ``leaderboard__{suite}.png``: a suite's success rate per scenario × controller (a heat map, its colour bar);
+* ``pareto__{suite}.png``: a suite's controllers, tracking term against effort term of the leaderboard's
+  cost, the Pareto front drawn.
+
+Error axes are logarithmic, so that the steady state the paper's claims are about is not flattened by the
+transient at t ≈ 0 (an exact zero, which a log axis cannot show, is left out and the title says so).
 
 File names hold only ``[a-z0-9_.-]``.
 """
@@ -24,8 +31,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from ..core.metrics import METRIC_UNITS, final_window_length  # noqa: E402
 from ..files import atomic_write  # noqa: E402
 from .figure_data import HEAD_SECONDS  # noqa: E402
+from .leaderboard import SATURATION_WEIGHT, pareto_front  # noqa: E402
 from .plan import figure_tag, safe_name  # noqa: E402
 from .series import series  # noqa: E402,F401 (figures and tests read it here too)
 
@@ -55,10 +64,6 @@ def controller_style(name: str, names) -> dict:
     k = list(names).index(name) if name in names else 0
     return {"color": controller_colour(name, names), "ls": CONTROLLER_STYLES[k % len(CONTROLLER_STYLES)],
             "marker": CONTROLLER_MARKERS[k % len(CONTROLLER_MARKERS)], "markevery": (0.02 * (k % 5), 0.1), "ms": 4}
-
-
-def axis_names(dim: int) -> str:
-    return "x, y, z"[:3 * dim - 2]
 
 
 def _save(fig, path: Path) -> Path:
@@ -115,33 +120,57 @@ def _trajectory_axes(fig, spec, run, title):
     return ax
 
 
+def _positive(values: np.ndarray) -> np.ndarray:
+    """values with the non-positive ones (which a log axis cannot show) as NaN."""
+    return np.where(values > 0, values, np.nan)
+
+
+def _final_window(ax, t) -> None:
+    """Shade the final window (core.metrics.final_window_length), over which the verdict's means are taken."""
+    t = np.asarray(t, dtype=float)
+    if len(t) > 1 and np.isfinite(t[[0, -1]]).all():
+        end = float(t[-1])
+        ax.axvspan(max(float(t[0]), end - final_window_length(end - float(t[0]))), end, color="0.85", zorder=0,
+                   label="final window")
+
+
 def _time_panel(ax, t, values, what, ylabel):
     """One line per robot (colours as in the trajectories' legend) or, for what="ring edge", per ring edge
-    (its own legend)."""
+    (its own legend), on a log axis; the final window shaded."""
+    zeros = bool(np.any(values <= 0))
     for i in range(values.shape[1]):
-        ax.plot(t, values[:, i], color=ROBOT_CMAP(i % 10), lw=0.9, label=f"{what} {i}")
+        ax.semilogy(t, _positive(values[:, i]), color=ROBOT_CMAP(i % 10), lw=0.9, label=f"{what} {i}")
+    _final_window(ax, t)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(ylabel)
-    if what != "robot":
-        ax.legend(fontsize=6, ncol=2)
+    if zeros:
+        ax.set_title("exact zeros not drawn", fontsize=7)
+    ax.legend(fontsize=6, ncol=2, loc="upper right")
 
 
-def _force_panel(ax, t, tau, ctrlrange, dim: int, title: str):
-    """Commanded forces (colour = robot, line style = axis) against the actuators' range."""
+def _force_panel(ax, t, tau, ctrlrange, title: str, axes=None, legend: bool = True):
+    """Commanded forces against the actuators' range: colour = robot; with ``axes`` only those axes (an index
+    list), else every axis, line style = axis."""
+    axes = range(tau.shape[2]) if axes is None else axes
     for i in range(tau.shape[1]):
-        for a in range(tau.shape[2]):
-            ax.plot(t, tau[:, i, a], color=ROBOT_CMAP(i % 10), lw=0.7, ls=AXIS_STYLES[a])
-    for bound in np.asarray(ctrlrange, dtype=float):
-        ax.axhline(bound, color="k", lw=0.8, ls=(0, (4, 2)))
+        for a in axes:
+            ax.plot(t, tau[:, i, a], color=ROBOT_CMAP(i % 10), lw=0.7, ls=AXIS_STYLES[a],
+                    label=f"robot {i}" if a == axes[0] else None)
+    for k, bound in enumerate(np.asarray(ctrlrange, dtype=float)):
+        ax.axhline(bound, color="k", lw=0.8, ls=(0, (4, 2)), label="ctrlrange" if k == 0 else None)
+    if len(axes) > 1:
+        for a in axes:  # the line styles' key
+            ax.plot([], [], color="grey", lw=0.7, ls=AXIS_STYLES[a], label=f"axis {'xyz'[a]}")
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("commanded force τ (N)")
-    ax.set_title(f"{title}; line style: axis {axis_names(dim)}; dashed black: ctrlrange", fontsize=8)
+    ax.set_ylabel("commanded force τ (N)" if len(axes) > 1 else f"commanded force τ_{'xyz'[axes[0]]} (N)")
+    ax.set_title(title, fontsize=8)
+    if legend:
+        ax.legend(fontsize=6, ncol=2, loc="upper right")
 
 
 def run_figure(data: dict, scenario: str, controller: str, path: Path) -> Path:
     """Seven panels for one scenario and controller (first seed), from its figure data."""
     t = data["env_t"]
-    dim = int(data["dim"])
     fig = plt.figure(figsize=(17, 7.5))
     grid = fig.add_gridspec(2, 4, **MARGINS)
     _trajectory_axes(fig, grid[:, 0], data, "trajectories")
@@ -155,60 +184,70 @@ def run_figure(data: dict, scenario: str, controller: str, path: Path) -> Path:
         _mark_faults(ax, data)
     ax = fig.add_subplot(grid[1, 2])
     _mark_faults(ax, data)
-    _force_panel(ax, t, data["env_tau"], data["ctrlrange"], dim, "whole run")
+    _force_panel(ax, t, data["env_tau"], data["ctrlrange"], "commanded forces, whole run")
     ax = fig.add_subplot(grid[1, 3])
-    _force_panel(ax, data["head_t"], data["head_tau"], data["ctrlrange"], dim, f"first {HEAD_SECONDS:g} s")
-    fig.suptitle(f"{scenario} · {controller} (first seed; colour = robot as in the trajectories; each line the "
-                 "min/max of its samples per pixel)")
+    _force_panel(ax, data["head_t"], data["head_tau"], data["ctrlrange"], f"commanded forces, first {HEAD_SECONDS:g} s",
+                 legend=False)
+    fig.suptitle(f"{scenario}, controller {controller}: trajectories, errors (log scale; grey: the final window "
+                 "the verdict judges) and commanded forces, first seed; colour = robot; each line the min/max of "
+                 "its samples per pixel", fontsize=10)
     return _save(fig, path)
 
 
-def _positive(values: np.ndarray) -> np.ndarray:
-    """values with the non-positive ones (which a log axis cannot show) as NaN."""
-    return np.where(values > 0, values, np.nan)
-
-
 def comparison_figure(runs: dict, scenario: str, path: Path) -> Path:
-    """The controllers side by side: the worst robot's errors at each time and the largest force."""
+    """The controllers side by side: the worst robot's errors at each time and the largest force, on log axes
+    (the final window shaded)."""
     fig, axes = plt.subplots(2, 2, figsize=(12, 7.5), gridspec_kw=MARGINS)
     names = list(runs)
     zeros = set()
     for name, data in runs.items():
         t, style = data["env_t"], controller_style(name, names)
-        for ax, key in zip(axes.flat[:3], ("worst_tracking", "worst_radius", "worst_spacing")):
+        for ax, key in zip(axes.flat, ("worst_tracking", "worst_radius", "worst_spacing", "peak_tau")):
             values = data[f"env_{key}"]
             if np.any(values <= 0):
                 zeros.add(name)
             ax.semilogy(t, _positive(values), lw=1, label=name, **style)
-        axes[1, 1].plot(t, data["env_peak_tau"], lw=1, label=name, **style)
-    labels = [("max_i ‖e_i‖ (m)", "position tracking error, worst robot"),
-              ("max_i |‖q_i − q_t‖ − R| (m)", "radius error, worst robot"),
-              ("max_j |edge_j − l| (m)", "spacing error, worst ring edge"),
-              ("max |τ| (N)", "largest commanded force")]
+    labels = [("max_i ‖e_i‖ (m)", "position tracking error of the worst robot"),
+              ("max_i |‖q_i − q_t‖ − R| (m)", "radius error of the worst robot"),
+              ("max_j |edge_j − l| (m)", "spacing error of the worst ring edge"),
+              ("max |τ| (N)", "largest commanded force of any robot and axis")]
+    first = next(iter(runs.values()))
     for ax, (ylabel, title) in zip(axes.flat, labels):
+        _final_window(ax, first["env_t"])
         ax.set_xlabel("t (s)")
         ax.set_ylabel(ylabel)
         ax.set_title(title, fontsize=9)
-        _mark_faults(ax, next(iter(runs.values())))
+        _mark_faults(ax, first)
+    axes[1, 1].axhline(float(np.max(np.abs(first["ctrlrange"]))), color="k", lw=0.8, ls=(0, (4, 2)),
+                       label="actuator bound")
     axes[0, 0].legend(fontsize=8)
+    axes[1, 1].legend(fontsize=7)
     note = f"; exact zeros not drawn ({', '.join(sorted(zeros))})" if zeros else ""
-    fig.suptitle(f"{scenario}: controllers compared (first seed){note}")
+    fig.suptitle(f"{scenario}: how each controller's errors and largest force evolve (first seed; log scale; "
+                 f"grey: the final window){note}", fontsize=10)
     return _save(fig, path)
 
 
 def forces_figure(runs: dict, scenario: str, path: Path, names=("irpd_smc", "rpd_smc")) -> Path:
-    """Commanded forces of two controllers against ctrlrange, over the run and its first seconds (the
-    paper's Figs. 7–8)."""
-    fig, axes = plt.subplots(2, len(names), figsize=(12, 7.5), sharey="row", gridspec_kw=MARGINS)
+    """Commanded forces of two controllers against ctrlrange (the paper's Figs. 7–8): a row per axis, for each
+    controller a column over the whole run and one over its first seconds; colour = robot (the legend)."""
+    dim = int(runs[names[0]]["dim"])
+    fig, axes = plt.subplots(dim, 2 * len(names), figsize=(4.2 * len(names) * 2, 2.6 * dim + 1.2), sharey="row",
+                             squeeze=False, gridspec_kw=MARGINS | {"top": 0.86})
     for col, name in enumerate(names):
         data = runs[name]
-        dim = int(data["dim"])
         peak = float(data["torque_peak"]) if "torque_peak" in data else float(np.nanmax(data["env_peak_tau"]))
-        _force_panel(axes[0, col], data["env_t"], data["env_tau"], data["ctrlrange"], dim, "whole run")
-        _force_panel(axes[1, col], data["head_t"], data["head_tau"], data["ctrlrange"], dim,
-                     f"first {HEAD_SECONDS:g} s")
-        axes[0, col].set_title(f"{name}: peak {peak:.1f} N", color=controller_colour(name))
-    fig.suptitle(f"{scenario}: commanded forces (colour = robot, line style = axis {axis_names(dim)})")
+        for a in range(dim):
+            for k, (t, tau, span) in enumerate(((data["env_t"], data["env_tau"], "whole run"),
+                                                (data["head_t"], data["head_tau"], f"first {HEAD_SECONDS:g} s"))):
+                ax = axes[a, 2 * col + k]
+                _force_panel(ax, t, tau, data["ctrlrange"], f"{name}, axis {'xyz'[a]}, {span}", axes=[a],
+                             legend=(col, k) == (0, 0))
+                ax.title.set_color(controller_colour(name))
+        axes[0, 2 * col].set_title(f"{name}, axis x, whole run (peak |τ| {peak:.1f} N)", fontsize=8,
+                                   color=controller_colour(name))
+    fig.suptitle(f"{scenario}: commanded forces of {' and '.join(names)} per axis against the actuators' range "
+                 "(first seed; colour = robot; dashed: ctrlrange)", fontsize=10)
     return _save(fig, path)
 
 
@@ -251,9 +290,10 @@ def sweep_figure(rows, scenario: str, key: str, path: Path) -> Path:
             style = controller_style(name, names) | {"markevery": None}
             ax.plot(xv, [np.mean(pts[x]) for x in xs], label=name, **style)
         ax.set_xlabel(key)
-        ax.set_ylabel(metric)
+        unit = METRIC_UNITS.get(metric, "")
+        ax.set_ylabel(f"{metric} ({unit})" if unit and unit != "1" else f"{metric} (share)" if unit else metric)
     axes.flat[0].legend(fontsize=8)
-    fig.suptitle(f"{scenario}: metrics against {key} (each point the mean over seeds)")
+    fig.suptitle(f"{scenario}: each metric against {key} (each point the mean over seeds)")
     return _save(fig, path)
 
 
@@ -268,18 +308,63 @@ def scenario_figures(runs: dict, tag: str, fig_dir: Path) -> list[Path]:
 
 
 def leaderboard_figure(scenarios, controllers, rates, suite: str, path: Path) -> Path:
-    """The success rate of each scenario (rows) × controller (columns), 0 red to 1 green, the share written in
-    each cell ("—" where not run)."""
+    """The success rate of each scenario (rows) × controller (columns), 0 red to 1 green (its colour bar), the
+    share written in each cell ("—" where not run)."""
     grid = np.array([[np.nan if r is None else r for r in line] for line in rates], dtype=float)
-    fig, ax = plt.subplots(figsize=(1.6 + 0.9 * len(controllers), 1.2 + 0.42 * len(scenarios)))
-    fig.subplots_adjust(left=min(0.5, 0.25 + 0.012 * max(map(len, scenarios))), right=0.98, bottom=0.3, top=0.9)
-    ax.imshow(np.ma.masked_invalid(grid), cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
+    fig, ax = plt.subplots(figsize=(2.6 + 0.9 * len(controllers), 1.2 + 0.42 * len(scenarios)))
+    fig.subplots_adjust(left=min(0.5, 0.25 + 0.012 * max(map(len, scenarios))), right=0.9, bottom=0.3, top=0.9)
+    image = ax.imshow(np.ma.masked_invalid(grid), cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
     for i in range(len(scenarios)):
         for j in range(len(controllers)):
             ax.text(j, i, "—" if np.isnan(grid[i, j]) else f"{grid[i, j]:.0%}", ha="center", va="center", fontsize=8)
     ax.set_xticks(range(len(controllers)), controllers, rotation=40, ha="right", fontsize=8)
     ax.set_yticks(range(len(scenarios)), scenarios, fontsize=8)
-    ax.set_title(f"suite {suite}: share of runs that did the task", fontsize=10)
+    bar = fig.colorbar(image, ax=ax, fraction=0.05, pad=0.02)
+    bar.set_label("share of runs that did the task", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
+    ax.set_title(f"suite {suite}: share of each scenario's runs that did the task, per controller", fontsize=10)
+    return _save(fig, path)
+
+
+TRACKING_TERM_LABEL = "tracking term: tracking_final [m] / success.tracking [m]"
+EFFORT_TERM_LABEL = f"effort term: torque_peak [N] / actuator bound [N] + {SATURATION_WEIGHT:g} × saturation_fraction"
+
+
+def pareto_figure(board, suite: str, path: Path) -> Path:
+    """A suite's controllers (bench.leaderboard's entries): the median tracking term against the median effort
+    term of their runs' costs, one marker per controller (its rank and success rate in the legend), the Pareto
+    front (the controllers no other is lower than on both) as a staircase, and the lines where each term is 1
+    (the tracking error at the tolerance, a commanded peak at the actuators' bound). Log axes where every value
+    is positive."""
+    fig, ax = plt.subplots(figsize=(8.5, 5.2))
+    fig.subplots_adjust(left=0.1, right=0.66, bottom=0.12, top=0.9)
+    names = [e["controller"] for e in board]
+    drawn = [e for e in board if e["median_tracking_term"] is not None and e["median_effort_term"] is not None]
+    for e in drawn:
+        style = controller_style(e["controller"], names)
+        ax.plot(e["median_tracking_term"], e["median_effort_term"], ls="none", marker=style["marker"], ms=8,
+                color=style["color"], label=f"{e['rank']}. {e['controller']} ({e['success_rate']:.0%} success)")
+        ax.annotate(str(e["rank"]), (e["median_tracking_term"], e["median_effort_term"]), xytext=(5, 4),
+                    textcoords="offset points", fontsize=8)
+    front = pareto_front(board)
+    if front:
+        xs = [e["median_tracking_term"] for e in front]
+        ys = [e["median_effort_term"] for e in front]
+        ax.step(xs, ys, where="post", color="k", lw=1.2, label="Pareto front: no controller lower on both")
+    ax.axvline(1.0, color="grey", ls=":", lw=1, label="tracking error at the tolerance")
+    ax.axhline(1.0, color="grey", ls="--", lw=1, label="commanded peak at the actuators' bound")
+    values = [v for e in drawn for v in (e["median_tracking_term"], e["median_effort_term"])]
+    if values and min(values) > 0:
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+    if not drawn:
+        ax.text(0.5, 0.5, "no run has tracking_final, torque_peak and saturation_fraction", ha="center",
+                transform=ax.transAxes)
+    ax.set_xlabel(TRACKING_TERM_LABEL, fontsize=8)
+    ax.set_ylabel(EFFORT_TERM_LABEL, fontsize=8)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), title="rank. controller", title_fontsize=7)
+    ax.set_title(f"suite {suite}: tracking against effort per controller (medians over its runs; lower left is "
+                 "better; the rank adds the two terms)", fontsize=9)
     return _save(fig, path)
 
 
