@@ -8,7 +8,7 @@ physics nor runs a controller.
 API (also used by the Gymnasium env's ``render_mode="rgb_array"`` and by the bench):
 
 ``Renderer(scenario, width=640, height=480, camera="auto", trail_seconds=3.0)``
-    ``frame(q, target, obstacles, t, caption="", trail=None) -> (height, width, 3) uint8``
+    ``frame(q, target, obstacles, t, caption="", trail=None, distance=None) -> (height, width, 3) uint8``
     with ``q (n, p)``, ``target (p,)``, ``obstacles (m, p)``, ``trail (K, n, p)`` past
     positions, oldest first (``None``: the positions given to the previous ``frame``
     calls over the last ``trail_seconds``; an empty array: no trail); ``close()``.
@@ -16,17 +16,21 @@ API (also used by the Gymnasium env's ``render_mode="rgb_array"`` and by the ben
     framing the formation and the circle of radius R), ``"follow"`` (oblique, centred
     on the target, framing the formation), ``"free"`` (``renderer.camera``, an
     ``MjvCamera`` you may move; starts at MuJoCo's default free camera) or the name of
-    a camera of the model (``"iso"``).
+    a camera of the model (``"iso"``). ``fit_distance(q, target, trail)``: the top or follow camera's
+    distance that fits a state; ``frame(..., distance=d)`` draws at that distance instead, so that
+    frames share one scale (``metres_per_pixel``, shown by the scale bar).
 ``render_video(runs, out_path, fps=30, speed=1.0, ...) -> Path``
     runs: a list of ``(label, scenario, arrays)``, arrays a mapping with at least ``t (T,)``,
     ``q (T, n, p)``, ``target (T, p)``, ``obstacles (T, m, p)`` (the ``trajectory.npz`` /
-    ``Trajectory.row(b)`` layout). Several runs are tiled, one tile per run, in lockstep.
+    ``Trajectory.row(b)`` layout). Several runs are tiled, one tile per run, in lockstep, at one
+    scale (the top and follow cameras: every tile at the largest distance any tile needs).
 ``render_still(runs, out_path, time_s, ...) -> Path``: one PNG of the frame at ``time_s``.
 
 What a frame shows: the robots (``ROBOT_COLOURS``), the target (red), the circle (2D)
 or translucent sphere (3D) of radius R around it, the ring edges between neighbours
 in ``outer.ring_order``, each obstacle with its safety distance d as a translucent
-sphere, fading trails (line geoms), and a caption with the time and the label.
+sphere, fading trails (line geoms), a caption with the time and the label, and a scale bar (bottom
+left: a round length in metres at the depth the camera looks at).
 
 OpenGL: ``MUJOCO_GL=egl`` unless the user set ``MUJOCO_GL``, then OSMesa; if neither
 works, :class:`RenderError` names what to install.
@@ -56,7 +60,6 @@ VIDEO_SUFFIXES = (".mp4", ".gif")
 MAX_SIZE = 4096  # pixels per side of one tile
 MAX_TRAIL_POINTS = 48  # per robot and frame; longer trails are subsampled
 MAX_GRID_LINES = 25  # per direction
-GIF_MEMORY_LIMIT = 2 * 1024**3  # bytes of frames a GIF may buffer (Pillow writes them at the end)
 
 _TARGET_RGBA = np.array([0.85, 0.1, 0.1, 0.45], np.float32)
 _SPHERE_R_RGBA = np.array([0.85, 0.1, 0.1, 0.07], np.float32)
@@ -276,14 +279,15 @@ class Renderer:
         mujoco.mj_kinematics(m, d)
         mujoco.mj_camlight(m, d)
 
-    def _aim(self, q3: np.ndarray, target3: np.ndarray, trail3: np.ndarray | None) -> None:
-        """Point the top or follow camera so that the robots, the circle of R and the trails fit.
+    def _view(self, q3: np.ndarray, target3: np.ndarray, trail3: np.ndarray | None):
+        """(lookat, azimuth, elevation, distance) of the top or follow camera so that the robots, the circle of
+        R and the trails fit; None for a fixed or free camera.
 
         Top: the bounding box of all of them. Follow: centred on the target, out to the
         farthest robot, or trail point within 1.6 times that (a long trail does not shrink
         the formation to a dot).
         """
-        cam, margin = self.camera, 1.12
+        margin = 1.12
         r_robot = float(self.scenario.robot_radius)
         q3 = q3[np.isfinite(q3).all(axis=1)]
         if not len(q3):
@@ -295,17 +299,42 @@ class Renderer:
             lo = np.minimum(points.min(axis=0) - r_robot, target3 - self._R)
             hi = np.maximum(points.max(axis=0) + r_robot, target3 + self._R)
             centre, half = (lo + hi) / 2, (hi - lo) / 2
-            cam.lookat[:] = [centre[0], centre[1], 0.0 if self.p == 2 else centre[2]]
-            cam.azimuth, cam.elevation = 90.0, -90.0
+            lookat = np.array([centre[0], centre[1], 0.0 if self.p == 2 else centre[2]])
             top_z = hi[2] if self.p == 3 else 0.0
-            cam.distance = max(half[1] / self._tan_v, half[0] / self._tan_h) * margin + (top_z - cam.lookat[2])
-        elif self.mode == "follow":
+            distance = max(half[1] / self._tan_v, half[0] / self._tan_h) * margin + (top_z - lookat[2])
+            return lookat, 90.0, -90.0, float(distance)
+        if self.mode == "follow":
             reach = max(self._R, float(np.linalg.norm(q3 - target3, axis=1).max()))
             if trail3 is not None and len(trail3):
                 reach = min(1.6 * reach, max(reach, float(np.linalg.norm(trail3 - target3, axis=1).max())))
-            cam.lookat[:] = target3
-            cam.azimuth, cam.elevation = 135.0, -30.0
-            cam.distance = (reach + r_robot) / self._sin_fit * margin
+            return np.array(target3, dtype=float), 135.0, -30.0, float((reach + r_robot) / self._sin_fit * margin)
+        return None
+
+    def _state3(self, q, target, trail, t):
+        """q, target (as 3-vectors) and the trail to draw (Renderer._trail) of a state given to frame()."""
+        q3 = _xyz(np.asarray(q, dtype=float))
+        target3 = _xyz(np.asarray(target, dtype=float)[: self.p])
+        return q3, target3, self._trail(trail, q, t)
+
+    def fit_distance(self, q, target, trail) -> float | None:
+        """The camera distance (m) at which :meth:`frame` would show this state (trail (K, n, p) as frame's,
+        explicit; an empty array: none), or None for a fixed or free camera. Tiles that share the largest one
+        share one scale (:meth:`frame`'s ``distance``)."""
+        if trail is None:
+            raise ValueError("fit_distance: pass the trail explicitly (an empty array for none)")
+        q3, target3, trail3 = self._state3(q, target, trail, 0.0)
+        view = self._view(q3, target3, None if trail3 is None else trail3.reshape(-1, 3))
+        return None if view is None else view[3]
+
+    @property
+    def metres_per_pixel(self) -> float:
+        """How many metres one pixel spans at the depth of what the camera looks at (the top camera's look-at
+        plane, the follow camera's target; for a fixed camera, at the target)."""
+        if self.mode == "fixed":
+            cam_id = self.camera.fixedcamid
+            dist = float(np.linalg.norm(self.data.cam_xpos[cam_id] - self.data.mocap_pos[self._target_mocap]))
+            return 2 * dist * math.tan(math.radians(float(self.model.cam_fovy[cam_id])) / 2) / self.height
+        return 2 * float(self.camera.distance) * self._tan_v / self.height
 
     # ------------------------------------------------------------ decorations
 
@@ -392,19 +421,11 @@ class Renderer:
                 self._add_lines(ring[:-1], ring[1:], _SAFETY_LINE_RGBA, lw)
         self._add_lines(q3[self._ring_from], q3[self._ring_to], _RING_RGBA, 1.5 * lw)
         if trail3 is not None:
-            start, end, robot, age = _trail_segments(trail3, 2.5 * self._pixel_size())
+            start, end, robot, age = _trail_segments(trail3, 2.5 * self.metres_per_pixel)
             rgba = np.empty((len(start), 4), np.float32)
             rgba[:, :3] = self._robot_rgba[robot, :3]
             rgba[:, 3] = _TRAIL_ALPHA * (1.0 - age)  # the oldest part faint, the newest strong
             self._add_lines(start, end, rgba, 1.5 * lw)
-
-    def _pixel_size(self) -> float:
-        """About how many metres one pixel spans at the centre of the view."""
-        if self.mode == "fixed":
-            cam_id = self.camera.fixedcamid
-            dist = float(np.linalg.norm(self.data.cam_xpos[cam_id] - self.data.mocap_pos[self._target_mocap]))
-            return 2 * dist * math.tan(math.radians(float(self.model.cam_fovy[cam_id])) / 2) / self.height
-        return 2 * float(self.camera.distance) * self._tan_v / self.height
 
     # ------------------------------------------------------------ render
 
@@ -413,24 +434,37 @@ class Renderer:
         order = np.asarray(order, dtype=int)
         self._ring_from, self._ring_to = np.roll(order, 1), order
 
-    def frame(self, q, target, obstacles, t, caption="", trail=None) -> np.ndarray:
-        """The (height, width, 3) uint8 image of the given state (see the module docstring)."""
+    def frame(self, q, target, obstacles, t, caption="", trail=None, distance=None) -> np.ndarray:
+        """The (height, width, 3) uint8 image of the given state (see the module docstring). ``distance``: the
+        top or follow camera's distance (m) instead of the one that fits this state (:meth:`fit_distance`), so
+        that frames share one scale; the scale bar (bottom left) gives it."""
         if self._con is None:
             raise RuntimeError("Renderer.frame called after close()")
         self._set_state(q, target, obstacles)
-        q3 = _xyz(np.asarray(q, dtype=float))
-        target3 = _xyz(np.asarray(target, dtype=float)[: self.p])
+        q3, target3, trail3 = self._state3(q, target, trail, t)
         obstacles3 = _xyz(np.asarray(obstacles, dtype=float).reshape(-1, self.p))
-        trail3 = self._trail(trail, q, t)
-        self._aim(q3, target3, None if trail3 is None else trail3.reshape(-1, 3))
+        view = self._view(q3, target3, None if trail3 is None else trail3.reshape(-1, 3))
+        if view is not None:
+            cam = self.camera
+            cam.lookat[:], cam.azimuth, cam.elevation, cam.distance = view
+            if distance is not None:
+                cam.distance = float(distance)
         mujoco.mjv_updateScene(self.model, self.data, self.option, None, self.camera,
                                mujoco.mjtCatBit.mjCAT_ALL, self.scene)
         self._decorate(q3, target3, obstacles3, trail3)
         self._gl.make_current()
         mujoco.mjr_render(self._rect, self.scene, self._con)
         self._caption(f"t = {float(t):.2f} s   {caption}".rstrip())
+        self._scale_bar()
         mujoco.mjr_readPixels(self._pixels, None, self._rect, self._con)
         return np.flipud(self._pixels).copy()
+
+    def scale_bar_length(self) -> tuple[float, int]:
+        """The scale bar of the current view: (its length in m, a round number; its length in pixels), about
+        15 to 35 % of the frame's width."""
+        mpp = self.metres_per_pixel
+        length = _nice(0.15 * self.width * mpp)
+        return length, int(round(length / mpp))
 
     def _caption(self, text: str) -> None:
         """White text on a dark box in the top-left corner (MuJoCo's own font)."""
@@ -444,6 +478,26 @@ class Renderer:
         mujoco.mjr_rectangle(box, *_CAPTION_BOX)
         # mjr_text places the bottom-left of the text cell relative to the last viewport: the box
         mujoco.mjr_text(mujoco.mjtFont.mjFONT_NORMAL, text, con, pad / box.width, pad / box.height, 1.0, 1.0, 1.0)
+
+    def _scale_bar(self) -> None:
+        """A white bar of a round length (scale_bar_length) on a dark box in the bottom-left corner, its length
+        written after it (at the depth the camera looks at: metres_per_pixel)."""
+        mpp = self.metres_per_pixel
+        if not (math.isfinite(mpp) and mpp > 0):
+            return
+        length, pixels = self.scale_bar_length()
+        con = self._con
+        widths = np.asarray(con.charWidth)
+        label = f"{length:g} m"
+        h = int(con.charHeight)
+        pad = max(2, h // 5)
+        text_width = int(sum(int(widths[ord(c)]) for c in label))
+        box = mujoco.MjrRect(0, 0, min(pixels + text_width + 4 * pad, self.width), h + 2 * pad)
+        mujoco.mjr_rectangle(box, *_CAPTION_BOX)
+        mujoco.mjr_text(mujoco.mjtFont.mjFONT_NORMAL, label, con, (pixels + 3 * pad) / box.width, pad / box.height,
+                        1.0, 1.0, 1.0)
+        thickness = max(2, self.height // 120)
+        mujoco.mjr_rectangle(mujoco.MjrRect(2 * pad, pad + (h - thickness) // 2, pixels, thickness), 1.0, 1.0, 1.0, 1.0)
 
     def close(self) -> None:
         if self._con is not None:
@@ -573,22 +627,26 @@ class _Tiles:
             raise
 
     def frame(self, time_s: float) -> np.ndarray:
+        """The tiled frame at time_s: every tile at one scale (the largest camera distance any tile needs, so
+        that one metre spans the same pixels in each), each with its scale bar."""
         W, H = self.width, self.height
         canvas = np.full((self.rows * H, self.cols * W, 3), 255, dtype=np.uint8)
-        for j, ((label, _, t, q, target, obstacles), r) in enumerate(zip(self.runs, self.renderers)):
+        states = []
+        for (label, _, t, q, target, obstacles), r in zip(self.runs, self.renderers):
             i = int(_index(t, np.array([time_s]))[0])
-            trail = None
+            trail = np.empty((0, r.n, r.p))
             if self.trail_seconds > 0:
                 K = MAX_TRAIL_POINTS
                 back = time_s - self.trail_seconds * (1.0 - np.arange(K) / (K - 1))
-                idx = np.unique(np.minimum(_index(t, back), i))
-                trail = q[idx]
+                trail = q[np.unique(np.minimum(_index(t, back), i))]
             ended = len(t) > 1 and time_s - t[-1] > 1.5 * (t[-1] - t[0]) / (len(t) - 1)
             caption = f"{label} (log ends at {t[-1]:.2f} s)" if ended else label
-            image = r.frame(q[i], target[i], obstacles[i], t[i], caption,
-                            trail if trail is not None else np.empty((0, r.n, r.p)))
+            states.append((q[i], target[i], obstacles[i], t[i], caption, trail))
+        fits = [r.fit_distance(q, target, trail) for r, (q, target, _, _, _, trail) in zip(self.renderers, states)]
+        shared = max(fits) if len(fits) > 1 and None not in fits else None
+        for j, (state, r) in enumerate(zip(states, self.renderers)):
             row, col = divmod(j, self.cols)
-            canvas[row * H:(row + 1) * H, col * W:(col + 1) * W] = image
+            canvas[row * H:(row + 1) * H, col * W:(col + 1) * W] = r.frame(*state, distance=shared)
         return canvas
 
     def close(self) -> None:
@@ -600,17 +658,62 @@ class _Tiles:
 # ---------------------------------------------------------------- writers
 
 class _GifWriter:
-    def __init__(self, path: Path, fps: float):
-        import imageio.v3 as iio
+    """A GIF written frame by frame (Pillow's GIF blocks), so that it holds two frames, never the clip: the first
+    frame whole on its own 256-colour palette, each later one only the rectangle that changed, on a palette of
+    its own; a frame equal to the one before lengthens that one. Frame k ends at k·1000/fps ms rounded to the
+    GIF's centiseconds, so that the clip lasts what it should."""
 
-        self._file = iio.imopen(path, "w", plugin="pillow", extension=".gif")
-        self._duration = 1000.0 / fps
+    def __init__(self, path: Path, fps: float):
+        from PIL import GifImagePlugin, Image
+
+        self._gif, self._image = GifImagePlugin, Image
+        self._file = open(path, "wb")
+        self._frame_ms = 1000.0 / fps
+        self._count = 0  # frames appended
+        self._previous = None  # the last frame appended (RGB)
+        self._pending = None  # [P image, offset, first frame index]: written once its duration is known
+
+    def _palette_image(self, rgb: np.ndarray):
+        return self._image.fromarray(np.ascontiguousarray(rgb)).convert("P", palette=self._image.Palette.ADAPTIVE)
 
     def append(self, image: np.ndarray) -> None:
-        self._file.write(image, duration=self._duration, loop=0, is_batch=False)
+        image = np.asarray(image, dtype=np.uint8)[..., :3]
+        if self._previous is None:
+            first = self._palette_image(image)
+            header, _ = self._gif.getheader(first, None, {"loop": 0, "duration": self._frame_ms})
+            self._file.write(b"".join(header))
+            self._file.flush()
+            self._pending = [first, (0, 0), 0, False]
+        else:
+            changed = np.any(image != self._previous, axis=2)
+            if changed.any():
+                rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
+                top, bottom, left, right = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+                self._flush()
+                self._pending = [self._palette_image(image[top:bottom, left:right]), (int(left), int(top)),
+                                 self._count, True]
+        self._previous = image.copy()
+        self._count += 1
+
+    def _flush(self) -> None:
+        """Write the pending frame, which lasts until the frame now appended (self._count)."""
+        if self._pending is None:
+            return
+        im, offset, since, local = self._pending
+        centiseconds = round(self._count * self._frame_ms / 10) - round(since * self._frame_ms / 10)
+        params = {"duration": 10 * max(1, centiseconds)}
+        if local:
+            params["include_color_table"] = True
+        self._file.write(b"".join(self._gif.getdata(im, offset, **params)))
+        self._file.flush()  # on disk now: the process holds no written frame
+        self._pending = None
 
     def close(self) -> None:
-        self._file.close()
+        try:
+            self._flush()
+            self._file.write(b";")
+        finally:
+            self._file.close()
 
 
 class _Mp4Writer:
@@ -629,8 +732,8 @@ class _Mp4Writer:
 
 
 class VideoFile:
-    """A video being written: frames go to the encoder as they come (an mp4 holds none in memory; a GIF holds
-    them until close), into a hidden partial file that ``close()`` renames to ``path`` once the encoder
+    """A video being written: frames go to the encoder as they come (an mp4 or a GIF holds none of the earlier
+    ones in memory), into a hidden partial file that ``close()`` renames to ``path`` once the encoder
     has finished it. A write that fails is an OutputError naming the file, and nothing is left behind."""
 
     def __init__(self, path: Path, fps: float):
@@ -733,11 +836,6 @@ def render_video(runs, out_path, fps=30, speed=1.0, width=640, height=480, camer
             raise ScenarioError(f"width, height: an mp4 (yuv420p) needs even sizes, got {width}x{height}")
         if not ok:
             path = path.with_suffix(".gif")
-    gif = path.suffix.lower() == ".gif"
-    W, H = tiled_size(len(runs), width, height)
-    if gif and len(times) * W * H * 3 > GIF_MEMORY_LIMIT:
-        raise ScenarioError(f"{path}: {len(times)} frames of {W}x{H} are too many for a GIF (all are held "
-                            "in memory until written); raise the speed, lower fps or size, or write an mp4")
     frames = iter_frames(runs, times, width, height, camera, trail_seconds)
     first = next(frames)  # GL and camera errors before a file is opened
     video = VideoFile(path, float(fps))

@@ -94,15 +94,92 @@ def test_tiles_are_the_single_runs_side_by_side_in_lockstep(tmp_path, case1):
     tiled = render.render_video([("irpd_smc", sc, a), ("pd_smc", sc, b)], tmp_path / "t.mp4", fps=10,
                                 width=W, height=H)
     assert _frames(tiled).shape == (5, H, 2 * W, 3)
-    both = iio.imread(render.render_still([("irpd_smc", sc, a), ("pd_smc", sc, b)], tmp_path / "t.png", 0.3,
+    # two tiles of one log need one view: each tile is that run rendered alone
+    both = iio.imread(render.render_still([("irpd_smc", sc, a), ("pd_smc", sc, a)], tmp_path / "t.png", 0.3,
                                           width=W, height=H))
     left = iio.imread(render.render_still([("irpd_smc", sc, a)], tmp_path / "a.png", 0.3, width=W, height=H))
-    right = iio.imread(render.render_still([("pd_smc", sc, b)], tmp_path / "b.png", 0.3, width=W, height=H))
+    right = iio.imread(render.render_still([("pd_smc", sc, a)], tmp_path / "b.png", 0.3, width=W, height=H))
     np.testing.assert_array_equal(both[:, :W], left)
     np.testing.assert_array_equal(both[:, W:], right)
     assert not np.array_equal(left, right)  # the captions name different controllers
     four = iio.imread(render.render_still([("x", sc, a)] * 4, tmp_path / "4.png", 0.3, width=W, height=H))
     assert four.shape == (2 * H, 2 * W, 3)
+
+
+def _bar_pixels(tile, renderer):
+    """The length of the scale bar drawn in a tile's bottom-left box: the longest run of white pixels in the box's
+    rows (the label's glyph strokes are a few pixels each)."""
+    h = int(renderer._con.charHeight)
+    white = np.all(tile[-(h + 2 * max(2, h // 5)):] == 255, axis=2)
+    longest = 0
+    for line in white:
+        run = 0
+        for on in line:
+            run = run + 1 if on else 0
+            longest = max(longest, run)
+    return longest
+
+
+@pytest.mark.parametrize("name", ["paper_case1_2d", "paper_case2_3d"])
+def test_tiles_share_one_scale_and_draw_the_same_scale_bar(name):
+    """A tile whose formation is spread 3 times wider needs a wider view; the other tile shows the same scale
+    (the same 1 m is the same pixels in both, through the camera MuJoCo drew with), not its own closer view."""
+    sc = load_scenario(name)
+    row = simulate(sc, "irpd_smc", duration=0.3).row(0)
+    target = row["target"][:, None, :]
+    spread = {**row, "q": target + 3.0 * (row["q"] - target)}
+    tiles = render._Tiles(render._check_runs([("a", sc, row), ("spread", sc, spread)]), W, H, "auto", 3.0)
+    alone = render._Tiles(render._check_runs([("a", sc, row)]), W, H, "auto", 3.0)
+    try:
+        canvas, single = tiles.frame(0.2), alone.frame(0.2)
+        per_metre = []
+        centre = row["target"][int(render._index(row["t"], np.array([0.2]))[0])]
+        for r in tiles.renderers:
+            ends = render._xyz(np.stack([centre, centre + np.eye(sc.dim)[0]]))
+            (p0, p1), _ = _project(r, ends)
+            per_metre.append(np.linalg.norm(p1 - p0))
+        assert per_metre[0] == pytest.approx(per_metre[1], rel=1e-6)
+        mpp = [r.metres_per_pixel for r in tiles.renderers]
+        assert mpp[0] == pytest.approx(mpp[1], rel=1e-12)
+        assert mpp[0] > 1.5 * alone.renderers[0].metres_per_pixel  # the spread tile's view, not its own
+        lengths = [r.scale_bar_length() for r in tiles.renderers]
+        assert lengths[0] == lengths[1] and lengths[0][1] == round(lengths[0][0] / mpp[0])
+        assert 0.1 * W <= lengths[0][1] <= 0.4 * W
+        left, right = tiles.renderers
+        assert _bar_pixels(canvas[:, :W], left) == _bar_pixels(canvas[:, W:], right) == lengths[0][1]
+        assert _bar_pixels(single, alone.renderers[0]) == alone.renderers[0].scale_bar_length()[1]
+    finally:
+        tiles.close()
+        alone.close()
+
+
+def test_a_gif_is_written_as_its_frames_come_and_decodes_to_them(tmp_path):
+    """Each frame reaches the file before the next is rendered (no frame buffered beyond the one whose duration
+    is still open); equal frames make one longer frame; the decoded clip is the frames given, for its length."""
+    from PIL import Image, ImageSequence
+
+    frames = []
+    for k in range(6):
+        image = np.full((H, W, 3), 240, np.uint8)
+        image[10:30, 10 + 12 * k:30 + 12 * k] = (200, 30, 30)
+        image[60:70, :] = (30, 30, 200) if k % 2 else (30, 200, 30)
+        frames.append(image)
+    frames.insert(3, frames[2].copy())  # a frame equal to the one before
+    video = render.VideoFile(tmp_path / "a.gif", fps=10)
+    sizes = []
+    for image in frames:
+        video.append(image)
+        sizes.append(video.partial.stat().st_size)
+    assert sizes[1] > sizes[0] > 0 and sizes[2] > sizes[1]  # frame k is on disk once frame k + 1 came
+    assert sizes[3] == sizes[2] < sizes[4]  # the repeat only lengthens the frame before it
+    assert video.close() == tmp_path / "a.gif"
+    with Image.open(tmp_path / "a.gif") as gif:
+        decoded = [(np.asarray(f.convert("RGB")), f.info["duration"]) for f in ImageSequence.Iterator(gif)]
+    distinct = frames[:3] + frames[4:]
+    assert len(decoded) == len(distinct)
+    for (image, _), expected in zip(decoded, distinct):
+        np.testing.assert_array_equal(image, expected)
+    assert [ms for _, ms in decoded] == [100, 100, 200, 100, 100, 100]  # 7 frames at 10 fps: 0.7 s
 
 
 def test_from_saved_run_renders_the_frames_of_a_fresh_run(tmp_path, capsys):
