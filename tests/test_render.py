@@ -107,17 +107,12 @@ def test_tiles_are_the_single_runs_side_by_side_in_lockstep(tmp_path, case1):
 
 
 def _bar_pixels(tile, renderer):
-    """The length of the scale bar drawn in a tile's bottom-left box: the longest run of white pixels in the box's
-    rows (the label's glyph strokes are a few pixels each)."""
+    """The length of the scale bar drawn in a tile's bottom-left box: the longest run of white pixels that starts
+    where the bar does (2 paddings from the left; a dark gap follows it, then the label)."""
     h = int(renderer._con.charHeight)
-    white = np.all(tile[-(h + 2 * max(2, h // 5)):] == 255, axis=2)
-    longest = 0
-    for line in white:
-        run = 0
-        for on in line:
-            run = run + 1 if on else 0
-            longest = max(longest, run)
-    return longest
+    pad = max(2, h // 5)
+    white = np.all(tile[-(h + 2 * pad):, 2 * pad:] == 255, axis=2)
+    return max(int(np.argmin(np.append(line, False))) for line in white)
 
 
 @pytest.mark.parametrize("name", ["paper_case1_2d", "paper_case2_3d"])

@@ -30,6 +30,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import FuncFormatter, NullFormatter  # noqa: E402
 
 from ..core.metrics import METRIC_UNITS, final_window_length  # noqa: E402
 from ..files import atomic_write  # noqa: E402
@@ -125,6 +126,18 @@ def _positive(values: np.ndarray) -> np.ndarray:
     return np.where(values > 0, values, np.nan)
 
 
+PLAIN = FuncFormatter(lambda v, _: f"{v:g}")  # 0.3 and 1e-05, not 3 × 10⁻¹ and 10⁻⁵
+
+
+def _plain_log_labels(ax, axis=None, limits=None) -> None:
+    """Tick labels of a log axis (default: ax's y axis) as plain numbers; within about a decade the minor ticks
+    (2, 3, … 9 × 10^k) are labelled, beyond none of them."""
+    axis = ax.yaxis if axis is None else axis
+    low, high = ax.get_ylim() if limits is None else limits
+    axis.set_major_formatter(PLAIN)
+    axis.set_minor_formatter(PLAIN if 0 < low and high / low < 30 else NullFormatter())
+
+
 def _final_window(ax, t) -> None:
     """Shade the final window (core.metrics.final_window_length), over which the verdict's means are taken."""
     t = np.asarray(t, dtype=float)
@@ -141,6 +154,7 @@ def _time_panel(ax, t, values, what, ylabel):
     for i in range(values.shape[1]):
         ax.semilogy(t, _positive(values[:, i]), color=ROBOT_CMAP(i % 10), lw=0.9, label=f"{what} {i}")
     _final_window(ax, t)
+    _plain_log_labels(ax)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(ylabel)
     if zeros:
@@ -148,24 +162,43 @@ def _time_panel(ax, t, values, what, ylabel):
     ax.legend(fontsize=6, ncol=2, loc="upper right")
 
 
-def _force_panel(ax, t, tau, ctrlrange, title: str, axes=None, legend: bool = True):
-    """Commanded forces against the actuators' range: colour = robot; with ``axes`` only those axes (an index
-    list), else every axis, line style = axis."""
-    axes = range(tau.shape[2]) if axes is None else axes
-    for i in range(tau.shape[1]):
-        for a in axes:
-            ax.plot(t, tau[:, i, a], color=ROBOT_CMAP(i % 10), lw=0.7, ls=AXIS_STYLES[a],
-                    label=f"robot {i}" if a == axes[0] else None)
+def _force_panel(ax, t, tau, ctrlrange, title: str, axes=None, legend: bool = True, inset: bool = False):
+    """Commanded forces against the actuators' range: colour = robot; with ``axes`` one axis (a one-index list),
+    else every axis, line style = axis. ``inset``: the final window again in an inset on its own scale (the
+    steady-state forces, a few newtons under a ±100 N range)."""
+    axes = list(range(tau.shape[2])) if axes is None else list(axes)
+    styles = {a: AXIS_STYLES[a] if len(axes) > 1 else "-" for a in axes}
+
+    def draw(target, keep=slice(None)):
+        for i in range(tau.shape[1]):
+            for a in axes:
+                target.plot(t[keep], tau[keep, i, a], color=ROBOT_CMAP(i % 10), lw=0.7, ls=styles[a],
+                            label=f"robot {i}" if a == axes[0] else None)
+
+    draw(ax)
     for k, bound in enumerate(np.asarray(ctrlrange, dtype=float)):
         ax.axhline(bound, color="k", lw=0.8, ls=(0, (4, 2)), label="ctrlrange" if k == 0 else None)
     if len(axes) > 1:
         for a in axes:  # the line styles' key
-            ax.plot([], [], color="grey", lw=0.7, ls=AXIS_STYLES[a], label=f"axis {'xyz'[a]}")
+            ax.plot([], [], color="grey", lw=0.7, ls=styles[a], label=f"axis {'xyz'[a]}")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("commanded force τ (N)" if len(axes) > 1 else f"commanded force τ_{'xyz'[axes[0]]} (N)")
     ax.set_title(title, fontsize=8)
+    if inset and len(t) > 1:
+        start = float(t[-1]) - final_window_length(float(t[-1] - t[0]))
+        zoom = ax.inset_axes([0.42, 0.58, 0.55, 0.32])
+        keep = t >= start
+        draw(zoom, keep)
+        values = tau[keep][..., axes]
+        if np.isfinite(values).any():  # at least 2 % of the range tall: no micro-newton wiggles blown up
+            low, high = float(np.nanmin(values)), float(np.nanmax(values))
+            half = 0.55 * max(high - low, 0.02 * float(np.max(np.abs(ctrlrange))))
+            zoom.set_ylim((low + high) / 2 - half, (low + high) / 2 + half)
+        zoom.ticklabel_format(axis="y", useOffset=False)
+        zoom.set_title(f"final window, {start:.4g}–{float(t[-1]):.4g} s (N)", fontsize=6, pad=2)
+        zoom.tick_params(labelsize=5, pad=1)
     if legend:
-        ax.legend(fontsize=6, ncol=2, loc="upper right")
+        ax.legend(fontsize=6, ncol=2, loc="lower right")
 
 
 def run_figure(data: dict, scenario: str, controller: str, path: Path) -> Path:
@@ -184,7 +217,7 @@ def run_figure(data: dict, scenario: str, controller: str, path: Path) -> Path:
         _mark_faults(ax, data)
     ax = fig.add_subplot(grid[1, 2])
     _mark_faults(ax, data)
-    _force_panel(ax, t, data["env_tau"], data["ctrlrange"], "commanded forces, whole run")
+    _force_panel(ax, t, data["env_tau"], data["ctrlrange"], "commanded forces, whole run", inset=True)
     ax = fig.add_subplot(grid[1, 3])
     _force_panel(ax, data["head_t"], data["head_tau"], data["ctrlrange"], f"commanded forces, first {HEAD_SECONDS:g} s",
                  legend=False)
@@ -214,6 +247,7 @@ def comparison_figure(runs: dict, scenario: str, path: Path) -> Path:
     first = next(iter(runs.values()))
     for ax, (ylabel, title) in zip(axes.flat, labels):
         _final_window(ax, first["env_t"])
+        _plain_log_labels(ax)
         ax.set_xlabel("t (s)")
         ax.set_ylabel(ylabel)
         ax.set_title(title, fontsize=9)
@@ -242,7 +276,7 @@ def forces_figure(runs: dict, scenario: str, path: Path, names=("irpd_smc", "rpd
                                                 (data["head_t"], data["head_tau"], f"first {HEAD_SECONDS:g} s"))):
                 ax = axes[a, 2 * col + k]
                 _force_panel(ax, t, tau, data["ctrlrange"], f"{name}, axis {'xyz'[a]}, {span}", axes=[a],
-                             legend=(col, k) == (0, 0))
+                             legend=(col, k) == (0, 0), inset=k == 0)
                 ax.title.set_color(controller_colour(name))
         axes[0, 2 * col].set_title(f"{name}, axis x, whole run (peak |τ| {peak:.1f} N)", fontsize=8,
                                    color=controller_colour(name))
@@ -336,8 +370,8 @@ def pareto_figure(board, suite: str, path: Path) -> Path:
     front (the controllers no other is lower than on both) as a staircase, and the lines where each term is 1
     (the tracking error at the tolerance, a commanded peak at the actuators' bound). Log axes where every value
     is positive."""
-    fig, ax = plt.subplots(figsize=(8.5, 5.2))
-    fig.subplots_adjust(left=0.1, right=0.66, bottom=0.12, top=0.9)
+    fig, ax = plt.subplots(figsize=(9.5, 5.2))
+    fig.subplots_adjust(left=0.1, right=0.64, bottom=0.12, top=0.88)
     names = [e["controller"] for e in board]
     drawn = [e for e in board if e["median_tracking_term"] is not None and e["median_effort_term"] is not None]
     for e in drawn:
@@ -357,14 +391,16 @@ def pareto_figure(board, suite: str, path: Path) -> Path:
     if values and min(values) > 0:
         ax.set_xscale("log")
         ax.set_yscale("log")
+        _plain_log_labels(ax, ax.xaxis, ax.get_xlim())
+        _plain_log_labels(ax, ax.yaxis, ax.get_ylim())
     if not drawn:
         ax.text(0.5, 0.5, "no run has tracking_final, torque_peak and saturation_fraction", ha="center",
                 transform=ax.transAxes)
     ax.set_xlabel(TRACKING_TERM_LABEL, fontsize=8)
     ax.set_ylabel(EFFORT_TERM_LABEL, fontsize=8)
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), title="rank. controller", title_fontsize=7)
-    ax.set_title(f"suite {suite}: tracking against effort per controller (medians over its runs; lower left is "
-                 "better; the rank adds the two terms)", fontsize=9)
+    ax.set_title(f"suite {suite}: tracking against effort per controller\n(medians over its runs; lower left is "
+                 "better; equal success ranks by the sum of the two terms)", fontsize=9)
     return _save(fig, path)
 
 

@@ -179,10 +179,10 @@ def write_report(path: Path, summary, grid_keys, figures: dict, units, runs, boa
                   "ranks below one that stays within them. Also in `leaderboard.csv`.", "",
                   "| " + " | ".join(map(header, titles)) + " |", "|" + "---|" * len(titles)]
         lines += ["| " + " | ".join(row) + " |" for row in cells]
-        for path in figures.get(f"leaderboard__{safe_name(suite)}", []):
-            what = ("tracking against effort, the Pareto front" if Path(path).name.startswith("pareto__")
+        for figure in figures.get(f"leaderboard__{safe_name(suite)}", []):
+            what = ("tracking against effort, the Pareto front" if Path(figure).name.startswith("pareto__")
                     else "success per scenario and controller")
-            lines += ["", f"![{what}](figures/{Path(path).name})"]
+            lines += ["", f"![{what}](figures/{Path(figure).name})"]
         lines.append("")
     for (title, cols, rows, best), tag in zip(comparison_tables(summary, grid_keys), _table_tags(summary, grid_keys)):
         lines += [f"## {title}", "", "| " + " | ".join(map(header, cols)) + " |", "|" + "---|" * len(cols)]

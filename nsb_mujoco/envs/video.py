@@ -2,8 +2,8 @@
 
 ``RecordEpisodes(env, "run.mp4", fps=30)`` wraps an env made with ``render_mode="rgb_array"``: at
 ``reset()`` and then at most ``fps`` times per simulated second it renders a frame and hands it to the
-encoder at once, so an mp4's memory stays that of one frame however long the episodes (a GIF holds its
-frames until ``close()``). The env's control period is often 1 ms: a frame per step would be a video
+encoder at once, so an mp4's or a GIF's memory stays that of a frame or two however long the episodes
+(render.VideoFile). The env's control period is often 1 ms: a frame per step would be a video
 of 1000 frames per simulated second. Every episode goes into the one file; ``close()`` finishes it
 (until then it is a hidden partial file beside it). Gymnasium's ``RecordVideo`` instead keeps every
 frame of an episode in memory (about 0.9 GB for 1,000 frames of 640x480) and needs ``moviepy``.
