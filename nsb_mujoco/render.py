@@ -659,9 +659,12 @@ class _Tiles:
 
 class _GifWriter:
     """A GIF written frame by frame (Pillow's GIF blocks), so that it holds two frames, never the clip: the first
-    frame whole on its own 256-colour palette, each later one only the rectangle that changed, on a palette of
-    its own; a frame equal to the one before lengthens that one. Frame k ends at k·1000/fps ms rounded to the
-    GIF's centiseconds, so that the clip lasts what it should."""
+    frame whole, each later one only the rectangle that changed, each on a 255-colour palette of its own (fast
+    octree quantization) whose 256th entry is transparent, which the pixels that did not change take (they
+    compress to little); a frame equal to the one before lengthens that one. Frame k ends at k·1000/fps ms rounded
+    to the GIF's centiseconds, so that the clip lasts what it should."""
+
+    CLEAR = 255  # the palette index of "unchanged: show the frame before"
 
     def __init__(self, path: Path, fps: float):
         from PIL import GifImagePlugin, Image
@@ -671,10 +674,19 @@ class _GifWriter:
         self._frame_ms = 1000.0 / fps
         self._count = 0  # frames appended
         self._previous = None  # the last frame appended (RGB)
-        self._pending = None  # [P image, offset, first frame index]: written once its duration is known
+        self._pending = None  # (P image, offset, first frame index, local palette): written once its duration is known
 
-    def _palette_image(self, rgb: np.ndarray):
-        return self._image.fromarray(np.ascontiguousarray(rgb)).convert("P", palette=self._image.Palette.ADAPTIVE)
+    def _palette_image(self, rgb: np.ndarray, unchanged: np.ndarray | None = None):
+        """rgb on its own palette of CLEAR colours; pixels where ``unchanged`` is set take the index CLEAR."""
+        image = self._image.fromarray(np.ascontiguousarray(rgb)).quantize(self.CLEAR,
+                                                                          method=self._image.Quantize.FASTOCTREE)
+        if unchanged is not None and unchanged.any():
+            indices = np.asarray(image).copy()
+            indices[unchanged] = self.CLEAR
+            palette = image.getpalette()
+            image = self._image.fromarray(indices, mode="P")
+            image.putpalette(palette + [0, 0, 0] * (256 - len(palette) // 3))
+        return image
 
     def append(self, image: np.ndarray) -> None:
         image = np.asarray(image, dtype=np.uint8)[..., :3]
@@ -683,15 +695,15 @@ class _GifWriter:
             header, _ = self._gif.getheader(first, None, {"loop": 0, "duration": self._frame_ms})
             self._file.write(b"".join(header))
             self._file.flush()
-            self._pending = [first, (0, 0), 0, False]
+            self._pending = (first, (0, 0), 0, False)
         else:
             changed = np.any(image != self._previous, axis=2)
             if changed.any():
                 rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
-                top, bottom, left, right = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+                box = np.s_[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
                 self._flush()
-                self._pending = [self._palette_image(image[top:bottom, left:right]), (int(left), int(top)),
-                                 self._count, True]
+                self._pending = (self._palette_image(image[box], ~changed[box]), (int(cols[0]), int(rows[0])),
+                                 self._count, True)
         self._previous = image.copy()
         self._count += 1
 
@@ -699,12 +711,12 @@ class _GifWriter:
         """Write the pending frame, which lasts until the frame now appended (self._count)."""
         if self._pending is None:
             return
-        im, offset, since, local = self._pending
+        image, offset, since, local = self._pending
         centiseconds = round(self._count * self._frame_ms / 10) - round(since * self._frame_ms / 10)
         params = {"duration": 10 * max(1, centiseconds)}
-        if local:
-            params["include_color_table"] = True
-        self._file.write(b"".join(self._gif.getdata(im, offset, **params)))
+        if local:  # its own palette, CLEAR transparent, drawn over the frame before (disposal 1: keep it)
+            params.update(include_color_table=True, transparency=self.CLEAR, disposal=1)
+        self._file.write(b"".join(self._gif.getdata(image, offset, **params)))
         self._file.flush()  # on disk now: the process holds no written frame
         self._pending = None
 
