@@ -53,7 +53,13 @@ def test_the_run_figure_has_log_error_axes_the_final_window_and_legends(drawn, c
     assert {f"robot {i}" for i in range(6)} <= set(_legend_texts(tracking))
     assert {"robot 0", "ctrlrange", "axis x", "axis y", "axis z"} <= set(_legend_texts(forces))
     assert forces.get_ylabel() == "commanded force τ (N)" and forces.get_yscale() == "linear"
-    title = fig._suptitle.get_text()
+    (inset,) = forces.child_axes  # the final window again, on its own scale
+    end = float(data["env_t"][-1])
+    assert inset.get_title().startswith("final window") and not head.child_axes
+    assert all(line.get_xdata().min() >= 0.8 * end - 1e-9 for line in inset.get_lines())
+    low, high = inset.get_ylim()
+    assert high - low >= 0.02 * 100.0 and high - low < forces.get_ylim()[1] - forces.get_ylim()[0]
+    title = fig.get_suptitle()
     assert title.startswith("paper_case2_3d, controller irpd_smc: trajectories, errors") and "log scale" in title
 
 
@@ -65,7 +71,7 @@ def test_the_comparison_figure_draws_every_panel_on_a_log_axis_with_a_legend(dra
     assert set(_legend_texts(axes[0])) == {"irpd_smc", "rpd_smc", "final window"}
     assert "actuator bound" in _legend_texts(axes[3])
     assert [ax.get_title() for ax in axes][0] == "position tracking error of the worst robot"
-    assert "how each controller's errors and largest force evolve" in drawn[0]._suptitle.get_text()
+    assert "how each controller's errors and largest force evolve" in drawn[0].get_suptitle()
 
 
 def test_the_forces_figure_has_a_panel_per_axis_and_a_legend_of_robots_and_ctrlrange(drawn, case2_runs, tmp_path):
@@ -83,7 +89,7 @@ def test_the_forces_figure_has_a_panel_per_axis_and_a_legend_of_robots_and_ctrlr
     data = case2_runs["irpd_smc"]
     np.testing.assert_array_equal(grid[1, 0].get_lines()[2].get_ydata(), data["env_tau"][:, 2, 1])  # robot 2, y
     assert grid[0, 0].get_title().startswith("irpd_smc") and grid[0, 2].get_title().startswith("rpd_smc")
-    assert "per axis against the actuators' range" in fig._suptitle.get_text()
+    assert "per axis against the actuators' range" in fig.get_suptitle()
 
 
 def test_the_heat_map_has_a_colour_bar_from_0_to_1(drawn, tmp_path):
