@@ -345,8 +345,10 @@ def leaderboard_figure(scenarios, controllers, rates, suite: str, path: Path) ->
     """The success rate of each scenario (rows) × controller (columns), 0 red to 1 green (its colour bar), the
     share written in each cell ("—" where not run)."""
     grid = np.array([[np.nan if r is None else r for r in line] for line in rates], dtype=float)
-    fig, ax = plt.subplots(figsize=(2.6 + 0.9 * len(controllers), 1.2 + 0.42 * len(scenarios)))
-    fig.subplots_adjust(left=min(0.5, 0.25 + 0.012 * max(map(len, scenarios))), right=0.9, bottom=0.3, top=0.9)
+    labels = 0.3 + 0.065 * max(map(len, scenarios))  # inches for the scenario names (8 pt)
+    width = labels + 1.4 + 0.9 * len(controllers)
+    fig, ax = plt.subplots(figsize=(width, 1.4 + 0.42 * len(scenarios)))
+    fig.subplots_adjust(left=labels / width, right=1 - 1.1 / width, bottom=0.3, top=0.86)
     image = ax.imshow(np.ma.masked_invalid(grid), cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
     for i in range(len(scenarios)):
         for j in range(len(controllers)):
@@ -356,7 +358,7 @@ def leaderboard_figure(scenarios, controllers, rates, suite: str, path: Path) ->
     bar = fig.colorbar(image, ax=ax, fraction=0.05, pad=0.02)
     bar.set_label("share of runs that did the task", fontsize=8)
     bar.ax.tick_params(labelsize=7)
-    ax.set_title(f"suite {suite}: share of each scenario's runs that did the task, per controller", fontsize=10)
+    ax.set_title(f"suite {suite}: share of each scenario's runs that did the task,\nper controller", fontsize=9)
     return _save(fig, path)
 
 
