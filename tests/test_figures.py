@@ -133,5 +133,5 @@ def test_the_sweep_figure_labels_each_metric_with_its_unit(drawn, tmp_path):
              "saturation_fraction": 0.0, "control_variation": 0.01} for m in (1, 2)]
     figures.sweep_figure(rows, "s", "robots.mass", tmp_path / "s.png")
     labels = [ax.get_ylabel() for ax in drawn[0].axes]
-    assert labels == ["tracking_final (m)", "spacing_error_final (m)", "radius_error_final (m)", "torque_peak (N)",
-                      "saturation_fraction (share)", "control_variation (N)"]
+    assert labels == ["tracking_final (m)", "radius_error_final (m)", "spacing_error_final (m)", "torque_peak (N)",
+                      "saturation_fraction (share)", "control_variation (N)"]  # core.metrics.METRICS' order
