@@ -22,8 +22,12 @@ from .schedules.randomize import ObstaclePlacement, RandomizeConfig
 from .errors import ScenarioError
 from .schedules.faults import FAULT_KINDS, RING_MINIMUM, FaultPiece, disabling
 from .schedules.motion import Motion
+from . import scenario_schema as schema
+from .scenario_schema import MAX_MAGNITUDE, REQUIRED, Relative, default_of, keys_of, required_of
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "validate", "shipped_scenarios"]
+
+_chi = lambda name: default_of(f"outer.chi.{name}")  # noqa: E731
 
 
 def scenario_dir() -> Path:
@@ -38,13 +42,15 @@ def shipped_scenarios() -> list[str]:
 
 @dataclass(frozen=True)
 class ChiConfig:
-    mode: str = "adaptive"  # adaptive (eq. 26) | constant
-    value: float = 1.0  # used in constant mode
-    rho: float = 0.1  # ϱ
-    r: float = 4.0  # sliding constant in eq. (26)
-    gamma: float = 4.0  # γ in eq. 26 (the paper leaves it undefined: γ = r unless set)
-    min: float = 1.0
-    max: float = 50.0
+    """Section ``outer.chi`` (defaults: the schema's)."""
+
+    mode: str = _chi("mode")  # adaptive (eq. 26) | constant
+    value: float = _chi("value")  # used in constant mode
+    rho: float = _chi("rho")  # ϱ
+    r: float = _chi("r")  # sliding constant in eq. (26)
+    gamma: float = _chi("r")  # γ in eq. 26 (the paper leaves it undefined: γ = r unless set)
+    min: float = _chi("min")
+    max: float = _chi("max")
 
 
 @dataclass(frozen=True)
@@ -61,7 +67,7 @@ class OuterConfig:
     target_feedforward: str  # none | radial | translation
     centroid_gain: float = 0.0  # Λ_4 of the centroid task (outer.centroid_task.gain); 0: no centroid task
     robot_distance: float = 0.0  # d_r of inter-robot avoidance (outer.robot_avoidance.distance); 0: none
-    max_reference_speed: float = 50.0  # m/s: a robot's composed q̇_d is scaled down to this (a singular task)
+    max_reference_speed: float = default_of("outer.max_reference_speed")  # m/s: a robot's composed q̇_d is scaled down to this (a singular task)
     ring_auto: bool = False  # ring_order: auto — each run's ring is sorted from its own starts (Scenario.rings)
 
 
@@ -78,10 +84,10 @@ class SuccessTolerances:
     minimum_separation: float = 0.0
     # two robots closer than this at some step of the final window fail the task (success.final_separation, m);
     # 0 (the default): not judged
-    final_separation: float = 0.0
+    final_separation: float = default_of("success.final_separation")
     # forbid (the default): two working robots' bodies that overlap, or a robot's and an obstacle's, fail the task;
     # allow: robots are points to the verdict (success.collisions)
-    collisions: str = "forbid"
+    collisions: str = default_of("success.collisions")
 
 
 @dataclass(frozen=True)
@@ -113,16 +119,18 @@ class Scenario:
     success: SuccessTolerances
     controller: dict = field(default_factory=dict)  # gain overrides, checked by the controller
     disturbance: tuple[DisturbancePiece, ...] = ()
-    position_noise_std: float = 0.0
-    velocity_noise_std: float = 0.0
-    divergence_distance: float = 1e3  # m from the target
-    velocity_bound: float = 1e3
+    position_noise_std: float = default_of("noise.position_std")
+    velocity_noise_std: float = default_of("noise.velocity_std")
+    divergence_distance: float = default_of("divergence.distance")  # m from the target
+    velocity_bound: float = default_of("divergence.velocity")
     faults: tuple[FaultPiece, ...] = ()
     randomize: RandomizeConfig | None = None  # per-seed draws (schedules.randomize); None: every seed alike
     raw: dict = field(default_factory=dict, repr=False)  # the validated mapping, overrides applied
     # the key=value overrides applied to the file (Override: with the flags they came from), for messages that
     # blame them (a controller's options are checked when it is built)
     overrides: tuple = field(default=(), repr=False, compare=False)
+    # every plain key of the schema (scenario_schema.plain_keys) by path, as validated, defaults filled in
+    settings: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def draws_per_seed(self) -> bool:
@@ -178,7 +186,6 @@ class Scenario:
 
 # ---------------------------------------------------------------- validation
 
-MAX_MAGNITUDE = 1e10  # MuJoCo's mjMAXVAL: a larger position, velocity or acceleration is "bad" to MuJoCo
 MIN_MASS = 1e-15  # MuJoCo's mjMINVAL: a lighter moving body does not compile
 
 
@@ -187,6 +194,44 @@ class _Checker:
 
     def __init__(self, source: str):
         self.source = source
+        self.values: dict[str, Any] = {}  # the plain keys read so far, by path: Scenario.settings
+
+    def keep(self, path: str, value):
+        """Record the value of plain key ``path`` that its own code checked; return it."""
+        self.values[path] = value
+        return value
+
+    def section(self, value, path: str, where: str | None = None) -> dict:
+        """Section ``path`` of the schema (``obstacles[k]``; at ``where``, ``obstacles[2]``): a mapping of its
+        keys, the required ones given."""
+        return self.mapping(path if where is None else where, value, keys_of(path), required_of(path))
+
+    def setting(self, section: dict, path: str, *, where: str | None = None, n: int | None = None,
+                relative: dict | None = None):
+        """The value of plain key ``path`` in ``section`` (its mapping), checked as the schema says, its default
+        where absent (a :class:`Relative` default from ``relative`` or a key read before); kept by path."""
+        key = schema.key(path)
+        where = path if where is None else where
+        value = section.get(key.name, REQUIRED)
+        if value is REQUIRED or (value is None and key.nullable):
+            value = key.default
+            if isinstance(value, Relative):
+                base = (relative or {}).get(value.of, self.values.get(value.of))
+                value = base if value.factor == 1.0 else value.factor * base
+        if value is REQUIRED:
+            self.fail(where, "missing required key")
+        if key.kind is bool:
+            value = self.boolean(where, value)
+        elif key.choices:
+            value = self.choice(where, value, key.choices)
+        elif key.kind == "per_robot":
+            value = self.per_robot(where, value, n, positive=key.positive, nonnegative=key.nonnegative,
+                                   limit=key.limit)
+        elif key.kind in (float, int):
+            value = self.number(where, value, **key.number_bounds())
+        if "[" not in path:
+            self.values[path] = value
+        return value
 
     def fail(self, path: str, message: str) -> None:
         raise ScenarioError(f"{self.source}: {path}: {message}")
@@ -271,14 +316,8 @@ def _join(path: str, key) -> str:
     return f"{path}.{key}" if path else str(key)
 
 
-_TOP_KEYS = {"name", "description", "dim", "duration", "timestep", "control_decimation", "seed",
-             "robots", "target", "obstacles", "outer", "controller", "disturbance", "noise",
-             "divergence", "physics", "faults", "success", "randomize"}
-_ROBOT_KEYS = {"initial_positions", "mass", "damping", "radius", "ctrlrange"}
+_TOP_KEYS = keys_of("")  # the schema's (scenario_schema.SCHEMA); the sets below: the structures' own keys
 _MOTION_KEYS = {"start", "velocity", "amplitude", "omega", "phase", "waypoints"}
-_OUTER_KEYS = {"R", "d", "l", "ring_order", "ring_jacobian", "gains", "chi", "evaluate_on",
-               "target_feedforward", "centroid_task", "robot_avoidance", "max_reference_speed"}
-_CHI_KEYS = {"mode", "value", "rho", "r", "gamma", "min", "max"}
 _PIECE_KEYS = {"kind", "robots", "start", "until", "amplitude", "omega", "phase", "value", "at",
                "mean", "std"}
 _PIECE_PARAMS = {"sine": {"amplitude", "omega", "phase"}, "constant": {"value"},
@@ -440,26 +479,23 @@ def _auto_spacing(ck: _Checker, R: float, n: int, p: int) -> float:
     ck.fail("outer.l", f"'auto' in 3D supports 4 or 6 robots, got {n}: give l explicitly")
 
 
-FEEDFORWARD_MODES = ("none", "radial", "translation")
-
-
-def _feedforward(ck: _Checker, value) -> str:
+def _feedforward(ck: _Checker, raw: dict) -> str:
     """false/none (the paper), true/radial (J_3⁺J_3(1 ⊗ q̇_t)) or translation (1 ⊗ q̇_t)."""
-    if isinstance(value, bool):
-        return "radial" if value else "none"
-    return ck.choice("outer.target_feedforward", value, FEEDFORWARD_MODES)
+    if isinstance(raw.get("target_feedforward"), bool):
+        return ck.keep("outer.target_feedforward", "radial" if raw["target_feedforward"] else "none")
+    return ck.setting(raw, "outer.target_feedforward")
 
 
 def _outer(ck: _Checker, raw, n: int, p: int, q0: np.ndarray, target0: np.ndarray) -> OuterConfig:
-    raw = ck.mapping("outer", raw, _OUTER_KEYS, {"R", "d"})
-    R = ck.number("outer.R", raw["R"], positive=True)
-    d = ck.number("outer.d", raw["d"], positive=True)
-    l_raw = raw.get("l", "auto")
+    raw = ck.section(raw, "outer")
+    R = ck.setting(raw, "outer.R")
+    d = ck.setting(raw, "outer.d")
+    l_raw = raw.get("l", default_of("outer.l"))
     l = _auto_spacing(ck, R, n, p) if l_raw == "auto" else ck.number("outer.l", l_raw, positive=True)
     if l > 2.0 * R:
         ck.fail("outer.l", f"{l:g} m is longer than the circle's diameter 2R = {2.0 * R:g} m: no ring edge between "
                            "two robots at distance R from the target can reach it")
-    order_raw = raw.get("ring_order", "auto")
+    order_raw = raw.get("ring_order", default_of("outer.ring_order"))
     if order_raw == "auto":
         order = auto_ring_order(q0, target0)
     else:
@@ -468,73 +504,63 @@ def _outer(ck: _Checker, raw, n: int, p: int, q0: np.ndarray, target0: np.ndarra
         order = np.array([ck.number(f"outer.ring_order[{i}]", v, integer=True) for i, v in enumerate(order_raw)])
         if sorted(order.tolist()) != list(range(n)):
             ck.fail("outer.ring_order", f"expected a permutation of 0..{n - 1}, got {order.tolist()}")
-    gains = ck.mapping("outer.gains", raw.get("gains"), {"ring", "radius"})
-    chi_raw = ck.mapping("outer.chi", raw.get("chi"), _CHI_KEYS)
-    chi_kw = {}
-    if "mode" in chi_raw:
-        chi_kw["mode"] = ck.choice("outer.chi.mode", chi_raw["mode"], ("adaptive", "constant"))
-    for key in ("value", "r", "min", "max"):
-        if key in chi_raw:
-            chi_kw[key] = ck.number(f"outer.chi.{key}", chi_raw[key], positive=True)
-    if "rho" in chi_raw:
-        chi_kw["rho"] = ck.number("outer.chi.rho", chi_raw["rho"], nonnegative=True)
-    chi_kw["gamma"] = (ck.number("outer.chi.gamma", chi_raw["gamma"], positive=True)
-                       if chi_raw.get("gamma") is not None else chi_kw.get("r", ChiConfig.r))
-    chi = ChiConfig(**chi_kw)
+    gains = ck.section(raw.get("gains"), "outer.gains")
+    chi_raw = ck.section(raw.get("chi"), "outer.chi")
+    chi = ChiConfig(**{key: ck.setting(chi_raw, f"outer.chi.{key}")  # in this order: γ defaults to r
+                       for key in ("mode", "value", "r", "min", "max", "rho", "gamma")})
     if chi.min > chi.max:
         ck.fail("outer.chi.min", f"must not exceed outer.chi.max ({chi.max}), got {chi.min}")
     return OuterConfig(
         R=R, d=d, l=l, ring_order=order,
-        ring_jacobian=ck.choice("outer.ring_jacobian", raw.get("ring_jacobian", "gradient"), ("gradient", "paper")),
-        ring_gain=ck.per_robot("outer.gains.ring", gains.get("ring", 2.0), n, positive=True),
-        radius_gain=ck.per_robot("outer.gains.radius", gains.get("radius", 2.0), n, positive=True),
+        ring_jacobian=ck.setting(raw, "outer.ring_jacobian"),
+        ring_gain=ck.setting(gains, "outer.gains.ring", n=n),
+        radius_gain=ck.setting(gains, "outer.gains.radius", n=n),
         chi=chi,
-        evaluate_on=ck.choice("outer.evaluate_on", raw.get("evaluate_on", "reference"), ("reference", "measured")),
-        target_feedforward=_feedforward(ck, raw.get("target_feedforward", False)),
-        centroid_gain=_optional_task(ck, "outer.centroid_task", raw, "gain", 2.0),
-        robot_distance=_optional_task(ck, "outer.robot_avoidance", raw, "distance", None),
+        evaluate_on=ck.setting(raw, "outer.evaluate_on"),
+        target_feedforward=_feedforward(ck, raw),
+        centroid_gain=_optional_task(ck, "outer.centroid_task", raw),
+        robot_distance=_optional_task(ck, "outer.robot_avoidance", raw),
         ring_auto=order_raw == "auto",
-        max_reference_speed=ck.number("outer.max_reference_speed", raw.get("max_reference_speed", 50.0),
-                                      positive=True),
+        max_reference_speed=ck.setting(raw, "outer.max_reference_speed"),
     )
 
 
-def _optional_task(ck: _Checker, path: str, raw: dict, key: str, default) -> float:
-    """The number of an optional task's section (``{key: value}``; absent, null or false: off, 0.0); a
-    section without its key takes ``default``, or must give it where default is None."""
+def _optional_task(ck: _Checker, path: str, raw: dict) -> float:
+    """The number of an optional task's section (``{key: value}``, its one key in the schema; absent, null or
+    false: off, 0.0)."""
     section = raw.get(path.split(".")[-1])
     if section is None or section is False:
         return 0.0
-    section = ck.mapping(path, section, {key}, set() if default is not None else {key})
-    return ck.number(f"{path}.{key}", section.get(key, default), positive=True)
+    (key,) = keys_of(path)
+    return ck.setting(ck.section(section, path), f"{path}.{key}")
 
 
 def validate(raw, source: str = "<scenario>") -> Scenario:
     """Validate a scenario mapping (as read from YAML) into a Scenario."""
     ck = _Checker(source)
-    raw = ck.mapping("", raw, _TOP_KEYS, {"dim", "robots", "target", "outer"})
-    p = ck.number("dim", raw["dim"], integer=True)
+    raw = ck.section(raw, "")
+    p = ck.setting(raw, "dim")
     if p not in (2, 3):
         ck.fail("dim", f"expected 2 or 3, got {p}")
-    duration = ck.number("duration", raw.get("duration", 10.0), positive=True)
-    timestep = ck.number("timestep", raw.get("timestep", 0.001), positive=True)
-    decimation = ck.number("control_decimation", raw.get("control_decimation", 1), positive=True, integer=True)
+    duration = ck.setting(raw, "duration")
+    timestep = ck.setting(raw, "timestep")
+    decimation = ck.setting(raw, "control_decimation")
     if duration < timestep * decimation:
         ck.fail("duration", f"must be at least one control period ({timestep * decimation} s), got {duration}")
     if duration / (timestep * decimation) > MAX_CONTROL_STEPS:
         ck.fail("duration", f"{duration:g} s is {duration / (timestep * decimation):.3g} control steps of "
                 f"{timestep * decimation:g} s (limit {MAX_CONTROL_STEPS:.0e}): shorten it (--duration), or raise "
                 "timestep or control_decimation")
-    seed = ck.number("seed", raw.get("seed", 0), nonnegative=True, integer=True, limit=None)
+    seed = ck.setting(raw, "seed")
     divergence_raw = raw.get("divergence")
     if isinstance(divergence_raw, dict) and "position" in divergence_raw:
         ck.fail("divergence.position", "replaced by divergence.distance (m from the target: the bound moves with "
                 "the target instead of boxing the origin)")
-    divergence = ck.mapping("divergence", divergence_raw, {"distance", "velocity"})
-    divergence_distance = ck.number("divergence.distance", divergence.get("distance", 1e3), positive=True)
-    velocity_bound = ck.number("divergence.velocity", divergence.get("velocity", 1e3), positive=True)
+    divergence = ck.section(divergence_raw, "divergence")
+    divergence_distance = ck.setting(divergence, "divergence.distance")
+    velocity_bound = ck.setting(divergence, "divergence.velocity")
 
-    robots = ck.mapping("robots", raw["robots"], _ROBOT_KEYS, {"initial_positions"})
+    robots = ck.section(raw["robots"], "robots")
     q0_raw = robots["initial_positions"]
     if not isinstance(q0_raw, list):
         ck.fail("robots.initial_positions", f"expected a list of {p}-vectors, got {_describe(q0_raw)}")
@@ -545,12 +571,12 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
     same = same_start(q0[None])
     if same is not None:
         ck.fail("robots.initial_positions", same[1])
-    ctrl = robots.get("ctrlrange", [-100.0, 100.0])
+    ctrl = robots.get("ctrlrange", default_of("robots.ctrlrange"))
     ctrlrange = ck.vector("robots.ctrlrange", ctrl, 2)
     if not ctrlrange[0] < ctrlrange[1]:
         ck.fail("robots.ctrlrange", f"expected [lower, upper] with lower < upper, got {ctrlrange.tolist()}")
 
-    target = _motion(ck, "target.motion", ck.mapping("target", raw["target"], {"motion"}, {"motion"})["motion"], p)
+    target = _motion(ck, "target.motion", ck.section(raw["target"], "target")["motion"], p)
     start_distance = np.linalg.norm(q0 - target.position(0.0), axis=1)
     if start_distance.max() > divergence_distance:
         i = int(np.argmax(start_distance))
@@ -565,12 +591,12 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         ck.fail("obstacles", f"expected at most {MAX_OBSTACLES} obstacles, got {len(obstacles_raw)}")
     obstacles = []
     for k, item in enumerate(obstacles_raw):
-        item = ck.mapping(f"obstacles[{k}]", item, {"motion", "radius"}, {"motion"})
+        item = ck.section(item, "obstacles[k]", f"obstacles[{k}]")
         obstacles.append(Obstacle(_motion(ck, f"obstacles[{k}].motion", item["motion"], p),
-                                  ck.number(f"obstacles[{k}].radius", item.get("radius", 0.5), positive=True)))
+                                  ck.setting(item, "obstacles[k].radius", where=f"obstacles[{k}].radius")))
 
     outer = _outer(ck, raw["outer"], n, p, q0, target.position(0.0))
-    robot_radius = ck.number("robots.radius", robots.get("radius", 0.3), positive=True)
+    robot_radius = ck.setting(robots, "robots.radius")
     for k, obstacle in enumerate(obstacles):
         if outer.d < obstacle.radius + robot_radius:
             ck.fail("outer.d", f"{outer.d:g} m is below obstacle {k}'s radius + robots.radius = "
@@ -579,9 +605,9 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
     controller_raw = raw.get("controller")
     controller = ck.mapping("controller", controller_raw,
                             set(controller_raw) if isinstance(controller_raw, dict) else set())
-    noise = ck.mapping("noise", raw.get("noise"), {"position_std", "velocity_std"})
-    physics = ck.mapping("physics", raw.get("physics"), {"gravity", "contacts"})
-    mass = ck.per_robot("robots.mass", robots.get("mass", 1.0), n, positive=True)
+    noise = ck.section(raw.get("noise"), "noise")
+    physics = ck.section(raw.get("physics"), "physics")
+    mass = ck.setting(robots, "robots.mass", n=n)
     if mass.min() < MIN_MASS:
         i = int(np.argmin(mass))
         ck.fail("robots.mass" + (f"[{i}]" if isinstance(robots.get("mass"), list) else ""),
@@ -590,34 +616,51 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
     name = raw.get("name", Path(source).stem)
     if not isinstance(name, str) or not name.strip() or any(c in name for c in "\n\r\x00\x0b\x0c\x85\u2028\u2029"):
         ck.fail("name", f"expected a one-line string, got {_describe(name) if not isinstance(name, str) else repr(name)}")
+    ck.keep("name", name)
+    description = ck.keep("description", str(raw.get("description") or default_of("description")))
+    damping = ck.setting(robots, "robots.damping", n=n)
+    contacts, gravity = ck.setting(physics, "physics.contacts"), ck.setting(physics, "physics.gravity")
+    success = _success(ck, raw.get("success"), outer)
+    disturbance = _disturbance(ck, raw.get("disturbance"), n, p)
+    faults = _faults(ck, raw.get("faults"), n, p, outer,
+                     isinstance(raw["outer"], dict) and raw["outer"].get("l", "auto") == "auto")
+    position_noise_std = ck.setting(noise, "noise.position_std")
+    velocity_noise_std = ck.setting(noise, "noise.velocity_std")
+    randomize = _randomize(ck, raw.get("randomize"), n, len(obstacles), q0, target.position(0.0),
+                           divergence_distance, mass)
+    _other_settings(ck, raw, n)
     return Scenario(
-        name=name,
-        source=source,
-        description=str(raw.get("description") or ""),
+        name=name, source=source, description=description,
         dim=p, duration=duration, timestep=timestep, control_decimation=decimation, seed=seed,
-        initial_positions=q0,
-        mass=mass,
-        damping=ck.per_robot("robots.damping", robots.get("damping", 0.0), n, nonnegative=True),
-        robot_radius=robot_radius,
-        ctrlrange=ctrlrange,
-        contacts=ck.boolean("physics.contacts", physics.get("contacts", False)),
-        gravity=ck.boolean("physics.gravity", physics.get("gravity", False)),
-        target=target,
-        obstacles=tuple(obstacles),
-        outer=outer,
-        success=_success(ck, raw.get("success"), outer),
-        controller=dict(controller),
-        disturbance=_disturbance(ck, raw.get("disturbance"), n, p),
-        faults=_faults(ck, raw.get("faults"), n, p, outer,
-                       isinstance(raw["outer"], dict) and raw["outer"].get("l", "auto") == "auto"),
-        position_noise_std=ck.number("noise.position_std", noise.get("position_std", 0.0), nonnegative=True),
-        velocity_noise_std=ck.number("noise.velocity_std", noise.get("velocity_std", 0.0), nonnegative=True),
-        divergence_distance=divergence_distance,
-        velocity_bound=velocity_bound,
-        randomize=_randomize(ck, raw.get("randomize"), n, len(obstacles), q0, target.position(0.0),
-                             divergence_distance, mass),
-        raw=raw,
+        initial_positions=q0, mass=mass, damping=damping, robot_radius=robot_radius, ctrlrange=ctrlrange,
+        contacts=contacts, gravity=gravity, target=target, obstacles=tuple(obstacles), outer=outer,
+        success=success, controller=dict(controller), disturbance=disturbance, faults=faults,
+        position_noise_std=position_noise_std, velocity_noise_std=velocity_noise_std,
+        divergence_distance=divergence_distance, velocity_bound=velocity_bound, randomize=randomize,
+        raw=raw, settings=dict(ck.values),
     )
+
+
+def _other_settings(ck: _Checker, raw: dict, n: int) -> None:
+    """Every plain key of the schema that the code above does not read (one the schema alone adds): checked,
+    defaulted and kept (``Scenario.settings``), its sections checked as mappings of their keys; none inside an
+    optional section (default absent: off) that is absent, null or false."""
+    for key in schema.plain_keys():
+        if key.path in ck.values:
+            continue
+        section, path = raw, ""
+        for part in key.section.split(".") if key.section else ():
+            path = _join(path, part)
+            value = section.get(part)
+            try:
+                optional = schema.key(path).default is None
+            except KeyError:
+                optional = False
+            if optional and (value is None or value is False):
+                break
+            section = ck.section(value, path)
+        else:
+            ck.setting(section, key.path, n=n)
 
 
 def _range(ck: _Checker, path: str, value, *, positive: bool) -> tuple[float, float]:
@@ -656,7 +699,7 @@ def _randomize(ck: _Checker, raw, n: int, m: int, q0=None, target0=None, diverge
 def _randomize_section(ck: _Checker, raw, n: int, m: int) -> RandomizeConfig | None:
     if raw is None:
         return None
-    section = ck.mapping("randomize", raw, {"jitter", "annulus", "mass", "disturbance", "obstacle"})
+    section = ck.section(raw, "randomize")
     if "jitter" in section and "annulus" in section:
         ck.fail("randomize.annulus", "give jitter or annulus, not both")
     annulus = _range(ck, "randomize.annulus", section["annulus"], positive=False) if "annulus" in section else None
@@ -664,48 +707,39 @@ def _randomize_section(ck: _Checker, raw, n: int, m: int) -> RandomizeConfig | N
         ck.fail("randomize.annulus", f"expected r_max > 0, got {list(annulus)}")
     obstacle = None
     if "obstacle" in section:
-        place = ck.mapping("randomize.obstacle", section["obstacle"], {"obstacle", "robot", "fraction", "at"}, {"robot"})
-        k = ck.number("randomize.obstacle.obstacle", place.get("obstacle", 0), integer=True, nonnegative=True)
+        place = ck.section(section["obstacle"], "randomize.obstacle")
+        k = ck.setting(place, "randomize.obstacle.obstacle")
         if k >= m:
             ck.fail("randomize.obstacle.obstacle", f"expected an obstacle index below {m} (the obstacles listed), got {k}")
-        robot = ck.number("randomize.obstacle.robot", place["robot"], integer=True, nonnegative=True)
+        robot = ck.setting(place, "randomize.obstacle.robot")
         if robot >= n:
             ck.fail("randomize.obstacle.robot", f"expected a robot index below {n}, got {robot}")
-        fraction = ck.number("randomize.obstacle.fraction", place.get("fraction", 0.5), nonnegative=True)
+        fraction = ck.setting(place, "randomize.obstacle.fraction")
         if fraction > 1:
             ck.fail("randomize.obstacle.fraction", f"expected a number in [0, 1], got {fraction}")
-        obstacle = ObstaclePlacement(int(k), int(robot), fraction,
-                                     ck.number("randomize.obstacle.at", place.get("at", 0.0), nonnegative=True))
+        obstacle = ObstaclePlacement(int(k), int(robot), fraction, ck.setting(place, "randomize.obstacle.at"))
     return RandomizeConfig(
-        jitter=ck.number("randomize.jitter", section.get("jitter", 0.0), nonnegative=True), annulus=annulus,
+        jitter=ck.setting(section, "randomize.jitter"), annulus=annulus,
         mass=_range(ck, "randomize.mass", section["mass"], positive=True) if "mass" in section else None,
         disturbance=(_range(ck, "randomize.disturbance", section["disturbance"], positive=False)
                      if "disturbance" in section else None),
         obstacle=obstacle)
 
 
-COLLISION_RULES = ("forbid", "allow")
-
-
 def _success(ck: _Checker, raw, outer: OuterConfig) -> SuccessTolerances:
-    section = ck.mapping("success", raw, {"tracking", "radius", "spacing", "clearance_margin", "separation_margin",
-                                         "final_separation", "collisions"})
-    defaults = {"tracking": 0.02 * outer.R, "radius": 0.05 * outer.R, "spacing": 0.05 * outer.l,
-                "clearance_margin": 0.25 * outer.d}
-    values = {key: ck.number(f"success.{key}", section.get(key, default), nonnegative=True)
-              for key, default in defaults.items()}
-    margin = ck.number("success.separation_margin", section.get("separation_margin", 0.25 * outer.robot_distance),
-                       nonnegative=True)
+    section = ck.section(raw, "success")
+    relative = {"R": outer.R, "l": outer.l, "d": outer.d, "d_r": outer.robot_distance}  # what the defaults scale
+    values = {key: ck.setting(section, f"success.{key}", relative=relative)
+              for key in ("tracking", "radius", "spacing", "clearance_margin")}
+    margin = ck.setting(section, "success.separation_margin", relative=relative)
     if "separation_margin" in section and not outer.robot_distance:
         ck.fail("success.separation_margin", "applies only with outer.robot_avoidance")
     if outer.robot_distance and margin >= outer.robot_distance:
         ck.fail("success.separation_margin", f"must be below outer.robot_avoidance.distance ({outer.robot_distance})"
                 f", got {margin}")
     return SuccessTolerances(**values, minimum_separation=max(outer.robot_distance - margin, 0.0),
-                             final_separation=ck.number("success.final_separation",
-                                                        section.get("final_separation", 0.0), nonnegative=True),
-                             collisions=ck.choice("success.collisions", section.get("collisions", "forbid"),
-                                                  COLLISION_RULES))
+                             final_separation=ck.setting(section, "success.final_separation"),
+                             collisions=ck.setting(section, "success.collisions"))
 
 
 # ---------------------------------------------------------------- overrides and loading

@@ -91,6 +91,7 @@ METRICS = (
 METRIC_KEYS = tuple(m.name for m in METRICS)
 # the verdict, and the pair of robots of the first collision ("i-j", None if none: the words of a failure, not a number)
 VERDICT_KEYS = ("success", "failure", "collision_pair")
+COLLISION_RULES = ("forbid", "allow")  # success.collisions: bodies that overlap fail the task | robots are points
 METRIC_UNITS = {m.name: m.unit for m in METRICS}
 METRIC_GLOSSARY = {m.name: m.doc for m in METRICS}
 HIGHER_IS_BETTER = frozenset(m.name for m in METRICS if m.better == "higher")  # for "best" marks, "worst" values

@@ -41,7 +41,7 @@ OBSTACLE_RCOND = 1e-12
 RING_JACOBIANS = ("gradient", "paper")  # the true gradient of f_2 | the paper's printed form
 FEEDFORWARDS = ("none", "radial", "translation")  # target velocity feedforward in task 3 (radius_task)
 EVALUATE_ON = ("reference", "measured")  # where the tasks are evaluated: q_d or the measured q̂
-CHI_MODES = ("constant", "adaptive")
+CHI_MODES = ("adaptive", "constant")  # eq. 26 | a fixed χ
 # the codes compiled code compares with (a record's field holds the index of its word in the tuple)
 PAPER_JACOBIAN = RING_JACOBIANS.index("paper")
 RADIAL_FEEDFORWARD, TRANSLATION_FEEDFORWARD = FEEDFORWARDS.index("radial"), FEEDFORWARDS.index("translation")
