@@ -112,7 +112,7 @@ class Key:
             return "**required**"
         if isinstance(self.default, Relative):
             return f"`{self.default.text()}`"
-        shown = self.default if isinstance(self.default, str) else json.dumps(self.default)
+        shown = self.default if isinstance(self.default, str) and self.default else json.dumps(self.default)
         return f"`{shown}`"
 
 
@@ -336,8 +336,8 @@ def _table_keys(sections: list[str], own: set[str]) -> list[Key]:
             if section == TOP_LEVEL:
                 hit = not k.section
             else:
-                hit = k.path.startswith(section + ".")
-                owner = max((s for s in own if k.path.startswith(s + ".")), key=len, default=section)
+                hit = k.path.startswith((section + ".", section + "[k]."))
+                owner = max((s for s in own if k.path.startswith((s + ".", s + "[k]."))), key=len, default=section)
                 hit = hit and owner == section
             if hit:
                 out.append(k)
@@ -347,7 +347,9 @@ def _table_keys(sections: list[str], own: set[str]) -> list[Key]:
 
 def table(keys: list[Key]) -> str:
     rows = ["| key | type | unit | default | meaning |", "|---|---|---|---|---|"]
-    rows += [f"| `{k.path}` | {k.type_words()} | {k.unit} | {k.default_words()} | {k.doc} |" for k in keys]
+    for k in keys:
+        cells = (f"`{k.path}`", k.type_words(), k.unit, k.default_words(), k.doc)
+        rows.append("|" + "|".join(f" {cell} " if cell else " " for cell in cells) + "|")
     return "\n".join(rows) + "\n"
 
 

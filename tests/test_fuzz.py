@@ -23,7 +23,11 @@ from hypothesis import strategies as st
 
 from nsb_mujoco.core.controllers import CONTROLLERS
 from nsb_mujoco.errors import ScenarioError
-from nsb_mujoco.scenario import _TOP_KEYS, load_scenario, parse_override, apply_override, validate
+from nsb_mujoco.scenario import (_MOTION_KEYS, _PIECE_KEYS, _TOP_KEYS, apply_override, load_scenario, parse_override,
+                                 validate)
+from nsb_mujoco.scenario_schema import choice_words, key_names
+from nsb_mujoco.schedules.disturbance import DISTURBANCE_KINDS
+from nsb_mujoco.schedules.faults import FAULT_KINDS
 from nsb_mujoco.sim import ClosedLoop
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -70,15 +74,12 @@ def _bases() -> list[dict]:
 
 
 BASES = _bases()
-KEY_NAMES = sorted(_TOP_KEYS | {"initial_positions", "mass", "damping", "radius", "ctrlrange", "motion", "start",
-                                "velocity", "amplitude", "omega", "phase", "waypoints", "t", "pos", "R", "d", "l",
-                                "ring_order", "gains", "ring", "chi", "mode", "value", "kind", "robots", "until",
-                                "at", "mean", "std", "scale", "position_std", "velocity_std", "position", "distance",
-                                "gravity", "contacts", "k_a", "k_p", "switch", "irpd_smc", "sigma", "centres",
-                                "collisions"})
-WORDS = ["auto", "all", "sine", "constant", "step", "gaussian", "actuator_failure", "actuator_bias",
-         "sensor_dropout", "robot_lost", "tanh", "sign", "paper", "gradient", "measured", "reference",
-         "translation", "radial", "adaptive", "none", "forbid", "allow", "", "2", "1e3", ".nan"]
+# the schema's key names (scenario_schema.SCHEMA), the structures' own (motion, waypoints, pieces, faults), a
+# refused old key and some controller options
+KEY_NAMES = sorted(key_names() | _MOTION_KEYS | {"t", "pos"} | _PIECE_KEYS | {"scale", "position"}
+                   | {"k_a", "k_p", "switch", "irpd_smc", "sigma", "centres"})
+WORDS = sorted(choice_words() | set(DISTURBANCE_KINDS) | set(FAULT_KINDS) | {"auto", "all", "tanh", "sign"}) + [
+    "", "2", "1e3", ".nan"]
 EXTREMES = [0, -1, 1, 2, 3, 4, 6, 255, 256, 257, 10 ** 6, 10 ** 9, 10 ** 12, 10 ** 400, -10 ** 400,
             0.0, -0.0, 1e-300, -1e-300, 5e-324, 1e-12, 1e10, 1e12, 1e300, -1e300, 1.7976931348623157e308,
             math.inf, -math.inf, math.nan]
