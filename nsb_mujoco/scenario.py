@@ -229,6 +229,8 @@ class _Checker:
                                    limit=key.limit)
         elif key.kind in (float, int):
             value = self.number(where, value, **key.number_bounds())
+        elif key.kind is str and not isinstance(value, str):
+            self.fail(where, f"expected a string, got {_describe(value)}")
         if "[" not in path:
             self.values[path] = value
         return value
