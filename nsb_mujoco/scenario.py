@@ -67,7 +67,8 @@ class OuterConfig:
     target_feedforward: str  # none | radial | translation
     centroid_gain: float = 0.0  # Λ_4 of the centroid task (outer.centroid_task.gain); 0: no centroid task
     robot_distance: float = 0.0  # d_r of inter-robot avoidance (outer.robot_avoidance.distance); 0: none
-    max_reference_speed: float = default_of("outer.max_reference_speed")  # m/s: a robot's composed q̇_d is scaled down to this (a singular task)
+    # m/s: a robot's composed q̇_d is scaled down to this (a singular task)
+    max_reference_speed: float = default_of("outer.max_reference_speed")
     ring_auto: bool = False  # ring_order: auto — each run's ring is sorted from its own starts (Scenario.rings)
 
 
@@ -129,7 +130,8 @@ class Scenario:
     # the key=value overrides applied to the file (Override: with the flags they came from), for messages that
     # blame them (a controller's options are checked when it is built)
     overrides: tuple = field(default=(), repr=False, compare=False)
-    # every plain key of the schema (scenario_schema.plain_keys) by path, as validated, defaults filled in
+    # by path, the validated value (or default) of every plain key of the schema that no field above holds: a key
+    # added to scenario_schema.SCHEMA alone (every shipped key has its field: {} today)
     settings: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -194,7 +196,7 @@ class _Checker:
 
     def __init__(self, source: str):
         self.source = source
-        self.values: dict[str, Any] = {}  # the plain keys read so far, by path: Scenario.settings
+        self.values: dict[str, Any] = {}  # the plain keys read so far, by path
 
     def keep(self, path: str, value):
         """Record the value of plain key ``path`` that its own code checked; return it."""
@@ -630,7 +632,7 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
     velocity_noise_std = ck.setting(noise, "noise.velocity_std")
     randomize = _randomize(ck, raw.get("randomize"), n, len(obstacles), q0, target.position(0.0),
                            divergence_distance, mass)
-    _other_settings(ck, raw, n)
+    settings = _other_settings(ck, raw, n)
     return Scenario(
         name=name, source=source, description=description,
         dim=p, duration=duration, timestep=timestep, control_decimation=decimation, seed=seed,
@@ -639,14 +641,15 @@ def validate(raw, source: str = "<scenario>") -> Scenario:
         success=success, controller=dict(controller), disturbance=disturbance, faults=faults,
         position_noise_std=position_noise_std, velocity_noise_std=velocity_noise_std,
         divergence_distance=divergence_distance, velocity_bound=velocity_bound, randomize=randomize,
-        raw=raw, settings=dict(ck.values),
+        raw=raw, settings=settings,
     )
 
 
-def _other_settings(ck: _Checker, raw: dict, n: int) -> None:
-    """Every plain key of the schema that the code above does not read (one the schema alone adds): checked,
-    defaulted and kept (``Scenario.settings``), its sections checked as mappings of their keys; none inside an
+def _other_settings(ck: _Checker, raw: dict, n: int) -> dict:
+    """Every plain key of the schema that the code above does not read (one the schema alone adds), checked and
+    defaulted, by path (``Scenario.settings``), its sections checked as mappings of their keys; none inside an
     optional section (default absent: off) that is absent, null or false."""
+    out = {}
     for key in schema.plain_keys():
         if key.path in ck.values:
             continue
@@ -662,7 +665,8 @@ def _other_settings(ck: _Checker, raw: dict, n: int) -> None:
                 break
             section = ck.section(value, path)
         else:
-            ck.setting(section, key.path, n=n)
+            out[key.path] = ck.setting(section, key.path, n=n)
+    return out
 
 
 def _range(ck: _Checker, path: str, value, *, positive: bool) -> tuple[float, float]:

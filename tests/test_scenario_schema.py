@@ -6,7 +6,6 @@ documented."""
 import copy
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from nsb_mujoco import scenario_schema as schema
@@ -37,25 +36,25 @@ def test_one_entry_per_path_and_choices_from_where_the_words_are_used():
     assert schema.key("success.collisions").choices is metrics.COLLISION_RULES
 
 
-def test_defaults_are_the_schemas_and_land_in_the_scenario():
-    """A scenario that gives only what is required gets every plain default from the schema, once: the dataclass
-    defaults are the same values, and Scenario.settings holds each plain key by path."""
+def test_defaults_are_the_schemas():
+    """A scenario that gives only what is required gets its defaults from the schema, once: the dataclass
+    defaults are the same values; every shipped key has its field, so Scenario.settings is empty."""
     raw, source = read_raw("paper_case1_2d")
     minimal = {"dim": raw["dim"], "robots": {"initial_positions": raw["robots"]["initial_positions"]},
                "target": raw["target"], "outer": {"R": raw["outer"]["R"], "d": raw["outer"]["d"]}}
     sc = validate(minimal, source)
     assert sc.duration == schema.default_of("duration") and sc.timestep == schema.default_of("timestep")
-    assert sc.robot_radius == schema.default_of("robots.radius")
+    assert sc.robot_radius == schema.default_of("robots.radius") and sc.seed == schema.default_of("seed")
     assert sc.ctrlrange.tolist() == schema.default_of("robots.ctrlrange")
+    assert sc.mass.tolist() == [schema.default_of("robots.mass")] * sc.n
     assert sc.outer.chi == ChiConfig()  # the dataclass's defaults are the schema's
+    assert sc.outer.chi.mode == schema.default_of("outer.chi.mode") == "adaptive"
+    assert sc.outer.max_reference_speed == schema.default_of("outer.max_reference_speed")
     assert sc.success.tracking == pytest.approx(0.02 * sc.outer.R)  # Relative(0.02, "R")
     assert sc.outer.chi.gamma == sc.outer.chi.r  # Relative(1.0, "outer.chi.r")
-    plain = [k for k in schema.plain_keys() if not k.path.startswith(("randomize.", "outer.centroid_task.",
-                                                                         "outer.robot_avoidance."))]
-    assert set(sc.settings) == {k.path for k in plain}
-    for k in plain:
-        if k.default is not schema.REQUIRED and not isinstance(k.default, schema.Relative) and k.path != "name":
-            assert np.all(sc.settings[k.path] == k.default), k.path
+    assert sc.success.collisions == schema.default_of("success.collisions")
+    assert sc.divergence_distance == schema.default_of("divergence.distance")
+    assert sc.settings == {}
 
 
 def test_gamma_null_means_r_and_a_given_gamma_is_kept():
