@@ -555,6 +555,7 @@ def _cmd_render(args) -> int:
     from dataclasses import replace
 
     from . import render
+    from .run import load_saved_run
     from .scenario import load_scenario
 
     def positive(flag, value, allow_zero=False):
@@ -597,7 +598,7 @@ def _cmd_render(args) -> int:
                 raise ScenarioError(f"{flag}: not with --from (the saved run has its own)")
         scenario = load_scenario(args.scenario, args.overrides) if args.scenario else None
         for run_dir in args.from_dirs:
-            label, sc, arrays = render.load_saved_run(run_dir, scenario)
+            label, sc, arrays = load_saved_run(run_dir, scenario)
             if args.duration is not None:
                 keep = arrays["t"] <= arrays["t"][0] + args.duration
                 arrays = {k: v[keep] if k in ("t", "q", "target", "obstacles") else v for k, v in arrays.items()}

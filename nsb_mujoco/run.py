@@ -1,4 +1,5 @@
-"""One closed-loop run end to end: simulate, compute metrics, save metrics.json and trajectory.npz."""
+"""One closed-loop run end to end: simulate, compute metrics, save metrics.json and trajectory.npz, and read
+them back (load_saved_run)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .errors import ScenarioError
 from .files import atomic_write, json_text
 from .core.metrics import METRIC_KEYS
 from .sim import PER_RUN_KEYS, Trajectory, simulate, trajectory_metrics
@@ -67,3 +69,52 @@ def run_scenario(scenario, controller: str = "irpd_smc", *, seed=None, duration=
         info["diverged_reason"] = traj.diverged_reason[0]
     assert set(METRIC_KEYS) <= set(metrics)
     return RunResult(scenario, traj, {**metrics, **info})
+
+
+def load_saved_run(run_dir, scenario=None):
+    """``(label, scenario, arrays)`` of a directory written by ``nsb-mujoco run --out DIR``.
+
+    The scenario is the one named in metrics.json unless given; the task constants
+    saved with the trajectory (R, d, l) replace the scenario's, and its ring_order is
+    drawn (nsb_mujoco.render draws the run), so the picture shows what ran: the
+    reader of what :meth:`RunResult.save` writes.
+    """
+    from .scenario import load_scenario
+
+    run_dir = Path(run_dir)
+    metrics_path, traj_path = run_dir / "metrics.json", run_dir / "trajectory.npz"
+    for path in (metrics_path, traj_path):
+        if not path.is_file():
+            raise ScenarioError(f"--from {run_dir}: no {path.name} (expected a directory written by "
+                                "`nsb-mujoco run --out DIR`)")
+    try:
+        metrics = json.loads(metrics_path.read_text())
+        name, controller = metrics["scenario"], metrics["controller"]
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        raise ScenarioError(f"{metrics_path}: not a run's metrics.json naming scenario and controller ({err})") \
+            from None
+    if scenario is None:
+        try:
+            scenario = load_scenario(str(name))
+        except ScenarioError:
+            raise ScenarioError(f"{metrics_path}: scenario {name!r} is not a shipped scenario; pass its file: "
+                                f"nsb-mujoco render FILE.yaml --from {run_dir}") from None
+    try:
+        with np.load(traj_path) as z:
+            arrays = {key: z[key] for key in z.files}
+    except (OSError, ValueError) as err:
+        raise ScenarioError(f"{traj_path}: not a readable trajectory.npz ({err})") from None
+    missing = [k for k in ("t", "q", "target", "obstacles") if k not in arrays]
+    if missing:
+        raise ScenarioError(f"{traj_path}: missing {', '.join(missing)}")
+    q = arrays["q"]
+    if q.ndim != 3 or q.shape[1:] != (scenario.n, scenario.dim):
+        raise ScenarioError(f"{traj_path}: q has shape {q.shape}, but scenario {scenario.name} has "
+                            f"{scenario.n} robots in {scenario.dim}D")
+    if arrays["obstacles"].ndim != 3 or arrays["obstacles"].shape[1] != len(scenario.obstacles):
+        raise ScenarioError(f"{traj_path}: obstacles has shape {arrays['obstacles'].shape}, but scenario "
+                            f"{scenario.name} has {len(scenario.obstacles)} obstacles")
+    outer = scenario.outer
+    updates = {key: float(arrays[key]) for key in ("R", "d", "l") if key in arrays}
+    scenario = replace(scenario, outer=replace(outer, **updates))
+    return str(controller), scenario, arrays
