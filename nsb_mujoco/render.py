@@ -51,6 +51,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from .checks import number
 from .errors import OutputError, ScenarioError
 from .sim.model import build_spec
 
@@ -162,16 +163,6 @@ def _check_size(width, height) -> tuple[int, int]:
     return int(width), int(height)
 
 
-def _check_number(name: str, value, *, positive=True) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ScenarioError(f"{name}: expected a number, got {value!r}") from None
-    if not math.isfinite(x) or (x <= 0 if positive else x < 0):
-        raise ScenarioError(f"{name}: expected a {'positive' if positive else 'non-negative'} finite number, got {value!r}")
-    return x
-
-
 # ---------------------------------------------------------------- one frame
 
 class Renderer:
@@ -179,7 +170,7 @@ class Renderer:
 
     def __init__(self, scenario, width=640, height=480, camera="auto", trail_seconds=3.0):
         self.width, self.height = _check_size(width, height)
-        self.trail_seconds = _check_number("trail_seconds", trail_seconds, positive=False)
+        self.trail_seconds = number("trail_seconds", trail_seconds)
         self.scenario = scenario
         self.n, self.p = scenario.n, scenario.dim
         spec, moving = build_spec(scenario)
@@ -597,7 +588,7 @@ def frame_times(runs, fps=30, speed=1.0) -> np.ndarray:
     All runs share these times (lockstep); a run whose log ends earlier shows its last state.
     """
     checked = _check_runs(runs)
-    fps, speed = _check_number("fps", fps), _check_number("speed", speed)
+    fps, speed = number("fps", fps, positive=True), number("speed", speed, positive=True)
     t0 = min(r[2][0] for r in checked)
     t1 = max(r[2][-1] for r in checked)
     step = speed / fps
@@ -614,7 +605,7 @@ class _Tiles:
 
     def __init__(self, checked, width, height, camera, trail_seconds):
         self.runs = checked
-        self.trail_seconds = _check_number("trail_seconds", trail_seconds, positive=False)
+        self.trail_seconds = number("trail_seconds", trail_seconds)
         self.width, self.height = _check_size(width, height)
         W, H = tiled_size(len(checked), self.width, self.height)
         self.cols, self.rows = W // self.width, H // self.height
@@ -876,7 +867,7 @@ def render_still(runs, out_path, time_s, width=640, height=480, camera="auto", t
 
     path = check_out_path(out_path, (".png",))
     runs = list(runs)
-    time_s = _check_number("time_s", time_s, positive=False)
+    time_s = number("time_s", time_s)
     frames = iter_frames(runs, [time_s], width, height, camera, trail_seconds)
     try:
         image = next(frames)

@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces, utils
 
+from ..checks import number
 from ..core.controllers import make_controller
 from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
 from ..core.records import records
@@ -53,15 +54,6 @@ BOOL_INFO = ("collision", "safety_violation", "diverged")
 
 def _fail(message: str):
     raise ScenarioError(message)
-
-
-def _number(name: str, value, *, positive=False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        _fail(f"{name}: expected a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value) or value < 0 or (positive and value == 0):
-        _fail(f"{name}: expected a {'positive' if positive else 'non-negative'} finite number, got {value}")
-    return value
 
 
 def load_env_scenario(scenario, overrides=(), frame_skip=None) -> Scenario:
@@ -119,7 +111,7 @@ class EscortCore:
         unknown = set(weights) - set(REWARD_DEFAULTS)
         if unknown:
             _fail(f"{sorted(unknown)[0]}: unknown keyword (reward weights: {', '.join(REWARD_DEFAULTS)})")
-        self.weights = {key: _number(key, weights.get(key, default)) for key, default in REWARD_DEFAULTS.items()}
+        self.weights = {key: number(key, weights.get(key, default)) for key, default in REWARD_DEFAULTS.items()}
         if action_mode not in ACTION_MODES:
             _fail(f"action_mode: expected one of {', '.join(ACTION_MODES)}, got {action_mode!r}")
         if not isinstance(inner_controller, str):
@@ -137,10 +129,10 @@ class EscortCore:
             _fail(f"dtype: expected one of {', '.join(DTYPES)}, got {dtype!r}")
         self.normalize_observation = bool(normalize_observation)
         self.absorb_divergence = bool(absorb_divergence)
-        self.reward_bound = None if reward_bound is None else _number("reward_bound", reward_bound, positive=True)
+        self.reward_bound = None if reward_bound is None else number("reward_bound", reward_bound, positive=True)
         self.action_mode = action_mode
-        self.velocity_limit = _number("velocity_limit", velocity_limit, positive=True)
-        self.reset_noise_scale = _number("reset_noise_scale", reset_noise_scale)
+        self.velocity_limit = number("velocity_limit", velocity_limit, positive=True)
+        self.reset_noise_scale = number("reset_noise_scale", reset_noise_scale)
         self.normalize_action = bool(normalize_action)
         self.terminate_on_collision = bool(terminate_on_collision)
         self.scenario = sc = load_env_scenario(scenario, overrides, frame_skip)
@@ -149,7 +141,7 @@ class EscortCore:
         inner = action_mode != "force"  # velocity and residual mode run the inner controller
         if not inner:
             make_controller(inner_controller)  # unused in force mode (the policy is the inner layer): checked only
-        self.residual_scale = _number("residual_scale", residual_scale, positive=True)
+        self.residual_scale = number("residual_scale", residual_scale, positive=True)
         # track_metrics: the loop sums the benchmark's metrics as it steps (its log reduced to one row)
         self.loop = ClosedLoop(sc, inner_controller if inner else _PolicyForces(), seeds=[sc.seed] * self.B,
                                velocity_given=velocity, record=bool(track_metrics),

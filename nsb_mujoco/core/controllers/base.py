@@ -37,6 +37,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from ...checks import finite, is_number, number, text
 from ...errors import ScenarioError
 from ..jit import jit
 from ..records import records
@@ -290,40 +291,17 @@ def configure(gains_cls, overrides: dict, controller: str, paths: dict | None = 
                 raise ScenarioError(f"{path}: expected one of {', '.join(words)}, got {value!r}")
         elif isinstance(default, tuple):
             if (not isinstance(value, (list, tuple)) or not value
-                    or not all(_is_number(v) and _finite(v) for v in value)):
+                    or not all(is_number(v) and finite(v, MAX_OPTION) for v in value)):
                 raise ScenarioError(f"{path}: expected a non-empty list of finite numbers (each of magnitude at most "
-                                    f"{MAX_OPTION:g}), got {_text(value)}")
+                                    f"{MAX_OPTION:g}), got {text(value)}")
             value = tuple(float(v) for v in value)
         else:
-            if not _is_number(value):
-                raise ScenarioError(f"{path}: expected a number, got {value!r}")
-            if not _finite(value) or value < 0 or (value == 0 and positive):
-                raise ScenarioError(f"{path}: expected a {'positive' if positive else 'non-negative'} "
-                                    f"finite number (at most {MAX_OPTION:g}), got {_text(value)}")
-            value = float(value)
+            value = number(path, value, positive=positive, limit=MAX_OPTION)
         values[key] = value
     return gains_cls(**values)
 
 
 MAX_OPTION = 1e10  # as for scenario numbers: larger gains only overflow
-
-
-def _finite(value) -> bool:
-    """A finite number of magnitude at most MAX_OPTION; an integer too large for a float is not."""
-    try:
-        return abs(float(value)) <= MAX_OPTION
-    except OverflowError:
-        return False
-
-
-def _text(value) -> str:
-    """repr of an option's value, cut to 60 characters (a huge integer is hundreds of digits)."""
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 # ---------------------------------------------------------------- the built-in controllers' base
