@@ -21,8 +21,7 @@ stops there. A non-finite command is never handed to MuJoCo.
 
 from __future__ import annotations
 
-import copy
-import json
+import dataclasses
 import queue
 import threading
 import time
@@ -41,7 +40,7 @@ from ..core.outer import outer_params, workspace
 from ..core.jit import DISABLED, bundle
 from ..core.records import as_records, records
 from ..errors import ScenarioError
-from ..scenario import blamed, validate_with_overrides
+from ..scenario import blamed
 from ..schedules.faults import FAULT_KINDS, FaultSchedule, disabled_starts
 from ..schedules.randomize import draw, draw_columns
 from . import stages
@@ -235,7 +234,7 @@ class ClosedLoop:
             if without_plant_keys(plant.raw) != base:
                 raise ValueError(f"plants[{b}] ({plant.source}): differs from {self.scenario.source} in more than "
                                  f"{', '.join(PLANT_KEYS)}")
-            key = repr(plant.raw.get("robots"))
+            key = tuple(np.asarray(getattr(plant, name.split(".", 1)[1]), dtype=float).tobytes() for name in PLANT_KEYS)
             if key not in built:
                 built[key] = build_model(plant).model
             models.append(built[key])
@@ -793,9 +792,9 @@ def draws_starts(sc) -> bool:
 
 
 def with_mass(scenario, mass):
-    """The scenario with robots.mass set to ``mass`` (n,): a plant of its own (ClosedLoop's plants)."""
-    return validate_with_overrides(copy.deepcopy(scenario.raw), scenario.source,
-                                   [f"robots.mass={json.dumps([float(v) for v in mass])}"])
+    """The scenario with robots.mass set to ``mass`` (n,): a plant of its own (ClosedLoop's plants; a drawn
+    multiplier's range is checked at load against MuJoCo's smallest mass, scenario._randomize)."""
+    return dataclasses.replace(scenario, mass=np.array(mass, dtype=float))
 
 
 def warm_up() -> None:
