@@ -51,6 +51,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from .checks import number
 from .errors import OutputError, ScenarioError
 from .sim.model import build_spec
 
@@ -162,16 +163,6 @@ def _check_size(width, height) -> tuple[int, int]:
     return int(width), int(height)
 
 
-def _check_number(name: str, value, *, positive=True) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ScenarioError(f"{name}: expected a number, got {value!r}") from None
-    if not math.isfinite(x) or (x <= 0 if positive else x < 0):
-        raise ScenarioError(f"{name}: expected a {'positive' if positive else 'non-negative'} finite number, got {value!r}")
-    return x
-
-
 # ---------------------------------------------------------------- one frame
 
 class Renderer:
@@ -179,7 +170,7 @@ class Renderer:
 
     def __init__(self, scenario, width=640, height=480, camera="auto", trail_seconds=3.0):
         self.width, self.height = _check_size(width, height)
-        self.trail_seconds = _check_number("trail_seconds", trail_seconds, positive=False)
+        self.trail_seconds = number("trail_seconds", trail_seconds)
         self.scenario = scenario
         self.n, self.p = scenario.n, scenario.dim
         spec, moving = build_spec(scenario)
@@ -597,7 +588,7 @@ def frame_times(runs, fps=30, speed=1.0) -> np.ndarray:
     All runs share these times (lockstep); a run whose log ends earlier shows its last state.
     """
     checked = _check_runs(runs)
-    fps, speed = _check_number("fps", fps), _check_number("speed", speed)
+    fps, speed = number("fps", fps, positive=True), number("speed", speed, positive=True)
     t0 = min(r[2][0] for r in checked)
     t1 = max(r[2][-1] for r in checked)
     step = speed / fps
@@ -614,7 +605,7 @@ class _Tiles:
 
     def __init__(self, checked, width, height, camera, trail_seconds):
         self.runs = checked
-        self.trail_seconds = _check_number("trail_seconds", trail_seconds, positive=False)
+        self.trail_seconds = number("trail_seconds", trail_seconds)
         self.width, self.height = _check_size(width, height)
         W, H = tiled_size(len(checked), self.width, self.height)
         self.cols, self.rows = W // self.width, H // self.height
@@ -876,7 +867,7 @@ def render_still(runs, out_path, time_s, width=640, height=480, camera="auto", t
 
     path = check_out_path(out_path, (".png",))
     runs = list(runs)
-    time_s = _check_number("time_s", time_s, positive=False)
+    time_s = number("time_s", time_s)
     frames = iter_frames(runs, [time_s], width, height, camera, trail_seconds)
     try:
         image = next(frames)
@@ -885,55 +876,3 @@ def render_still(runs, out_path, time_s, width=640, height=480, camera="auto", t
     path.parent.mkdir(parents=True, exist_ok=True)
     iio.imwrite(path, image)
     return path
-
-
-# ---------------------------------------------------------------- saved runs
-
-def load_saved_run(run_dir, scenario=None):
-    """``(label, scenario, arrays)`` of a directory written by ``nsb-mujoco run --out DIR``.
-
-    The scenario is the one named in metrics.json unless given; the task constants
-    saved with the trajectory (R, d, l) replace the scenario's, and its ring_order is
-    drawn (see _check_runs), so the picture shows what ran.
-    """
-    import json
-
-    from .scenario import load_scenario
-
-    run_dir = Path(run_dir)
-    metrics_path, traj_path = run_dir / "metrics.json", run_dir / "trajectory.npz"
-    for path in (metrics_path, traj_path):
-        if not path.is_file():
-            raise ScenarioError(f"--from {run_dir}: no {path.name} (expected a directory written by "
-                                "`nsb-mujoco run --out DIR`)")
-    try:
-        metrics = json.loads(metrics_path.read_text())
-        name, controller = metrics["scenario"], metrics["controller"]
-    except (OSError, ValueError, KeyError, TypeError) as err:
-        raise ScenarioError(f"{metrics_path}: not a run's metrics.json naming scenario and controller ({err})") \
-            from None
-    if scenario is None:
-        try:
-            scenario = load_scenario(str(name))
-        except ScenarioError:
-            raise ScenarioError(f"{metrics_path}: scenario {name!r} is not a shipped scenario; pass its file: "
-                                f"nsb-mujoco render FILE.yaml --from {run_dir}") from None
-    try:
-        with np.load(traj_path) as z:
-            arrays = {key: z[key] for key in z.files}
-    except (OSError, ValueError) as err:
-        raise ScenarioError(f"{traj_path}: not a readable trajectory.npz ({err})") from None
-    missing = [k for k in ("t", "q", "target", "obstacles") if k not in arrays]
-    if missing:
-        raise ScenarioError(f"{traj_path}: missing {', '.join(missing)}")
-    q = arrays["q"]
-    if q.ndim != 3 or q.shape[1:] != (scenario.n, scenario.dim):
-        raise ScenarioError(f"{traj_path}: q has shape {q.shape}, but scenario {scenario.name} has "
-                            f"{scenario.n} robots in {scenario.dim}D")
-    if arrays["obstacles"].ndim != 3 or arrays["obstacles"].shape[1] != len(scenario.obstacles):
-        raise ScenarioError(f"{traj_path}: obstacles has shape {arrays['obstacles'].shape}, but scenario "
-                            f"{scenario.name} has {len(scenario.obstacles)} obstacles")
-    outer = scenario.outer
-    updates = {key: float(arrays[key]) for key in ("R", "d", "l") if key in arrays}
-    scenario = replace(scenario, outer=replace(outer, **updates))
-    return str(controller), scenario, arrays
