@@ -34,7 +34,7 @@ E, EDOT = (0.5, -1.5), (-0.2, 0.7)
 
 def made(name, **options):
     c = make_controller(name, options)
-    c.reset(1, 1, 2, DT)
+    c.setup(1, 1, 2, DT)
     return c
 
 
@@ -83,7 +83,7 @@ def test_irpd_smc_command_is_bounded():
     g = IRPDSMCGains()
     rng = np.random.default_rng(0)
     c = make_controller("irpd_smc")
-    c.reset(4, 5, 3, DT)
+    c.setup(4, 5, 3, DT)
     for _ in range(50):
         q_d = rng.normal(size=(4, 5, 3)) * 1e3
         x = ControlInput(0.0, rng.normal(size=(4, 5, 3)) * 1e3, rng.normal(size=(4, 5, 3)) * 1e3,
@@ -168,10 +168,15 @@ class ProportionalOnly:
 
     name = "p_only"
 
+    state = {}  # no per-row state
+
     def __init__(self, k=3.0):
         self.k = k
 
-    def reset(self, batch, n, p, dt):
+    def setup(self, batch, n, p, dt):
+        pass
+
+    def reset(self, rows=None):
         pass
 
     def __call__(self, x):
@@ -260,7 +265,7 @@ class SaturatedPDInPython:
 def test_a_plug_in_compiled_law_keeps_its_record_and_matches_the_same_law_in_python():
     c = make_controller("test_controllers:SaturatedPD", {"limit": 2.0})
     assert not c.built_in()
-    c.reset(1, 1, 2, DT)
+    c.setup(1, 1, 2, DT)
     assert c.params.dtype.names == ("k_p", "k_d", "limit", "dt")
     x = one_robot_input(E, EDOT)
     np.testing.assert_array_equal(c(x), np.clip(8.0 * x.e + 6.0 * x.edot, -2.0, 2.0))

@@ -36,7 +36,7 @@ class Sabotaged:
         self.k = 0
 
     def reset(self, batch, n, p, dt):
-        self.inner.reset(batch, n, p, dt)
+        self.inner.setup(batch, n, p, dt)
         self.k = 0
 
     def __call__(self, x):

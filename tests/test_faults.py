@@ -284,7 +284,7 @@ def test_faults_follow_each_rows_clock_after_a_per_row_restart():
         tau, applied = step()
     np.testing.assert_array_equal(applied[:, 0], 0)  # t = 0.009 in both rows: robot 0 dead, robot 1 biased
     np.testing.assert_allclose(applied[:, 1] - tau[:, 1], 2, atol=1e-12)
-    loop.reset_rows([1], seeds=[5])
+    loop.reset([1], seeds=[5])
     tau, applied = step()  # row 0 at t = 0.010, row 1 back at t = 0
     assert np.all(applied[0, 0] == 0) and np.all(applied[1, 0] == tau[1, 0])
     np.testing.assert_allclose(applied[1, 1], tau[1, 1], atol=1e-12)
@@ -292,4 +292,4 @@ def test_faults_follow_each_rows_clock_after_a_per_row_restart():
         lost = ClosedLoop(load_scenario("paper_case1_2d", [faults("{kind: robot_lost, robots: [0], start: 1}")]),
                           "pd_smc", seeds=[0, 1])
         lost.reset()
-        lost.reset_rows([1], seeds=[5])
+        lost.reset([1], seeds=[5])

@@ -68,11 +68,11 @@ def test_no_counting_function_takes_an_array_from_a_borrowing_one():
     # each counting function called once, as the package calls it, so that it has its signatures
     workspace(5, 2, 1, True)
     controller = make_controller("irpd_smc")
-    controller.reset(1, 5, 2, 0.01)
+    controller.setup(1, 5, 2, 0.01)
     zeros = np.zeros((1, 5, 2))
     controller(ControlInput(0.0, zeros, zeros, zeros + 1.0, zeros, zeros))
     plug_in = make_controller("test_controllers:SaturatedPD")  # a plug-in's compiled law: base.apply_rows
-    plug_in.reset(1, 5, 2, 0.01)
+    plug_in.setup(1, 5, 2, 0.01)
     plug_in(ControlInput(0.0, zeros, zeros, zeros + 1.0, zeros, zeros))
     T, angles = 20, 2 * np.pi * np.arange(5) / 5
     q = np.broadcast_to(np.stack([np.cos(angles), np.sin(angles)], 1), (T, 5, 2)).copy()

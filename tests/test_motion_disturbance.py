@@ -104,28 +104,28 @@ def test_one_clock_per_batch_row():
     np.testing.assert_allclose(rows[3], 2.0)
 
 
-def test_reset_rows_restarts_a_stream_as_if_new():
+def test_resetting_rows_restarts_a_stream_as_if_new():
     a = GaussianStream([1, 2, 3], stream=1, shape=(2,), chunk=8)
     for _ in range(5):
         a.draw()
-    a.reset_rows([1], [9])
+    a.reset([1], seeds=[9])
     fresh = GaussianStream([9], stream=1, shape=(2,), chunk=3)
     got = np.stack([a.draw()[1] for _ in range(20)])
     np.testing.assert_array_equal(got, np.stack([fresh.draw()[0] for _ in range(20)]))
 
 
 @pytest.mark.parametrize("name", ["irpd_smc", "rpd_smc", "pd_smc", "apd_smc", "asmc"])
-def test_controller_reset_rows(name):
+def test_controller_reset_of_some_rows(name):
     from nsb_mujoco.core.controllers import ControlInput, make_controller
 
     c, fresh = make_controller(name), make_controller(name)
-    c.reset(2, 3, 2, 1e-3)
-    fresh.reset(2, 3, 2, 1e-3)
+    c.setup(2, 3, 2, 1e-3)
+    fresh.setup(2, 3, 2, 1e-3)
     rng = np.random.default_rng(0)
     x = ControlInput(0.0, *(rng.normal(size=(2, 3, 2)) for _ in range(5)))
     for _ in range(5):
         c(x)
-    c.reset_rows([0])
+    c.reset([0])
     # row 0 now acts as a fresh controller; row 1 keeps its learned state
     np.testing.assert_allclose(c(x)[0], fresh(x)[0])
     if name not in ("pd_smc",):

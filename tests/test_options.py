@@ -34,7 +34,7 @@ def one_robot(e, edot):
 def made(name, ctrlrange=(-5.0, 5.0), **options):
     c = make_controller(name, options)
     c.set_actuator_range(ctrlrange)
-    c.reset(1, 1, 2, DT)
+    c.setup(1, 1, 2, DT)
     return c
 
 

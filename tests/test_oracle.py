@@ -25,7 +25,7 @@ from nsb_mujoco.sim import simulate
 def test_each_law_matches_the_oracle_over_steps(name, p, switch):
     B, n, dt = 3, 4, 0.002
     controller = make_controller(name, {"switch": switch})
-    controller.reset(B, n, p, dt)
+    controller.setup(B, n, p, dt)
     g = controller.gains
     state = oracle_laws.start_state(name, g, B, n, p)
     rng = np.random.default_rng(7 + p)
@@ -53,7 +53,7 @@ def test_each_law_with_its_adaptation_options_matches_the_oracle(name, p):
     B, n, dt, bounds = 3, 4, 0.002, (-6.0, 6.0)
     controller = make_controller(name, OPTIONS[name])
     controller.set_actuator_range(bounds)
-    controller.reset(B, n, p, dt)
+    controller.setup(B, n, p, dt)
     g = controller.gains
     state = oracle_laws.start_state(name, g, B, n, p)
     rng = np.random.default_rng(11 + p)
@@ -71,7 +71,7 @@ def test_each_law_with_its_adaptation_options_matches_the_oracle(name, p):
 
 def test_the_relative_rbf_input_needs_the_target():
     controller = make_controller("irpd_smc", {"rbf_input": "relative"})
-    controller.reset(1, 2, 2, 0.01)
+    controller.setup(1, 2, 2, 0.01)
     zeros = np.zeros((1, 2, 2))
     with pytest.raises(ValueError, match="rbf_input relative needs the target"):
         controller(ControlInput(0.0, zeros, zeros, zeros, zeros, zeros))

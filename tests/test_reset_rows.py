@@ -24,7 +24,7 @@ def test_a_restarted_row_runs_as_if_alone(name, controller):
     both.reset()
     log = []
     roll(both, 40, log)
-    both.reset_rows([1], [7])
+    both.reset([1], seeds=[7])
     roll(both, 60, log)
     t = both.sense().t
     assert t.shape == (2,) and t[0] != t[1]  # the rows' clocks differ now
@@ -49,7 +49,7 @@ def test_rows_back_in_step_share_one_clock_again():
     loop = ClosedLoop(sc, "pd_smc", seeds=[0, 1])
     loop.reset()
     roll(loop, 5, [])
-    loop.reset_rows([0, 1], [5, 6])  # every row restarts: one clock again, at t = 0
+    loop.reset([0, 1], seeds=[5, 6])  # every row restarts: one clock again, at t = 0
     s = loop.sense()
     assert s.t.tolist() == [0.0, 0.0]  # the time is always one per row (B,)
     loop.actuate(s, loop.check(s, loop.command(s, loop.reference(s))))

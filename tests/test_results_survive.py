@@ -30,7 +30,7 @@ class _Once:
         self.inner = make_controller("pd_smc")
 
     def reset(self, batch, n, p, dt):
-        self.inner.reset(batch, n, p, dt)
+        self.inner.setup(batch, n, p, dt)
 
     def __call__(self, x):
         marker = os.environ["NSB_TEST_MARKER"]

@@ -29,7 +29,7 @@ def test_each_row_takes_its_ring_from_its_own_drawn_starts():
     assert orders == [angular_order(starts[b], target0) for b in range(3)]
     assert orders[1] != sc.outer.ring_order.tolist()  # seed 1006's drawn starts change the ring's order
     # a per-row reset to other seeds takes those rows' new starts; the others keep theirs
-    loop.reset_rows([1], [1000])
+    loop.reset([1], seeds=[1000])
     assert loop.ring_order(1).tolist() == angular_order(loop.starts([1000])[0], target0)
     assert loop.ring_order(2).tolist() == orders[2]
     # explicit starts

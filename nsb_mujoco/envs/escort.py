@@ -93,11 +93,12 @@ class _PolicyForces:
     """The closed loop's controller in force mode: the policy's forces are written into the loop."""
 
     name = "policy"
+    state = {}  # no state of its own
 
-    def reset(self, batch: int, n: int, p: int, dt: float) -> None:
+    def setup(self, batch: int, n: int, p: int, dt: float) -> None:
         pass
 
-    def reset_rows(self, ids) -> None:
+    def reset(self, rows=None) -> None:
         pass
 
     def __call__(self, x):
@@ -311,19 +312,29 @@ class EscortCore:
         self._row += 1
         return j
 
-    def reset(self, seeds, initial_positions=None):
-        """Start all rows at t = 0 with the closed loop's seeds (B,); initial positions (B, n, p) or None."""
-        loop = self.loop
+    def reset(self, rows=None, seeds=None, initial_positions=None):
+        """Rows ``rows`` (None: every row) start an episode at t = 0 (``ClosedLoop.reset``) with the closed loop's
+        ``seeds`` (one per row reset; None: the rows' own) from ``initial_positions`` (one (n, p) per row reset)
+        or the scenario's (drawn) starts; returns (obs, info) of every row. Every row: a new step of the info
+        block. Some rows (a vector env's autoreset, after the step in which their episodes ended): the other rows
+        go on, and the rows reset give, in the step just taken, their first observation, reward 0, both flags
+        false and the info of a reset; from then on the rows' clocks differ."""
+        loop, episodes = self.loop, self.episodes
         same = None if initial_positions is None else same_start(np.asarray(initial_positions, dtype=float))
         if same is not None:
             row, message = same
+            if rows is not None:
+                row = int(np.atleast_1d(rows)[row])
             _fail(f"reset options: initial_positions{f' (env {row})' if self.B > 1 else ''}: {message}")
-        loop.reset(seeds=list(seeds), initial_positions=initial_positions)
-        self.episodes["terminated"] = self.episodes["truncated"] = self.episodes["live"] = 0
-        self.episodes["steps"] = 0
-        self.episodes["fresh"] = 1
-        j = self._next_row()
-        loop.run_stages(stages.SENSE, self._sensing, info_at=j)
+        seeds = None if seeds is None else list(seeds)
+        ids = None if rows is None else np.atleast_1d(np.asarray(rows, dtype=np.int64))
+        loop.reset(ids, seeds, initial_positions)
+        j = self._next_row() if ids is None or self._row == 0 else self._row - 1  # some rows: the step just taken
+        at = slice(None) if ids is None else ids
+        episodes["terminated"][at] = episodes["truncated"][at] = episodes["live"][at] = 0
+        episodes["steps"][at] = 0
+        episodes["fresh"][at] = 1
+        loop.run_stages(stages.SENSE, self._sensing, rows=ids, info_at=j)
         return self.obs.astype(self.dtype), self._info(j)
 
     def physical_action(self, action) -> np.ndarray:
@@ -335,22 +346,25 @@ class EscortCore:
                   f"got shape {a.shape}")
         return (self.action_offset + self.action_scale * a.reshape(self.B, -1)).reshape(self.B, self.n, self.p)
 
-    def step(self, action, restart=None):
-        """One control period for every row; a row that has finished is frozen (reward 0, same flags).
+    def step(self, action):
+        """One control period for every row; a row that has finished is frozen (reward 0, same flags) until
+        ``reset(rows)`` starts its next episode."""
+        j = self._advance(self.flat_action(action))
+        return (self.obs.astype(self.dtype), self._reward[j], *self.flags(), self._info(j))
 
-        ``restart = (ids, seeds, initial_positions or None)``: rows ``ids`` (finished ones) start a new
-        episode instead (``ClosedLoop.reset_rows``): they return their first observation, reward 0, both
-        flags false and the info of a reset; from then on the rows' clocks differ.
-        """
-        j = self._advance(self.flat_action(action), restart)
+    def flags(self) -> tuple[np.ndarray, np.ndarray]:
+        """(terminated, truncated) (B,) of the rows' current episodes."""
         episodes = self.episodes
-        return (self.obs.astype(self.dtype), self._reward[j], episodes["terminated"] != 0, episodes["truncated"] != 0,
-                self._info(j))
+        return episodes["terminated"] != 0, episodes["truncated"] != 0
+
+    def last_reward(self) -> np.ndarray:
+        """(B,) the reward of the step just taken (0 for a row reset since)."""
+        return self._reward[self._row - 1]
 
     def step_row(self, action):
         """``step`` of a single row (B = 1) for flat_action's ``action``: obs, reward, terminated, truncated as
         Python values, info of the row."""
-        j = self._advance(action, None)
+        j = self._advance(action)
         obs, reward, terminated, truncated, info = self._row_result(j)
         for key, view in self._array_views:
             info[key] = view[j, 0]
@@ -360,7 +374,7 @@ class EscortCore:
         """``step_row`` with one info per robot: obs, reward, terminated, truncated and n dicts, each the team's
         entries (the scalars, ``target``, ``obstacles``) and the robot's own per-robot values (floats, and its own
         copies of the (p,) rows): what a per-agent face needs, without building the per-robot arrays first."""
-        j = self._advance(action, None)
+        j = self._advance(action)
         obs, reward, terminated, truncated, team = self._row_result(j)
         return obs, reward, terminated, truncated, self._per_agent(j, team)
 
@@ -406,7 +420,7 @@ class EscortCore:
             self.physical_action(action)  # raises the one-line error, with the shape as given
         return action_vector(action)
 
-    def _advance(self, action, restart) -> int:
+    def _advance(self, action) -> int:
         """The step's stages from the policy's action to the next observation (the compiled step maps the action
         to physical units); returns the row of the info block written."""
         loop, first = self.loop, self._first_stage
@@ -415,17 +429,7 @@ class EscortCore:
             loop.python_command()
             first, action = stages.COMMAND_STAGE, None
         j = self._next_row()
-        if restart is None:
-            loop.run_stages(first, stages.STAGES - first + self._sensing, info_at=j, action=action)
-            return j
-        ids, seeds, q0 = restart
-        loop.run_stages(first, stages.STAGES - first, action=action)
-        loop.reset_rows(ids, seeds, q0)
-        episodes = self.episodes
-        episodes["terminated"][ids] = episodes["truncated"][ids] = episodes["live"][ids] = 0
-        episodes["steps"][ids] = 0
-        episodes["fresh"][ids] = 1
-        loop.run_stages(stages.SENSE, self._sensing, info_at=j)
+        loop.run_stages(first, stages.STAGES - first + self._sensing, info_at=j, action=action)
         return j
 
     def _info(self, j: int) -> dict:
@@ -846,7 +850,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     def _start(self, run_seed: int, q0):
         """The episode of run seed ``run_seed`` from q0 (n, p) or the scenario's (drawn) starts: core.reset's
         obs and info."""
-        out = self.core.reset([run_seed], None if q0 is None else q0[None])
+        out = self.core.reset(seeds=[run_seed], initial_positions=None if q0 is None else q0[None])
         self._episode = (run_seed, None if q0 is None else np.array(q0, dtype=float))
         self._taken = 0
         self._started = True

@@ -9,10 +9,10 @@ policy: the NSB layer's velocity, which the observation carries, so that velocit
 this policy is the classical closed loop again.
 
 A policy resets its controller state at the start of an episode (an observation with
-``time == 0``) and on ``policy.reset()``; it takes one observation (D,) or a batch (B, D).
-In a batch, rows whose ``time`` is 0 start over and the others keep their state (the
-controller's ``reset_rows`` where it has one), so that one policy drives a vector env with
-per-env autoreset: each env's episodes are those of a single env with the same seeds.
+``time == 0``) and on ``policy.reset(rows=None)`` (None: every row); it takes one observation (D,)
+or a batch (B, D). In a batch, rows whose ``time`` is 0 start over and the others keep their
+state (the controller's ``reset(rows)``), so that one policy drives a vector env with per-env
+autoreset: each env's episodes are those of a single env with the same seeds.
 """
 
 from __future__ import annotations
@@ -81,8 +81,8 @@ class _Policy:
         a = (physical.reshape(physical.shape[0], -1) - self.offset) / self.scale
         return a if batched else a[0]
 
-    def reset(self) -> None:
-        pass
+    def reset(self, rows=None) -> None:
+        """Batch rows ``rows`` (None: every row) start over: a policy without state has nothing to do."""
 
 
 class NSBPolicy(_Policy):
@@ -107,54 +107,26 @@ class ControllerPolicy(_Policy):
         self.name = getattr(self.controller, "name", name)
         self._B = None
 
-    def reset(self) -> None:
-        self._B = None
+    def reset(self, rows=None) -> None:
+        """Batch rows ``rows`` (None: every row, and the batch's size is taken again from the next observation)
+        start over: the controller's ``reset(rows)``."""
+        if rows is None or self._B is None:
+            self._B = None
+        else:
+            self.controller.reset(rows)
 
     def __call__(self, obs):
         batched, B, get = self._parts(obs)
         t = get("time")[:, 0]
         start = t == 0.0
-        n, p, dt = self.desc["n"], self.desc["p"], self.desc["dt"]
         if self._B != B:
-            self.controller.reset(B, n, p, dt)
+            self.controller.setup(B, self.desc["n"], self.desc["p"], self.desc["dt"])
             self._B = B
         elif start.all():
-            self.controller.reset(B, n, p, dt)
+            self.controller.reset()
         elif start.any():  # e.g. the envs of a vector env that autoreset at this step
-            if hasattr(self.controller, "reset_rows"):
-                self.controller.reset_rows(np.flatnonzero(start))
-            else:
-                reset_rows(self.controller, np.flatnonzero(start), B, n, p, dt)
+            self.controller.reset(np.flatnonzero(start))
         x = read_only(ControlInput(step_time(t), get("q"), get("qdot"), get("q_d"), get("qdot_d"), get("qddot_d"),
                                    get("target"), get("target_velocity")))
         return self._action(np.asarray(self.controller(x), dtype=np.float64), batched)
 
-
-def _state_paths(obj, B: int, n: int, depth: int = 2, prefix=()):
-    """Attribute paths of every per-run state array (B, n, ...) of a controller (the protocol: state is
-    allocated per run with a leading (batch, n) shape), looking into attribute objects too."""
-    found = []
-    for key, value in vars(obj).items():
-        if isinstance(value, np.ndarray):
-            if value.ndim >= 2 and value.shape[:2] == (B, n):
-                found.append(prefix + (key,))
-        elif depth > 0 and hasattr(value, "__dict__") and not isinstance(value, type):
-            found.extend(_state_paths(value, B, n, depth - 1, prefix + (key,)))
-    return found
-
-
-def _get(obj, path):
-    for key in path:
-        obj = getattr(obj, key)
-    return obj
-
-
-def reset_rows(controller, rows, B: int, n: int, p: int, dt: float) -> None:
-    """Reset the state of batch rows ``rows`` only: reset all, then restore the other rows' state
-    (found again from the controller after its reset, which may replace the objects holding it)."""
-    saved = [(path, _get(controller, path).copy()) for path in _state_paths(controller, B, n)]
-    controller.reset(B, n, p, dt)
-    keep = np.ones(B, dtype=bool)
-    keep[rows] = False
-    for path, old in saved:
-        _get(controller, path)[keep] = old[keep]

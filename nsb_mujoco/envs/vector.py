@@ -8,7 +8,7 @@ vectorization_mode="vector_entry_point")`` (also ``make_vec``'s default mode for
 Each env resets itself when its episode ends (per-env autoreset, Gymnasium's
 ``AutoresetMode.NEXT_STEP``, the default of ``SyncVectorEnv``): the step that ends an episode
 returns its last observation with ``terminated`` or ``truncated``; at the next ``step()`` that
-env ignores its action and starts a new episode (``ClosedLoop.reset_rows``: its physics, random
+env ignores its action and starts a new episode (``ClosedLoop.reset(rows)``: its physics, random
 streams, controller state and reference restart while the other rows go on), returning the
 new episode's first observation (``time`` 0), reward 0, both flags false and the info of a
 reset. After that the rows run on their own clocks (target, obstacles, disturbances at each
@@ -32,6 +32,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ..core.controllers.base import resets_single_rows
 from ..errors import ScenarioError
 from .escort import CoreFaces, EscortCore, episode_seed
 from .frames import FrameSource, render_modes
@@ -54,9 +55,10 @@ class EscortVectorEnv(CoreFaces, VectorEnv):
                  width: int = 640, height: int = 480, camera_name=None, camera_id=None, default_camera_config=None,
                  **kwargs):
         self.core = core = EscortCore(num_envs, scenario, max_episode_steps=max_episode_steps, **kwargs)
-        if not hasattr(core.loop.controller, "reset_rows"):
-            raise ScenarioError(f"inner_controller: {core.inner_controller!r} has no reset_rows(ids), which the "
-                                "vector env's per-env autoreset needs (see nsb_mujoco.core.controllers.base)")
+        if not resets_single_rows(core.loop.controller):
+            raise ScenarioError(f"inner_controller: {core.inner_controller!r} has no reset_rows(ids) (the controller "
+                                "protocol of earlier releases), which the vector env's per-env autoreset needs: "
+                                "write setup(batch, n, p, dt) and reset(rows=None) (see nsb_mujoco.core.controllers.base)")
         if getattr(getattr(core.loop, "faults", None), "has_lost", False):
             raise ScenarioError(f"{core.scenario.source}: robot_lost faults change the ring of every batch row at "
                                 "once, so the vector env's rows cannot autoreset one by one; use "
@@ -106,7 +108,7 @@ class EscortVectorEnv(CoreFaces, VectorEnv):
             base = core.loop.starts(run_seeds) if q0 is None else q0
             scale = core.reset_noise_scale
             q0 = base + np.stack([rng.uniform(-scale, scale, base.shape[1:]) for rng in self._rngs])
-        obs, info = core.reset(run_seeds, q0)
+        obs, info = core.reset(seeds=run_seeds, initial_positions=q0)
         self._autoreset[:] = False
         q = core.scene()[0]
         for b, frames in enumerate(self.frames):
@@ -126,11 +128,12 @@ class EscortVectorEnv(CoreFaces, VectorEnv):
 
     def step(self, actions):
         core = self.core
-        restart = None
-        if self._autoreset.any():
+        obs, reward, terminated, truncated, info = core.step(actions)
+        if self._autoreset.any():  # the envs whose episodes ended at the last step start their next ones
             ids = np.flatnonzero(self._autoreset)
-            restart = (ids, *self._next_episodes(ids))
-        obs, reward, terminated, truncated, info = core.step(actions, restart=restart)
+            seeds, q0 = self._next_episodes(ids)
+            obs, info = core.reset(ids, seeds, q0)
+            reward, (terminated, truncated) = core.last_reward(), core.flags()
         if self.render_mode is not None:
             q = core.scene()[0]
             for b, frames in enumerate(self.frames):

@@ -66,19 +66,25 @@ class GaussianStream:
     """Standard normal draws of shape (B, *shape) per call, one seeded generator per row."""
 
     def __init__(self, seeds, stream: int, shape: tuple[int, ...], chunk: int = 1024):
-        self._generators = [np.random.default_rng(np.random.SeedSequence([int(s), stream]))
-                            for s in seeds]
         self._shape = tuple(shape)
         self._stream = stream
         self._chunk = chunk
-        self._buffer = np.empty((0, len(self._generators), *self._shape))
-        self._next = 0
+        self.reset(seeds=seeds)
 
-    def reset_rows(self, ids, seeds) -> None:
-        """Restart the streams of batch rows ids from new seeds; the rows' buffered numbers are redrawn."""
+    def _generator(self, seed) -> np.random.Generator:
+        return np.random.default_rng(np.random.SeedSequence([int(seed), self._stream]))
+
+    def reset(self, rows=None, *, seeds) -> None:
+        """Restart the streams of batch rows ``rows`` (None: every row, one stream per seed) from ``seeds`` (one
+        per row restarted); the rows' buffered numbers are redrawn."""
+        if rows is None:
+            self._generators = [self._generator(s) for s in seeds]
+            self._buffer = np.empty((0, len(self._generators), *self._shape))
+            self._next = 0
+            return
         rest = len(self._buffer) - self._next
-        for b, s in zip(np.atleast_1d(ids), seeds):
-            self._generators[b] = np.random.default_rng(np.random.SeedSequence([int(s), self._stream]))
+        for b, s in zip(np.atleast_1d(rows), seeds):
+            self._generators[b] = self._generator(s)
             if rest:
                 self._buffer[self._next:, b] = self._generators[b].standard_normal((rest, *self._shape))
 
@@ -132,9 +138,10 @@ class Disturbance:
         self._gauss = (GaussianStream(seeds, STREAM_DISTURBANCE, (n, p))
                        if any(pc.kind == "gaussian" for pc in self.pieces) else None)
 
-    def reset_rows(self, ids, seeds) -> None:
+    def reset(self, rows=None, *, seeds) -> None:
+        """The gaussian draws of batch rows ``rows`` (None: all) start again from ``seeds`` (GaussianStream.reset)."""
         if self._gauss is not None:
-            self._gauss.reset_rows(ids, seeds)
+            self._gauss.reset(rows, seeds=seeds)
 
     @staticmethod
     def _robot_mask(piece: DisturbancePiece, n: int) -> np.ndarray:
@@ -193,10 +200,11 @@ class MeasurementNoise:
         self._vel = (GaussianStream(seeds, STREAM_VELOCITY_NOISE, (n, p))
                      if self.velocity_std > 0 else None)
 
-    def reset_rows(self, ids, seeds) -> None:
+    def reset(self, rows=None, *, seeds) -> None:
+        """The noise of batch rows ``rows`` (None: all) starts again from ``seeds`` (GaussianStream.reset)."""
         for stream in (self._pos, self._vel):
             if stream is not None:
-                stream.reset_rows(ids, seeds)
+                stream.reset(rows, seeds=seeds)
 
     def draws(self, count: int, peek: bool = False) -> tuple[np.ndarray | None, np.ndarray | None]:
         """The standard normal draws of the next ``count`` steps, (count, B, n, p) for positions and for

@@ -34,7 +34,7 @@ import numba
 import numpy as np
 
 from ..core.controllers import CompiledController, ControlInput, make_scenario_controller
-from ..core.controllers.base import read_only, step_time
+from ..core.controllers.base import as_controller, read_only, resets_single_rows, step_time
 from ..core.controllers.laws import given_forces
 from ..core.metrics import RECENT, metric_params, metric_values, settling_steps, start_sums
 from ..core.outer import outer_params, workspace
@@ -178,8 +178,8 @@ class ClosedLoop:
         self.h = sc.control_dt
         self.steps, self.log_every = check_size(sc, B, self.duration, log_every)
         try:
-            self.controller = controller if not isinstance(controller, str) else make_scenario_controller(
-                controller, sc.controller, sc.source, controller_options)
+            self.controller = as_controller(controller) if not isinstance(controller, str) else (
+                make_scenario_controller(controller, sc.controller, sc.source, controller_options))
         except ScenarioError as err:  # a bad option that a --set gave: the message names the --set
             raise blamed(err, sc.source, sc.overrides) from None
         self.controller_name = getattr(self.controller, "name", str(controller))
@@ -220,6 +220,7 @@ class ClosedLoop:
         self.cursor = 0
         self.errors = {}  # row → MuJoCo's error message
         self.k = 0  # control steps taken by the batch (the rows' clocks agree unless rows restarted)
+        self.controller.setup(B, n, p, self.h)
         self.reset(initial_positions=self.initial_positions)
 
     # ------------------------------------------------------------ construction
@@ -370,10 +371,20 @@ class ClosedLoop:
                 row["alive"], row["diverged_step"], row["reason"] = 0, row["clock"], ERROR
                 self.errors[b] = f"{prefix}: {first_line(message)}"
 
-    def reset(self, seeds=None, initial_positions=None) -> None:
-        """Back to t = 0: the keyframe (or ``initial_positions`` (B, n, p); in a scenario whose ``randomize:``
-        draws starts, the rows' drawn starts), fresh random streams. Rows given a new seed draw the
-        scenario's ``randomize:`` section again (starts, masses, disturbance multiplier, obstacle shift)."""
+    def reset(self, rows=None, seeds=None, initial_positions=None) -> None:
+        """Batch rows ``rows`` (None: every row) back to t = 0: the keyframe (or ``initial_positions``, one
+        (n, p) per row reset; in a scenario whose ``randomize:`` draws starts, the rows' drawn starts), fresh
+        random streams (from ``seeds``, one per row reset; None: the rows' own), the controller's state and the
+        reference. Rows given a new seed draw the scenario's ``randomize:`` section again (starts, masses,
+        disturbance multiplier, obstacle shift). Every row (``rows=None``): the run starts over, its log and
+        the batch's clock too. Some rows (a vector env's autoreset): the others go on, each row keeps its own
+        clock from then on, and the rows' metric sums start over with their episodes."""
+        if rows is None:
+            self._reset_all(seeds, initial_positions)
+        else:
+            self._reset_rows(np.atleast_1d(np.asarray(rows, dtype=np.int64)), seeds, initial_positions)
+
+    def _reset_all(self, seeds, initial_positions) -> None:
         B, n, p = self.B, self.n, self.p
         if seeds is not None:
             if len(seeds) != B:
@@ -385,8 +396,8 @@ class ClosedLoop:
         qpos = None if initial_positions is None else np.asarray(initial_positions, dtype=float).reshape(B, n * p)
         failed = self.plant.reset(None, qpos)
         self._rings = self._ring_tables(self._row_starts(initial_positions, B))
-        self.inputs.reset(self.seeds)
-        self.controller.reset(B, n, p, self.h)
+        self.inputs.reset(seeds=self.seeds)
+        self.controller.reset()
         self.state = allocate_state(B, n, p, self.m)
         self.state.rows["alive"] = 1
         self.state.rows["lower"], self.state.rows["upper"] = self.ctrlrange.T
@@ -411,16 +422,18 @@ class ClosedLoop:
         return Record(self.metric, sums, robot_sums, recent, log, np.full((B, L, p), np.nan),
                       np.full((B, L, m, p), np.nan))
 
-    def reset_rows(self, ids, seeds, initial_positions=None) -> None:
-        """Restart batch rows ids at t = 0 (a per-env reset) while the others go on: their physics, random
-        streams (from ``seeds``), controller state and reference restart; each row keeps its own clock."""
-        ids = np.atleast_1d(np.asarray(ids, dtype=np.int64))
+    def _reset_rows(self, ids, seeds, initial_positions) -> None:
+        """reset() of batch rows ids while the others go on."""
+        if seeds is None:
+            seeds = [self.seeds[b] for b in ids]
+        elif len(seeds) != len(ids):
+            raise ValueError(f"reset: expected {len(ids)} seeds (one per row reset), got {len(seeds)}")
         if self.faults.has_lost:
             raise ValueError(f"{self.scenario.source}: a scenario with robot_lost faults changes the ring of every "
                              "batch row at once: it cannot restart single batch rows")
-        if not hasattr(self.controller, "reset_rows"):
-            raise TypeError(f"controller {self.controller_name!r} has no reset_rows(ids): "
-                            "it cannot restart single batch rows")
+        if not resets_single_rows(self.controller):
+            raise TypeError(f"controller {self.controller_name!r} has no reset_rows(ids) (the controller protocol of "
+                            "earlier releases): it cannot restart single batch rows")
         self._redraw(ids, seeds)
         if initial_positions is None and draws_starts(self.scenario):
             initial_positions = self.draws.initial_positions[ids]
@@ -432,8 +445,8 @@ class ClosedLoop:
         self.window, self.cursor = None, 0
         for b, s in zip(ids, seeds):
             self.seeds[b] = int(s)
-        self.inputs.reset_rows(ids, seeds)
-        self.controller.reset_rows(ids)
+        self.inputs.reset(ids, seeds=seeds)
+        self.controller.reset(ids)
         fresh = allocate_state(len(ids), self.n, self.p, self.m)
         for part, new in zip(self.state, fresh):
             part[ids] = new
@@ -807,7 +820,7 @@ def warm_up() -> None:
     sc = load_scenario("paper_case1_2d")
     ClosedLoop(sc, "irpd_smc", duration=2 * sc.control_dt).run()
     controller = make_scenario_controller("irpd_smc", {}, sc.source)
-    controller.reset(1, sc.n, sc.dim, sc.control_dt)
+    controller.setup(1, sc.n, sc.dim, sc.control_dt)
     zeros = np.zeros((1, sc.n, sc.dim))
     controller(ControlInput(0.0, zeros, zeros, zeros, zeros, zeros))
 

@@ -34,16 +34,14 @@ class Inputs:
         self.mocap_base = np.asarray(model.model.key_mpos[0], dtype=float).reshape(-1, 3)
         self.static_obstacles = (None if self.moving or any(o.motion.moving for o in scenario.obstacles)
                                  else scenario.obstacle_positions(0.0))
-        self.reset(seeds)
+        self.disturbance = Disturbance(scenario.disturbance, batch, self.n, self.p, seeds)
+        self.noise = MeasurementNoise(scenario.position_noise_std, scenario.velocity_noise_std, batch, self.n, self.p,
+                                      seeds)
 
-    def reset(self, seeds) -> None:
-        sc = self.scenario
-        self.disturbance = Disturbance(sc.disturbance, self.B, self.n, self.p, seeds)
-        self.noise = MeasurementNoise(sc.position_noise_std, sc.velocity_noise_std, self.B, self.n, self.p, seeds)
-
-    def reset_rows(self, ids, seeds) -> None:
-        self.noise.reset_rows(ids, seeds)
-        self.disturbance.reset_rows(ids, seeds)
+    def reset(self, rows=None, *, seeds) -> None:
+        """The random streams of batch rows ``rows`` (None: all) start again from ``seeds`` (one per row reset)."""
+        self.noise.reset(rows, seeds=seeds)
+        self.disturbance.reset(rows, seeds=seeds)
 
     def take(self, steps: int) -> None:
         """The random draws of ``steps`` control steps of every row are used."""

@@ -12,7 +12,7 @@ import importlib
 
 from ...errors import ScenarioError
 from . import laws  # noqa: F401 (registers the built-in laws' record type and batch function: base.BUILT_IN_LAWS)
-from .base import CompiledController, ControlInput, Controller, GainsController, configure
+from .base import NEW_METHODS, CompiledController, ControlInput, Controller, GainsController, as_controller, configure
 
 # name → module:Class, in the order tables and figures list them
 CONTROLLERS = {
@@ -98,12 +98,17 @@ def make_controller(name: str, options: dict | None = None, paths: dict | None =
     options = dict(options or {})
     cls = controller_class(name)
     if issubclass(cls, GainsController):
-        return cls(_paths=paths, **options)
+        controller = cls(_paths=paths, **options)
+    else:
+        try:
+            controller = cls(**options)
+        except TypeError as err:
+            raise ScenarioError(f"controller {name!r}: bad options ({err})") from None
+    if not hasattr(controller, "name"):
+        raise ScenarioError(f"controller {name!r}: does not implement the controller protocol (name, {NEW_METHODS}, "
+                            "__call__(ControlInput))")
     try:
-        controller = cls(**options)
-    except TypeError as err:
-        raise ScenarioError(f"controller {name!r}: bad options ({err})") from None
-    if not isinstance(controller, Controller):
-        raise ScenarioError(f"controller {name!r}: does not implement the controller protocol "
-                            "(name, reset(batch, n, p, dt), __call__(ControlInput))")
-    return controller
+        return as_controller(controller)  # one of earlier releases: through DeprecatedProtocol, with a warning
+    except TypeError:
+        raise ScenarioError(f"controller {name!r}: does not implement the controller protocol (name, {NEW_METHODS}, "
+                            "__call__(ControlInput))") from None

@@ -1,17 +1,24 @@
 """The inner-layer controller protocol, the compiled controllers' base, and what every controller shares.
 
 A controller turns the tracking error into commanded actuator forces, for a whole batch at once.
-Any object with these two methods is a controller (your own, in Python, runs as it is):
+Any object with these methods is a controller (your own, in Python, runs as it is):
 
     class MyController:
         name = "my_controller"
-        def reset(self, batch: int, n: int, p: int, dt: float) -> None:
-            ...  # allocate state (B, n, ...) ; dt is the control period (s)
+        def setup(self, batch: int, n: int, p: int, dt: float) -> None:
+            ...  # allocate the state of batch rows, each at its start; dt is the control period (s)
+        def reset(self, rows=None) -> None:
+            ...  # put batch rows ``rows`` (an int array; None: every row) back to their start
+        @property
+        def state(self) -> dict:
+            ...  # the per-row state reset puts back, by name: arrays with the batch axis first ({}: none)
         def __call__(self, x: ControlInput) -> np.ndarray:
-            ...  # return the commanded force (B, n, p); may advance internal state by dt
+            ...  # return the commanded force (B, n, p); may advance the state by dt
 
-Optionally, ``reset_rows(ids)`` puts the state of some batch rows back to its initial value, which
-a vector env with per-env reset needs.
+The loop calls ``setup`` once for its batch and ``reset(rows)`` whenever rows start over (``reset()``:
+all of them; a vector env's autoreset: the rows whose episodes ended). The protocol of earlier releases,
+``reset(batch, n, p, dt)`` allocating and an optional ``reset_rows(ids)``, still works for this release
+through :class:`DeprecatedProtocol` (a DeprecationWarning names the class and the methods to write).
 
 A built-in controller is a :class:`CompiledController`: a frozen dataclass ``Gains`` of its options
 (checked by :func:`configure`) and a law, a compiled row function
@@ -32,6 +39,7 @@ the Python-controller path (``__call__``, once per step for the whole batch).
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass
 from typing import NamedTuple, Protocol, runtime_checkable
 
@@ -118,11 +126,111 @@ class TrackingRow(NamedTuple):
 
 @runtime_checkable
 class Controller(Protocol):
+    """The controller protocol (the module docstring): ``setup`` allocates, ``reset(rows=None)`` puts rows back,
+    ``state`` declares what it puts back."""
+
     name: str
 
-    def reset(self, batch: int, n: int, p: int, dt: float) -> None: ...
+    def setup(self, batch: int, n: int, p: int, dt: float) -> None: ...
+
+    def reset(self, rows=None) -> None: ...
 
     def __call__(self, x: ControlInput) -> np.ndarray: ...
+
+
+NEW_METHODS = "setup(batch, n, p, dt) and reset(rows=None)"
+
+
+def as_controller(controller):
+    """``controller`` as the loop and the policies drive it: itself if it has ``setup`` (the protocol), else an
+    object of the protocol of earlier releases (``reset(batch, n, p, dt)``, optionally ``reset_rows(ids)``) seen
+    through :class:`DeprecatedProtocol`, with one DeprecationWarning naming its class and the methods to write.
+    TypeError for an object of neither (no ``reset`` or not callable)."""
+    if isinstance(controller, DeprecatedProtocol) or callable(getattr(controller, "setup", None)):
+        return controller
+    cls = type(controller).__name__
+    if not callable(getattr(controller, "reset", None)) or not callable(controller):
+        raise TypeError(f"{cls} does not implement the controller protocol (name, {NEW_METHODS}, "
+                        "__call__(ControlInput))")
+    warnings.warn(f"controller {cls}: reset(batch, n, p, dt) and reset_rows(ids) are the controller protocol of "
+                  f"earlier releases and stop working in the next one; write {NEW_METHODS} instead "
+                  "(docs/developing.md, \"A controller of your own\")", DeprecationWarning, stacklevel=3)
+    return DeprecatedProtocol(controller)
+
+
+def resets_single_rows(controller) -> bool:
+    """Whether ``reset(rows)`` of a controller (as_controller's) can put some rows back while the others go on:
+    always in the protocol; for one of earlier releases, if it has ``reset_rows(ids)``."""
+    return not isinstance(controller, DeprecatedProtocol) or hasattr(controller.controller, "reset_rows")
+
+
+class DeprecatedProtocol:
+    """A controller of earlier releases (``reset(batch, n, p, dt)`` allocating, optionally ``reset_rows(ids)``)
+    seen through the protocol, for this release: ``setup`` calls its ``reset(batch, n, p, dt)``, ``reset()``
+    calls it again, ``reset(rows)`` its ``reset_rows(rows)``. A policy (envs.policies) may restart single rows of
+    one without ``reset_rows``: then the arrays of its attributes shaped (batch, n, ...) are taken as its state (the
+    guess of earlier releases, which the protocol's declared ``state`` replaces). Its other attributes are the
+    controller's."""
+
+    def __init__(self, controller):
+        self.controller = controller
+        self.name = getattr(controller, "name", type(controller).__name__)
+        self._shape = None
+
+    def __getattr__(self, key):
+        if key == "controller":  # not yet set (copy, pickle)
+            raise AttributeError(key)
+        return getattr(self.controller, key)
+
+    def setup(self, batch: int, n: int, p: int, dt: float) -> None:
+        self._shape = (int(batch), int(n), int(p), float(dt))
+        self.controller.reset(*self._shape)
+
+    def reset(self, rows=None) -> None:
+        if rows is None:
+            self.controller.reset(*self._shape)
+        elif hasattr(self.controller, "reset_rows"):
+            self.controller.reset_rows(np.atleast_1d(np.asarray(rows, dtype=np.int64)))
+        else:
+            self._reset_found_state(np.atleast_1d(np.asarray(rows, dtype=np.int64)))
+
+    @property
+    def state(self) -> dict:
+        """The arrays of the controller's attributes shaped (batch, n, ...), by attribute path."""
+        return {".".join(path): _attribute(self.controller, path) for path in self._state_paths(self.controller)}
+
+    def _state_paths(self, obj, depth: int = 2, prefix=()) -> list:
+        batch, n = self._shape[:2]
+        found = []
+        for key, value in vars(obj).items():
+            if isinstance(value, np.ndarray):
+                if value.ndim >= 2 and value.shape[:2] == (batch, n):
+                    found.append(prefix + (key,))
+            elif depth > 0 and hasattr(value, "__dict__") and not isinstance(value, type):
+                found.extend(self._state_paths(value, depth - 1, prefix + (key,)))
+        return found
+
+    def _reset_found_state(self, rows) -> None:
+        """Reset all, then give the other rows back their state (found again after the reset, which may replace
+        the objects that hold it)."""
+        saved = [(path, _attribute(self.controller, path).copy()) for path in self._state_paths(self.controller)]
+        self.controller.reset(*self._shape)
+        keep = np.ones(self._shape[0], dtype=bool)
+        keep[rows] = False
+        for path, old in saved:
+            _attribute(self.controller, path)[keep] = old[keep]
+
+    def __call__(self, x: ControlInput) -> np.ndarray:
+        return self.controller(x)
+
+    def __repr__(self) -> str:
+        return repr(self.controller)
+
+
+def _attribute(obj, path):
+    for key in path:
+        obj = getattr(obj, key)
+    return obj
 
 
 # ---------------------------------------------------------------- a Gains field's rules: values, search ranges
@@ -347,8 +455,9 @@ class CompiledController(GainsController):
     row function, on the record type of its Gains); ``memory_slots(p)`` and ``memory_start`` give the per-robot
     state's size and initial value.
 
-    After ``reset``: ``params`` (1,) the gains record (with dt), ``table`` the option vectors,
-    ``memory`` (B, n, k, p) the state, which the closed loop advances in place.
+    After ``setup``: ``params`` (1,) the gains record (with dt), ``table`` the option vectors,
+    ``memory`` (B, n, k, p) the state (``state["memory"]``), which the closed loop advances in place and
+    ``reset(rows)`` puts back to ``memory_start``.
     """
 
     law = None
@@ -400,14 +509,32 @@ class CompiledController(GainsController):
             return records(BUILT_IN_LAWS["record"], dt=float(dt), law=self.law_code, **values)
         return records(self.record, dt=float(dt), **values)
 
-    def reset(self, batch: int, n: int, p: int, dt: float) -> None:
+    def setup(self, batch: int, n: int, p: int, dt: float) -> None:
+        """The gains record for the control period ``dt`` and the memory of ``batch`` rows, at its start."""
         self.dt = float(dt)
         self.params = self.gains_record(dt)
         self.memory = np.full((batch, n, self.memory_slots(p), p), float(self.memory_start))
 
+    def reset(self, rows=None, *deprecated) -> None:
+        """Batch rows ``rows`` (None: every row) back to the start of their memory. (``reset(batch, n, p, dt)``,
+        the protocol of earlier releases, is ``setup``: it still works for this release, with a warning.)"""
+        if deprecated:
+            warnings.warn(f"{type(self).__name__}.reset(batch, n, p, dt) is the controller protocol of earlier "
+                          "releases: call setup(batch, n, p, dt)", DeprecationWarning, stacklevel=2)
+            self.setup(rows, *deprecated)
+            return
+        self.memory[slice(None) if rows is None else rows] = self.memory_start
+
     def reset_rows(self, ids) -> None:
-        """Back to the initial state for the batch rows ids (a per-env reset)."""
-        self.memory[ids] = self.memory_start
+        """``reset(ids)``, by its name of earlier releases (a warning)."""
+        warnings.warn(f"{type(self).__name__}.reset_rows(ids) is the controller protocol of earlier releases: call "
+                      "reset(rows)", DeprecationWarning, stacklevel=2)
+        self.reset(ids)
+
+    @property
+    def state(self) -> dict:
+        """The per-row state reset puts back: {"memory": (B, n, k, p)}."""
+        return {"memory": self.memory}
 
     def __call__(self, x: ControlInput) -> np.ndarray:
         q = np.asarray(x.q, dtype=float)
