@@ -158,3 +158,30 @@ def test_a_built_in_put_back_row_by_row_and_its_old_methods_warn():
         c.reset_rows([3])
     np.testing.assert_array_equal(c.memory[3], c.memory_start)
     assert (c.memory[0] != c.memory_start).all()
+
+
+def test_the_documented_controllers_are_of_the_protocol(tmp_path, monkeypatch):
+    """README's "Your own controller" and docs/examples/saturated_pd.py's numpy one: setup, reset, state, and no
+    DeprecationWarning when the loop runs them."""
+    import re
+    import shutil
+    from pathlib import Path
+
+    from nsb_mujoco.scenario import load_scenario
+    from nsb_mujoco.sim import simulate
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text()
+    start = readme.index("`mypkg/mycontrollers.py`:")
+    (tmp_path / "readme_controller.py").write_text(re.search(r"```python\n(.*?)```", readme[start:], re.S).group(1))
+    shutil.copy(root / "docs" / "examples" / "saturated_pd.py", tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sc = load_scenario("paper_case1_2d", ["duration=0.01"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        for spec, state in (("readme_controller:SaturatedPD", []), ("saturated_pd:SaturatedPDPython", []),
+                            ("saturated_pd:SaturatedPD", ["memory"])):
+            c = make_controller(spec)
+            assert type(c).__name__ == spec.split(":")[1] and list(c.state) == state  # itself, not an adapter
+            traj = simulate(sc, spec, seeds=[0, 1])
+            assert (traj.diverged_step < 0).all()

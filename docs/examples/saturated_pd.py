@@ -48,8 +48,13 @@ class SaturatedPDPython(GainsController):
     name = "saturated_pd_python"
     Gains = SaturatedPDGains
 
-    def reset(self, batch, n, p, dt):
-        pass  # no state to allocate: (batch, n, ...) arrays would go here
+    state = {}  # the per-row state that reset puts back, by name (arrays (batch, ...)): this law has none
+
+    def setup(self, batch, n, p, dt):
+        pass  # allocate the state of batch rows here, at its start: e.g. self.integral = np.zeros((batch, n, p))
+
+    def reset(self, rows=None):
+        pass  # put batch rows `rows` (None: every row) back to their start: e.g. self.integral[rows] = 0.0
 
     def __call__(self, x):
         g = self.gains
