@@ -199,12 +199,12 @@ def figure_tag(name: str, grid) -> str:
 
 def _check_plugin(scenario, name: str) -> None:
     """A module:Class's class and options, checked without building it: the class imports and has the
-    protocol's methods (reset, __call__), and its options fit its Gains dataclass (a GainsController) or its
+    protocol's methods (reset, __call__: either protocol's, base.as_controller), and its options fit its Gains dataclass (a GainsController) or its
     constructor's signature."""
     import inspect
 
     from ..core.controllers import GainsController, controller_class, controller_overrides, option_paths
-    from ..core.controllers.base import configure
+    from ..core.controllers.base import NEW_METHODS, configure
 
     section, source = scenario.controller, scenario.source
     try:
@@ -212,7 +212,7 @@ def _check_plugin(scenario, name: str) -> None:
         missing = [m for m in ("reset", "__call__") if not any(m in vars(k) for k in cls.__mro__ if k is not object)]
         if missing:
             raise ScenarioError(f"controller {name!r}: does not implement the controller protocol "
-                                "(name, reset(batch, n, p, dt), __call__(ControlInput))")
+                                f"(name, {NEW_METHODS}, __call__(ControlInput))")
         options = controller_overrides(name, section)
         if issubclass(cls, GainsController):
             configure(cls.Gains, options, getattr(cls, "name", name), option_paths(name, section))
