@@ -16,7 +16,8 @@ Any object with these methods is a controller (your own, in Python, runs as it i
             ...  # return the commanded force (B, n, p); may advance the state by dt
 
 The loop calls ``setup`` once for its batch and ``reset(rows)`` whenever rows start over (``reset()``:
-all of them; a vector env's autoreset: the rows whose episodes ended). The protocol of earlier releases,
+all of them; a vector env's autoreset: the rows whose episodes ended); a controller object serves one loop
+or policy at a time (``setup`` sizes its state for that batch). The protocol of earlier releases,
 ``reset(batch, n, p, dt)`` allocating and an optional ``reset_rows(ids)``, still works for this release
 through :class:`DeprecatedProtocol` (a DeprecationWarning names the class and the methods to write).
 
@@ -134,6 +135,9 @@ class Controller(Protocol):
     def setup(self, batch: int, n: int, p: int, dt: float) -> None: ...
 
     def reset(self, rows=None) -> None: ...
+
+    @property
+    def state(self) -> dict: ...
 
     def __call__(self, x: ControlInput) -> np.ndarray: ...
 
