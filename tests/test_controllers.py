@@ -254,8 +254,12 @@ class SaturatedPD(CompiledController):
 
 class SaturatedPDInPython:
     name = "saturated_pd_python"
+    state = {}  # no state
 
-    def reset(self, batch, n, p, dt):
+    def setup(self, batch, n, p, dt):
+        pass
+
+    def reset(self, rows=None):
         pass
 
     def __call__(self, x):
