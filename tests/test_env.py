@@ -721,3 +721,32 @@ def test_run_stages_gives_the_drivers_entry_point_its_own_types_whatever_it_is_g
                         (None, action.reshape(1, size)), ([0], action), (np.zeros(1, dtype=np.int32), action),
                         (np.zeros(2, dtype=np.int64)[::2], action)]:
         assert np.array_equal(commanded(rows, given), commanded(None, action)), (rows, type(given))
+
+
+def test_observe_writes_the_parts_of_the_layout_table_in_its_order():
+    """core.escort.OBSERVATION is the layout: observe() (compiled) writes each part where the table puts it, a
+    position part relative to the target exactly when the table says so, each part in its units."""
+    from nsb_mujoco.core.escort import ENV, OBSERVATION, Seen, observe, part_shape
+    from nsb_mujoco.core.outer import TaskErrors
+    from nsb_mujoco.core.records import records
+
+    n, p, m = 3, 2, 2
+    value = {part.name: 10.0 * (k + 1) for k, part in enumerate(OBSERVATION)}  # each part its own constant
+    full = {part.name: np.full(part_shape(part, n, p, m), value[part.name]) for part in OBSERVATION}
+    seen = Seen(value["time"], full["q"], full["qdot"], full["target"], full["target_velocity"], full["obstacles"],
+                full["q_d"], full["qdot_d"], full["qddot_d"])
+    errors = TaskErrors(full["obstacle_error"], full["ring_error"], full["radius_error"])
+    size = sum(int(np.prod(part_shape(part, n, p, m))) for part in OBSERVATION)
+    low, high = np.full(size, -1e9), np.full(size, 1e9)
+    for relative in (0, 1):
+        env = records(ENV, length_unit=2.0, time_unit=3.0, relative=relative)[0]
+        obs = np.zeros(size)
+        observe(obs, seen, errors, env, low, high)
+        at = 0
+        for part in OBSERVATION:
+            width = int(np.prod(part_shape(part, n, p, m)))
+            shift = value["target"] if relative and part.relative else 0.0
+            scale = {"s": 3.0, "m²": 4.0}.get(part.unit, 2.0)  # time in time_unit, squared lengths in length_unit²
+            np.testing.assert_allclose(obs[at:at + width], (value[part.name] - shift) / scale, err_msg=part.name)
+            at += width
+        assert at == size

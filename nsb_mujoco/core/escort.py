@@ -149,6 +149,43 @@ def put_points(obs, at, points, origin, relative, low, high, unit):
     return at
 
 
+class ObservationPart(NamedTuple):
+    """One part of the flat observation: its name (``observation_structure``'s key), its axes (``n`` robots, ``p``
+    axes, ``m`` obstacles; ``"1"`` one value), its kind (which bounds it takes: time, position, velocity,
+    acceleration, target, radius_error, ring_error, obstacle_error), whether it is a position given relative to
+    the target under ENV.relative, and its physical unit (before ENV's length and time units)."""
+
+    name: str
+    axes: str
+    kind: str
+    relative: bool
+    unit: str
+
+
+# the observation's layout, in the order observe() writes it: the env's spaces, bounds, observation_structure
+# and PettingZoo's per-agent split are made from this table (tests/test_env.py checks observe against it)
+OBSERVATION = (
+    ObservationPart("time", "1", "time", False, "s"),
+    ObservationPart("q", "n p", "position", True, "m"),
+    ObservationPart("qdot", "n p", "velocity", False, "m/s"),
+    ObservationPart("target", "p", "target", False, "m"),
+    ObservationPart("target_velocity", "p", "velocity", False, "m/s"),
+    ObservationPart("obstacles", "m p", "position", True, "m"),
+    ObservationPart("q_d", "n p", "position", True, "m"),
+    ObservationPart("qdot_d", "n p", "velocity", False, "m/s"),
+    ObservationPart("qddot_d", "n p", "acceleration", False, "m/s²"),
+    ObservationPart("radius_error", "n", "radius_error", False, "m²"),
+    ObservationPart("ring_error", "n", "ring_error", False, "m²"),
+    ObservationPart("obstacle_error", "n m", "obstacle_error", False, "m"),
+)
+
+
+def part_shape(part: ObservationPart, n: int, p: int, m: int) -> tuple:
+    """The shape of an observation part for n robots, p axes and m obstacles."""
+    sizes = {"1": 1, "n": n, "p": p, "m": m}
+    return tuple(sizes[axis] for axis in part.axes.split())
+
+
 class Seen(NamedTuple):
     """What one row's observation is made of (before the NSB task errors)."""
 
@@ -165,8 +202,9 @@ class Seen(NamedTuple):
 
 @jit
 def observe(obs, seen, task_errors, env, low, high):
-    """The flat observation (EscortEnv's docstring) of a Seen: time, q̂, q̂̇, target, its velocity, obstacles, q_d,
-    q̇_d, q̈_d, then the NSB task errors f̃_3 (n,), f̃_2 (n,), f̃_1 (n, m) (a core.outer.TaskErrors); each value
+    """The flat observation (EscortEnv's docstring) of a Seen, in OBSERVATION's order: time, q̂, q̂̇, target, its
+    velocity, obstacles, q_d, q̇_d, q̈_d, then the NSB task errors f̃_3 (n,), f̃_2 (n,), f̃_1 (n, m) (a
+    core.outer.TaskErrors); each value
     kept in [low, high] (non-finite made finite). In the env's units (ENV): time in time_unit, lengths in
     length_unit (squared lengths in its square), velocities in length_unit/s; with ``relative`` the robots',
     obstacles' and reference positions less the target's."""

@@ -22,7 +22,7 @@ from gymnasium import spaces, utils
 
 from ..checks import number
 from ..core.controllers import make_controller
-from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
+from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT, OBSERVATION, part_shape
 from ..core.records import records
 from ..errors import ScenarioError
 from ..scenario import Scenario, load_scenario, same_start, validate_with_overrides
@@ -199,19 +199,16 @@ class EscortCore:
                                             dtype=self.dtype)
 
     def _parts(self) -> list:
-        """(name, shape) of each observation part, in order (core.escort.observe writes them so)."""
-        n, p, m = self.n, self.p, self.m
-        return [("time", (1,)), ("q", (n, p)), ("qdot", (n, p)), ("target", (p,)), ("target_velocity", (p,)),
-                ("obstacles", (m, p)), ("q_d", (n, p)), ("qdot_d", (n, p)), ("qddot_d", (n, p)),
-                ("radius_error", (n,)), ("ring_error", (n,)), ("obstacle_error", (n, m))]
+        """(name, shape) of each observation part, in order (core.escort.OBSERVATION, which observe writes)."""
+        return [(part.name, part_shape(part, self.n, self.p, self.m)) for part in OBSERVATION]
 
     @staticmethod
     def _bounds(time, pos, vel, acc, target, err_lo, radius_hi, ring_hi, obstacle_hi) -> dict:
-        """Each part's (low, high) from the bounds of its kind: positions, velocities, accelerations, errors."""
-        return {"time": (0.0, time), "q": (-pos, pos), "qdot": (-vel, vel), "target": (-target, target),
-                "target_velocity": (-vel, vel), "obstacles": (-pos, pos), "q_d": (-pos, pos), "qdot_d": (-vel, vel),
-                "qddot_d": (-acc, acc), "radius_error": (err_lo, radius_hi), "ring_error": (err_lo, ring_hi),
-                "obstacle_error": (0.0, obstacle_hi)}
+        """Each part's (low, high) from the bounds of its kind (OBSERVATION's kinds)."""
+        kinds = {"time": (0.0, time), "position": (-pos, pos), "velocity": (-vel, vel), "acceleration": (-acc, acc),
+                 "target": (-target, target), "radius_error": (err_lo, radius_hi), "ring_error": (err_lo, ring_hi),
+                 "obstacle_error": (0.0, obstacle_hi)}
+        return {part.name: kinds[part.kind] for part in OBSERVATION}
 
     def _physical_bounds(self) -> dict:
         """Each part's bounds in physical units: finite, far beyond the divergence bounds (values only reach them

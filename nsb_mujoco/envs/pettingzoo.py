@@ -31,6 +31,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from ..core.escort import OBSERVATION, part_shape
 from ..errors import ScenarioError
 from .escort import EscortEnv
 from .frames import can_open_window, display_available
@@ -96,16 +97,17 @@ class EscortParallelEnv(ParallelEnv):
         span = lambda key: np.arange(st[key].start, st[key].stop)  # noqa: E731
         own_edge = self._own_edges()
         rows, self.observation_structure = [], {}
+        # from the global layout (core.escort.OBSERVATION): time, then each part with a row per robot, the agent's
+        # row (ring_error: the edge that ends at the agent), then the shared parts, then the others' q and q̇
+        own = [part for part in OBSERVATION if part.axes.split()[0] == "n"]
+        shared = [part.name for part in OBSERVATION if part.axes.split()[0] != "n" and part.name != "time"]
         for i in range(n):
             others = [j for j in range(n) if j != i]
             parts = [
                 ("time", span("time")),
-                *[(key, span(key).reshape(n, p)[i]) for key in ("q", "qdot", "q_d", "qdot_d", "qddot_d")],
-                ("radius_error", span("radius_error")[[i]]),
-                ("ring_error", span("ring_error")[[own_edge[i]]]),
-                ("obstacle_error", span("obstacle_error").reshape(n, m)[i]),
-                ("target", span("target")), ("target_velocity", span("target_velocity")),
-                ("obstacles", span("obstacles")),
+                *[(part.name, span(part.name)[[own_edge[i]]] if part.name == "ring_error"
+                   else span(part.name).reshape(n, int(np.prod(part_shape(part, n, p, m)[1:])))[i]) for part in own],
+                *[(key, span(key)) for key in shared],
                 ("others_q", span("q").reshape(n, p)[others].reshape(-1)),
                 ("others_qdot", span("qdot").reshape(n, p)[others].reshape(-1)),
             ]
