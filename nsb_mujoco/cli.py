@@ -231,16 +231,13 @@ class _CompileNotice:
         self._lock = threading.Lock()
 
     def started(self, name: str) -> None:
-        from .sim.compiles import DRIVER, earlier_seconds
+        from .sim.compiles import DRIVER, compile_message, earlier_seconds
 
         now = self.clock()
         self.current = (name, now, earlier_seconds(name))
         if self.first is None:
             self.first = now
-            last = earlier_seconds(DRIVER)
-            known = f"; its last compile here took {last:.0f} s" if last is not None else ""
-            self.say(f"compiling the closed loop for first use in this installation (once: later runs load it from "
-                     f"the cache{known})…")
+            self.say(compile_message("the closed loop", earlier_seconds(DRIVER)))
         if self.live and self._ticker is None:
             self._done = threading.Event()
             self._ticker = threading.Thread(target=self._run_ticker, name="nsb-mujoco compile notice", daemon=True)

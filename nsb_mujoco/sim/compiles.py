@@ -69,11 +69,11 @@ def compile_words(name: str) -> str:
     return f"the closed loop ({short})" if name == DRIVER else short
 
 
-def compile_message(name: str, seconds: float | None) -> str:
-    """The message of a first compile of ``name``, with this installation's last compile time of it if known."""
+def compile_message(words: str, seconds: float | None) -> str:
+    """The message of a first compile of what ``words`` name (compile_words), with this installation's last
+    compile time of it if known."""
     known = f"; its last compile here took {seconds:.0f} s" if seconds is not None else ""
-    return (f"compiling {compile_words(name)} for first use in this installation (once: later runs load it from "
-            f"the cache{known})…")
+    return f"compiling {words} for first use in this installation (once: later runs load it from the cache{known})…"
 
 
 @contextmanager
@@ -83,7 +83,7 @@ def announced():
     seconds are kept for the next compile's message (record_seconds)."""
 
     def started(name):
-        LOGGER.warning(compile_message(name, earlier_seconds(name)), extra={COMPILE_RECORD: name})
+        LOGGER.warning(compile_message(compile_words(name), earlier_seconds(name)), extra={COMPILE_RECORD: name})
 
     stop = jit.watch_compiles(started, record_seconds)
     try:
