@@ -36,6 +36,8 @@ ENV_IDS = {
     "nsb_mujoco/Escort2D-v1": ({"scenario": "escort_2d_v1", **V1}, 1_000),
     "nsb_mujoco/Escort3D-v1": ({"scenario": "escort_3d_v1", **V1}, 1_000),
     "nsb_mujoco/Escort-v1": ({"scenario": "escort_obstacle_v1", **V1}, 1_000),  # takes scenario=
+    # the tracking task (nsb_mujoco/core/tasks/tracking.py): follow the NSB reference, on v1's episodes
+    "nsb_mujoco/EscortTracking2D-v0": ({"scenario": "escort_2d_v1", "task": "tracking", **V1}, 1_000),
 }
 # the ids of the paper's episodes before they had a name of their own (Gymnasium took each for an out-of-date v1):
 # kept for one release, each makes its replacement's env after one DeprecationWarning (nsb_mujoco/envs/renamed.py)

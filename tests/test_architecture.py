@@ -180,11 +180,13 @@ def test_no_record_field_is_shadowed_in_plain_python():
     a field of the same name: no record type of the package may use one."""
     import numpy as np
 
-    from nsb_mujoco.core import escort, metrics, outer
+    from nsb_mujoco.core import metrics, outer
     from nsb_mujoco.core.controllers import laws
+    from nsb_mujoco.core.tasks import base, registry
     from nsb_mujoco.sim import plant, state
 
-    kinds = {f"{m.__name__}.{n}": getattr(m, n) for m in (state, plant, outer, metrics, escort, laws) for n in dir(m)
+    kinds = {f"{m.__name__}.{n}": getattr(m, n) for m in (state, plant, outer, metrics, base, registry, laws)
+             for n in dir(m)
              if isinstance(getattr(m, n), np.dtype) and getattr(m, n).names}
     taken = set(dir(np.record))
     assert len(kinds) > 15

@@ -724,29 +724,38 @@ def test_run_stages_gives_the_drivers_entry_point_its_own_types_whatever_it_is_g
 
 
 def test_observe_writes_the_parts_of_the_layout_table_in_its_order():
-    """core.escort.OBSERVATION is the layout: observe() (compiled) writes each part where the table puts it, a
-    position part relative to the target exactly when the table says so, each part in its units."""
-    from nsb_mujoco.core.escort import ENV, OBSERVATION, Seen, observe, part_shape
-    from nsb_mujoco.core.outer import TaskErrors
+    """core.tasks.escort.OBSERVATION is the layout: observe() (compiled) writes each part where the table puts it, a
+    position part relative to the target exactly when the table says so, each part in its units; the reference is
+    the step's, or in velocity mode what the NSB layer would command from here."""
+    from nsb_mujoco.core.outer import Ring, TaskErrors
     from nsb_mujoco.core.records import records
+    from nsb_mujoco.core.tasks import TASK_PARAMS, part_shape
+    from nsb_mujoco.core.tasks.base import RowStep
+    from nsb_mujoco.core.tasks.escort import OBSERVATION, observe
 
     n, p, m = 3, 2, 2
     value = {part.name: 10.0 * (k + 1) for k, part in enumerate(OBSERVATION)}  # each part its own constant
     full = {part.name: np.full(part_shape(part, n, p, m), value[part.name]) for part in OBSERVATION}
-    seen = Seen(value["time"], full["q"], full["qdot"], full["target"], full["target_velocity"], full["obstacles"],
-                full["q_d"], full["qdot_d"], full["qddot_d"])
+    other = np.full((n, p), -7.0)  # what the other mode's reference holds
     errors = TaskErrors(full["obstacle_error"], full["ring_error"], full["radius_error"])
     size = sum(int(np.prod(part_shape(part, n, p, m))) for part in OBSERVATION)
     low, high = np.full(size, -1e9), np.full(size, 1e9)
     for relative in (0, 1):
-        env = records(ENV, length_unit=2.0, time_unit=3.0, relative=relative)[0]
-        obs = np.zeros(size)
-        observe(obs, seen, errors, env, low, high)
-        at = 0
-        for part in OBSERVATION:
-            width = int(np.prod(part_shape(part, n, p, m)))
-            shift = value["target"] if relative and part.relative else 0.0
-            scale = {"s": 3.0, "m²": 4.0}.get(part.unit, 2.0)  # time in time_unit, squared lengths in length_unit²
-            np.testing.assert_allclose(obs[at:at + width], (value[part.name] - shift) / scale, err_msg=part.name)
-            at += width
-        assert at == size
+        for velocity in (0, 1):
+            references = [full["q_d"], full["qdot_d"], full["qddot_d"]]
+            given, nsb = (references, [other] * 3) if not velocity else ([other] * 3, references)
+            step = RowStep(0, value["time"], other, other, full["q"], full["qdot"], *given, *nsb, other, other, other,
+                           np.zeros(n), full["target"], full["target_velocity"], full["obstacles"],
+                           Ring(np.arange(n), np.ones(n), 1.0), 1.0, errors, False)
+            params = records(TASK_PARAMS, length_unit=2.0, time_unit=3.0, relative=relative, velocity_mode=velocity)[0]
+            obs = np.zeros(size)
+            observe(obs, params, step, low, high)
+            at = 0
+            for part in OBSERVATION:
+                width = int(np.prod(part_shape(part, n, p, m)))
+                shift = value["target"] if relative and part.relative else 0.0
+                scale = {"s": 3.0, "m²": 4.0}.get(part.unit, 2.0)  # time in time_unit, squared lengths in length_unit²
+                np.testing.assert_allclose(obs[at:at + width], (value[part.name] - shift) / scale,
+                                           err_msg=f"{part.name}, velocity mode {velocity}")
+                at += width
+            assert at == size

@@ -1,5 +1,5 @@
 """The math, written once: compiled row functions on one batch row (no MuJoCo, no Gymnasium).
 
 ``outer`` the NSB layer, ``controllers`` the inner laws, ``metrics`` the per-step errors and the metric
-sums, ``escort`` the env's reward and observation; ``jit``, ``records`` and ``linalg`` what they share.
+sums, ``tasks`` the reinforcement-learning tasks (reward, episode end, observation); ``jit``, ``records`` and ``linalg`` what they share.
 """

@@ -3,7 +3,8 @@ controllers as policies, and ``RecordEpisodes`` (an env's episodes to a video fi
 ``import nsb_mujoco`` registers the ids; PettingZoo is an optional extra (``nsb_mujoco.envs.pettingzoo``)."""
 
 from . import policies
-from .escort import EscortCore, EscortEnv
+from .core import EscortCore
+from .escort import EscortEnv
 from .vector import EscortVectorEnv
 from .video import RecordEpisodes
 

@@ -31,7 +31,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from ..core.escort import OBSERVATION, part_shape
+from ..core.tasks import part_shape
 from ..errors import ScenarioError
 from .escort import EscortEnv
 from .frames import can_open_window, display_available
@@ -97,10 +97,10 @@ class EscortParallelEnv(ParallelEnv):
         span = lambda key: np.arange(st[key].start, st[key].stop)  # noqa: E731
         own_edge = self._own_edges()
         rows, self.observation_structure = [], {}
-        # from the global layout (core.escort.OBSERVATION): time, then each part with a row per robot, the agent's
-        # row (ring_error: the edge that ends at the agent), then the shared parts, then the others' q and q̇
-        own = [part for part in OBSERVATION if part.axes.split()[0] == "n"]
-        shared = [part.name for part in OBSERVATION if part.axes.split()[0] != "n" and part.name != "time"]
+        # from the global layout (the task's observation table): time, then each part with a row per robot, the
+        # agent's row (ring_error: the edge that ends at the agent), then the shared parts, then the others' q and q̇
+        own = [part for part in core.task.observation if part.axes.split()[0] == "n"]
+        shared = [part.name for part in core.task.observation if part.axes.split()[0] != "n" and part.name != "time"]
         for i in range(n):
             others = [j for j in range(n) if j != i]
             parts = [

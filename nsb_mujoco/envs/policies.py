@@ -22,14 +22,15 @@ import numpy as np
 from ..core.controllers import CONTROLLERS, CompiledController, ControlInput, make_scenario_controller
 from ..core.controllers.base import read_only, step_time
 from ..errors import ScenarioError
-from .escort import physical_parts, split_observation
+from .core import physical_parts, split_observation
 
 POLICIES = (*CONTROLLERS, "nsb")
 
 
 def _env_description(env) -> dict:
     """What a policy needs from the env's definition (not its state): scenario, spaces, units."""
-    from .escort import EscortCore, EscortEnv
+    from .core import EscortCore
+    from .escort import EscortEnv
 
     base = getattr(env, "unwrapped", env)
     if isinstance(base, EscortEnv):
@@ -44,7 +45,8 @@ def _env_description(env) -> dict:
             raise ScenarioError(f"policy: expected an nsb_mujoco escort env, got {type(env).__name__}")
     return {"scenario": base.scenario, "structure": base.observation_structure, "shapes": base.observation_shapes,
             "action_mode": base.action_mode, "scale": base.action_scale, "offset": base.action_offset,
-            "dt": base.dt, "n": base.n, "p": base.p, "units": base.observation_units}
+            "dt": base.dt, "n": base.n, "p": base.p, "units": base.observation_units,
+            "layout": base.task.observation}
 
 
 def make(name: str, env, **options):
@@ -74,7 +76,8 @@ class _Policy:
         obs = np.asarray(obs, dtype=np.float64)
         batched = obs.ndim == 2
         obs = obs if batched else obs[None]
-        parts = physical_parts(split_observation(obs, self.structure, self.shapes), self.desc["units"])
+        parts = physical_parts(split_observation(obs, self.structure, self.shapes), self.desc["units"],
+                               self.desc["layout"])
         return batched, obs.shape[0], parts.__getitem__
 
     def _action(self, physical, batched):

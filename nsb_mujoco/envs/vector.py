@@ -34,7 +34,7 @@ from gymnasium.vector.utils import batch_space
 
 from ..core.controllers.base import resets_single_rows
 from ..errors import ScenarioError
-from .escort import CoreFaces, EscortCore, episode_seed
+from .core import CoreFaces, EscortCore, episode_seed
 from .frames import FrameSource, render_modes
 
 

@@ -29,12 +29,13 @@ import numpy as np
 from ..core.controllers.base import TrackingRow
 from ..core.controllers.laws import control_law
 from ..core.jit import bundle_type, jit, unbundle
-from ..core.escort import Seen, observe, reward
-from ..core.metrics import Step, StepErrors, accumulate, obstacle_distances, step_errors
+from ..core.metrics import Step, StepErrors, accumulate
+from ..core.tasks.base import Command, RowStep, take_action
+from ..core.tasks.registry import task_outputs
 from ..core.outer import (ADAPTIVE_CHI, ON_REFERENCE, Ring, Scene, TaskErrors, Workspace, bound_reference_speed,
                           task_velocity)
 from .plant import GAINPRM_WIDTH, counters, matrix, step_physics
-from .state import (ACTION, ACTION_LIMIT, ACTUATOR_BIAS, ACTUATOR_FAILURE, COMMAND, ROBOT_LOST, SENSOR_DROPOUT, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup,
+from .state import (ACTION, ACTUATOR_BIAS, ACTUATOR_FAILURE, COMMAND, ROBOT_LOST, SENSOR_DROPOUT, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup,
                     State, Window, loop_spec, part_bounds)
 
 LOOP_SPEC = loop_spec()
@@ -418,105 +419,46 @@ def record(b, c, setup, state, window, rec, work, collide_at):
 
 
 @jit
-def env_outputs(b, c, j, setup, state, window, env):
-    """The env's stage after a step (or a reset): whether the episode ends (divergence, including a state
-    out of bounds at the new step, or a collision; truncation at max_episode_steps; with absorb_divergence a
-    divergence ends nothing: the frozen row pays the termination cost at every step to the truncation), the reward, the info
-    values into row j of the info block, and the observation of a running or restarted row."""
-    params, loop, outer = env.params[0], setup.loop[0], setup.outer[0]
-    row, axes, robots, episode = state.rows[b], state.axes[b], state.robots[b], env.episodes[b]
-    live = episode.live != 0
-    if row.alive and live:
+def row_step(b, c, setup, state, window):
+    """Row b as a task sees it after a step (or a reset) at window entry c: a core.tasks.base.RowStep. A running
+    row is checked for divergence at the new state first (the loop checks a state before its actuation, so a
+    step's last state is checked here)."""
+    row, axes, robots = state.rows[b], state.axes[b], state.robots[b]
+    if row.alive and row.clock > 0:
         state_divergence(b, c, setup, state, window)
-    target, obstacles = window.target[c, b], window.obstacles[c, b]
-    velocity = params.velocity_mode != 0  # the reference the NSB layer would command from here
-    q_ref = axes.q_d_next if velocity else axes.q_d
-    v_ref = axes.qdot_nsb if velocity else axes.qdot_d
-    a_ref = axes.qddot_nsb if velocity else axes.qddot_d
-    info_robots = env.info_robots[j, b]
-    errors = StepErrors(info_robots.tracking_error, info_robots.velocity_error, info_robots.radius_error,
-                        info_robots.spacing_error)
-    ring = ring_of(setup, b, row.ring)
-    step_errors(axes.q, axes.qdot, q_ref, v_ref, target.position, ring, outer.R, errors)
-    closest, _, contact = obstacle_distances(axes.q, obstacles, robots.lost, params.d, env.collide_at, env.depth)
-    collision = contact >= 0
-    if live and not episode.fresh:
-        episode.steps += 1
-    diverged = row.diverged_step >= 0
-    absorb = params.absorb_divergence != 0  # v1: a diverged row stays frozen, paying the termination cost per step
-    ends = live and ((diverged and not absorb) or (collision and params.terminate_on_collision != 0))
-    absorbed = live and diverged and absorb
-    cut = live and not ends and episode.steps >= params.max_episode_steps
-    if ends:
-        episode.terminated = 1
-    if cut:
-        episode.truncated = 1
-    if episode.terminated or episode.truncated:
-        row.alive = 0
-    info = env.info[j, b]
-    reward(errors, ring.order, axes.tau, env.depth, params, ends or absorbed, 1.0 if live else 0.0, info,
-           info_robots, env.spacing)
-    info.terminated, info.truncated = episode.terminated, episode.truncated
-    t = row.clock * loop.h
-    info.time, info.collision, info.obstacle_clearance = t, collision, closest
-    info.safety_violation, info.diverged = closest < params.d, row.diverged_step >= 0
-    n, p = axes.shape
-    for i in range(n):
-        for a in range(p):
-            x, out = axes[i, a], env.info_axes[j, b, i, a]
-            applied = x.tau_applied if x.tau_applied == x.tau_applied else 0.0  # NaN: nothing applied (stopped)
-            out.tau_cmd, out.tau_applied, out.disturbance, out.q, out.qdot = (x.tau, applied, x.disturbance,
-                                                                               x.q, x.qdot)
-    for a in range(p):
-        env.info_target[j, b, a] = target.position[a]
-    for o in range(obstacles.shape[0]):
-        for a in range(p):
-            env.info_obstacles[j, b, o, a] = obstacles[o, a]
-    if live or episode.fresh:
-        observe(env.obs[b], Seen(t, axes.q_meas, axes.qdot_meas, target.position, target.velocity, obstacles, q_ref,
-                                 v_ref, a_ref),
-                TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), params, env.low,
-                env.high)
-    episode.live = 0 if episode.terminated or episode.truncated else 1
-    episode.fresh = 0
+    target = window.target[c, b]
+    return RowStep(b, row.clock * setup.loop[0].h, axes.q, axes.qdot, axes.q_meas, axes.qdot_meas, axes.q_d,
+                   axes.qdot_d, axes.qddot_d, axes.q_d_next, axes.qdot_nsb, axes.qddot_nsb, axes.tau, axes.tau_applied,
+                   axes.disturbance, robots.lost, target.position, target.velocity, window.obstacles[c, b],
+                   ring_of(setup, b, row.ring), setup.outer[0].R,
+                   TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), row.diverged_step >= 0)
 
 
 @jit
-def take_action(b, action, state, env):
-    """An env's action for row b (env.params: the mapping to physical units) into the state: the commanded forces
-    (force mode), or the desired velocities, kept in ±velocity_limit (velocity mode)."""
-    params = env.params[0]
-    axes, row = state.axes[b], state.rows[b]
-    if not row.alive:  # a frozen row (a diverged v1 episode) takes no action: its state stays as it stopped
+def env_action(b, action, state, env):
+    """An env's action for row b into its command (core.tasks.base.take_action); a frozen row (a diverged v1
+    episode) takes none, its state staying as it stopped; a non-finite or absurd value ends the row there."""
+    row = state.rows[b]
+    if not row.alive:
         return
+    axes = state.axes[b]
     n, p = axes.shape
-    at = b * n * p
-    for i in range(n):
-        for a in range(p):
-            u = params.action_offset + params.action_scale * action[at + i * p + a]
-            if not abs(u) <= ACTION_LIMIT:  # NaN, ±inf or absurd: the episode ends here, nothing non-finite flows
-                u = 0.0
-                if row.alive:
-                    diverge(row, ACTION, i, 1)
-            if params.velocity_mode:
-                axes[i, a].qdot_given = min(max(u, -params.velocity_limit), params.velocity_limit)
-            elif params.residual_mode:
-                axes[i, a].residual = u
-            else:
-                axes[i, a].tau = u
+    robot = take_action(env.params[0], action, b * n * p, Command(axes.tau, axes.qdot_given, axes.residual))
+    if robot >= 0:
+        diverge(row, ACTION, robot, 1)
 
 
 @jit
 def advance(rows, c0, begin, count, info_at, bundle, action):
     """``count`` stages from stage ``begin`` at window entry c0 for each row of ``rows``; a row that stopped
     (diverged, or finished) is skipped from its next step on. With ``info_at`` ≥ 0 (an env), then
-    env_outputs at the step reached, into row info_at of the info block. ``bundle`` is the loop's arrays
+    the env's task (core.tasks.registry.task_outputs) at the step reached, into row info_at of the info block. ``bundle`` is the loop's arrays
     (LOOP_BUNDLE: one argument instead of 57). A non-empty ``action`` (B·n·p,) is an env's action for each row
-    first (take_action). One signature for every controller, option and env mode: the driver compiles once."""
+    first (env_action). One signature for every controller, option and env mode: the driver compiles once."""
     setup, control, state, window, plant, rec, work, scratch, env = unpack(bundle)
     if action.shape[0]:
         for r in range(rows.shape[0]):
-            take_action(rows[r], action, state, env)
+            env_action(rows[r], action, state, env)
     for r in range(rows.shape[0]):
         b = rows[r]
         c, stage = c0, begin
@@ -549,4 +491,6 @@ def advance(rows, c0, begin, count, info_at, bundle, action):
     if info_at >= 0:
         c = c0 + (begin + count) // STAGES
         for r in range(rows.shape[0]):
-            env_outputs(rows[r], c, info_at, setup, state, window, env)
+            b = rows[r]
+            if task_outputs(env.params[0], row_step(b, c, setup, state, window), env, info_at):
+                state.rows[b].alive = 0

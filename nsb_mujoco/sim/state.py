@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..core.records import record_type, records
+from ..core.tasks.base import ACTION_LIMIT  # noqa: F401  (an env's action beyond it ends its episode)
 
 AXIS = record_type({
     "q": "f8",  # true position at t_k, m
@@ -71,7 +72,6 @@ ROW = record_type({
 })
 REASONS = ("", "command", "distance from the target", "speed", "warning", "unsent", "error", "action")
 COMMAND, POSITION, VELOCITY, WARNING, UNSENT, ERROR, ACTION = range(1, 8)
-ACTION_LIMIT = 1e150  # an env's action beyond this (or non-finite) ends its episode: its square stays finite
 
 # the loop's settings
 LOOP = record_type({
@@ -164,18 +164,19 @@ class Record(NamedTuple):
 
 
 class Env(NamedTuple):
-    """What the Gymnasium env adds to the loop: its numbers, the episodes' flags, the observation and each
-    step's info values (a block of J steps, a fresh row per step, so that a step's info stays valid)."""
+    """What the Gymnasium env adds to the loop: its task's numbers, the episodes' flags, the observation and each
+    step's info values (a block of J steps, a fresh row per step, so that a step's info stays valid). The loop
+    only holds them: the env's task (core.tasks) writes them."""
 
-    params: np.ndarray  # (1,) core.escort.ENV
+    params: np.ndarray  # (1,) core.tasks.TASK_PARAMS
     collide_at: np.ndarray  # (m,) obstacle radius + robot radius, m (the loop's metrics use it too)
     low: np.ndarray  # (D,) observation bounds
     high: np.ndarray  # (D,)
     obs: np.ndarray  # (B, D)
-    episodes: np.ndarray  # (B,) core.escort.EPISODE
-    info: np.ndarray  # (J, B) core.escort.INFO
-    info_robots: np.ndarray  # (J, B, n) core.escort.INFO_ROBOT
-    info_axes: np.ndarray  # (J, B, n, p) core.escort.INFO_AXIS
+    episodes: np.ndarray  # (B,) core.tasks.base.EPISODE
+    info: np.ndarray  # (J, B) core.tasks.INFO
+    info_robots: np.ndarray  # (J, B, n) core.tasks.base.INFO_ROBOT
+    info_axes: np.ndarray  # (J, B, n, p) core.tasks.base.INFO_AXIS
     info_target: np.ndarray  # (J, B, p)
     info_obstacles: np.ndarray  # (J, B, m, p)
     depth: np.ndarray  # (n,) scratch
@@ -185,10 +186,11 @@ class Env(NamedTuple):
 def no_env(n: int, p: int, collide_at: np.ndarray) -> Env:
     """The Env of a loop that is not an env (nothing to compute but the bodies' contact distances, collide_at (m,),
     which the metrics take)."""
-    from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
+    from ..core.tasks.base import EPISODE, INFO_AXIS, INFO_ROBOT
+    from ..core.tasks.registry import INFO, TASK_PARAMS
 
     m = collide_at.shape[0]
-    return Env(records(ENV), np.ascontiguousarray(collide_at, dtype=float), np.zeros(0), np.zeros(0), np.zeros((0, 0)), records(EPISODE, 0),
+    return Env(records(TASK_PARAMS), np.ascontiguousarray(collide_at, dtype=float), np.zeros(0), np.zeros(0), np.zeros((0, 0)), records(EPISODE, 0),
                records(INFO, (0, 0)), records(INFO_ROBOT, (0, 0, n)), records(INFO_AXIS, (0, 0, n, p)),
                np.zeros((0, 0, p)), np.zeros((0, 0, m, p)), np.zeros(n), np.zeros(n))
 
@@ -207,9 +209,10 @@ def loop_parts() -> tuple:
 def _array_kinds() -> dict:
     """(dtype, ndim) of each array of the bundle, by the name loop_spec gives it (part_field, or the part's)."""
     from ..core.controllers.laws import LAW_GAINS
-    from ..core.escort import ENV, EPISODE, INFO, INFO_AXIS, INFO_ROBOT
     from ..core.metrics import METRIC_PARAMS, ROBOT_SUMS, SUMS
     from ..core.outer import OUTER
+    from ..core.tasks.base import EPISODE, INFO_AXIS, INFO_ROBOT
+    from ..core.tasks.registry import INFO, TASK_PARAMS
     from .plant import ROW as PLANT_ROW
 
     f8, i8 = np.dtype("f8"), np.dtype("i8")
@@ -225,7 +228,7 @@ def _array_kinds() -> dict:
         "record_metric": (METRIC_PARAMS, 1), "record_sums": (SUMS, 1), "record_robot_sums": (ROBOT_SUMS, 2),
         "record_recent": (f8, 4), "record_log": (LOG, 4), "record_target": (f8, 3), "record_obstacles": (f8, 4),
         "scratch": (f8, 1),
-        "env_params": (ENV, 1), "env_collide_at": (f8, 1), "env_low": (f8, 1), "env_high": (f8, 1),
+        "env_params": (TASK_PARAMS, 1), "env_collide_at": (f8, 1), "env_low": (f8, 1), "env_high": (f8, 1),
         "env_obs": (f8, 2), "env_episodes": (EPISODE, 1), "env_info": (INFO, 2), "env_info_robots": (INFO_ROBOT, 3),
         "env_info_axes": (INFO_AXIS, 4), "env_info_target": (f8, 3), "env_info_obstacles": (f8, 4),
         "env_depth": (f8, 1), "env_spacing": (f8, 1),
