@@ -38,6 +38,10 @@ ENV_IDS = {
     "nsb_mujoco/Escort-v1": ({"scenario": "escort_obstacle_v1", **V1}, 1_000),  # takes scenario=
     # the tracking task (nsb_mujoco/core/tasks/tracking.py): follow the NSB reference, on v1's episodes
     "nsb_mujoco/EscortTracking2D-v0": ({"scenario": "escort_2d_v1", "task": "tracking", **V1}, 1_000),
+    # the follow task (nsb_mujoco/core/tasks/follow.py): the inner layer's job posed for a learner in force mode;
+    # its reward is positive, so an episode ends where it fails (no absorbed divergence)
+    "nsb_mujoco/EscortFollow2D-v0": ({"scenario": "escort_2d_v1", "task": "follow", "normalize_observation": True,
+                                      "dtype": "float32", "terminate_on_collision": False}, 1_000),
 }
 # the ids of the paper's episodes before they had a name of their own (Gymnasium took each for an out-of-date v1):
 # kept for one release, each makes its replacement's env after one DeprecationWarning (nsb_mujoco/envs/renamed.py)

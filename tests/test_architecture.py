@@ -103,7 +103,7 @@ def test_every_subpackage_imports_from_a_non_editable_install(tmp_path):
         assert nsb_mujoco.__file__.startswith({str(target)!r}), nsb_mujoco.__file__
         names = [m.name for m in pkgutil.walk_packages(nsb_mujoco.__path__, "nsb_mujoco.")]
         for name in names:
-            if name != "nsb_mujoco.envs.pettingzoo":
+            if name not in ("nsb_mujoco.envs.pettingzoo", "nsb_mujoco.envs.sb3"):  # optional extras
                 importlib.import_module(name)
         from nsb_mujoco.scenario import load_scenario, shipped_scenarios
         from nsb_mujoco.sim.model import build_model

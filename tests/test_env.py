@@ -730,7 +730,7 @@ def test_observe_writes_the_parts_of_the_layout_table_in_its_order():
     from nsb_mujoco.core.outer import Ring, TaskErrors
     from nsb_mujoco.core.records import records
     from nsb_mujoco.core.tasks import TASK_PARAMS, part_shape
-    from nsb_mujoco.core.tasks.base import RowStep
+    from nsb_mujoco.core.tasks.base import Command, RowStep
     from nsb_mujoco.core.tasks.escort import OBSERVATION, observe
 
     n, p, m = 3, 2, 2
@@ -744,8 +744,8 @@ def test_observe_writes_the_parts_of_the_layout_table_in_its_order():
         for velocity in (0, 1):
             references = [full["q_d"], full["qdot_d"], full["qddot_d"]]
             given, nsb = (references, [other] * 3) if not velocity else ([other] * 3, references)
-            step = RowStep(0, value["time"], other, other, full["q"], full["qdot"], *given, *nsb, other, other, other,
-                           np.zeros(n), full["target"], full["target_velocity"], full["obstacles"],
+            step = RowStep(0, value["time"], 0.02, other, other, full["q"], full["qdot"], *given, *nsb, other,
+                           Command(other, other, other), other, other, np.zeros(n), full["target"], full["target_velocity"], full["obstacles"],
                            Ring(np.arange(n), np.ones(n), 1.0), 1.0, errors, False)
             params = records(TASK_PARAMS, length_unit=2.0, time_unit=3.0, relative=relative, velocity_mode=velocity)[0]
             obs = np.zeros(size)

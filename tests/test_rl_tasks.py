@@ -63,7 +63,7 @@ def test_the_same_steps_under_either_task_differ_only_in_the_reward():
 def test_a_tasks_keywords_are_its_own():
     with pytest.raises(ScenarioError, match="radius_cost_weight: unknown keyword .*tracking task"):
         gym.make("nsb_mujoco/EscortTracking2D-v0", radius_cost_weight=1.0)
-    with pytest.raises(ScenarioError, match="task: expected one of escort, tracking, got 'reach'"):
+    with pytest.raises(ScenarioError, match="task: expected one of escort, tracking, follow, got 'reach'"):
         gym.make("nsb_mujoco/EscortPaper-v0", task="reach")
 
 
@@ -74,7 +74,7 @@ def test_the_records_hold_every_tasks_fields_once():
 
     assert INFO.names[:len(COMMON_INFO)] == COMMON_INFO
     for task in TASKS:
-        assert set(task.weights) <= set(TASK_PARAMS.names) and set(task.reward_terms) <= set(INFO.names)
+        assert set(task.keywords) <= set(TASK_PARAMS.names) and set(task.reward_terms) <= set(INFO.names)
     assert len(set(INFO.names)) == len(INFO.names)
 
 

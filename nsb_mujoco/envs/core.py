@@ -97,16 +97,18 @@ class EscortCore:
                  action_mode="force", inner_controller="irpd_smc", velocity_limit=5.0, normalize_action=True,
                  residual_scale=0.2, overrides=(), terminate_on_collision=True, normalize_observation=False,
                  reward_bound=None, dtype="float64", track_metrics=False, absorb_divergence=False,
-                 max_episode_steps=None, task="escort", **weights):
+                 max_episode_steps=None, task="escort", **task_keywords):
         self.task = get_task(task)
-        unknown = set(weights) - set(self.task.weights)
+        unknown = set(task_keywords) - set(self.task.keywords)
         if unknown:
-            _fail(f"{sorted(unknown)[0]}: unknown keyword (the {self.task.name} task's reward weights: "
-                  f"{', '.join(self.task.weights)})")
-        self.weights = {key: number(key, weights.get(key, default)) for key, default in self.task.weights.items()}
+            _fail(f"{sorted(unknown)[0]}: unknown keyword (the {self.task.name} task's keywords: "
+                  f"{', '.join(self.task.keywords)})")
+        self.task_keywords = {key: number(key, task_keywords.get(key, default))
+                              for key, default in self.task.keywords.items()}
         # the info's scalars: those of every task and the task's reward terms, in INFO's order (step returns the
         # reward and the flags itself)
-        names = [key for key in INFO.names if key in COMMON_INFO or key in self.task.reward_terms]
+        names = [key for key in INFO.names
+                 if key in COMMON_INFO or key in self.task.reward_terms or key in self.task.info_fields]
         self._info_names = tuple(names)
         self._info_fields = operator.itemgetter(*(INFO.names.index(key) for key in names))
         self.scalar_info = tuple(key for key in names if key not in STEP_RESULTS)
@@ -166,9 +168,8 @@ class EscortCore:
 
     def _build_spaces(self) -> None:
         sc, n, p = self.scenario, self.n, self.p
-        lo, hi = {"force": tuple(sc.ctrlrange), "velocity": (-self.velocity_limit, self.velocity_limit),
-                  "residual": (-self.residual_scale * float(np.abs(sc.ctrlrange).max()),
-                               self.residual_scale * float(np.abs(sc.ctrlrange).max()))}[self.action_mode]
+        lo, hi = self.task.action_bounds(sc, self.action_mode, self.velocity_limit, self.residual_scale,
+                                         self.task_keywords)
         lo, hi = np.full(n * p, float(lo)), np.full(n * p, float(hi))
         # physical action = offset + scale · a (a in [-1, 1] when normalised, else the physical value)
         if self.normalize_action:
@@ -180,7 +181,7 @@ class EscortCore:
         self._act_lo, self._act_hi = lo.reshape(n, p), hi.reshape(n, p)
 
         bounds = self.task.observation_bounds(self.scenario, self.normalize_observation, self.max_episode_steps,
-                                              self.dt, self.velocity_limit)
+                                              self.dt, self.velocity_limit, self.task_keywords)
         self.observation_structure = OrderedDict()
         self.observation_shapes = OrderedDict()
         low, high, start = [], [], 0
@@ -199,7 +200,7 @@ class EscortCore:
     def _allocate(self) -> None:
         """The loop's Env arrays: the env's numbers, the episodes' flags, the observation and the info block."""
         sc, B, n = self.scenario, self.B, self.n
-        params = records(TASK_PARAMS, task=self.task.code, **self.weights, terminate_on_collision=int(self.terminate_on_collision),
+        params = records(TASK_PARAMS, task=self.task.code, **self.task_keywords, terminate_on_collision=int(self.terminate_on_collision),
                          max_episode_steps=self.max_episode_steps, velocity_mode=int(self.action_mode == "velocity"),
                          residual_mode=int(self.action_mode == "residual"),
                          action_scale=self.action_scale[0], action_offset=self.action_offset[0],
@@ -214,7 +215,8 @@ class EscortCore:
         self.episodes = records(EPISODE, B)
         self.obs = np.zeros((B, len(self._obs_low)))
         self._env = Env(params, collide_at, self._obs_low, self._obs_high, self.obs, self.episodes,
-                        *self._info_block(), np.zeros(n), np.zeros(n))
+                        *self._info_block(), np.zeros(n), np.zeros(n),
+                        np.zeros((B, n, self.task.memory_slots, self.p)))
         self.loop.attach_env(self._env)
         self._block_views()
 
@@ -428,7 +430,7 @@ def physical_parts(parts: dict, units: ObservationUnits, layout) -> dict:
     if units == ObservationUnits():
         return parts
     L = units.length
-    scale = {"s": units.time, "m": L, "m/s": L, "m/s²": L, "m²": L * L, "1": 1.0, "N": 1.0}
+    scale = {"s": units.time, "m": L, "m/s": L, "m/s²": L, "m²": L * L, "m·s": L, "1": 1.0, "N": 1.0}
     out = {part.name: parts[part.name] * scale[part.unit] for part in layout}
     if units.relative:
         target = out["target"]

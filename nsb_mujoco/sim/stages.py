@@ -427,9 +427,10 @@ def row_step(b, c, setup, state, window):
     if row.alive and row.clock > 0:
         state_divergence(b, c, setup, state, window)
     target = window.target[c, b]
-    return RowStep(b, row.clock * setup.loop[0].h, axes.q, axes.qdot, axes.q_meas, axes.qdot_meas, axes.q_d,
-                   axes.qdot_d, axes.qddot_d, axes.q_d_next, axes.qdot_nsb, axes.qddot_nsb, axes.tau, axes.tau_applied,
-                   axes.disturbance, robots.lost, target.position, target.velocity, window.obstacles[c, b],
+    h = setup.loop[0].h
+    return RowStep(b, row.clock * h, h, axes.q, axes.qdot, axes.q_meas, axes.qdot_meas, axes.q_d, axes.qdot_d,
+                   axes.qddot_d, axes.q_d_next, axes.qdot_nsb, axes.qddot_nsb, axes.tau,
+                   Command(axes.tau, axes.qdot_given, axes.residual), axes.tau_applied, axes.disturbance, robots.lost, target.position, target.velocity, window.obstacles[c, b],
                    ring_of(setup, b, row.ring), setup.outer[0].R,
                    TaskErrors(state.obstacle_errors[b], robots.ring_task, robots.radius_task), row.diverged_step >= 0)
 

@@ -181,6 +181,7 @@ class Env(NamedTuple):
     info_obstacles: np.ndarray  # (J, B, m, p)
     depth: np.ndarray  # (n,) scratch
     spacing: np.ndarray  # (n,) scratch
+    memory: np.ndarray  # (B, n, k, p) the task's per-row memory (core.tasks.Task.memory_slots)
 
 
 def no_env(n: int, p: int, collide_at: np.ndarray) -> Env:
@@ -192,7 +193,7 @@ def no_env(n: int, p: int, collide_at: np.ndarray) -> Env:
     m = collide_at.shape[0]
     return Env(records(TASK_PARAMS), np.ascontiguousarray(collide_at, dtype=float), np.zeros(0), np.zeros(0), np.zeros((0, 0)), records(EPISODE, 0),
                records(INFO, (0, 0)), records(INFO_ROBOT, (0, 0, n)), records(INFO_AXIS, (0, 0, n, p)),
-               np.zeros((0, 0, p)), np.zeros((0, 0, m, p)), np.zeros(n), np.zeros(n))
+               np.zeros((0, 0, p)), np.zeros((0, 0, m, p)), np.zeros(n), np.zeros(n), np.zeros((0, n, 0, p)))
 
 
 def loop_parts() -> tuple:
@@ -231,7 +232,7 @@ def _array_kinds() -> dict:
         "env_params": (TASK_PARAMS, 1), "env_collide_at": (f8, 1), "env_low": (f8, 1), "env_high": (f8, 1),
         "env_obs": (f8, 2), "env_episodes": (EPISODE, 1), "env_info": (INFO, 2), "env_info_robots": (INFO_ROBOT, 3),
         "env_info_axes": (INFO_AXIS, 4), "env_info_target": (f8, 3), "env_info_obstacles": (f8, 4),
-        "env_depth": (f8, 1), "env_spacing": (f8, 1),
+        "env_depth": (f8, 1), "env_spacing": (f8, 1), "env_memory": (f8, 4),
     }
     kinds.update({f"work_{name}": (i8 if name == "active" else f8, 1 if name in _VECTORS else 2)
                   for name in _workspace_fields()})

@@ -1,7 +1,8 @@
 """The reinforcement-learning tasks of the escort scene: the contract (``base``), one file per task, the registry.
 
 ``escort`` (the ids ``EscortPaper*`` and ``Escort*``) surrounds the target on a ring; ``tracking``
-(``EscortTracking2D-v0``) follows the NSB reference. A task owns what an action commands, the episode's end,
+(``EscortTracking2D-v0``) scores following the NSB reference; ``follow`` (``EscortFollow2D-v0``) is that job
+posed for a learner in force mode (a positive reward with a slope everywhere, an arena, an error observation). A task owns what an action commands, the episode's end,
 the reward's terms, the info and the observation's layout; the loop (``nsb_mujoco.sim``) runs its stages and
 calls the task's row function after each env step. docs/developing.md, "Adding an RL task".
 """

@@ -27,7 +27,7 @@ from ..records import record_type
 ACTION_MODES = ("force", "velocity", "residual")
 ACTION_LIMIT = 1e150  # an env's action beyond this (or non-finite) ends its episode: its square stays finite
 
-# the numbers every task takes (the task's own come from its Task.weights: core.tasks.registry.TASK_PARAMS)
+# the numbers every task takes (the task's own come from its Task.keywords: core.tasks.registry.TASK_PARAMS)
 COMMON_PARAMS = {
     "task": "i8",  # the task's code: its index in registry.TASKS
     "terminate_on_collision": "i8",
@@ -62,11 +62,21 @@ INFO_ROBOT = record_type({key: "f8" for key in (
 INFO_AXIS = record_type({key: "f8" for key in ("tau_cmd", "tau_applied", "disturbance", "q", "qdot")})
 
 
+class Command(NamedTuple):
+    """Where an action goes, of one batch row (n, p) each: the forces (force mode), the desired velocities
+    (velocity mode), the force added to the inner controller's (residual mode)."""
+
+    tau: np.ndarray
+    qdot_given: np.ndarray
+    residual: np.ndarray
+
+
 class RowStep(NamedTuple):
     """One batch row as a task sees it after a step (or a reset): built by the loop from its state."""
 
     b: int  # the batch row
     t: float  # its time, s
+    h: float  # the control period, s
     q: np.ndarray  # (n, p) true positions
     qdot: np.ndarray  # (n, p) true velocities
     q_meas: np.ndarray  # (n, p) measured positions
@@ -77,7 +87,8 @@ class RowStep(NamedTuple):
     q_next: np.ndarray  # (n, p) q_d(k+1), and the NSB layer's q̇_d and its difference quotient at this state: the
     qdot_nsb: np.ndarray  # reference the NSB layer would command from here (velocity mode's)
     qddot_nsb: np.ndarray
-    tau: np.ndarray  # (n, p) the step's commanded force, N
+    tau: np.ndarray  # (n, p) the step's commanded force, N (the inner controller's plus a residual)
+    command: Command  # where the step's action went (the forces, desired velocities or residual forces)
     tau_applied: np.ndarray  # (n, p) what MuJoCo applied (NaN: nothing, the row stopped)
     disturbance: np.ndarray  # (n, p) τ^d at the step
     lost: np.ndarray  # (n,) 1 for a robot removed from the formation
@@ -88,15 +99,6 @@ class RowStep(NamedTuple):
     R: float  # the ring's radius, m
     task_errors: TaskErrors  # the NSB tasks' errors at this step
     diverged: bool  # the row has diverged (now or before)
-
-
-class Command(NamedTuple):
-    """Where an action goes, of one batch row (n, p) each: the forces (force mode), the desired velocities
-    (velocity mode), the force added to the inner controller's (residual mode)."""
-
-    tau: np.ndarray
-    qdot_given: np.ndarray
-    residual: np.ndarray
 
 
 class EpisodeStep(NamedTuple):
@@ -131,18 +133,20 @@ def part_shape(part: ObservationPart, n: int, p: int, m: int) -> tuple:
 class Task:
     """A task's Python side (one subclass per task file; the registry gives it its code).
 
-    ``name`` the registry's key; ``weights`` the keywords the env takes for it and their defaults (each also a
-    field of the params record, float); ``reward_terms`` the info keys of the reward's weighted terms (fields of
-    the info record), whose sum over robots' means is the reward; ``observation`` the layout (in the order the
+    ``name`` the registry's key; ``keywords`` the numbers the env takes for it as keywords and their defaults
+    (weights, scales; each also a float field of the params record); ``reward_terms`` the info keys of the
+    reward's weighted terms (fields of the info record), whose sum is the reward; ``observation`` the layout (in the order the
     compiled writer writes it); ``outputs`` the compiled row function. ``observation_bounds`` gives each part's
     (low, high)."""
 
     name = ""
-    weights: dict = {}
+    keywords: dict = {}
     reward_terms: tuple = ()
+    info_fields: tuple = ()  # the task's other info scalars (fields of the info record)
     observation: tuple = ()
+    memory_slots = 0  # k of the task's per-row memory (B, n, k, p), zeroed when an episode starts
     outputs = None
-    kind_bounds = None  # (scenario, normalized, max_episode_steps, dt, velocity_limit) -> {kind: (low, high)}
+    kind_bounds = None  # (scenario, normalized, max_episode_steps, dt, velocity_limit, keywords) -> {kind: (lo, hi)}
 
     def __init__(self, code: int):
         self.code = code
@@ -152,12 +156,23 @@ class Task:
         return [(part.name, part_shape(part, n, p, m)) for part in self.observation]
 
     def observation_bounds(self, scenario, normalized: bool, max_episode_steps: int, dt: float,
-                           velocity_limit: float) -> dict:
+                           velocity_limit: float, keywords: dict) -> dict:
         """{part name: (low, high)} of an env on ``scenario`` (physical units, or normalised ones: lengths in R,
-        time in episodes), ``max_episode_steps`` steps of ``dt`` s, velocity mode's ``velocity_limit`` (m/s): each
-        part takes the bounds of its kind (``kind_bounds``)."""
-        kinds = type(self).kind_bounds(scenario, normalized, max_episode_steps, dt, velocity_limit)
+        time in episodes), ``max_episode_steps`` steps of ``dt`` s, velocity mode's ``velocity_limit`` (m/s), the
+        task's ``keywords``: each part takes the bounds of its kind (``kind_bounds``)."""
+        kinds = type(self).kind_bounds(scenario, normalized, max_episode_steps, dt, velocity_limit, keywords)
         return {part.name: kinds[part.kind] for part in self.observation}
+
+    def action_bounds(self, scenario, action_mode: str, velocity_limit: float, residual_scale: float,
+                      keywords: dict) -> tuple[float, float]:
+        """The physical range that the action space's [−1, 1] maps to: the actuators' ``ctrlrange`` (force mode,
+        N), ±velocity_limit (velocity mode, m/s), ±residual_scale·max|ctrlrange| (residual mode, N)."""
+        if action_mode == "force":
+            return float(scenario.ctrlrange[0]), float(scenario.ctrlrange[1])
+        if action_mode == "velocity":
+            return -velocity_limit, velocity_limit
+        bound = residual_scale * float(np.abs(scenario.ctrlrange).max())
+        return -bound, bound
 
     def __repr__(self) -> str:
         return f"<task {self.name!r}>"
@@ -197,11 +212,12 @@ def reference(params, step):
 
 
 @jit
-def begin_step(params, step, env, j):
+def begin_step(params, step, env, j, task_ends):
     """The episode's flags after a step (or a reset) of row step.b, and the errors of the new state into row j
-    of the info block: the episode ends at a divergence (including a state out of bounds at the new step) or a
-    collision (terminate_on_collision), or is truncated at max_episode_steps; with absorb_divergence a
-    divergence ends nothing: the frozen row pays the termination cost at every step to the truncation."""
+    of the info block: the episode ends at a divergence (including a state out of bounds at the new step), a
+    collision (terminate_on_collision) or where the task says (``task_ends``: e.g. a robot out of its arena), or
+    is truncated at max_episode_steps; with absorb_divergence a divergence ends nothing: the frozen row pays the
+    termination cost at every step to the truncation."""
     b = step.b
     episode = env.episodes[b]
     live = episode.live != 0
@@ -215,7 +231,8 @@ def begin_step(params, step, env, j):
     if live and not episode.fresh:
         episode.steps += 1
     absorb = params.absorb_divergence != 0
-    ends = live and ((step.diverged and not absorb) or (collision and params.terminate_on_collision != 0))
+    ends = live and ((step.diverged and not absorb) or (collision and params.terminate_on_collision != 0)
+                     or task_ends)
     cut = live and not ends and episode.steps >= params.max_episode_steps
     if ends:
         episode.terminated = 1
@@ -262,7 +279,7 @@ def episode_outputs(params, step, env, j, reward, observe):
     functions): the flags (begin_step), ``reward(params, step, env, j, episode_step)`` into row j of the info
     block, ``observe(obs, params, step, low, high)`` while the episode runs or has just started, the common info
     (end_step); returns whether the row stops (its episode ended)."""
-    episode_step = begin_step(params, step, env, j)
+    episode_step = begin_step(params, step, env, j, False)
     reward(params, step, env, j, episode_step)
     if observes(step, env):
         observe(env.obs[step.b], params, step, env.low, env.high)

@@ -114,7 +114,8 @@ def escort_outputs(params, step, env, j):
     return episode_outputs(params, step, env, j, escort_reward, observe)
 
 
-def escort_bounds(scenario, normalized: bool, max_episode_steps: int, dt: float, velocity_limit: float) -> dict:
+def escort_bounds(scenario, normalized: bool, max_episode_steps: int, dt: float, velocity_limit: float,
+                  keywords=None) -> dict:
     """The bounds of each part of OBSERVATION (Task.observation_bounds). Physical: finite, far beyond the
     divergence bounds (values only reach them in a diverging last step, and are clipped there). Normalised
     (lengths in R, positions but the target's relative to the target, time in episodes): tight, a robot's relative
@@ -148,7 +149,7 @@ class EscortTask(Task):
     """The escort task (module docstring)."""
 
     name = "escort"
-    weights = {
+    keywords = {
         "radius_cost_weight": 1.0,
         "spacing_cost_weight": 1.0,
         "tracking_cost_weight": 1.0,

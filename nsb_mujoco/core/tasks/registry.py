@@ -1,7 +1,7 @@
 """The shipped tasks, their one params record and one info record, and the compiled choice among them.
 
 A task's code is its index in :data:`TASKS`. The params record (:data:`TASK_PARAMS`) holds the numbers every
-task takes (``base.COMMON_PARAMS``) and each task's weights (``Task.weights``, a name two tasks share meaning
+task takes (``base.COMMON_PARAMS``) and each task's numbers (``Task.keywords``, a name two tasks share meaning
 the same number in both); the info record (:data:`INFO`) the info values every task writes and each task's
 reward terms. :func:`task_outputs` picks the task's row function by ``params.task``, so the loop's driver has
 one type for every task and compiles once per installation (as ``controllers.laws.control_law`` does for the
@@ -18,10 +18,11 @@ from ..jit import jit
 from ..records import record_type
 from .base import COMMON_INFO, COMMON_PARAMS, Task
 from .escort import EscortTask, escort_outputs
+from .follow import FollowTask, follow_outputs
 from .tracking import TrackingTask, tracking_outputs
 
-TASKS = (EscortTask, TrackingTask)  # a task's code is its index
-ESCORT, TRACKING = range(2)
+TASKS = (EscortTask, TrackingTask, FollowTask)  # a task's code is its index
+ESCORT, TRACKING, FOLLOW = range(3)
 
 
 def task_record_types(tasks) -> tuple[np.dtype, np.dtype]:
@@ -29,8 +30,8 @@ def task_record_types(tasks) -> tuple[np.dtype, np.dtype]:
     params = dict(COMMON_PARAMS)
     info = {key: "f8" for key in COMMON_INFO}
     for task in tasks:
-        params.update({name: "f8" for name in task.weights})
-        info.update({name: "f8" for name in task.reward_terms})
+        params.update({name: "f8" for name in task.keywords})
+        info.update({name: "f8" for name in (*task.reward_terms, *task.info_fields)})
     return record_type(params), record_type(info)
 
 
@@ -39,7 +40,7 @@ TASK_NAMES = tuple(task.name for task in TASKS)
 
 
 def get_task(name) -> Task:
-    """The shipped task called ``name`` (``escort``, ``tracking``)."""
+    """The shipped task called ``name`` (``escort``, ``tracking``, ``follow``)."""
     if not isinstance(name, str) or name not in TASK_NAMES:
         raise ScenarioError(f"task: expected one of {', '.join(TASK_NAMES)}, got {name!r}")
     code = TASK_NAMES.index(name)
@@ -53,4 +54,6 @@ def task_outputs(params, step, env, j):
     task = params.task
     if task == TRACKING:
         return tracking_outputs(params, step, env, j)
+    if task == FOLLOW:
+        return follow_outputs(params, step, env, j)
     return escort_outputs(params, step, env, j)

@@ -50,7 +50,7 @@ class TrackingTask(Task):
     """The tracking task (module docstring)."""
 
     name = "tracking"
-    weights = {"tracking_cost_weight": 1.0, "ctrl_cost_weight": 0.1, "termination_cost": 100.0}
+    keywords = {"tracking_cost_weight": 1.0, "ctrl_cost_weight": 0.1, "termination_cost": 100.0}
     reward_terms = ("reward_tracking", "reward_ctrl", "reward_termination")
     observation = OBSERVATION
     outputs = tracking_outputs
