@@ -1,7 +1,7 @@
 """Checks of a value given from outside (a keyword argument, a controller option, an env setting): each fails
 with one ScenarioError line naming where the value came from and what was expected. Pure Python.
 
-(A scenario file's keys are checked by ``scenario.py``'s schema, which names the file and the key path.)
+(A scenario file's keys are checked by the ``scenario`` package against its schema, which names the file and the key path.)
 """
 
 from __future__ import annotations

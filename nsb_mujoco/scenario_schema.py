@@ -8,10 +8,11 @@ words are used (``core``, ``schedules``), never copies.
 
 A path is dotted (``outer.chi.mode``); ``[k]`` stands for a list index (``obstacles[k].radius``). A key of a
 plain kind (float, int, bool, str with or without choices, ``per_robot``) is read and checked by
-``_Checker.setting``; a key of kind ``dict`` is a section whose keys are the keys below it; a key of kind
-``structure`` is checked by its own code in scenario.py (lists of obstacles, disturbance pieces, faults,
-motions, ranges) and is listed here for its allowed name, default and doc. A plain key that scenario.py does
-not read itself is still validated, defaulted and kept in ``Scenario.settings`` (its value by path).
+``scenario/checker.py: Checker.setting``; a key of kind ``dict`` is a section whose keys are the keys below it; a
+key of kind ``structure`` is checked by its own code in the scenario package (``scenario/validation.py``,
+``scenario/schedule_sections.py``: lists of obstacles, disturbance pieces, faults, motions, ranges) and is listed
+here for its allowed name, default and doc. A plain key that the package's code does not read itself is still
+validated, defaulted and kept in ``Scenario.settings`` (its value by path).
 """
 
 from __future__ import annotations
@@ -306,7 +307,7 @@ def required_of(section: str) -> set[str]:
 
 
 def plain_keys() -> list[Key]:
-    """The keys scenario.py checks as plain values (none inside a list: their section is one mapping)."""
+    """The keys the scenario package checks as plain values (none inside a list: their section is one mapping)."""
     return [k for k in SCHEMA if k.plain and "[" not in k.path]
 
 

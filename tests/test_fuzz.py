@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 from nsb_mujoco.core.controllers import CONTROLLERS
 from nsb_mujoco.errors import ScenarioError
-from nsb_mujoco.scenario import (_MOTION_KEYS, _PIECE_KEYS, _TOP_KEYS, apply_override, load_scenario, parse_override,
+from nsb_mujoco.scenario import (MOTION_KEYS, PIECE_KEYS, TOP_KEYS, apply_override, load_scenario, parse_override,
                                  validate)
 from nsb_mujoco.scenario_schema import choice_words, key_names
 from nsb_mujoco.schedules.disturbance import DISTURBANCE_KINDS
@@ -76,7 +76,7 @@ def _bases() -> list[dict]:
 BASES = _bases()
 # the schema's key names (scenario_schema.SCHEMA), the structures' own (motion, waypoints, pieces, faults), a
 # refused old key and some controller options
-KEY_NAMES = sorted(key_names() | _MOTION_KEYS | {"t", "pos"} | _PIECE_KEYS | {"scale", "position"}
+KEY_NAMES = sorted(key_names() | MOTION_KEYS | {"t", "pos"} | PIECE_KEYS | {"scale", "position"}
                    | {"k_a", "k_p", "switch", "irpd_smc", "sigma", "centres"})
 WORDS = sorted(choice_words() | set(DISTURBANCE_KINDS) | set(FAULT_KINDS) | {"auto", "all", "tanh", "sign"}) + [
     "", "2", "1e3", ".nan"]
@@ -167,7 +167,7 @@ def assert_names_file_and_key(err: ScenarioError, source: str, overrides=()) -> 
         key = message[len(source) + 2:].split(": ")[0]
     assert KEY_PATH.match(key), message
     top = re.split(r"[.\[]", key)[0]
-    assert top in _TOP_KEYS or top == "(top level)" or "unknown key" in message, message
+    assert top in TOP_KEYS or top == "(top level)" or "unknown key" in message, message
 
 
 def run_a_few_steps(sc, controller: str, steps: int) -> None:
