@@ -170,7 +170,7 @@ def test_the_cache_directory_is_keyed_to_the_compiled_sources(tmp_path):
     assert jit.source_digest() in jit.CACHE_DIR
     # the package's own: its Python-only modules are out, every module with compiled code in
     names = {path.relative_to(jit.PACKAGE).as_posix() for path in jit.compiled_modules()}
-    assert {"sim/stages.py", "sim/state.py", "sim/plant.py", "core/metrics.py", "core/outer.py", "core/jit.py",
+    assert {"sim/stages.py", "sim/state.py", "sim/plant.py", "core/metrics/step.py", "core/outer.py", "core/jit.py",
             "core/controllers/rbf.py"} <= names
     assert not names & {"sim/loop.py", "sim/trajectory.py", "sim/window.py", "sim/model.py"}
 
