@@ -93,8 +93,13 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
             except ScenarioError:
                 return [r for u in units for r in run_units([u], keep_trajectory, step_progress, figure_dir,
                                                             full_log, timeout_rows=False)]
-        traj = simulate(scenarios[0], units[0].runs, seeds=seeds, duration=units[0].duration,
-                        progress=step_progress, plants=plants if len(units) > 1 else None)
+        if units[0].runs.startswith("policy:"):  # a saved policy: its env on the unit's scenario (envs.learned)
+            from ..envs.learned import simulate_policy
+
+            traj = simulate_policy(scenarios[0], units[0].runs, seeds, units[0].duration, progress=step_progress)
+        else:
+            traj = simulate(scenarios[0], units[0].runs, seeds=seeds, duration=units[0].duration,
+                            progress=step_progress, plants=plants if len(units) > 1 else None)
         metrics = trajectory_metrics(traj, scenarios[0])
     except UnitTimeout as err:
         if not timeout_rows:
@@ -181,6 +186,8 @@ def plant_groups(units) -> list[list[RunUnit]]:
     for u in units:
         key = (u.scenario, u.controller, u.duration, tuple(kv for kv in u.grid if kv[0] not in PLANT_KEYS),
                tuple(o for o in u.overrides if o.split("=", 1)[0].strip() not in PLANT_KEYS))
+        if u.runs.startswith("policy:"):  # a saved policy runs on its unit's one plant (envs.learned)
+            key += (id(u),)
         groups.setdefault(key, []).append(u)
     return list(groups.values())
 

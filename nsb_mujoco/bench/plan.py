@@ -107,7 +107,7 @@ def resolve_controllers(spec: str | None, variants: dict | None = None) -> list[
     for name in names:
         if ":" not in name and name not in CONTROLLERS and name not in variants:
             raise ScenarioError(f"--controllers: unknown controller {name!r} (valid: {', '.join(CONTROLLERS)}, "
-                                f"a variant ({', '.join(variants) or 'none'}), or module:Class)")
+                                f"a variant ({', '.join(variants) or 'none'}), module:Class, or policy:PATH)")
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise ScenarioError(f"--controllers: {twice[0]!r} is listed twice")
@@ -164,6 +164,11 @@ def _check_controller(scenario, name: str) -> None:
     whose constructor raises is the user's code failing, not bad input: its units run and record the error.
     A module:Class is imported here but never built: its constructor is user code, which runs in the unit's
     worker process only (a thread, a child process or an os.chdir it starts stays there)."""
+    if name.startswith("policy:"):  # a saved policy (envs.learned): its card, its extra, its spaces
+        from ..envs.learned import check_policy
+
+        check_policy(scenario, name)
+        return
     if ":" in name:
         _check_plugin(scenario, name)
         return

@@ -97,7 +97,7 @@ class EscortCore:
                  action_mode="force", inner_controller="irpd_smc", velocity_limit=5.0, normalize_action=True,
                  residual_scale=0.2, overrides=(), terminate_on_collision=True, normalize_observation=False,
                  reward_bound=None, dtype="float64", track_metrics=False, absorb_divergence=False,
-                 max_episode_steps=None, task="escort", **task_keywords):
+                 max_episode_steps=None, task="escort", log_every=None, **task_keywords):
         self.task = get_task(task)
         unknown = set(task_keywords) - set(self.task.keywords)
         if unknown:
@@ -142,10 +142,11 @@ class EscortCore:
         if not inner:
             make_controller(inner_controller)  # unused in force mode (the policy is the inner layer): checked only
         self.residual_scale = number("residual_scale", residual_scale, positive=True)
-        # track_metrics: the loop sums the benchmark's metrics as it steps (its log reduced to one row)
+        # track_metrics: the loop sums the benchmark's metrics as it steps (its log reduced to one row, or a row
+        # every log_every steps: a bench run of a saved policy, envs.learned)
         self.loop = ClosedLoop(sc, inner_controller if inner else _PolicyForces(), seeds=[sc.seed] * self.B,
                                velocity_given=velocity, record=bool(track_metrics),
-                               log_every=sc.control_steps if track_metrics else None)
+                               log_every=(log_every or sc.control_steps) if track_metrics else None)
         if action_mode == "residual" and not self.loop.compiled_law:
             _fail(f"action_mode='residual': needs a built-in inner controller, got {inner_controller!r}")
         self.n, self.p, self.m = sc.n, sc.dim, len(sc.obstacles)

@@ -30,12 +30,12 @@ from ..core.controllers.base import TrackingRow
 from ..core.controllers.laws import control_law
 from ..core.jit import bundle_type, jit, unbundle
 from ..core.metrics import Step, StepErrors, accumulate
-from ..core.tasks.base import Command, RowStep, take_action
+from ..core.tasks.base import GO_ON, Command, RowStep, take_action
 from ..core.tasks.registry import task_outputs
 from ..core.outer import (ADAPTIVE_CHI, ON_REFERENCE, Ring, Scene, TaskErrors, Workspace, bound_reference_speed,
                           task_velocity)
 from .plant import GAINPRM_WIDTH, counters, matrix, step_physics
-from .state import (ACTION, ACTUATOR_BIAS, ACTUATOR_FAILURE, COMMAND, ROBOT_LOST, SENSOR_DROPOUT, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup,
+from .state import (ACTION, TASK_END, ACTUATOR_BIAS, ACTUATOR_FAILURE, COMMAND, ROBOT_LOST, SENSOR_DROPOUT, POSITION, UNSENT, VELOCITY, WARNING, Control, Env, Record, Setup,
                     State, Window, loop_spec, part_bounds)
 
 LOOP_SPEC = loop_spec()
@@ -493,5 +493,8 @@ def advance(rows, c0, begin, count, info_at, bundle, action):
         c = c0 + (begin + count) // STAGES
         for r in range(rows.shape[0]):
             b = rows[r]
-            if task_outputs(env.params[0], row_step(b, c, setup, state, window), env, info_at):
+            ended = task_outputs(env.params[0], row_step(b, c, setup, state, window), env, info_at)
+            if ended >= 0 and state.rows[b].diverged_step < 0:  # the task ended the episode at robot `ended`
+                diverge(state.rows[b], TASK_END, ended, 0)
+            if ended != GO_ON:
                 state.rows[b].alive = 0

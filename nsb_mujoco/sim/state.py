@@ -70,8 +70,8 @@ ROW = record_type({
     "lower": "f8",  # the row's actuator range (its plant's ctrlrange, N): MuJoCo clips to it
     "upper": "f8",
 })
-REASONS = ("", "command", "distance from the target", "speed", "warning", "unsent", "error", "action")
-COMMAND, POSITION, VELOCITY, WARNING, UNSENT, ERROR, ACTION = range(1, 8)
+REASONS = ("", "command", "distance from the target", "speed", "warning", "unsent", "error", "action", "task")
+COMMAND, POSITION, VELOCITY, WARNING, UNSENT, ERROR, ACTION, TASK_END = range(1, 9)
 
 # the loop's settings
 LOOP = record_type({

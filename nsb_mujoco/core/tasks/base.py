@@ -26,6 +26,9 @@ from ..records import record_type
 
 ACTION_MODES = ("force", "velocity", "residual")
 ACTION_LIMIT = 1e150  # an env's action beyond this (or non-finite) ends its episode: its square stays finite
+# what a task's outputs return: the episode goes on, it is over (the row stops), or a robot's index i >= 0: the
+# task ended the episode at robot i (out of the task's bounds: the loop marks the row diverged, reason "task")
+GO_ON, STOP = -2, -1
 
 # the numbers every task takes (the task's own come from its Task.keywords: core.tasks.registry.TASK_PARAMS)
 COMMON_PARAMS = {
@@ -278,13 +281,13 @@ def episode_outputs(params, step, env, j, reward, observe):
     """A task's outputs after a step (or a reset) of row step.b from its reward and observation writer (row
     functions): the flags (begin_step), ``reward(params, step, env, j, episode_step)`` into row j of the info
     block, ``observe(obs, params, step, low, high)`` while the episode runs or has just started, the common info
-    (end_step); returns whether the row stops (its episode ended)."""
+    (end_step); returns STOP if the row stops (its episode ended), else GO_ON."""
     episode_step = begin_step(params, step, env, j, False)
     reward(params, step, env, j, episode_step)
     if observes(step, env):
         observe(env.obs[step.b], params, step, env.low, env.high)
     end_step(params, step, env, j, episode_step)
-    return episode_step.stop
+    return STOP if episode_step.stop else GO_ON
 
 
 @jit

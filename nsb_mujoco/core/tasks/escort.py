@@ -110,7 +110,7 @@ def observe(obs, params, step, low, high):
 
 @jit
 def escort_outputs(params, step, env, j):
-    """The escort task after a step (or a reset) of row step.b; returns whether the row stops."""
+    """The escort task after a step (or a reset) of row step.b; GO_ON or STOP."""
     return episode_outputs(params, step, env, j, escort_reward, observe)
 
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import jit
-from .base import ObservationPart, Task, begin_step, end_step, observes, put, put_matrix, reference
+from .base import GO_ON, STOP, ObservationPart, Task, begin_step, end_step, observes, put, put_matrix, reference
 from .escort import escort_bounds
 
 FOLLOW_OBSERVATION = (
@@ -169,19 +169,25 @@ def follow_observe(obs, params, step, memory, fresh, low, high):
 
 @jit
 def follow_outputs(params, step, env, j):
-    """The follow task after a step (or a reset) of row step.b; returns whether the row stops."""
+    """The follow task after a step (or a reset) of row step.b: GO_ON, STOP, or the robot that left its arena
+    (the loop then marks the row diverged: the bench reads it as a failed run)."""
     b = step.b
     episode = env.episodes[b]
-    leaving = out_of_bounds(params, step) if episode.live != 0 else -1
+    leaving = out_of_bounds(params, step) if episode.live != 0 and not step.diverged else -1
     episode_step = begin_step(params, step, env, j, leaving >= 0)
-    env.info[j, b].out_of_bounds_robot = leaving
+    info = env.info[j, b]
+    info.out_of_bounds_robot = leaving
+    if leaving >= 0:
+        info.diverged = True
     follow_reward(params, step, env, j, episode_step)
     if observes(step, env):
         fresh = episode.fresh != 0
         integrate(params, step, env.memory[b], fresh)
         follow_observe(env.obs[b], params, step, env.memory[b], fresh, env.low, env.high)
     end_step(params, step, env, j, episode_step)
-    return episode_step.stop
+    if leaving >= 0:
+        return leaving
+    return STOP if episode_step.stop else GO_ON
 
 
 def follow_bounds(scenario, normalized: bool, max_episode_steps: int, dt: float, velocity_limit: float,

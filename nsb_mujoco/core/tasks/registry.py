@@ -49,8 +49,8 @@ def get_task(name) -> Task:
 
 @jit
 def task_outputs(params, step, env, j):
-    """The outputs of the task of ``params.task`` after a step (or a reset) of row step.b (base's docstring);
-    returns whether the row stops."""
+    """The outputs of the task of ``params.task`` after a step (or a reset) of row step.b (base's docstring):
+    GO_ON, STOP, or the robot at which the task ended the episode."""
     task = params.task
     if task == TRACKING:
         return tracking_outputs(params, step, env, j)

@@ -42,7 +42,7 @@ def tracking_reward(params, step, env, j, episode_step):
 
 @jit
 def tracking_outputs(params, step, env, j):
-    """The tracking task after a step (or a reset) of row step.b; returns whether the row stops."""
+    """The tracking task after a step (or a reset) of row step.b; GO_ON or STOP."""
     return episode_outputs(params, step, env, j, tracking_reward, observe)
 
 
