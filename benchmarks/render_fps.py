@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from nsb_mujoco import render  # sets MUJOCO_GL=egl unless set (before mujoco is imported)
+from nsb_mujoco import render  # the first frame's context sets MUJOCO_GL to its backend, unless set
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
@@ -35,7 +35,7 @@ WIDTH, HEIGHT = 640, 480
 
 
 def gl_renderer() -> str:
-    """The OpenGL renderer string of the backend render.py picks (e.g. llvmpipe: software)."""
+    """The OpenGL renderer string of the backend nsb_mujoco.render picks (e.g. llvmpipe: software)."""
     sc = load_scenario("paper_case1_2d")
     r = render.Renderer(sc, 64, 64)
     try:
@@ -47,7 +47,7 @@ def gl_renderer() -> str:
         name = f"unknown ({type(err).__name__})"
     finally:
         r.close()
-    return f"{render._WORKING_BACKEND}, {name}"
+    return f"{r.backend}, {name}"
 
 
 def measure(sc, runs, frames: int, repeats: int) -> tuple[float, float, int]:

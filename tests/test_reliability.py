@@ -711,9 +711,9 @@ def test_a_full_disk_in_run_ends_with_one_line_and_leaves_no_partial_file(tmp_pa
 
 
 def test_a_video_that_cannot_be_finished_is_not_reported_written(tmp_path, capsys, monkeypatch):
-    from nsb_mujoco import render
+    from nsb_mujoco.render import video
 
-    monkeypatch.setattr(render._Mp4Writer, "close", _full_disk)
+    monkeypatch.setattr(video._Mp4Writer, "close", _full_disk)
     out = tmp_path / "v.mp4"
     rc = cli.main(["render", "paper_case1_2d", "--duration", "0.2", "--width", "160", "--height", "120", "--out",
                    str(out)])

@@ -59,7 +59,7 @@ def test_each_robot_has_its_colour_where_the_camera_projects_it(name, camera, wi
     q = rng.uniform(-6, 6, size=(sc.n, sc.dim))  # a state no model default could produce
     with render.Renderer(sc, width, height, camera=camera) as r:
         image = r.frame(q, target, sc.obstacle_positions(0.0), 1.0, trail=np.empty((0, sc.n, sc.dim)))
-        pix, depth = _project(r, render._xyz(q))
+        pix, depth = _project(r, render.drawing.xyz(q))
         fovy = np.radians(r.model.vis.global_.fovy if r.mode != "fixed" else r.model.cam_fovy[r.camera.fixedcamid])
     radius_px = sc.robot_radius / depth / np.tan(fovy / 2) * height / 2
     palette = _chroma(np.vstack([ROBOT_COLOURS[:sc.n, :3], [[0.9, 0.15, 0.15], [1, 1, 1], [0.2, 0.2, 0.2]]]))
@@ -124,14 +124,14 @@ def test_tiles_share_one_scale_and_draw_the_same_scale_bar(name):
     row = simulate(sc, "irpd_smc", duration=0.3).row(0)
     target = row["target"][:, None, :]
     spread = {**row, "q": target + 3.0 * (row["q"] - target)}
-    tiles = render._Tiles(render._check_runs([("a", sc, row), ("spread", sc, spread)]), W, H, "auto", 3.0)
-    alone = render._Tiles(render._check_runs([("a", sc, row)]), W, H, "auto", 3.0)
+    tiles = render.tiles.Tiles(render.tiles.check_runs([("a", sc, row), ("spread", sc, spread)]), W, H, "auto", 3.0)
+    alone = render.tiles.Tiles(render.tiles.check_runs([("a", sc, row)]), W, H, "auto", 3.0)
     try:
         canvas, single = tiles.frame(0.2), alone.frame(0.2)
         per_metre = []
-        centre = row["target"][int(render._index(row["t"], np.array([0.2]))[0])]
+        centre = row["target"][int(render.tiles.step_index(row["t"], np.array([0.2]))[0])]
         for r in tiles.renderers:
-            ends = render._xyz(np.stack([centre, centre + np.eye(sc.dim)[0]]))
+            ends = render.drawing.xyz(np.stack([centre, centre + np.eye(sc.dim)[0]]))
             (p0, p1), _ = _project(r, ends)
             per_metre.append(np.linalg.norm(p1 - p0))
         assert per_metre[0] == pytest.approx(per_metre[1], rel=1e-6)
@@ -231,8 +231,8 @@ def test_no_opengl_names_what_to_install(monkeypatch, capsys, tmp_path):
     def broken(backend):
         raise OSError(f"lib{backend} not found")
 
-    monkeypatch.setattr(render, "_WORKING_BACKEND", None)
-    monkeypatch.setattr(render, "_context_class", broken)
+    monkeypatch.setattr(render.opengl, "_WORKING_BACKEND", None)
+    monkeypatch.setattr(render.opengl, "_context_class", broken)
     with pytest.raises(render.RenderError, match="libegl1.*libosmesa6"):
         render.Renderer(load_scenario("paper_case1_2d"), W, H)
     assert cli.main(["render", "paper_case1_2d", "--out", str(tmp_path / "v.mp4"), "--quiet"]) == 1
@@ -250,7 +250,7 @@ def test_bad_arrays_and_camera_in_the_api(case1):
 
 def test_without_ffmpeg_an_mp4_request_writes_a_gif(monkeypatch, tmp_path, case1):
     sc, (row, _) = case1
-    monkeypatch.setattr(render, "ffmpeg_available", lambda: (False, "no ffmpeg"))
+    monkeypatch.setattr(render.video, "ffmpeg_available", lambda: (False, "no ffmpeg"))
     path = render.render_video([("irpd_smc", sc, row)], tmp_path / "v.mp4", fps=10, width=W, height=H)
     assert path == tmp_path / "v.gif" and not (tmp_path / "v.mp4").exists()
     assert _frames(path).shape == (5, H, W, 3)
@@ -266,7 +266,7 @@ def test_importing_the_renderer_sets_nothing_and_the_first_frame_names_its_backe
             "from nsb_mujoco.scenario import load_scenario; import numpy as np;"
             "sc = load_scenario('paper_case1_2d');"
             "f = r.Renderer(sc, 64, 48).frame(np.zeros((sc.n, sc.dim)), np.zeros(sc.dim), np.zeros((0, sc.dim)), 0.0);"
-            "print(os.environ.get('MUJOCO_GL'), r._WORKING_BACKEND)")
+            "print(os.environ.get('MUJOCO_GL'), r.opengl._WORKING_BACKEND)")
     env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
