@@ -1,16 +1,34 @@
 """A learned baseline: PPO (Stable-Baselines3) on the v1 escort envs, evaluated on held-out seeds beside the
 zero, random and classical policies (the optional extra ``rl``: ``pip install -e ".[rl]"``).
 
-Run:  python benchmarks/train_rl.py [--modes velocity force residual] [--steps 1000000] [--envs 8]
-                                    [--seed 0] [--out rl_runs] [--eval-seeds 20] [--evaluate-only]
-                                    [--log-std-init X] [--normalize] [--action-scale S] [--gamma G]
+Run:  python benchmarks/train_rl.py [--modes velocity force residual follow follow_residual] [--steps 1000000]
+                                    [--envs 8] [--seed 0] [--train-seeds 0 1 2] [--out rl_runs] [--eval-seeds 20]
+                                    [--evaluate-only] [--log-std-init X] [--normalize] [--action-scale S] [--gamma G]
+      python benchmarks/train_rl.py --throughput 100000 [--envs 8]
+
+The learnable tasks (``follow``, ``follow_residual``: the follow task, ``nsb_mujoco/EscortFollow2D-v0``, made for a
+learner in force mode) train SB3's PPO with all of its defaults over the project's batched vector env
+(``nsb_mujoco.envs.sb3.EscortSB3VecEnv``, ``--envs`` episodes in one closed loop), once per ``--train-seeds``:
+
+- ``follow``: the policy is the inner layer in force mode (±20 N); compared on the same held-out episodes with
+  IRPD-SMC and PD-SMC (each the env's inner controller under a zero residual: exactly the classical run), the
+  zero and the random policy;
+- ``follow_residual``: the policy adds up to ±50 N (``residual_scale`` 5) to IRPD-SMC's force on
+  ``saturated_2d_v1`` (±10 N actuators, where IRPD-SMC as printed winds up and leaves the arena); compared with
+  IRPD-SMC alone and with ``irpd_smc_aw`` (its anti-windup option).
+
+Each trained policy is saved with its card (``ppo_{mode}_seed{s}.zip`` and ``.json``: ``nsb-mujoco bench
+--controllers policy:rl_runs/ppo_follow_seed0``), its training episodes in ``monitor_{mode}_seed{s}/``, and
+``learning_curve_{mode}.png`` shows every seed's. ``--throughput N`` trains PPO for N steps twice, over the
+project's vector env and over SB3's ``DummyVecEnv`` of ``--envs`` single envs of the same id, and prints both
+rates. The options below change PPO's training for the older modes only.
 
 The last four change PPO's training (SB3's defaults otherwise): the initial exploration, VecNormalize of the
 observation and reward, a policy acting in a fraction S of the action range, the discount. They are saved
 with the policy (``policy_{mode}.json``, ``vecnormalize_{mode}.pkl``), so ``--evaluate-only`` evaluates it as
 trained.
 
-Per mode, one training of ``--steps`` env steps:
+Per older mode, one training of ``--steps`` env steps (PPO with n_steps 1024, batch 256, SB3's make_vec_env):
 
 - ``velocity``: the policy is the outer layer on ``nsb_mujoco/Escort2D-v1`` (IRPD-SMC tracks its velocities);
   compared with the NSB layer's velocities (``nsb``).
@@ -51,6 +69,21 @@ MODES = {
 LOG_STD_INIT = {"velocity": 0.0, "force": 0.0, "residual": 0.0}
 # whether the training normalises observation and reward (VecNormalize)
 NORMALIZE = {"velocity": False, "force": False, "residual": False}
+
+FOLLOW_ID = "nsb_mujoco/EscortFollow2D-v0"
+RESIDUAL = {"scenario": "saturated_2d_v1", "action_mode": "residual", "inner_controller": "irpd_smc",
+            "residual_scale": 5.0}
+FOLLOW = {
+    # mode: (env keywords, the policies it is compared with: label -> (policy, env keywords over the mode's))
+    "follow": ({"action_mode": "force"},
+               {"irpd_smc": ("zero", {"action_mode": "residual", "inner_controller": "irpd_smc"}),
+                "pd_smc": ("zero", {"action_mode": "residual", "inner_controller": "pd_smc"}),
+                "zero": ("zero", {}), "random": ("random", {})}),
+    "follow_residual": (RESIDUAL,
+                        {"irpd_smc": ("zero", {}),
+                         "irpd_smc_aw": ("zero", {"overrides": ["controller.anti_windup=conditional"]}),
+                         "random": ("random", {})}),
+}
 
 
 class ScaledAction:
@@ -128,38 +161,140 @@ def load_policy(mode: str, out: Path):
         return learned_policy(model, pickle.load(fh), scale)
 
 
-def learning_curve(mode: str, out: Path, baselines: dict) -> None:
+def monitor_episodes(folder: Path) -> list[tuple[float, float, int]]:
+    """(time, return, length) of each episode of SB3's Monitor/VecMonitor files in ``folder`` (a JSON comment line,
+    then r,l,t per finished episode), read without pandas, in the order they ended."""
+    episodes = []
+    for path in sorted(folder.glob("*.monitor.csv")):
+        with open(path) as fh:
+            fh.readline()
+            episodes += [(float(row["t"]), float(row["r"]), int(row["l"])) for row in csv.DictReader(fh)]
+    return sorted(episodes)
+
+
+def learning_curve(mode: str, out: Path, baselines: dict, runs: dict | None = None, title: str | None = None) -> None:
+    """learning_curve_{mode}.png: the training episodes' returns against env steps, a moving mean per run (``runs``:
+    label -> its monitor folder; default the mode's one), and the baselines' held-out means."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    # SB3's Monitor files (a JSON comment line, then r,l,t per finished episode), read without pandas
-    episodes = []
-    for path in sorted((out / f"monitor_{mode}").glob("*.monitor.csv")):
-        with open(path) as fh:
-            fh.readline()
-            episodes += [(float(row["t"]), float(row["r"]), int(row["l"])) for row in csv.DictReader(fh)]
-    episodes.sort()
-    if not episodes:
-        return
-    returns = np.array([r for _, r, _ in episodes])
-    steps = np.cumsum([n for _, _, n in episodes])
-    window = max(1, len(returns) // 30)
-    smooth = np.convolve(returns, np.ones(window) / window, mode="valid")
+    runs = runs or {"training episodes": out / f"monitor_{mode}"}
     fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(steps, returns, ".", color="C0", alpha=0.25, label="training episodes")
-    ax.plot(steps[window - 1:], smooth, color="C1", label=f"moving mean of {window}")
+    drawn = False
+    for k, (label, folder) in enumerate(runs.items()):
+        episodes = monitor_episodes(folder)
+        if not episodes:
+            continue
+        drawn = True
+        returns = np.array([r for _, r, _ in episodes])
+        steps = np.cumsum([n for _, _, n in episodes])
+        window = max(1, len(returns) // 30)
+        smooth = np.convolve(returns, np.ones(window) / window, mode="valid")
+        ax.plot(steps, returns, ".", color=f"C{k}", alpha=0.15 if len(runs) > 1 else 0.25, markersize=2)
+        ax.plot(steps[window - 1:], smooth, color=f"C{k}", label=f"{label} (moving mean of {window})")
+    if not drawn:
+        plt.close(fig)
+        return
     for k, (name, value) in enumerate(baselines.items()):
-        ax.axhline(value, ls="--", lw=1.2, color=f"C{k + 2}", label=f"{name} (held-out mean)")
+        ax.axhline(value, ls="--", lw=1.2, color=f"C{k + len(runs)}", label=f"{name} (held-out mean)")
     ax.set_xlabel("env steps")
     ax.set_ylabel("episode return")
-    ax.set_title(f"PPO, {mode} mode ({MODES[mode][0].split('/')[1]}"
+    ax.set_title(title or f"PPO, {mode} mode ({MODES[mode][0].split('/')[1]}"
                  f"{', ' + MODES[mode][1]['scenario'] if 'scenario' in MODES[mode][1] else ''})")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / f"learning_curve_{mode}.png", dpi=120)
     plt.close(fig)
+
+
+def train_follow(mode: str, steps: int, envs: int, seed: int, out: Path):
+    """One PPO training on the follow task with SB3's defaults over the project's vector env (``envs`` episodes in
+    one closed loop), saved with its card; returns (model, wall seconds)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from nsb_mujoco.envs.learned import save_policy
+    from nsb_mujoco.envs.sb3 import EscortSB3VecEnv
+
+    kwargs = FOLLOW[mode][0]
+    tag = f"{mode}_seed{seed}"
+    (out / f"monitor_{tag}").mkdir(parents=True, exist_ok=True)
+    for old in (out / f"monitor_{tag}").glob("*.monitor.csv"):
+        old.unlink()
+    venv = VecMonitor(EscortSB3VecEnv(envs, FOLLOW_ID, **kwargs), filename=str(out / f"monitor_{tag}" / "vec"))
+    model = PPO("MlpPolicy", venv, seed=seed, verbose=0, device="cpu")  # SB3's defaults, every one
+    start = time.perf_counter()
+    model.learn(total_timesteps=steps)
+    wall = time.perf_counter() - start
+    save_policy(model, out / f"ppo_{tag}", FOLLOW_ID, kwargs, trained_steps=steps, training_seed=seed,
+                envs=envs, wall_s=round(wall, 1))
+    venv.close()
+    return model, wall
+
+
+def run_follow(mode: str, args, seeds) -> list[dict]:
+    """Train (or load) one policy per --train-seeds on a follow mode, evaluate each and the mode's comparisons on
+    the held-out seeds; the table's rows."""
+    from stable_baselines3 import PPO
+
+    kwargs, others = FOLLOW[mode]
+    episodes, walls = {}, {}
+    for seed in args.train_seeds:
+        tag = f"{mode}_seed{seed}"
+        if args.evaluate_only:
+            model, walls[seed] = PPO.load(args.out / f"ppo_{tag}", device="cpu"), float("nan")
+        else:
+            print(f"[{mode}] training PPO (SB3's defaults) for {args.steps} steps, seed {seed}, on {FOLLOW_ID} "
+                  f"{kwargs} ...", flush=True)
+            model, walls[seed] = train_follow(mode, args.steps, args.envs, seed, args.out)
+        episodes[f"ppo (seed {seed})"] = evaluate(FOLLOW_ID, model, seeds, **kwargs)
+    for label, (policy, extra) in others.items():
+        episodes[label] = evaluate(FOLLOW_ID, policy, seeds, **{**kwargs, **extra})
+    eval_path = args.out / f"eval_{mode}{'_again' if args.evaluate_only else ''}.json"
+    with open(eval_path, "w") as fh:
+        json.dump(episodes, fh, indent=1, default=float)
+    summaries = {name: summarize(eps) for name, eps in episodes.items()}
+    if not args.evaluate_only:
+        learning_curve(mode, args.out, {n: s["return_mean"] for n, s in summaries.items() if not n.startswith("ppo")},
+                       {f"seed {s}": args.out / f"monitor_{mode}_seed{s}" for s in args.train_seeds},
+                       title=f"PPO (SB3's defaults), {mode} on {FOLLOW_ID.split('/')[1]}")
+    rows = []
+    for name, s in summaries.items():
+        seed = int(name.split()[-1][:-1]) if name.startswith("ppo") else None
+        wall = walls.get(seed, float("nan"))
+        rows.append({"mode": mode, "policy": name, "trained": "—" if seed is None else
+                     ("(loaded)" if args.evaluate_only else f"{args.steps:,}"),
+                     "wall": f"{wall / 60:.1f} min" if wall == wall else "—", **s})
+        print(f"[{mode}] {name}: {s['return_mean']:.1f} ± {s['return_se']:.1f}, {s['success_rate']:.0%} success",
+              flush=True)
+    return rows
+
+
+def throughput(steps: int, envs: int) -> str:
+    """PPO (SB3's defaults) for ``steps`` env steps on the follow task, over the project's vector env and over
+    DummyVecEnv of ``envs`` single envs, alternated twice: env steps per second of each (training included)."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from nsb_mujoco.envs.sb3 import EscortSB3VecEnv
+
+    makers = {"EscortSB3VecEnv (one closed loop)": lambda: EscortSB3VecEnv(envs, FOLLOW_ID),
+              "DummyVecEnv of single envs": lambda: DummyVecEnv([lambda: gym.make(FOLLOW_ID)] * envs)}
+    rates = {name: [] for name in makers}
+    for _ in range(2):
+        for name, make in makers.items():
+            venv = make()
+            model = PPO("MlpPolicy", venv, seed=0, verbose=0, device="cpu")
+            start = time.perf_counter()
+            model.learn(total_timesteps=steps)
+            rates[name].append(steps / (time.perf_counter() - start))
+            venv.close()
+    lines = [f"| vector env ({envs} envs, PPO {steps:,} steps) | env steps/s (two runs) |", "|---|---|"]
+    lines += [f"| {name} | {', '.join(f'{r:,.0f}' for r in values)} |" for name, values in rates.items()]
+    return "\n".join(lines)
 
 
 def table(rows: list[dict]) -> str:
@@ -175,7 +310,11 @@ def table(rows: list[dict]) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--modes", nargs="+", choices=list(MODES), default=list(MODES))
+    parser.add_argument("--modes", nargs="+", choices=[*MODES, *FOLLOW], default=list(MODES))
+    parser.add_argument("--train-seeds", nargs="+", type=int, default=[0, 1, 2],
+                        help="the follow modes' training seeds (one policy each)")
+    parser.add_argument("--throughput", type=int, default=None, metavar="STEPS",
+                        help="measure PPO's env steps/s over the vector env and over DummyVecEnv, then stop")
     parser.add_argument("--steps", type=int, default=1_000_000, help="env steps per training (at most 1M)")
     parser.add_argument("--envs", type=int, default=8, help="envs per PPO rollout")
     parser.add_argument("--seed", type=int, default=0)
@@ -199,10 +338,16 @@ def main(argv=None) -> int:
     import torch
 
     torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+    if args.throughput is not None:
+        print(throughput(args.throughput, args.envs))
+        return 0
     args.out.mkdir(parents=True, exist_ok=True)
     seeds = range(1000, 1000 + args.eval_seeds)
     rows = []
     for mode in args.modes:
+        if mode in FOLLOW:
+            rows += run_follow(mode, args, seeds)
+            continue
         env_id, kwargs, others = MODES[mode]
         if args.evaluate_only:
             model, wall = load_policy(mode, args.out), float("nan")
