@@ -87,3 +87,97 @@ def test_the_tracking_id_passes_the_checkers():
     env.reset(seed=0)
     rewards = [env.step(env.action_space.sample())[1] for _ in range(50)]
     assert all(-10.0 <= r <= 0.0 for r in rewards)
+
+
+# ---------------------------------------------------------------- the follow task (EscortFollow2D-v0)
+
+FOLLOW = "nsb_mujoco/EscortFollow2D-v0"
+
+
+def _follow(**kw):
+    env = gym.make(FOLLOW, dtype="float64", **kw)
+    return env, env.unwrapped
+
+
+def test_follow_reward_by_hand_is_positive_and_pays_tracking_at_every_distance():
+    """r = mean_i (alive + w_p (τ(e_i/σ_p) + τ(e_i/σ_f))/2 + w_v τ(v_i/σ_v) − w_a mean_a a²), τ(x) = 1/(1 + x²),
+    e_i and v_i the info's tracking and velocity errors in R, a the action: computed here, to round-off."""
+    env, base = _follow()
+    k = base.core.task_keywords
+    R = base.scenario.outer.R
+    env.reset(seed=5)
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        action = rng.uniform(-0.3, 0.3, env.action_space.shape)
+        _, reward, terminated, _, info = env.step(action)
+        e, v = info["tracking_error"] / R, info["velocity_error"] / R
+        tol = lambda x: 1.0 / (1.0 + x * x)  # noqa: E731
+        robots = (k["alive_reward"] + k["position_weight"] * (tol(e / k["position_scale"])
+                                                               + tol(e / k["fine_position_scale"])) / 2
+                  + k["velocity_weight"] * tol(v / k["velocity_scale"])
+                  - k["action_cost_weight"] * np.mean(action.reshape(base.core.n, -1) ** 2, axis=1))
+        assert reward == pytest.approx(np.mean(robots), rel=1e-12) and reward > 0
+        assert info["tau_cmd"] == pytest.approx(k["force_range"] * action.reshape(base.core.n, -1), rel=1e-12)
+        if terminated:
+            break
+    assert tol(10.0) > 0  # a slope at every distance: far from the reference the reward still moves
+
+
+def test_follow_ends_where_a_robot_leaves_its_arena_and_the_verdict_fails():
+    """IRPD-SMC holds the robots while a residual pushes robot 2 away at the actuators' full force: the episode
+    terminates when it is reference_margin·R from its reference, info names it, the row is diverged with the task
+    as the reason, and the bench's verdict fails."""
+    env, base = _follow(track_metrics=True, action_mode="residual", inner_controller="irpd_smc", residual_scale=5.0)
+    env.reset(seed=1)
+    n, p = base.core.n, base.core.p
+    action = np.zeros((n, p))
+    action[2, 0] = 1.0
+    for step in range(1000):
+        _, reward, terminated, truncated, info = env.step(action.ravel())
+        assert reward >= 0
+        if terminated or truncated:
+            break
+    assert terminated and not truncated and step < 999
+    assert info["out_of_bounds_robot"] == 2 and info["diverged"]
+    gap = np.linalg.norm(info["q"][2] - base.core.loop.state.axes["q_d"][0, 2])
+    assert gap > base.core.task_keywords["reference_margin"] * base.scenario.outer.R
+    assert "robot 2" in info["diverged_reason"] and "task" in info["diverged_reason"]
+    metrics = base.episode_metrics()
+    assert metrics["success"] is False
+
+
+def test_follow_observation_is_the_error_its_integral_and_the_last_action():
+    """The observation's parts: position_error (q_d − q̂)/R, the error's integral Σ h (q_d − q̂)/R from the reset
+    (zero there), last_action the action just taken (zero at the reset), inner_force zero in force mode."""
+    env, base = _follow()
+    h = base.core.dt
+    obs, _ = env.reset(seed=2)
+    parts = base.split_observation(obs)
+    assert not parts["error_integral"].any() and not parts["last_action"].any()
+    integral = np.zeros_like(parts["error_integral"])
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        action = rng.uniform(-0.2, 0.2, env.action_space.shape)
+        obs, _, terminated, _, info = env.step(action)
+        parts = base.split_observation(obs)
+        integral += h * parts["position_error"]
+        np.testing.assert_allclose(parts["error_integral"], integral, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(parts["last_action"], action.reshape(parts["last_action"].shape), rtol=1e-12)
+        assert not parts["inner_force"].any()
+        R = base.scenario.outer.R
+        q_d, q_meas = base.core.loop.state.axes["q_d"][0], base.core.loop.state.axes["q_meas"][0]
+        np.testing.assert_allclose(parts["position_error"], (q_d - q_meas) / R, rtol=1e-12, atol=1e-15)
+        assert not terminated
+
+
+def test_follow_classical_runs_succeed_where_zero_fails():
+    """IRPD-SMC (the env's inner controller under a zero residual) keeps every robot in its arena to the end and
+    the bench's verdict passes; the zero policy leaves the arena within seconds."""
+    from nsb_mujoco.envs.evaluate import episode, make_policy
+
+    env = gym.make(FOLLOW, track_metrics=True, action_mode="residual", inner_controller="irpd_smc")
+    irpd = episode(env, make_policy("zero", env), 1000)
+    assert irpd["steps"] == 1000 and not irpd["terminated"] and irpd["success"]
+    env = gym.make(FOLLOW, track_metrics=True)
+    zero = episode(env, make_policy("zero", env), 1000)
+    assert zero["terminated"] and zero["steps"] < 300 and not zero["success"] and zero["return"] < irpd["return"] / 5
