@@ -23,7 +23,7 @@ import numpy as np
 from nsb_mujoco.core.jit import jit
 from nsb_mujoco.scenario import load_scenario
 from nsb_mujoco.sim import ClosedLoop, stages
-from nsb_mujoco.sim import loop as loop_module
+from nsb_mujoco.sim import drive
 from nsb_mujoco.sim.plant import Plant, step_physics
 
 STAGES = ("sense", "reference", "command", "check", "actuate")
@@ -64,14 +64,14 @@ def profile_run(scenario: str, controller: str, batch: int, steps: int, repeats:
     sc = load_scenario(scenario)
     loop = ClosedLoop(sc, controller, seeds=list(range(batch)), duration=steps * sc.control_dt)
     loop.run()  # compiles (or loads) the driver
-    driver, calls = loop_module.driver, []
+    driver, calls = drive.driver, []
 
     def timed(*args):
         start = time.perf_counter()
         driver(*args)
         calls.append(time.perf_counter() - start)
     totals, compiled = [], []
-    loop_module.driver = timed
+    drive.driver = timed
     try:
         for _ in range(repeats):
             calls.clear()
@@ -80,7 +80,7 @@ def profile_run(scenario: str, controller: str, batch: int, steps: int, repeats:
             totals.append(time.perf_counter() - start)
             compiled.append(sum(calls))
     finally:
-        loop_module.driver = driver
+        drive.driver = driver
     plant = Plant(loop.sm.model, batch)
     plant.reset()
     _physics_only(plant.rows, plant.mj_step, 2)

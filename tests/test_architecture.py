@@ -172,7 +172,8 @@ def test_the_cache_directory_is_keyed_to_the_compiled_sources(tmp_path):
     names = {path.relative_to(jit.PACKAGE).as_posix() for path in jit.compiled_modules()}
     assert {"sim/stages.py", "sim/state.py", "sim/plant.py", "core/metrics/step.py", "core/outer.py", "core/jit.py",
             "core/controllers/rbf.py"} <= names
-    assert not names & {"sim/loop.py", "sim/trajectory.py", "sim/window.py", "sim/model.py"}
+    assert not names & {"sim/loop.py", "sim/setup.py", "sim/batch.py", "sim/drive.py", "sim/trajectory.py",
+                        "sim/window.py", "sim/model.py"}
 
 
 def test_no_record_field_is_shadowed_in_plain_python():

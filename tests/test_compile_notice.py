@@ -19,7 +19,7 @@ from numba.core import event
 
 from nsb_mujoco import cli
 from nsb_mujoco.core import jit
-from nsb_mujoco.sim import compiles, loop, stages
+from nsb_mujoco.sim import compiles, drive, stages
 
 DRIVER = "nsb_mujoco.sim.stages.advance"
 ADVANCE = getattr(stages.advance, "py_func", stages.advance)  # the driver's Python function
@@ -136,7 +136,7 @@ class Advance:
 def fresh_driver(monkeypatch, cache):
     """A process that has not loaded the driver yet, with a driver that compiles (fake: at once)."""
     fake = Advance()
-    monkeypatch.setattr(loop, "_DRIVER", [])
+    monkeypatch.setattr(drive, "_DRIVER", [])
     monkeypatch.setattr(stages, "advance", fake)
     return fake
 
@@ -148,8 +148,8 @@ def compile_records(caplog):
 @compiling
 def test_python_says_once_as_a_logging_warning_when_the_first_call_compiles(fresh_driver, caplog, monkeypatch):
     with caplog.at_level(logging.WARNING, logger="nsb_mujoco"):
-        loop.driver(1, 2.0)
-        loop.driver(1, 2.0)  # loaded: nothing more said
+        drive.driver(1, 2.0)
+        drive.driver(1, 2.0)  # loaded: nothing more said
     records = compile_records(caplog)
     assert len(records) == 1 and records[0].levelno == logging.WARNING
     assert records[0].getMessage() == (
@@ -158,10 +158,10 @@ def test_python_says_once_as_a_logging_warning_when_the_first_call_compiles(fres
     assert fresh_driver.calls == 2
     assert compiles.earlier_seconds(DRIVER) is not None  # measured and kept for the next compile's message
     # the next compile here (after an update of the sources, say) says how long the last one took
-    monkeypatch.setattr(loop, "_DRIVER", [])
+    monkeypatch.setattr(drive, "_DRIVER", [])
     caplog.clear()
     with caplog.at_level(logging.WARNING, logger="nsb_mujoco"):
-        loop.driver(1, 2.0)
+        drive.driver(1, 2.0)
     assert "; its last compile here took " in compile_records(caplog)[0].getMessage()
 
 
@@ -172,16 +172,16 @@ def test_the_message_is_silenced_by_the_logging_module_and_held_back_while_the_c
     logger.setLevel(logging.ERROR)  # a program that wants no warnings of the package
     try:
         with caplog.at_level(logging.WARNING):
-            loop.driver(1, 2.0)
+            drive.driver(1, 2.0)
     finally:
         logger.setLevel(logging.NOTSET)
     assert compile_records(caplog) == []
-    monkeypatch.setattr(loop, "_DRIVER", [])
+    monkeypatch.setattr(drive, "_DRIVER", [])
     said = io.StringIO()
     notice = cli._CompileNotice(stream=said, live=False)
     try:
         with caplog.at_level(logging.WARNING):
-            loop.driver(1, 2.0)
+            drive.driver(1, 2.0)
     finally:
         notice.close()
     assert compile_records(caplog) == []  # the command said it instead
@@ -196,10 +196,10 @@ def test_a_load_from_the_cache_says_nothing(monkeypatch, caplog, cache):
         def compile(self, signature):  # numba's cache hit: no compile event
             return self.entry
 
-    monkeypatch.setattr(loop, "_DRIVER", [])
+    monkeypatch.setattr(drive, "_DRIVER", [])
     monkeypatch.setattr(stages, "advance", Loaded())
     with caplog.at_level(logging.DEBUG):
-        loop.driver(1, 2.0)
+        drive.driver(1, 2.0)
     assert compile_records(caplog) == []
     assert compiles.earlier_seconds(DRIVER) is None
 

@@ -45,13 +45,13 @@ def test_a_parallel_bench_holds_the_one_driver_before_its_workers_fork(tmp_path,
     """The bench warms the loop up once before its workers fork (they inherit it), whatever the controllers and the
     NSB tasks they turn on (the formation variant's beyond the paper's): the one driver has them all."""
     from nsb_mujoco.bench import execute
-    from nsb_mujoco.sim import loop as sim_loop
+    from nsb_mujoco.sim import drive, loop as sim_loop
 
     warmed = []
     monkeypatch.setattr(execute, "warm_up", lambda: (warmed.append(1), sim_loop.warm_up()))
     units = plan(["paper_case1_2d"], "pd_smc,irpd_smc_formation", duration=0.02, variants=load_variants())
     execute.run_bench(units, tmp_path / "out", figures=False, workers=2)
-    assert warmed == [1] and len(sim_loop._DRIVER) == 1
+    assert warmed == [1] and len(drive._DRIVER) == 1
     rows = read_csv(tmp_path / "out" / "results.csv")
     assert {r["controller"] for r in rows} == {"pd_smc", "irpd_smc_formation"}
 

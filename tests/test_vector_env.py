@@ -11,7 +11,7 @@ from nsb_mujoco import ScenarioError
 from nsb_mujoco.envs import policies
 from nsb_mujoco.envs.escort import EscortEnv
 from nsb_mujoco.envs.vector import EscortVectorEnv
-from nsb_mujoco.sim import loop as loop_module
+from nsb_mujoco.sim import drive
 
 IDS = list(nsb_mujoco.ENV_IDS)
 SHORT = ["duration=0.05"]
@@ -48,8 +48,8 @@ def test_make_vec_vector_entry_point_gives_the_batched_env(env_id, monkeypatch):
     obs, info = venv.reset(seed=0)
     calls = []
     # one compiled call of the loop's stages moves all rows at once
-    driver = loop_module.driver
-    monkeypatch.setattr(loop_module, "driver", lambda *a: (calls.append(a[0].tolist()), driver(*a))[1])
+    driver = drive.driver
+    monkeypatch.setattr(drive, "driver", lambda *a: (calls.append(a[0].tolist()), driver(*a))[1])
     obs, reward, terminated, truncated, info = venv.step(venv.action_space.sample())
     assert calls == [list(range(8))]  # all 8 envs in one batched call
     assert obs.shape == (8,) + venv.single_observation_space.shape and reward.shape == (8,)
