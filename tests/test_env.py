@@ -700,7 +700,7 @@ def test_residual_mode_adds_the_scaled_action_to_the_classical_force():
 
 
 def test_run_stages_gives_the_drivers_entry_point_its_own_types_whatever_it_is_given():
-    """A loop calls its driver's compiled entry point without numba's dispatch (ClosedLoop.driver), which would
+    """A loop calls its driver's compiled entry point without numba's dispatch (sim.drive.driver), which would
     misread an action or rows of another dtype or layout: run_stages converts them first. An env's loop, where
     the action is the step's forces: each kind of input commands the same forces as the float64 vector."""
     from nsb_mujoco.sim import stages

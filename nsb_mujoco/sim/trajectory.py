@@ -127,7 +127,7 @@ def check_size(scenario, batch: int, duration: float | None = None, log_every: i
 def window_steps(batch: int, n: int, p: int) -> int:
     """Control steps per window of inputs (and per compiled call of a run): a power of two, 16 to 4096, so
     that a window's per-step arrays of (B, n, p) stay near 8 MB each (a window of a run is no longer than
-    the steps left in it: ClosedLoop._ensure_window)."""
+    the steps left in it: sim.drive.StageDriver.ensure_window)."""
     steps = 4096
     while steps > 16 and steps * batch * n * p > 2 ** 20:
         steps //= 2
