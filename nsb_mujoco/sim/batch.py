@@ -37,7 +37,7 @@ class BatchRows:
         plants = setup.plants if setup.own_plants else None
         if self.draws is not None and sc.randomize.mass is not None:  # (drawn starts are reset()'s default)
             plants = [with_mass(plant, plant.mass * scale) for plant, scale in zip(setup.plants, self.draws.mass_scale)]
-        self.row_models = setup.row_models(plants)  # each row's MjModel (a redrawn mass: a model of its own)
+        self.row_models = setup.plant_models(plants)  # each row's MjModel (a redrawn mass: a model of its own)
         self.plant = setup.make_plant(self.row_models)
         self.errors = {}  # row → MuJoCo's error message
         self.reset(initial_positions=setup.initial_positions)

@@ -79,7 +79,7 @@ class LoopSetup:
                 raise ValueError(f"plants[{b}] ({plant.source}): differs from {self.scenario.source} in more than "
                                  f"{', '.join(PLANT_KEYS)}")
 
-    def row_models(self, plants=None) -> list:
+    def plant_models(self, plants=None) -> list:
         """The rows' MjModel: the scenario's for every row (``plants`` None), else each row's plant's (one model
         per distinct plant)."""
         if plants is None:
