@@ -94,3 +94,28 @@ def test_a_deprecated_controller_is_said_at_the_line_that_made_the_loop():
         ClosedLoop(load_scenario("paper_case1_2d", ["duration=0.01"]), Old())
     deprecations = [w for w in caught if issubclass(w.category, DeprecationWarning)]
     assert len(deprecations) == 1 and deprecations[0].filename == __file__
+
+
+def test_the_trajectory_of_a_loop_stepped_by_hand_is_the_one_run_gives():
+    """trajectory() (what an env's loop, stepped by its policy, returns: envs.learned) is run()'s: the same log,
+    metrics and meta, under the name given."""
+    sc = load_scenario("paper_case2_3d", ["duration=0.03"])
+    ran = ClosedLoop(sc, "apd_smc", seeds=[1, 2]).run()
+    loop = ClosedLoop(sc, "apd_smc", seeds=[1, 2])
+    step(loop, loop.steps)
+    traj = loop.trajectory(0.5, controller="policy:mine")
+    assert traj.meta["controller"] == "policy:mine" and traj.wall_time_s == 0.5 and not traj.meta["compiled"]
+    assert {k: v for k, v in traj.meta.items() if k not in ("controller", "compiled")} == {
+        k: v for k, v in ran.meta.items() if k not in ("controller", "compiled")}
+    assert traj.metrics == ran.metrics and traj.arrays.keys() == ran.arrays.keys()
+    for key, value in ran.arrays.items():
+        np.testing.assert_array_equal(traj.arrays[key], value, err_msg=key)
+
+
+def test_a_loop_that_keeps_no_log_says_so_when_asked_for_a_run():
+    loop = ClosedLoop(load_scenario("paper_case1_2d", ["duration=0.01"]), "pd_smc", record=False)
+    with pytest.raises(ValueError, match=r"^run\(\): this loop keeps no log and no metric sums \(made with "
+                                         r"record=False\); step it with run_stages or the stepping API$"):
+        loop.run()
+    with pytest.raises(ValueError, match=r"^trajectory\(\): this loop keeps no log"):
+        loop.trajectory(0.0)

@@ -262,6 +262,9 @@ class ClosedLoop:
         that cannot raise), else stage by stage; True requires it (ValueError saying why it cannot); False
         runs one stage per call. All give the same numbers.
         """
+        if not self.keeps_metrics:
+            raise ValueError("run(): this loop keeps no log and no metric sums (made with record=False); step it "
+                             "with run_stages or the stepping API")
         why_not = self.chunks_unsupported() if compiled is not False else "not asked for"
         if compiled and why_not:
             raise ValueError(f"the compiled loop cannot run this: {why_not}")
@@ -274,7 +277,7 @@ class ClosedLoop:
         else:
             self._run_steps(self._one_stage_per_call, progress)
         wall = time.perf_counter() - start
-        return self._trajectory(wall, compiled=why_not is None)
+        return self.trajectory(wall, compiled=why_not is None)
 
     def chunks_unsupported(self) -> str | None:
         """Why run() cannot step whole chunks in one call, or None."""
@@ -305,7 +308,12 @@ class ClosedLoop:
                 progress(k + 1, T)
         self.drive.stop_where_the_rows_stopped()
 
-    def _trajectory(self, wall: float, compiled: bool) -> Trajectory:
+    def trajectory(self, wall_time_s: float, compiled: bool = False, controller: str | None = None) -> Trajectory:
+        """The rows' Trajectory so far, as run() returns it: the log, each row's metrics from its sums, the meta
+        (``controller``: the name it gives, default the loop's controller's; ``compiled``: whether whole chunks
+        ran per call); ``wall_time_s`` the seconds the steps took. A loop made with ``record=True`` only."""
+        if not self.keeps_metrics:
+            raise ValueError("trajectory(): this loop keeps no log and no metric sums (made with record=False)")
         rec, K, sc = self.batch.record, self.log_every, self.scenario
         L = rec.log.shape[1]
         arrays = {"t": np.arange(L) * (K * self.h)}
@@ -315,8 +323,9 @@ class ClosedLoop:
         obstacles_per_row = sc.randomize is not None and sc.randomize.obstacle is not None  # each row's own shift
         arrays["obstacles"] = rec.obstacles if obstacles_per_row else rec.obstacles[0]
         return Trajectory(arrays=arrays, diverged_step=self.diverged_step.copy(), diverged_reason=self.diverged_reason,
-                          wall_time_s=wall, steps=self.steps, metrics=self.batch.metric_values(), log_every=K,
-                          meta={"scenario": sc.name, "controller": self.controller_name, "seeds": list(self.seeds),
+                          wall_time_s=wall_time_s, steps=self.steps, metrics=self.batch.metric_values(), log_every=K,
+                          meta={"scenario": sc.name, "controller": controller or self.controller_name,
+                                "seeds": list(self.seeds),
                                 "dt": self.h, "duration": self.duration, "faults": self.faults.events(),
                                 "ring_changes": [self.ring_changes(b) for b in range(self.B)], "compiled": compiled,
                                 "draws": self.draw_columns()})
