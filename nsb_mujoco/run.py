@@ -42,12 +42,22 @@ class RunResult:
         return arrays
 
 
+def simulate_controller(scenario, controller: str, seeds=None, duration=None, progress=None, **options) -> Trajectory:
+    """The runs of any controller name: ``sim.simulate``, or for a saved policy (``policy:PATH``)
+    ``envs.learned.simulate_policy`` (its env on ``scenario``, the same Trajectory and metrics)."""
+    if isinstance(controller, str) and controller.startswith("policy:"):
+        from .envs.learned import simulate_policy
+
+        return simulate_policy(scenario, controller, [scenario.seed] if seeds is None else seeds, duration, progress)
+    return simulate(scenario, controller, seeds=seeds, duration=duration, progress=progress, **options)
+
+
 def run_scenario(scenario, controller: str = "irpd_smc", *, seed=None, duration=None,
                  progress=None, log_every=None) -> RunResult:
     """Simulate one run (B = 1) and compute its metrics (exact whatever ``log_every``)."""
     if seed is not None:
         scenario = replace(scenario, seed=int(seed))
-    traj = simulate(scenario, controller, duration=duration, progress=progress, log_every=log_every)
+    traj = simulate_controller(scenario, controller, duration=duration, progress=progress, log_every=log_every)
     metrics = trajectory_metrics(traj, scenario)[0]
     steps = traj.steps if traj.diverged_step[0] < 0 else int(traj.diverged_step[0]) + 1
     info = {

@@ -181,3 +181,23 @@ def test_follow_classical_runs_succeed_where_zero_fails():
     env = gym.make(FOLLOW, track_metrics=True)
     zero = episode(env, make_policy("zero", env), 1000)
     assert zero["terminated"] and zero["steps"] < 300 and not zero["success"] and zero["return"] < irpd["return"] / 5
+
+
+@pytest.mark.skipif(__import__("importlib").util.find_spec("stable_baselines3") is not None,
+                    reason="checks the message where the rl extra is missing")
+def test_a_saved_policy_without_the_rl_extra_is_one_line_naming_it(tmp_path):
+    """Stable-Baselines3 is imported only for a policy:PATH controller; where it is missing, one line names the
+    extra, exit 2, before anything runs."""
+    import json
+    import subprocess
+    import sys
+
+    (tmp_path / "p.zip").write_bytes(b"PK")
+    (tmp_path / "p.json").write_text(json.dumps({"format": "nsb-mujoco policy 1", "algorithm": "PPO",
+                                                 "env_id": FOLLOW, "env_kwargs": {}}))
+    for command in (["bench", "escort_2d_v1", "--controllers", f"policy:{tmp_path / 'p'}", "--out", str(tmp_path / "b")],
+                    ["run", "escort_2d_v1", "--controller", f"policy:{tmp_path / 'p'}"]):
+        run = subprocess.run([sys.executable, "-m", "nsb_mujoco.cli", *command], capture_output=True, text=True,
+                             timeout=600)
+        assert run.returncode == 2 and 'pip install -e ".[rl]"' in run.stderr, run.stderr
+        assert len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr

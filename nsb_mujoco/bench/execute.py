@@ -28,7 +28,8 @@ from ..core.controllers import CONTROLLERS
 from ..core.metrics import disabled_text
 from ..errors import ScenarioError, one_line
 from ..files import atomic_write, ensure_writable_dir, json_text
-from ..sim import PLANT_KEYS, check_size, simulate, trajectory_metrics
+from ..run import simulate_controller
+from ..sim import PLANT_KEYS, check_size, trajectory_metrics
 from ..sim.loop import warm_up
 from .figure_data import figure_data
 from .output import Manifest, bench_record, bench_settings, locked, remove_stale_temporaries, row_slug
@@ -93,13 +94,8 @@ def run_units(units, keep_trajectory: bool = True, step_progress=None, figure_di
             except ScenarioError:
                 return [r for u in units for r in run_units([u], keep_trajectory, step_progress, figure_dir,
                                                             full_log, timeout_rows=False)]
-        if units[0].runs.startswith("policy:"):  # a saved policy: its env on the unit's scenario (envs.learned)
-            from ..envs.learned import simulate_policy
-
-            traj = simulate_policy(scenarios[0], units[0].runs, seeds, units[0].duration, progress=step_progress)
-        else:
-            traj = simulate(scenarios[0], units[0].runs, seeds=seeds, duration=units[0].duration,
-                            progress=step_progress, plants=plants if len(units) > 1 else None)
+        traj = simulate_controller(scenarios[0], units[0].runs, seeds=seeds, duration=units[0].duration,
+                                   progress=step_progress, plants=plants if len(units) > 1 else None)
         metrics = trajectory_metrics(traj, scenarios[0])
     except UnitTimeout as err:
         if not timeout_rows:

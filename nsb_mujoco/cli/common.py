@@ -17,7 +17,7 @@ def _check_plugins(flag: str, names) -> None:
     from ..core.controllers import controller_class
 
     for name in names:
-        if ":" not in name:
+        if ":" not in name or name.startswith("policy:"):  # a saved policy: checked with its scenario (envs.learned)
             continue
         try:
             controller_class(name)

@@ -65,6 +65,19 @@ def load_env_scenario(scenario, overrides=(), frame_skip=None) -> Scenario:
     return load_scenario(str(scenario), overrides)
 
 
+def registered_keywords(env_id: str | None, keywords: dict) -> dict:
+    """A registered nsb_mujoco id's keywords, overridden by ``keywords`` (None: ``keywords`` alone)."""
+    if env_id is None:
+        return dict(keywords)
+    import gymnasium as gym
+
+    import nsb_mujoco  # noqa: F401  (registers the ids)
+
+    if env_id not in gym.registry or not str(gym.registry[env_id].entry_point).startswith("nsb_mujoco."):
+        raise ScenarioError(f"env_id: expected a registered nsb_mujoco id, got {env_id!r}")
+    return {**gym.registry[env_id].kwargs, **keywords}
+
+
 def episode_seed(rng: np.random.Generator, seed) -> int:
     """The closed loop's seed of an episode: ``seed`` if given, else drawn from the env's generator."""
     return int(seed) if seed is not None else int(rng.integers(0, 2**31 - 1))

@@ -71,7 +71,7 @@ def require_sb3(name: str) -> None:
 
 def env_keywords(card: dict, duration=None) -> dict:
     """EscortCore's keywords for a unit of the card's policy: the training's, without its scenario."""
-    from .sb3 import registered_keywords
+    from .core import registered_keywords
 
     kw = registered_keywords(card.get("env_id"), card["env_kwargs"])
     kw.pop("scenario", None)
@@ -84,14 +84,21 @@ def check_policy(scenario, name: str) -> None:
     do not fit ``scenario`` (robots, axes, obstacles, control period: the observation's and the action's sizes)."""
     card = read_card(name)
     require_sb3(name)
+    fitting_core(scenario, name, card, env_keywords(card))
+
+
+def fitting_core(scenario, name: str, card: dict, keywords: dict, batch: int = 1, **options):
+    """An EscortCore of ``batch`` rows on ``scenario`` with the policy's keywords, refused (one line) where its spaces
+    are not those the policy was trained on."""
     from .core import EscortCore
 
-    core = EscortCore(1, scenario, **env_keywords(card))
+    core = EscortCore(batch, scenario, **keywords, **options)
     sizes = (core.observation_space.shape[0], core.action_space.shape[0])
     if sizes != (card.get("observation_size"), card.get("action_size")) or core.dt != card.get("control_period"):
         raise ScenarioError(f"controller {name!r}: trained on observations of {card.get('observation_size')} and "
                             f"actions of {card.get('action_size')} values every {card.get('control_period')} s; "
                             f"{scenario.source} gives {sizes[0]} and {sizes[1]} every {core.dt:g} s")
+    return core
 
 
 def load_model(name: str, card: dict):
@@ -107,15 +114,15 @@ def simulate_policy(scenario, name: str, seeds, duration=None, progress=None, ob
     sim.Trajectory as ``simulate`` gives (metrics summed as it stepped, the log a run keeps). ``observations``
     (a list) collects the observation of every step, (B, D) each, for a test."""
     from ..sim.trajectory import default_log_every
-    from .core import EscortCore
 
     card = read_card(name)
-    model = load_model(name, card)
+    require_sb3(name)
     seeds = [int(s) for s in seeds]
     kw = env_keywords(card, duration)
-    probe = EscortCore(1, scenario, **kw)  # the episode's length, for the log's decimation
+    probe = fitting_core(scenario, name, card, kw)  # the episode's length, for the log's decimation
+    model = load_model(name, card)
     log_every = default_log_every(probe.max_episode_steps, len(seeds), probe.n, probe.p)
-    core = EscortCore(len(seeds), scenario, track_metrics=True, log_every=log_every, **kw)
+    core = fitting_core(scenario, name, card, kw, len(seeds), track_metrics=True, log_every=log_every)
     start = time.perf_counter()
     obs, _ = core.reset(seeds=seeds)
     done = np.zeros(len(seeds), dtype=bool)
@@ -136,8 +143,7 @@ def save_policy(model, path, env_id: str | None, env_kwargs: dict, **about) -> P
     """Save ``model`` (a Stable-Baselines3 model) at ``path`` (.zip) with its card (``path.json``): the env id and
     keywords it was trained with and its spaces' sizes, so that ``policy:path`` runs in the bench; ``about``
     (steps trained, seed, ...) goes into the card too. Returns the model's path."""
-    from .core import EscortCore
-    from .sb3 import registered_keywords
+    from .core import EscortCore, registered_keywords
 
     model_path, card_path = policy_paths(PREFIX + str(path))
     model.save(str(model_path))

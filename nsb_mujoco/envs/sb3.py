@@ -23,20 +23,7 @@ except ImportError as err:  # pragma: no cover - the rl extra is optional
                       "(README, \"Reinforcement learning\")") from err
 
 from ..errors import ScenarioError
-from .core import EscortCore, episode_seed
-
-
-def registered_keywords(env_id: str | None, keywords: dict) -> dict:
-    """A registered nsb_mujoco id's keywords, overridden by ``keywords`` (None: ``keywords`` alone)."""
-    if env_id is None:
-        return dict(keywords)
-    import gymnasium as gym
-
-    import nsb_mujoco  # noqa: F401  (registers the ids)
-
-    if env_id not in gym.registry or not str(gym.registry[env_id].entry_point).startswith("nsb_mujoco."):
-        raise ScenarioError(f"env_id: expected a registered nsb_mujoco id, got {env_id!r}")
-    return {**gym.registry[env_id].kwargs, **keywords}
+from .core import EscortCore, episode_seed, registered_keywords
 
 
 class EscortSB3VecEnv(VecEnv):

@@ -21,8 +21,8 @@ from ..core.records import as_records
 from ..schedules.randomize import draw_columns
 from .model import build_model
 from .setup import LoopSetup, draws_starts, randomize_draws, with_mass
-from .state import (ACTION, ACTION_LIMIT, COMMAND, ERROR, LOG, POSITION, REASONS, UNSENT, VELOCITY, WARNING, Record,
-                    allocate_state, empty_record)
+from .state import (ACTION, ACTION_LIMIT, COMMAND, ERROR, LOG, POSITION, REASONS, TASK_END, UNSENT, VELOCITY,
+                    WARNING, Record, allocate_state, empty_record)
 
 
 class BatchRows:
@@ -175,6 +175,8 @@ class BatchRows:
             return f"command of robot {robot} non-finite (not sent to MuJoCo)"
         if code == ACTION:
             return f"action of robot {robot} non-finite or beyond ±{ACTION_LIMIT:g} (zero sent)"
+        if code == TASK_END:
+            return f"robot {robot} out of the env task's bounds (the task ended the episode)"
         sc = self.fixed.scenario
         bound = {POSITION: sc.divergence_distance, VELOCITY: sc.velocity_bound}.get(code, np.inf)
         what = "non-finite" if row["nonfinite"] or code == COMMAND else f"beyond {bound:g}"

@@ -212,5 +212,5 @@ def draws_starts(sc) -> bool:
 
 def with_mass(scenario, mass):
     """The scenario with robots.mass set to ``mass`` (n,): a plant of its own (ClosedLoop's plants; a drawn
-    multiplier's range is checked at load against MuJoCo's smallest mass, scenario._randomize)."""
+    multiplier's range is checked at load against MuJoCo's smallest mass, scenario/schedule_sections.py: randomize_section)."""
     return dataclasses.replace(scenario, mass=np.array(mass, dtype=float))

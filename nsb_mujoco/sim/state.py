@@ -1,6 +1,6 @@
 """The closed loop's state and settings as record arrays, and the tuples compiled code takes them in.
 
-One owner: :class:`nsb_mujoco.sim.loop.ClosedLoop` allocates these (``allocate_state``) and hands
+One owner: :class:`nsb_mujoco.sim.batch.BatchRows` allocates these (``allocate_state``) and hands
 them to the compiled stages (:mod:`nsb_mujoco.sim.stages`) as the namedtuples below; the
 controller owns its own memory (``CompiledController.memory``), the plant its MjData.
 
