@@ -205,8 +205,8 @@ def test_a_scenario_that_draws_nothing_per_seed_runs_once_and_its_seeds_copy_tha
     from nsb_mujoco.run import run_scenario
 
     calls = []
-    simulate = execute.simulate
-    monkeypatch.setattr(execute, "simulate", lambda *a, **kw: (calls.append(list(kw["seeds"])), simulate(*a, **kw))[1])
+    simulate = execute.simulate_controller
+    monkeypatch.setattr(execute, "simulate_controller", lambda *a, **kw: (calls.append(list(kw["seeds"])), simulate(*a, **kw))[1])
     run_bench(plan(["paper_case1_2d", "paper_case2_3d"], "pd_smc", seeds=3, duration=0.3), tmp_path / "a",
               figures=False, workers=1)
     assert sorted(calls) == [[0], [0, 1, 2]]
@@ -239,8 +239,8 @@ def test_a_mass_and_damping_sweep_runs_as_one_batch_with_the_numbers_of_single_r
     groups = bench.plant_groups(units)
     assert len(units) == 8 and sorted(len(g) for g in groups) == [4, 4]  # one batch per outer.R
     calls = []
-    simulate = execute.simulate
-    monkeypatch.setattr(execute, "simulate", lambda *a, **kw: (calls.append(len(kw["seeds"])), simulate(*a, **kw))[1])
+    simulate = execute.simulate_controller
+    monkeypatch.setattr(execute, "simulate_controller", lambda *a, **kw: (calls.append(len(kw["seeds"])), simulate(*a, **kw))[1])
     run_bench(units, tmp_path, figures=False, workers=1)
     assert calls == [4, 4]  # 4 grid points per batch, one row each: Case 1 draws nothing per seed
     rows = read_csv(tmp_path / "results.csv")
@@ -315,8 +315,8 @@ def test_an_actuator_range_sweep_runs_as_one_batch_each_row_with_its_own_range(t
     units = plan(["saturated_near_bound_2d"], "irpd_smc_aw", duration=2.0, grid=["robots.ctrlrange=[-5,5],[-100,100]"],
                  variants=load_variants())
     calls = []
-    simulate = execute.simulate
-    monkeypatch.setattr(execute, "simulate", lambda *a, **kw: (calls.append(len(kw["seeds"])), simulate(*a, **kw))[1])
+    simulate = execute.simulate_controller
+    monkeypatch.setattr(execute, "simulate_controller", lambda *a, **kw: (calls.append(len(kw["seeds"])), simulate(*a, **kw))[1])
     run_bench(units, tmp_path, figures=False, workers=1)
     assert calls == [2]
     rows = {r["robots.ctrlrange"]: r for r in read_csv(tmp_path / "results.csv")}

@@ -177,13 +177,13 @@ def _unit_figure(data, unit: RunUnit, figure_dir: Path | None) -> Path | None:
 
 
 def plant_groups(units) -> list[list[RunUnit]]:
-    """The units, those that differ only in swept PLANT_KEYS grouped (one batch each), in their order."""
+    """The units, those that differ only in swept PLANT_KEYS grouped (one batch each; a saved policy's alone: it runs
+    on its unit's one plant, envs.learned), in their order."""
     groups = {}
     for u in units:
         key = (u.scenario, u.controller, u.duration, tuple(kv for kv in u.grid if kv[0] not in PLANT_KEYS),
-               tuple(o for o in u.overrides if o.split("=", 1)[0].strip() not in PLANT_KEYS))
-        if u.runs.startswith("policy:"):  # a saved policy runs on its unit's one plant (envs.learned)
-            key += (id(u),)
+               tuple(o for o in u.overrides if o.split("=", 1)[0].strip() not in PLANT_KEYS),
+               id(u) if u.runs.startswith("policy:") else None)
         groups.setdefault(key, []).append(u)
     return list(groups.values())
 
