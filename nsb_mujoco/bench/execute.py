@@ -177,8 +177,7 @@ def _unit_figure(data, unit: RunUnit, figure_dir: Path | None) -> Path | None:
 
 
 def plant_groups(units) -> list[list[RunUnit]]:
-    """The units, those that differ only in swept PLANT_KEYS grouped (one batch each; a saved policy's alone: it runs
-    on its unit's one plant, envs.learned), in their order."""
+    """The units, those differing only in swept PLANT_KEYS grouped (one batch each; a saved policy alone), in order."""
     groups = {}
     for u in units:
         key = (u.scenario, u.controller, u.duration, tuple(kv for kv in u.grid if kv[0] not in PLANT_KEYS),
