@@ -313,6 +313,9 @@ def main(argv=None) -> int:
     parser.add_argument("--modes", nargs="+", choices=[*MODES, *FOLLOW], default=list(MODES))
     parser.add_argument("--train-seeds", nargs="+", type=int, default=[0, 1, 2],
                         help="the follow modes' training seeds (one policy each)")
+    parser.add_argument("--task-keyword", action="append", default=[], metavar="KEY=VALUE",
+                        help="a follow task keyword for the follow modes' training and evaluation, e.g. "
+                             "integral_limit=0 (no error integral in the observation: the ablation)")
     parser.add_argument("--throughput", type=int, default=None, metavar="STEPS",
                         help="measure PPO's env steps/s over the vector env and over DummyVecEnv, then stop")
     parser.add_argument("--steps", type=int, default=1_000_000, help="env steps per training (at most 1M)")
@@ -331,6 +334,16 @@ def main(argv=None) -> int:
                         help="no training: evaluate the policies ppo_{mode}.zip already in --out (the env may have "
                              "changed since they were trained)")
     args = parser.parse_args(argv)
+    for text in args.task_keyword:
+        key, sep, value = text.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = None
+        if not sep or number is None:
+            parser.exit(2, f"train_rl.py: --task-keyword: expected KEY=NUMBER, got {text!r}\n")
+        for mode in FOLLOW:
+            FOLLOW[mode][0][key.strip()] = number
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
