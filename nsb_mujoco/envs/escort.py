@@ -58,11 +58,16 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     | `nsb_mujoco/Escort3D-v1` | `escort_3d_v1` (Case 2, 20 s, drawn starts and disturbance, noise) | 20 ms | 1 000 | normalised, float32 | in [−10, 0] |
     | `nsb_mujoco/Escort-v1` | `scenario=` (default `escort_obstacle_v1`: Case 1 with an obstacle drawn onto robot 0's path) | the scenario's | ≤ 1 000 (`TimeLimit`) | normalised, float32 | in [−10, 0] |
     | `nsb_mujoco/EscortTracking2D-v0` | `escort_2d_v1`, `task="tracking"` | 20 ms | 1 000 | normalised, float32 | in [−10, 0] |
+    | `nsb_mujoco/EscortFollow2D-v0` | `escort_2d_v1`, `task="follow"` (force mode ±20 N) | 20 ms | 1 000, ends when a robot leaves its arena | the follow task's (errors in R), float32 | in [0, 1.1] |
 
     Each task under its own name (Gymnasium reads a higher version of a name as the newer form
     of the same task): `EscortPaper*` is the paper's episode, for control research;
     `EscortTracking2D` the tracking task (`task="tracking"`, v1's episodes and units: a reward for
-    following the NSB reference alone); `Escort*` the learning task, whose v1 is the learner's (`nsb_mujoco.V1` holds its
+    following the NSB reference alone); `EscortFollow2D` the follow task (`task="follow"`: the inner layer's
+    job posed so that a standard learner learns it in force mode: a positive reward with a slope at every
+    distance, an episode that ends when a robot leaves its arena, an observation of errors, their integral
+    and the last action, ±20 N; the module `nsb_mujoco.core.tasks.follow` documents it); `Escort*` the
+    learning task, whose v1 is the learner's (`nsb_mujoco.V1` holds its
     keywords: `normalize_observation=True, reward_bound=10, dtype="float32", terminate_on_collision=False,
     absorb_divergence=True`,
     on scenario files with `control_decimation: 20`, `duration: 20` and a `randomize:` section). One env
@@ -228,7 +233,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
     | `normalize_observation` | **bool** | `False` (v1: `True`) | observation relative to the target, in units of R and of the episode |
     | `reward_bound` | **float** | `None` (v1: `10`) | each robot's reward `−b·tanh(c/b)`, lengths in R: rewards in [−b, 0] |
     | `dtype` | **str** | `"float64"` (v1: `"float32"`) | the observation's and action's dtype |
-    | `task` | **str** | `"escort"` | the task (`nsb_mujoco.core.tasks`): `"escort"`, or `"tracking"` (reward: `w_tracking·tracking + w_ctrl·ctrl`, termination included; weights `tracking_cost_weight`, `ctrl_cost_weight`, `termination_cost` only) |
+    | `task` | **str** | `"escort"` | the task (`nsb_mujoco.core.tasks`): `"escort"`; `"tracking"` (reward: `w_tracking·tracking + w_ctrl·ctrl`, termination included; weights `tracking_cost_weight`, `ctrl_cost_weight`, `termination_cost` only); `"follow"` (the inner layer's job for a learner: its own reward, arena, observation and keywords, `help(nsb_mujoco.core.tasks.follow)`) |
     | `absorb_divergence` | **bool** | `False` (v1: `True`) | a divergence freezes the episode, each remaining step paying the termination cost, instead of ending it |
     | `track_metrics` | **bool** | `False` | sum the benchmark's metrics as the episode runs: `env.episode_metrics()` |
     | `render_mode` | **str** | `None` | `"rgb_array"`, or `"human"` where a display exists |

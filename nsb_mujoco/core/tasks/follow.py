@@ -2,7 +2,7 @@
 
 The escort scene and its NSB reference (the outer layer keeps composing the ring, the radius and the obstacles
 into q_d, q̇_d, q̈_d); the policy, in force mode, is the inner controller. What makes it learnable, where the
-escort task's force mode is not (docs/rl.md gives the measurements):
+escort task's force mode is not (BENCHMARKS.md, "Learning the follow task", has the measurements):
 
 - **a reward with a gradient at every distance that matters, and always positive**: per robot i, with its
   tracking error e_i = ‖q_d,i − q_i‖/R and velocity error v_i = ‖q̇_d,i − q̇_i‖/(R/s) (true state),
