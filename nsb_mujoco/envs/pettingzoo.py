@@ -33,6 +33,7 @@ from pettingzoo import ParallelEnv
 
 from ..core.tasks import part_shape
 from ..errors import ScenarioError
+from .core import registered_keywords
 from .escort import EscortEnv
 from .frames import can_open_window, display_available
 
@@ -54,15 +55,13 @@ class EscortParallelEnv(ParallelEnv):
         if env_id is not None:  # a registered version's keywords (and its episode length), overridden by kwargs
             from gymnasium.envs.registration import registry
 
-            if env_id not in registry or not str(registry[env_id].entry_point).startswith("nsb_mujoco."):
-                raise ScenarioError(f"env_id: expected a registered nsb_mujoco id, got {env_id!r}")
             from .. import RENAMED_IDS
 
+            kwargs = registered_keywords(env_id, kwargs)
             if env_id in RENAMED_IDS:
                 from .renamed import warn_renamed
 
                 warn_renamed(env_id)
-            kwargs = {**registry[env_id].kwargs, **kwargs}
             registered_steps = registry[env_id].max_episode_steps
         self._draws_nothing = kwargs.get("render_mode") == "human" and not human_possible()
         if self._draws_nothing:  # PettingZoo's render_test asks for human first, display or not
