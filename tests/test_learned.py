@@ -135,3 +135,13 @@ def test_a_policy_without_its_card_or_on_the_wrong_scenario_is_one_line_exit_2(s
                              timeout=600)
         assert run.returncode == 2 and words in run.stderr and "Traceback" not in run.stderr, run.stderr
         assert len(run.stderr.strip().splitlines()) == 1, run.stderr
+
+
+def test_run_takes_a_saved_policy_and_says_its_verdict(saved_policy, tmp_path):
+    path, _ = saved_policy
+    run = subprocess.run([sys.executable, "-m", "nsb_mujoco.cli", "run", "escort_2d_v1", "--controller",
+                          f"policy:{path}", "--duration", "1", "--seed", "1003", "--quiet", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode in (0, 1), run.stderr[-2000:]
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert metrics["controller"] == f"policy:{path}" and metrics["seed"] == 1003 and "success" in metrics
