@@ -239,12 +239,15 @@ def run_follow(mode: str, args, seeds) -> list[dict]:
     the held-out seeds; the table's rows."""
     from stable_baselines3 import PPO
 
+    from nsb_mujoco.envs.learned import read_card
+
     kwargs, others = FOLLOW[mode]
     episodes, walls = {}, {}
     for seed in args.train_seeds:
         tag = f"{mode}_seed{seed}"
-        if args.evaluate_only:
+        if args.evaluate_only:  # as trained: the keywords of its card
             model, walls[seed] = PPO.load(args.out / f"ppo_{tag}", device="cpu"), float("nan")
+            kwargs = read_card(f"policy:{args.out / f'ppo_{tag}'}")["env_kwargs"]
         else:
             print(f"[{mode}] training PPO (SB3's defaults) for {args.steps} steps, seed {seed}, on {FOLLOW_ID} "
                   f"{kwargs} ...", flush=True)
@@ -334,14 +337,17 @@ def main(argv=None) -> int:
                         help="no training: evaluate the policies ppo_{mode}.zip already in --out (the env may have "
                              "changed since they were trained)")
     args = parser.parse_args(argv)
+    from nsb_mujoco.core.tasks.follow import FollowTask
+
     for text in args.task_keyword:
         key, sep, value = text.partition("=")
         try:
             number = float(value)
         except ValueError:
             number = None
-        if not sep or number is None:
-            parser.exit(2, f"train_rl.py: --task-keyword: expected KEY=NUMBER, got {text!r}\n")
+        if not sep or number is None or key.strip() not in FollowTask.keywords:
+            parser.exit(2, f"train_rl.py: --task-keyword: expected KEY=NUMBER with KEY one of "
+                           f"{', '.join(FollowTask.keywords)}, got {text!r}\n")
         for mode in FOLLOW:
             FOLLOW[mode][0][key.strip()] = number
     try:

@@ -45,10 +45,13 @@ class RunResult:
 def simulate_controller(scenario, controller: str, seeds=None, duration=None, progress=None, **options) -> Trajectory:
     """The runs of any controller name: ``sim.simulate``, or for a saved policy (``policy:PATH``)
     ``envs.learned.simulate_policy`` (its env on ``scenario``, the same Trajectory and metrics)."""
-    if isinstance(controller, str) and controller.startswith("policy:"):
+    from .envs.learned import is_policy
+
+    if is_policy(controller):
         from .envs.learned import simulate_policy
 
-        return simulate_policy(scenario, controller, [scenario.seed] if seeds is None else seeds, duration, progress)
+        return simulate_policy(scenario, controller, [scenario.seed] if seeds is None else seeds, duration, progress,
+                               log_every=options.get("log_every"))
     return simulate(scenario, controller, seeds=seeds, duration=duration, progress=progress, **options)
 
 

@@ -76,7 +76,8 @@ def test_a_short_ppo_training_improves_on_its_first_evaluation():
 
 @pytest.fixture(scope="module")
 def saved_policy(tmp_path_factory):
-    """An untrained PPO policy of the follow task, saved with its card (what it does does not matter here)."""
+    """An untrained PPO policy of the follow task on 2 s episodes, saved with its card (what it does does not matter
+    here)."""
     from stable_baselines3 import PPO
 
     from nsb_mujoco.envs.learned import save_policy
@@ -84,7 +85,7 @@ def saved_policy(tmp_path_factory):
 
     path = tmp_path_factory.mktemp("policy") / "ppo_follow"
     model = PPO("MlpPolicy", EscortSB3VecEnv(2, FOLLOW), seed=0, device="cpu")
-    save_policy(model, path, FOLLOW, {"action_mode": "force"}, trained_steps=0)
+    save_policy(model, path, FOLLOW, {"action_mode": "force", "overrides": ["duration=2"]}, trained_steps=0)
     return path, model
 
 
@@ -129,9 +130,11 @@ def test_a_policy_without_its_card_or_on_the_wrong_scenario_is_one_line_exit_2(s
     bare.write_bytes((path.with_suffix(".zip")).read_bytes())
     for spec, scenario, words in ((f"policy:{tmp_path / 'bare'}", "escort_2d_v1", "no policy card"),
                                   (f"policy:{tmp_path / 'none'}", "escort_2d_v1", "no such model file"),
-                                  (f"policy:{path}", "escort_3d_v1", "trained on observations of")):
+                                  (f"policy:{path}", "escort_3d_v1", "its observation size differs on"),
+                                  (f"policy:{path}", "escort_2d_v1", "its time unit differs on")):
+        duration = "3" if "time unit" in words else "2"  # trained on 2 s episodes
         run = subprocess.run([sys.executable, "-m", "nsb_mujoco.cli", "bench", scenario, "--controllers", spec,
-                              "--duration", "1", "--out", str(tmp_path / "b")], capture_output=True, text=True,
+                              "--duration", duration, "--out", str(tmp_path / "b")], capture_output=True, text=True,
                              timeout=600)
         assert run.returncode == 2 and words in run.stderr and "Traceback" not in run.stderr, run.stderr
         assert len(run.stderr.strip().splitlines()) == 1, run.stderr
@@ -140,7 +143,7 @@ def test_a_policy_without_its_card_or_on_the_wrong_scenario_is_one_line_exit_2(s
 def test_run_takes_a_saved_policy_and_says_its_verdict(saved_policy, tmp_path):
     path, _ = saved_policy
     run = subprocess.run([sys.executable, "-m", "nsb_mujoco.cli", "run", "escort_2d_v1", "--controller",
-                          f"policy:{path}", "--duration", "1", "--seed", "1003", "--quiet", "--out", str(tmp_path)],
+                          f"policy:{path}", "--duration", "2", "--seed", "1003", "--quiet", "--out", str(tmp_path)],
                          capture_output=True, text=True, timeout=600)
     assert run.returncode in (0, 1), run.stderr[-2000:]
     metrics = json.loads((tmp_path / "metrics.json").read_text())

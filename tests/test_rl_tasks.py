@@ -120,7 +120,20 @@ def test_follow_reward_by_hand_is_positive_and_pays_tracking_at_every_distance()
         assert info["tau_cmd"] == pytest.approx(k["force_range"] * action.reshape(base.core.n, -1), rel=1e-12)
         if terminated:
             break
-    assert tol(10.0) > 0  # a slope at every distance: far from the reference the reward still moves
+
+
+def test_follow_reward_has_a_slope_at_every_distance_inside_the_arena():
+    """The follow task's tolerance (core.tasks.follow.tolerance, compiled) strictly falls from 0 to the arena's edge
+    at both of the reward's length scales, and is still measurably above zero there: a learner far from its
+    reference still sees which way is better (a Gaussian tolerance, exp(−x²), would be flat 0 out there)."""
+    from nsb_mujoco.core.tasks.follow import FollowTask, tolerance
+
+    k = FollowTask.keywords
+    errors = np.linspace(0.0, k["reference_margin"], 2001)  # in R, up to where the episode ends
+    for scale in (k["position_scale"], k["fine_position_scale"]):
+        values = np.array([tolerance(e / scale) for e in errors])
+        assert (np.diff(values) < 0).all() and values[0] == 1.0
+        assert values[-1] - tolerance((errors[-1] + 0.01) / scale) > 1e-8
 
 
 def test_follow_ends_where_a_robot_leaves_its_arena_and_the_verdict_fails():
@@ -201,3 +214,34 @@ def test_a_saved_policy_without_the_rl_extra_is_one_line_naming_it(tmp_path):
                              timeout=600)
         assert run.returncode == 2 and 'pip install -e ".[rl]"' in run.stderr, run.stderr
         assert len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr
+
+
+def test_a_rows_reset_in_the_step_just_taken_starts_its_memory_and_last_action_at_zero():
+    """A vector env's row reset (EscortCore.reset(rows)) zeroes that row's error integral and last action in its
+    first observation, and leaves the other row's as they were."""
+    from nsb_mujoco.envs.core import EscortCore
+
+    core = EscortCore(2, "escort_2d_v1", task="follow", normalize_observation=True)
+    core.reset(seeds=[1, 2])
+    for _ in range(5):
+        obs = core.step(np.full((2, core.action_space.shape[0]), 0.1))[0]
+    before = core.split_observation(obs)
+    assert np.abs(before["error_integral"]).max() > 0 and np.abs(before["last_action"]).max() > 0
+    obs, _ = core.reset(rows=[1], seeds=[3])
+    parts = core.split_observation(obs)
+    assert not parts["error_integral"][1].any() and not parts["last_action"][1].any()
+    np.testing.assert_array_equal(parts["error_integral"][0], before["error_integral"][0])
+    assert not core._env.memory[1].any()
+
+
+def test_the_follow_task_refuses_what_it_cannot_honour():
+    for kw, words in (({"absorb_divergence": True}, "absorb_divergence: the follow task does not take it"),
+                      ({"reward_bound": 10.0}, "reward_bound: the follow task does not take it"),
+                      ({"force_range": 0.0}, "force_range: expected a positive"),
+                      ({"arena_radius": -1.0}, "arena_radius: expected a positive")):
+        with pytest.raises(ScenarioError, match=words):
+            gym.make(FOLLOW, **kw)
+    from nsb_mujoco.envs.pettingzoo import parallel_env
+
+    with pytest.raises(ScenarioError, match="per-agent split reads the escort task's observation"):
+        parallel_env(env_id=FOLLOW)

@@ -2,10 +2,9 @@
 
 Each unit's seeds run as one batch (and the units that differ only in swept robot masses, damping and ctrlrange,
 ``PLANT_KEYS``, as one batch too: ``plant_groups``); a unit never raises, a failure becomes its rows with
-status ``error``. Under the output directory: ``bench.json``, ``results.csv``, ``summary.json``,
-``report.md``, ``figures/`` and ``trajectories/`` (the first seed's figure data of each unit:
-:mod:`.figure_data`; its full log too with ``save_trajectories``). A unit's own figure is drawn by the
-worker that ran it; the figures that compare controllers, once all have run.
+status ``error``. Under the output directory: ``bench.json``, ``results.csv``, ``summary.json``, ``report.md``,
+``figures/`` and ``trajectories/`` (the first seed's figure data of each unit: :mod:`.figure_data`; its full log
+too with ``save_trajectories``). A unit's own figure is drawn by the worker that ran it; the others at the end.
 """
 
 from __future__ import annotations
@@ -28,6 +27,7 @@ from ..core.controllers import CONTROLLERS
 from ..core.metrics import disabled_text
 from ..errors import ScenarioError, one_line
 from ..files import atomic_write, ensure_writable_dir, json_text
+from ..envs.learned import is_policy
 from ..run import simulate_controller
 from ..sim import PLANT_KEYS, check_size, trajectory_metrics
 from ..sim.loop import warm_up
@@ -182,7 +182,7 @@ def plant_groups(units) -> list[list[RunUnit]]:
     for u in units:
         key = (u.scenario, u.controller, u.duration, tuple(kv for kv in u.grid if kv[0] not in PLANT_KEYS),
                tuple(o for o in u.overrides if o.split("=", 1)[0].strip() not in PLANT_KEYS),
-               id(u) if u.runs.startswith("policy:") else None)
+               id(u) if is_policy(u.runs) else None)
         groups.setdefault(key, []).append(u)
     return list(groups.values())
 

@@ -164,8 +164,9 @@ def _check_controller(scenario, name: str) -> None:
     whose constructor raises is the user's code failing, not bad input: its units run and record the error.
     A module:Class is imported here but never built: its constructor is user code, which runs in the unit's
     worker process only (a thread, a child process or an os.chdir it starts stays there)."""
-    if name.startswith("policy:"):  # a saved policy (envs.learned): its card, its extra, its spaces
-        from ..envs.learned import check_policy
+    from ..envs.learned import check_policy, is_policy
+
+    if is_policy(name):  # a saved policy (envs.learned): its card, its extra, its spaces
 
         check_policy(scenario, name)
         return

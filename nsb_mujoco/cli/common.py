@@ -15,9 +15,10 @@ def _check_plugins(flag: str, names) -> None:
     import importlib.util
 
     from ..core.controllers import controller_class
+    from ..envs.learned import is_policy
 
     for name in names:
-        if ":" not in name or name.startswith("policy:"):  # a saved policy: checked with its scenario (envs.learned)
+        if ":" not in name or is_policy(name):  # a saved policy: checked with its scenario (envs.learned)
             continue
         try:
             controller_class(name)

@@ -116,7 +116,7 @@ class EscortCore:
         if unknown:
             _fail(f"{sorted(unknown)[0]}: unknown keyword (the {self.task.name} task's keywords: "
                   f"{', '.join(self.task.keywords)})")
-        self.task_keywords = {key: number(key, task_keywords.get(key, default))
+        self.task_keywords = {key: number(key, task_keywords.get(key, default), positive=key in self.task.positive)
                               for key, default in self.task.keywords.items()}
         # the info's scalars: those of every task and the task's reward terms, in INFO's order (step returns the
         # reward and the flags itself)
@@ -143,6 +143,11 @@ class EscortCore:
         self.normalize_observation = bool(normalize_observation)
         self.absorb_divergence = bool(absorb_divergence)
         self.reward_bound = None if reward_bound is None else number("reward_bound", reward_bound, positive=True)
+        given = {"absorb_divergence": self.absorb_divergence, "reward_bound": self.reward_bound is not None}
+        for option in self.task.unsupported_options:
+            if given[option]:
+                _fail(f"{option}: the {self.task.name} task does not take it (help(nsb_mujoco.core.tasks."
+                      f"{self.task.name}))")
         self.action_mode = action_mode
         self.velocity_limit = number("velocity_limit", velocity_limit, positive=True)
         self.reset_noise_scale = number("reset_noise_scale", reset_noise_scale)
@@ -296,6 +301,7 @@ class EscortCore:
         episodes["terminated"][at] = episodes["truncated"][at] = episodes["live"][at] = 0
         episodes["steps"][at] = 0
         episodes["fresh"][at] = 1
+        self._env.memory[at] = 0.0  # the task's memory starts each episode empty
         loop.run_stages(stages.SENSE, self._sensing, rows=ids, info_at=j)
         return self.obs.astype(self.dtype), self._info(j)
 

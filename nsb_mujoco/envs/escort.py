@@ -273,12 +273,12 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
                  terminate_on_collision: bool = True, residual_scale: float = 0.2,
                  normalize_observation: bool = False, reward_bound=None, dtype="float64",
                  track_metrics: bool = False, absorb_divergence: bool = False, task: str = "escort",
-                 **reward_weights):
+                 **task_keywords):
         utils.EzPickle.__init__(self, scenario, render_mode, width, height, camera_name, camera_id,
                                 default_camera_config, frame_skip, reset_noise_scale, action_mode,
                                 inner_controller, velocity_limit, normalize_action, overrides,
                                 terminate_on_collision, residual_scale, normalize_observation, reward_bound, dtype,
-                                track_metrics, absorb_divergence, task, **reward_weights)
+                                track_metrics, absorb_divergence, task, **task_keywords)
         self.core = core = EscortCore(1, scenario, frame_skip=frame_skip, reset_noise_scale=reset_noise_scale,
                                       action_mode=action_mode, inner_controller=inner_controller,
                                       velocity_limit=velocity_limit, normalize_action=normalize_action,
@@ -286,7 +286,7 @@ class EscortEnv(CoreFaces, gym.Env, utils.EzPickle):
                                       terminate_on_collision=terminate_on_collision,
                                       normalize_observation=normalize_observation, reward_bound=reward_bound,
                                       dtype=dtype, track_metrics=track_metrics,
-                                      absorb_divergence=absorb_divergence, task=task, **reward_weights)
+                                      absorb_divergence=absorb_divergence, task=task, **task_keywords)
         self.frames = FrameSource(core.scenario, core.loop.sm.model, render_mode, width, height, camera_name,
                                   camera_id, default_camera_config)
         self.render_mode = render_mode

@@ -69,14 +69,33 @@ def require_sb3(name: str) -> None:
                             'pip install -e ".[rl]" (README, "Reinforcement learning")')
 
 
+SCENARIO_KEYWORDS = ("scenario", "overrides", "frame_skip", "max_episode_steps", "reset_noise_scale")
+
+
 def env_keywords(card: dict, duration=None) -> dict:
-    """EscortCore's keywords for a unit of the card's policy: the training's, without its scenario."""
+    """EscortCore's keywords for a unit of the card's policy: the training's, without those that make or change
+    its scenario (SCENARIO_KEYWORDS: the unit's scenario runs, its ``--duration`` included)."""
     from .core import registered_keywords
 
     kw = registered_keywords(card.get("env_id"), card["env_kwargs"])
-    kw.pop("scenario", None)
-    kw["overrides"] = list(kw.get("overrides", ())) + ([] if duration is None else [f"duration={duration}"])
+    for key in SCENARIO_KEYWORDS:
+        kw.pop(key, None)
+    if duration is not None:
+        kw["overrides"] = [f"duration={duration}"]
     return kw
+
+
+def spaces_card(core) -> dict:
+    """What a policy's inputs and outputs mean on ``core``'s episodes: the sizes, the control period, the
+    observation's units and bounds (which the scenario's R, starts and duration set) and the action's physical
+    range; a run of the policy must give the same."""
+    return {"observation_size": int(core.observation_space.shape[0]), "action_size": int(core.action_space.shape[0]),
+            "control_period": core.dt, "length_unit": core.observation_units.length,
+            "time_unit": core.observation_units.time,
+            "observation_low": core.observation_space.low.astype(float).tolist(),
+            "observation_high": core.observation_space.high.astype(float).tolist(),
+            "action_low": (core.action_offset - core.action_scale).tolist(),
+            "action_high": (core.action_offset + core.action_scale).tolist()}
 
 
 def check_policy(scenario, name: str) -> None:
@@ -88,17 +107,30 @@ def check_policy(scenario, name: str) -> None:
 
 
 def fitting_core(scenario, name: str, card: dict, keywords: dict, batch: int = 1, **options):
-    """An EscortCore of ``batch`` rows on ``scenario`` with the policy's keywords, refused (one line) where its spaces
-    are not those the policy was trained on."""
+    """An EscortCore of ``batch`` rows on ``scenario`` with the policy's keywords, refused (one line naming the first
+    difference) where its spaces do not mean what they meant in training (spaces_card)."""
     from .core import EscortCore
 
     core = EscortCore(batch, scenario, **keywords, **options)
-    sizes = (core.observation_space.shape[0], core.action_space.shape[0])
-    if sizes != (card.get("observation_size"), card.get("action_size")) or core.dt != card.get("control_period"):
-        raise ScenarioError(f"controller {name!r}: trained on observations of {card.get('observation_size')} and "
-                            f"actions of {card.get('action_size')} values every {card.get('control_period')} s; "
-                            f"{scenario.source} gives {sizes[0]} and {sizes[1]} every {core.dt:g} s")
+    here = spaces_card(core)
+    for key, value in here.items():
+        trained = card.get(key)
+        if trained is not None and np.shape(trained) == np.shape(value) and np.allclose(trained, value, rtol=1e-12,
+                                                                                        atol=0.0):
+            continue
+        if isinstance(value, list) and np.shape(trained) == np.shape(value):
+            at = int(np.flatnonzero(~np.isclose(trained, value, rtol=1e-12, atol=0.0))[0])
+            difference = f"entry {at} is {trained[at]:g} in training, {value[at]:g} here"
+        else:
+            difference = f"{_described(trained)} in training, {_described(value)} here"
+        raise ScenarioError(f"controller {name!r}: its {key.replace('_', ' ')} differs on {scenario.source}"
+                            f"{' with --duration' if keywords.get('overrides') else ''}: {difference} (a policy "
+                            "runs on episodes like those it was trained on)")
     return core
+
+
+def _described(value) -> str:
+    return "missing" if value is None else f"{len(value)} values" if isinstance(value, list) else f"{value:g}"
 
 
 def load_model(name: str, card: dict):
@@ -109,9 +141,10 @@ def load_model(name: str, card: dict):
     return getattr(stable_baselines3, card["algorithm"]).load(str(model), device="cpu")
 
 
-def simulate_policy(scenario, name: str, seeds, duration=None, progress=None, observations=None):
+def simulate_policy(scenario, name: str, seeds, duration=None, progress=None, observations=None, log_every=None):
     """The runs of ``policy:PATH`` on ``scenario`` for ``seeds`` (one row each, in one batch): a
-    sim.Trajectory as ``simulate`` gives (metrics summed as it stepped, the log a run keeps). ``observations``
+    sim.Trajectory as ``simulate`` gives (metrics summed as it stepped, the log a run keeps: every ``log_every``-th
+    step, by default as sim.simulate decimates it). ``observations``
     (a list) collects the observation of every step, (B, D) each, for a test."""
     from ..sim.trajectory import default_log_every
 
@@ -121,7 +154,7 @@ def simulate_policy(scenario, name: str, seeds, duration=None, progress=None, ob
     kw = env_keywords(card, duration)
     probe = fitting_core(scenario, name, card, kw)  # the episode's length, for the log's decimation
     model = load_model(name, card)
-    log_every = default_log_every(probe.max_episode_steps, len(seeds), probe.n, probe.p)
+    log_every = log_every or default_log_every(probe.max_episode_steps, len(seeds), probe.n, probe.p)
     core = fitting_core(scenario, name, card, kw, len(seeds), track_metrics=True, log_every=log_every)
     start = time.perf_counter()
     obs, _ = core.reset(seeds=seeds)
@@ -150,7 +183,6 @@ def save_policy(model, path, env_id: str | None, env_kwargs: dict, **about) -> P
     kw = registered_keywords(env_id, env_kwargs)
     core = EscortCore(1, kw.pop("scenario", "paper_case1_2d"), **kw)
     card = {"format": CARD_FORMAT, "algorithm": type(model).__name__, "env_id": env_id,
-            "env_kwargs": {k: v for k, v in env_kwargs.items()}, "observation_size": core.observation_space.shape[0],
-            "action_size": core.action_space.shape[0], "control_period": core.dt, **about}
+            "env_kwargs": dict(env_kwargs), **about, **spaces_card(core)}
     card_path.write_text(json.dumps(card, indent=1) + "\n")
     return model_path

@@ -87,6 +87,9 @@ class EscortParallelEnv(ParallelEnv):
         modes = [m for m in self.env.metadata["render_modes"] if m != "human" or human_possible()]
         self.metadata = {**self.metadata, **self.env.metadata, "render_modes": modes}
         n, p, m = core.n, core.p, core.m
+        if not {"time", "q", "qdot", "ring_error"} <= set(core.observation_structure):
+            raise ScenarioError(f"task: the per-agent split reads the escort task's observation (time, q, qdot, "
+                                f"ring_error: tasks escort and tracking), not the {core.task.name} task's")
         self.possible_agents = [f"robot_{i}" for i in range(n)]
         self.agents = []
         self._index = {agent: i for i, agent in enumerate(self.possible_agents)}

@@ -147,7 +147,9 @@ class Task:
     reward_terms: tuple = ()
     info_fields: tuple = ()  # the task's other info scalars (fields of the info record)
     observation: tuple = ()
-    memory_slots = 0  # k of the task's per-row memory (B, n, k, p), zeroed when an episode starts
+    memory_slots = 0  # k of the task's per-row memory (B, n, k, p), zeroed by EscortCore.reset for the rows reset
+    positive = frozenset()  # the keywords that must be above zero (the others: non-negative)
+    unsupported_options: tuple = ()  # the env's options this task refuses when set (e.g. absorb_divergence)
     outputs = None
     kind_bounds = None  # (scenario, normalized, max_episode_steps, dt, velocity_limit, keywords) -> {kind: (lo, hi)}
 
@@ -277,17 +279,30 @@ def end_step(params, step, env, j, episode_step):
 
 
 @jit(inline="always")  # its callers pass their functions: inlined, those calls are static (and cacheable)
-def episode_outputs(params, step, env, j, reward, observe):
-    """A task's outputs after a step (or a reset) of row step.b from its reward and observation writer (row
-    functions): the flags (begin_step), ``reward(params, step, env, j, episode_step)`` into row j of the info
-    block, ``observe(obs, params, step, low, high)`` while the episode runs or has just started, the common info
-    (end_step); returns STOP if the row stops (its episode ended), else GO_ON."""
-    episode_step = begin_step(params, step, env, j, False)
+def episode_outputs(params, step, env, j, ends, reward, observe):
+    """A task's outputs after a step (or a reset) of row step.b from its row functions: ``ends(params, step, env,
+    j)`` the robot at which the task ends the running episode (out of its bounds; −1: none; ``never_ends``), the
+    flags (begin_step), ``reward(params, step, env, j, episode_step)`` into row j of the info block,
+    ``observe(params, step, env, fresh)`` the row's observation into env.obs while the episode runs or has just
+    started (fresh), the common info (end_step). Returns the robot that ended it, or STOP if the row stops (its
+    episode ended), else GO_ON."""
+    ending = ends(params, step, env, j)
+    episode_step = begin_step(params, step, env, j, ending >= 0)
+    if ending >= 0:
+        env.info[j, step.b].diverged = True  # the loop marks the row diverged, reason "task"
     reward(params, step, env, j, episode_step)
     if observes(step, env):
-        observe(env.obs[step.b], params, step, env.low, env.high)
+        observe(params, step, env, env.episodes[step.b].fresh != 0)
     end_step(params, step, env, j, episode_step)
+    if ending >= 0:
+        return ending
     return STOP if episode_step.stop else GO_ON
+
+
+@jit
+def never_ends(params, step, env, j):
+    """A task that ends no episode of its own (only the loop's divergences, collisions and the time limit)."""
+    return -1
 
 
 @jit

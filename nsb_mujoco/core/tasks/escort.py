@@ -18,8 +18,8 @@ import math
 import numpy as np
 
 from ..jit import jit
-from .base import (ObservationPart, Task, bounded, effort, episode_outputs, put, put_matrix, put_points, put_vector,
-                   reference)
+from .base import (ObservationPart, Task, bounded, effort, episode_outputs, never_ends, put, put_matrix, put_points,
+                   put_vector, reference)
 
 REWARD_TERMS = ("reward_radius", "reward_spacing", "reward_tracking", "reward_ctrl", "reward_obstacle",
                 "reward_termination")
@@ -109,9 +109,15 @@ def observe(obs, params, step, low, high):
 
 
 @jit
+def escort_observe(params, step, env, fresh):
+    """observe() into row step.b of the env's observation."""
+    observe(env.obs[step.b], params, step, env.low, env.high)
+
+
+@jit
 def escort_outputs(params, step, env, j):
     """The escort task after a step (or a reset) of row step.b; GO_ON or STOP."""
-    return episode_outputs(params, step, env, j, escort_reward, observe)
+    return episode_outputs(params, step, env, j, never_ends, escort_reward, escort_observe)
 
 
 def escort_bounds(scenario, normalized: bool, max_episode_steps: int, dt: float, velocity_limit: float,

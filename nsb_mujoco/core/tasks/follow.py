@@ -20,8 +20,13 @@ escort task's force mode is not (BENCHMARKS.md, "Learning the follow task", has 
   q̇_d − q̂̇ (in R, R/s), the reference's feedforward q̇_d, q̈_d, the integral of the position error (the memory a
   constant disturbance needs; kept in ±``integral_limit``·R·s, zeroed at each reset), the previous action and,
   in residual mode, the inner controller's own force (τ/τ_max; zero otherwise); and time;
-- **an action range fitted to the task**: force mode maps [−1, 1] to ±``force_range`` (20 N: what IRPD-SMC
-  commands on these episodes, its peak 40 N in the first second aside), not the actuators' ±100 N.
+- **an action range fitted to the task**: force mode maps the action space's [−1, 1] to ±``force_range`` (20 N:
+  what IRPD-SMC commands on these episodes, its peak 40 N in the first second aside), not the actuators' ±100 N
+  (an action outside the space is not clipped by the env: MuJoCo clips its force at ``ctrlrange``, and the
+  reward's range above holds for actions in the space, as SB3's policies give).
+
+A frozen diverged episode (``absorb_divergence``) would go on collecting the positive reward, and the reward is
+bounded by construction: the task refuses both options.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import jit
-from .base import GO_ON, STOP, ObservationPart, Task, begin_step, end_step, observes, put, put_matrix, reference
+from .base import ObservationPart, Task, episode_outputs, put, put_matrix, reference
 from .escort import escort_bounds
 
 FOLLOW_OBSERVATION = (
@@ -168,26 +173,26 @@ def follow_observe(obs, params, step, memory, fresh, low, high):
 
 
 @jit
+def follow_ends(params, step, env, j):
+    """The robot that left its arena (out_of_bounds) while the episode runs, −1 if none, into row j's info."""
+    leaving = out_of_bounds(params, step) if env.episodes[step.b].live != 0 and not step.diverged else -1
+    env.info[j, step.b].out_of_bounds_robot = leaving
+    return leaving
+
+
+@jit
+def follow_observe_row(params, step, env, fresh):
+    """The error's integral advanced (zero at the episode's start), then the observation, of row step.b."""
+    memory = env.memory[step.b]
+    integrate(params, step, memory, fresh)
+    follow_observe(env.obs[step.b], params, step, memory, fresh, env.low, env.high)
+
+
+@jit
 def follow_outputs(params, step, env, j):
     """The follow task after a step (or a reset) of row step.b: GO_ON, STOP, or the robot that left its arena
     (the loop then marks the row diverged: the bench reads it as a failed run)."""
-    b = step.b
-    episode = env.episodes[b]
-    leaving = out_of_bounds(params, step) if episode.live != 0 and not step.diverged else -1
-    episode_step = begin_step(params, step, env, j, leaving >= 0)
-    info = env.info[j, b]
-    info.out_of_bounds_robot = leaving
-    if leaving >= 0:
-        info.diverged = True
-    follow_reward(params, step, env, j, episode_step)
-    if observes(step, env):
-        fresh = episode.fresh != 0
-        integrate(params, step, env.memory[b], fresh)
-        follow_observe(env.obs[b], params, step, env.memory[b], fresh, env.low, env.high)
-    end_step(params, step, env, j, episode_step)
-    if leaving >= 0:
-        return leaving
-    return STOP if episode_step.stop else GO_ON
+    return episode_outputs(params, step, env, j, follow_ends, follow_reward, follow_observe_row)
 
 
 def follow_bounds(scenario, normalized: bool, max_episode_steps: int, dt: float, velocity_limit: float,
@@ -226,6 +231,10 @@ class FollowTask(Task):
     info_fields = ("out_of_bounds_robot",)
     observation = FOLLOW_OBSERVATION
     memory_slots = 1
+    positive = frozenset({"position_scale", "fine_position_scale", "velocity_scale", "arena_radius",
+                          "reference_margin", "force_range"})
+    # a frozen diverged row would go on collecting the positive reward; the reward is bounded by construction
+    unsupported_options = ("absorb_divergence", "reward_bound")
     outputs = follow_outputs
     kind_bounds = staticmethod(follow_bounds)
 

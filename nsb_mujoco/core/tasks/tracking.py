@@ -13,8 +13,8 @@ force mode is the inner controller, scored against the reference it is given.
 from __future__ import annotations
 
 from ..jit import jit
-from .base import Task, bounded, effort, episode_outputs
-from .escort import OBSERVATION, escort_bounds, observe
+from .base import Task, bounded, effort, episode_outputs, never_ends
+from .escort import OBSERVATION, escort_bounds, escort_observe
 
 
 @jit
@@ -43,7 +43,7 @@ def tracking_reward(params, step, env, j, episode_step):
 @jit
 def tracking_outputs(params, step, env, j):
     """The tracking task after a step (or a reset) of row step.b; GO_ON or STOP."""
-    return episode_outputs(params, step, env, j, tracking_reward, observe)
+    return episode_outputs(params, step, env, j, never_ends, tracking_reward, escort_observe)
 
 
 class TrackingTask(Task):
