@@ -36,14 +36,22 @@ def test_python_example_runs(capsys):
     assert len(printed) == 4  # one line per seed of the batch
 
 
-def test_rl_quickstart_runs_where_the_rl_extra_is_installed(capsys):
+def test_rl_quickstart_runs_where_the_rl_extra_is_installed(capsys, tmp_path, monkeypatch):
+    """The README's training block (256 steps instead of 1M) evaluates and saves a policy that the bench's plan
+    accepts as policy:ppo_follow on escort_2d_v1."""
     import pytest
 
     pytest.importorskip("stable_baselines3")
+    monkeypatch.chdir(tmp_path)
     code = code_block_after("### Reinforcement learning").replace(".learn(1_000_000)", ".learn(256)")
     exec(compile(code, "README.md", "exec"), {})
     printed = capsys.readouterr().out.splitlines()
-    assert len(printed) == 3 and all("success_rate" in line for line in printed)
+    assert len(printed) == 1 and "success_rate" in printed[0]
+    from nsb_mujoco.bench import plan
+
+    assert (tmp_path / "ppo_follow.zip").is_file() and (tmp_path / "ppo_follow.json").is_file()
+    assert [u.controller for u in plan(["escort_2d_v1"], "irpd_smc,policy:ppo_follow")] == ["irpd_smc",
+                                                                                          "policy:ppo_follow"]
 
 
 def test_the_command_line_synopsis_lists_every_command_and_option():
