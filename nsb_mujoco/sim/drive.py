@@ -32,6 +32,10 @@ from .window import Inputs
 
 FLOAT64 = np.dtype(np.float64)
 FIRST_WINDOW = 1024  # steps of inputs at most in the first window after a reset that asks for fewer (an env's)
+# ... and after a reset of some rows (a vector env's autoreset), which makes the window again for every row: where
+# episodes are short (a learner's first ones end within tens of steps), a window of an episode's length made at
+# every reset cost most of a training's time (BENCHMARKS.md, "Learning the follow task")
+ROWS_RESET_WINDOW = 32  # measured: 32 and 64 steps best (benchmarks: the env steps of a vector env with short episodes)
 PARTS_PER_THREAD = 4  # a chunk's rows are shared among the threads in this many parts per thread (see share)
 
 
@@ -82,6 +86,7 @@ class StageDriver:
                      for _ in range(setup.nthread)]
         self.window = None  # the state.Window in use, and the entry of the current step in it
         self.cursor = 0
+        self.first_window = FIRST_WINDOW  # steps at most of the next window made after a reset
         self.k = 0  # control steps taken by the batch (the rows' clocks agree unless rows restarted)
         self._bundles = None
 
@@ -92,10 +97,12 @@ class StageDriver:
         if rows is None:
             self.inputs.reset(seeds=seeds)
             self.window, self.cursor, self.k = None, 0, 0
+            self.first_window = FIRST_WINDOW
             self._bind()
         else:
             self.inputs.take(self.cursor)  # the window's steps so far are used; it is made again from the new clocks
             self.window, self.cursor = None, 0
+            self.first_window = ROWS_RESET_WINDOW
             self.inputs.reset(rows, seeds=[seeds[b] for b in rows])
 
     def _bind(self) -> None:
@@ -115,15 +122,16 @@ class StageDriver:
 
     def ensure_window(self, steps: int = 1) -> None:
         """A window that holds the current step and the next ``steps − 1``: window_steps of them (the first
-        after a reset at most FIRST_WINDOW, unless ``steps`` asks for more: a reset stays cheap), or as many as
-        the run has left (the least advanced row's; at least 16), if that is fewer."""
+        after a reset at most FIRST_WINDOW, after a reset of some rows ROWS_RESET_WINDOW, unless ``steps`` asks for
+        more: a reset stays cheap), or as many as the run has left (the least advanced row's; at least 16), if that
+        is fewer."""
         if self.window is not None and self.cursor + steps <= len(self.window.target):
             return
         size = self.window_steps
         if self.window is not None:
             self.inputs.take(self.cursor)
         else:
-            size = min(size, FIRST_WINDOW)
+            size = min(size, self.first_window)
         clocks = self.batch.state.rows["clock"]
         left = max(self.fixed.steps - int(clocks.min()), 16)
         self.window = self.inputs.window(clocks, max(min(size, left), steps))
