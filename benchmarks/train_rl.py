@@ -319,6 +319,9 @@ def main(argv=None) -> int:
     parser.add_argument("--task-keyword", action="append", default=[], metavar="KEY=VALUE",
                         help="a follow task keyword for the follow modes' training and evaluation, e.g. "
                              "integral_limit=0 (no error integral in the observation: the ablation)")
+    parser.add_argument("--threads", type=int, default=max(1, min(2, os.cpu_count() or 1)),
+                        help="PyTorch's threads (default: up to 2; give 1 to each of two trainings run at once: two of "
+                             "2 threads on 2 cores ran 10x slower, BENCHMARKS.md)")
     parser.add_argument("--throughput", type=int, default=None, metavar="STEPS",
                         help="measure PPO's env steps/s over the vector env and over DummyVecEnv, then stop")
     parser.add_argument("--steps", type=int, default=1_000_000, help="env steps per training (at most 1M)")
@@ -356,7 +359,9 @@ def main(argv=None) -> int:
         parser.exit(2, "train_rl.py: needs the rl extra: pip install -e \".[rl]\"\n")
     import torch
 
-    torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+    if args.threads < 1:
+        parser.exit(2, f"train_rl.py: --threads: expected a positive number, got {args.threads}\n")
+    torch.set_num_threads(args.threads)
     if args.throughput is not None:
         print(throughput(args.throughput, args.envs))
         return 0
