@@ -147,15 +147,16 @@ def simulate_policy(scenario, name: str, seeds, duration=None, progress=None, ob
     step, by default as sim.simulate decimates it). ``observations``
     (a list) collects the observation of every step, (B, D) each, for a test."""
     from ..sim.trajectory import default_log_every
+    from .core import load_env_scenario
 
     card = read_card(name)
     require_sb3(name)
     seeds = [int(s) for s in seeds]
     kw = env_keywords(card, duration)
-    probe = fitting_core(scenario, name, card, kw)  # the episode's length, for the log's decimation
-    model = load_model(name, card)
-    log_every = log_every or default_log_every(probe.max_episode_steps, len(seeds), probe.n, probe.p)
+    episode = load_env_scenario(scenario, kw.get("overrides", ()))  # its length, for the log's decimation
+    log_every = log_every or default_log_every(episode.control_steps, len(seeds), episode.n, episode.dim)
     core = fitting_core(scenario, name, card, kw, len(seeds), track_metrics=True, log_every=log_every)
+    model = load_model(name, card)
     start = time.perf_counter()
     obs, _ = core.reset(seeds=seeds)
     done = np.zeros(len(seeds), dtype=bool)

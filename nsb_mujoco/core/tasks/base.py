@@ -8,8 +8,8 @@ from its state; a task knows nothing of the loop's arrays) and writes the episod
 the info values of row j of the info block and the observation into ``env`` (the loop's ``Env`` arrays).
 
 The pieces below are the ones the shipped tasks share: the action's mapping (:func:`take_action`), the
-episode's end (:func:`begin_step`, :func:`end_step`), the info (:func:`write_info`) and the observation's
-writer helpers (:func:`put` and its kin). A task of its own is a file that uses them
+episode's end and the info every task gives (:func:`episode_outputs`, from :func:`begin_step` and
+:func:`end_step`) and the observation's writer helpers (:func:`put` and its kin). A task of its own is a file that uses them
 (``nsb_mujoco/core/tasks/tracking.py`` is the smallest) and a line in ``registry.TASKS``.
 """
 

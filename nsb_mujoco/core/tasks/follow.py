@@ -132,17 +132,16 @@ def follow_reward(params, step, env, j, episode_step):
 @jit
 def integrate(params, step, memory, fresh):
     """The integral of the measured position error q_d − q̂ over the episode (memory (n, k, p)), kept in
-    ±integral_limit·R·s; zero at the episode's start."""
+    ±integral_limit·R·s; at the episode's start (fresh) it stays as EscortCore.reset left it, zero."""
+    if fresh:
+        return
     q_ref, _, _ = reference(params, step)
     n, p = step.q.shape
     limit = params.integral_limit * step.R
     for i in range(n):
         for a in range(p):
-            if fresh:
-                memory[i, INTEGRAL, a] = 0.0
-            else:
-                x = memory[i, INTEGRAL, a] + step.h * (q_ref[i, a] - step.q_meas[i, a])
-                memory[i, INTEGRAL, a] = min(max(x, -limit), limit)
+            x = memory[i, INTEGRAL, a] + step.h * (q_ref[i, a] - step.q_meas[i, a])
+            memory[i, INTEGRAL, a] = min(max(x, -limit), limit)
 
 
 @jit
